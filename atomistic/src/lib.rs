@@ -1,1 +1,51 @@
-//! atomistic
+//! `atomistic` — the AtP molecular-dynamics engine (DESIGN §2, §8 "MD").
+//!
+//! A pure numerical library: no transport, no I/O. State is struct-of-arrays with the spatial
+//! dimension as data (`dim` ∈ {1, 2, 3}; vectors are flat and interleaved, component `k` of atom
+//! `i` at `[i * dim + k]`).
+//!
+//! * [`system`] — the state ([`System`], [`Group`]); nothing but data and accessors.
+//! * [`lattice`] — lattice descriptions ([`Lattice`]) and their sites.
+//! * [`potential`] — pair potentials behind the [`PairPotential`] trait ([`Harmonic`],
+//!   [`LennardJones`], [`Morse`]).
+//! * [`bonds`] — a fixed bond list ([`BondList`]) and its force evaluation into [`Forces`],
+//!   split into the interior (Real–Real) and boundary (Real–Ghost) parts.
+//! * [`integrate`] — [`VelocityVerlet`] and [`kinetic_energy`].
+//! * [`linear`] — linearisation helpers: spring constants, dispersion, stable time step.
+//!
+//! # Units
+//!
+//! One unit system per scene (DESIGN §3), given here as [`Units`]: `lj` (reduced: σ, ε, m,
+//! τ = σ√(m/ε)) or `metal` (length Å, time ps, energy eV, mass amu, force eV/Å). Every field
+//! documents its unit as "length", "energy", … in the scene's system. The integrator and the
+//! kinetic energy apply the `metal` conversion factors exactly as LAMMPS does
+//! ([`Units::force_to_accel`], [`Units::mvv_to_energy`]).
+//!
+//! # Determinism
+//!
+//! Every reduction runs in a fixed order (bond order, then atom order), so the same inputs give
+//! the same bytes (DESIGN §9).
+#![deny(missing_docs)]
+
+pub mod bonds;
+pub mod error;
+pub mod integrate;
+pub mod lattice;
+pub mod linear;
+pub mod potential;
+pub mod system;
+pub mod units;
+
+pub use bonds::{BondKind, BondList, Evaluate, Forces};
+pub use error::AtomisticError;
+pub use integrate::{kinetic_energy, VelocityVerlet};
+pub use lattice::Lattice;
+pub use linear::{
+    cauchy_born_modulus_1d, chain_frequency, linear_spring_constant, stable_dt, verlet_frequency,
+};
+pub use potential::{Harmonic, LennardJones, Morse, PairPotential, PairStyle};
+pub use system::{ChainSpec, Group, System};
+pub use units::Units;
+
+/// Result type of this crate.
+pub type Result<T> = std::result::Result<T, AtomisticError>;

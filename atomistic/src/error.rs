@@ -1,0 +1,129 @@
+//! Typed errors of the MD engine. Every variant names what was wrong (parameter, array, bond).
+
+use thiserror::Error;
+
+/// Errors returned by this crate; none of its public functions panic on user input.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum AtomisticError {
+    /// A model parameter is out of its domain (`name` is the scene-style key, e.g.
+    /// `lennard_jones.sigma`).
+    #[error("invalid parameter `{name}` = {value}: {reason}")]
+    InvalidParameter {
+        /// Name of the parameter, e.g. `harmonic.k`.
+        name: &'static str,
+        /// The offending value (unit of the parameter).
+        value: f64,
+        /// What the parameter must satisfy.
+        reason: &'static str,
+    },
+    /// The spatial dimension is not 1, 2 or 3.
+    #[error("dimension {0} is not supported (must be 1, 2 or 3)")]
+    InvalidDimension(usize),
+    /// A per-atom array has the wrong length.
+    #[error("array `{name}` has length {got}, expected {expected}")]
+    LengthMismatch {
+        /// Name of the array, e.g. `x` or `mass`.
+        name: &'static str,
+        /// Length given.
+        got: usize,
+        /// Length required.
+        expected: usize,
+    },
+    /// An index range is empty.
+    #[error("empty range: i_min = {i_min} > i_max = {i_max}")]
+    EmptyRange {
+        /// First lattice index.
+        i_min: i64,
+        /// Last lattice index.
+        i_max: i64,
+    },
+    /// A bond refers to an atom that does not exist.
+    #[error("bond {bond} = ({i}, {j}) refers to an atom outside 0..{n_atoms}")]
+    BondOutOfRange {
+        /// Position of the bond in the list.
+        bond: usize,
+        /// First atom index.
+        i: usize,
+        /// Second atom index.
+        j: usize,
+        /// Number of atoms in the system.
+        n_atoms: usize,
+    },
+    /// A bond joins an atom to itself.
+    #[error("bond {bond} joins atom {i} to itself")]
+    SelfBond {
+        /// Position of the bond in the list.
+        bond: usize,
+        /// The atom index.
+        i: usize,
+    },
+    /// Two bonded atoms sit at the same point, so the bond direction is undefined.
+    #[error("bond {bond}: atoms {i} and {j} coincide (distance {r})")]
+    CoincidentAtoms {
+        /// Position of the bond in the list.
+        bond: usize,
+        /// First atom index.
+        i: usize,
+        /// Second atom index.
+        j: usize,
+        /// Their distance (length).
+        r: f64,
+    },
+    /// A non-finite value (NaN or ±∞) appeared in a state array.
+    #[error("non-finite value in `{name}` at index {index}")]
+    NonFinite {
+        /// Name of the array.
+        name: &'static str,
+        /// Flat index of the first non-finite entry.
+        index: usize,
+    },
+    /// The operation needs a lattice of another dimension.
+    #[error("lattice `{lattice}` is {dim}-dimensional; this operation needs a {needed}-dimensional lattice")]
+    LatticeDimension {
+        /// Lattice name.
+        lattice: &'static str,
+        /// Its dimension.
+        dim: usize,
+        /// The dimension needed.
+        needed: usize,
+    },
+}
+
+/// Check that `value` is finite and strictly positive; the error names `name`.
+pub(crate) fn positive(name: &'static str, value: f64) -> crate::Result<f64> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(AtomisticError::InvalidParameter {
+            name,
+            value,
+            reason: "must be finite and > 0",
+        })
+    }
+}
+
+/// Check that `value` is finite and ≥ 0; the error names `name`.
+pub(crate) fn non_negative(name: &'static str, value: f64) -> crate::Result<f64> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(value)
+    } else {
+        Err(AtomisticError::InvalidParameter {
+            name,
+            value,
+            reason: "must be finite and >= 0",
+        })
+    }
+}
+
+/// Check that `value` is finite; the error names `name`.
+pub(crate) fn finite(name: &'static str, value: f64) -> crate::Result<f64> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(AtomisticError::InvalidParameter {
+            name,
+            value,
+            reason: "must be finite",
+        })
+    }
+}
