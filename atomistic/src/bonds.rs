@@ -182,9 +182,9 @@ impl<P: PairPotential> BondList<P> {
             }
             let mut d = [0.0; 3];
             let mut r2 = 0.0;
-            for k in 0..dim {
-                d[k] = sys.x[j * dim + k] - sys.x[i * dim + k];
-                r2 += d[k] * d[k];
+            for (k, dk) in d.iter_mut().enumerate().take(dim) {
+                *dk = sys.x[j * dim + k] - sys.x[i * dim + k];
+                r2 += *dk * *dk;
             }
             let r = r2.sqrt();
             if r == 0.0 || !r.is_finite() {
@@ -197,15 +197,15 @@ impl<P: PairPotential> BondList<P> {
             };
             let s = fneg / r;
             let kind = BondKind::of(sys.group[i], sys.group[j]);
-            for k in 0..dim {
-                let fj = s * d[k];
+            for (k, dk) in d.iter().enumerate().take(dim) {
+                let fj = s * dk;
                 out.all[i * dim + k] -= fj;
                 out.all[j * dim + k] += fj;
             }
             match kind {
                 BondKind::Interior => {
-                    for k in 0..dim {
-                        let fj = s * d[k];
+                    for (k, dk) in d.iter().enumerate().take(dim) {
+                        let fj = s * dk;
                         out.interior[i * dim + k] -= fj;
                         out.interior[j * dim + k] += fj;
                     }
@@ -226,5 +226,199 @@ impl<P: PairPotential> BondList<P> {
             out.virial_interior = f64::NAN;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::potential::{Harmonic, LennardJones, Morse, PairStyle};
+    use crate::system::ChainSpec;
+
+    /// splitmix64 → uniform in [−1, 1); deterministic test noise.
+    struct Noise(u64);
+    impl Noise {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+    }
+
+    const A: f64 = 1.1;
+
+    fn styles() -> Vec<PairStyle> {
+        vec![
+            PairStyle::Harmonic(Harmonic::new(1.3, A).expect("valid")),
+            PairStyle::LennardJones(
+                LennardJones::new(0.9, A / 2f64.powf(1.0 / 6.0)).expect("valid"),
+            ),
+            PairStyle::Morse(Morse::new(0.8, 1.9 / A, A).expect("valid")),
+        ]
+    }
+
+    /// A chain with one left ghost and two right ghosts (one Ghost–Ghost neighbour pair),
+    /// embedded in `dim` dimensions along x, every coordinate perturbed by up to `amp · a`.
+    fn perturbed_chain(dim: usize, amp: f64, seed: u64) -> System {
+        let c = System::chain_1d(&ChainSpec {
+            i_min: -3,
+            i_max: 4,
+            a: A,
+            mass: 1.0,
+            ghosts_left: 1,
+            ghosts_right: 2,
+        })
+        .expect("valid chain");
+        let n = c.n_atoms();
+        let mut x0 = vec![0.0; n * dim];
+        for i in 0..n {
+            x0[i * dim] = c.x0[i];
+        }
+        let mut sys = System::new(dim, x0, c.mass, c.group, c.id).expect("valid system");
+        let mut noise = Noise(seed);
+        for xk in sys.x.iter_mut() {
+            *xk += amp * A * noise.next();
+        }
+        sys
+    }
+
+    fn energy<P: PairPotential>(bonds: &BondList<P>, sys: &System) -> f64 {
+        let mut f = Forces::new(sys);
+        bonds
+            .compute(sys, Evaluate::ForcesAndEnergy, &mut f)
+            .expect("valid");
+        f.pe_total()
+    }
+
+    /// `forces.all` = −∂E/∂x by central differences of the total energy, for every potential,
+    /// in 1, 2 and 3 dimensions, on every atom including the ghosts.
+    #[test]
+    fn forces_match_finite_difference_of_energy() {
+        for p in styles() {
+            for dim in 1..=3 {
+                let mut sys = perturbed_chain(dim, 0.05, 7 + dim as u64);
+                let bonds = BondList::nearest_neighbour_chain(&sys, p).expect("valid");
+                let mut f = Forces::new(&sys);
+                bonds
+                    .compute(&sys, Evaluate::ForcesAndEnergy, &mut f)
+                    .expect("valid");
+                let fmax = f.all.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let h = 1e-6 * A;
+                let mut worst = 0.0f64;
+                for k in 0..sys.x.len() {
+                    let x = sys.x[k];
+                    sys.x[k] = x + h;
+                    let ep = energy(&bonds, &sys);
+                    sys.x[k] = x - h;
+                    let em = energy(&bonds, &sys);
+                    sys.x[k] = x;
+                    let fd = -(ep - em) / (2.0 * h);
+                    worst = worst.max((fd - f.all[k]).abs() / fmax);
+                }
+                eprintln!("fd force check {p:?} dim {dim}: worst relative error {worst:e}");
+                assert!(worst <= 1e-7, "{p:?} dim {dim}: relative error {worst:e}");
+            }
+        }
+    }
+
+    /// `interior` = `all` − (boundary-bond forces, computed directly from the potential), the
+    /// ghosts feel no interior force, Σ interior = 0, and the energies split by bond kind.
+    #[test]
+    fn interior_is_all_minus_boundary_bonds() {
+        for p in styles() {
+            let sys = perturbed_chain(1, 0.05, 3);
+            let bonds = BondList::nearest_neighbour_chain(&sys, p).expect("valid");
+            let mut f = Forces::new(&sys);
+            bonds
+                .compute(&sys, Evaluate::ForcesAndEnergy, &mut f)
+                .expect("valid");
+            let mut expect = f.all.clone();
+            let (mut pe_b, mut pe_i) = (0.0, 0.0);
+            let mut n_boundary = 0;
+            for (b, &(i, j)) in bonds.pairs().iter().enumerate() {
+                let d = sys.x[j] - sys.x[i];
+                let (phi, fneg) = p.energy_force(d.abs());
+                match bonds.kind(&sys, b) {
+                    BondKind::Boundary => {
+                        n_boundary += 1;
+                        pe_b += phi;
+                        let fj = fneg * d.signum();
+                        expect[j] -= fj;
+                        expect[i] += fj;
+                    }
+                    BondKind::Interior => pe_i += phi,
+                    BondKind::Ghost => panic!("nearest_neighbour_chain skips ghost–ghost bonds"),
+                }
+            }
+            assert_eq!(n_boundary, 2);
+            let scale = f.all.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for (k, (&fi, &e)) in f.interior.iter().zip(&expect).enumerate() {
+                assert!(
+                    (fi - e).abs() <= 1e-14 * scale,
+                    "{p:?} atom {k}: {fi} vs {e}"
+                );
+                if !sys.is_real(k) {
+                    assert_eq!(fi, 0.0, "ghost {k} has interior force");
+                }
+            }
+            let sum: f64 = f.interior.iter().sum();
+            assert!(sum.abs() <= 1e-14 * scale, "{p:?}: Σ interior = {sum:e}");
+            assert!((f.pe_interior - pe_i).abs() <= 1e-14 * pe_i.abs().max(1.0));
+            assert!((f.pe_boundary - pe_b).abs() <= 1e-14 * pe_b.abs().max(1.0));
+            // the boundary bonds do push on the real atoms: `all` ≠ `interior` there
+            assert!(f.all.iter().zip(&f.interior).any(|(a, b)| a != b));
+        }
+    }
+
+    /// Asking for energy must not change the forces (same bits), or trajectories would depend
+    /// on the output cadence.
+    #[test]
+    fn energy_request_does_not_change_forces() {
+        for p in styles() {
+            let sys = perturbed_chain(2, 0.05, 11);
+            let bonds = BondList::nearest_neighbour_chain(&sys, p).expect("valid");
+            let mut a = Forces::new(&sys);
+            let mut b = Forces::new(&sys);
+            bonds.compute(&sys, Evaluate::Forces, &mut a).expect("ok");
+            bonds
+                .compute(&sys, Evaluate::ForcesAndEnergy, &mut b)
+                .expect("ok");
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a.all), bits(&b.all));
+            assert_eq!(bits(&a.interior), bits(&b.interior));
+            assert!(a.pe_interior.is_nan() && b.pe_interior.is_finite());
+        }
+    }
+
+    #[test]
+    fn bad_bonds_are_errors() {
+        let sys = perturbed_chain(1, 0.0, 1);
+        let p = Harmonic::new(1.0, A).expect("valid");
+        let n = sys.n_atoms();
+        assert!(matches!(
+            BondList::new(&sys, vec![(0, n)], p),
+            Err(AtomisticError::BondOutOfRange { bond: 0, .. })
+        ));
+        assert!(matches!(
+            BondList::new(&sys, vec![(0, 1), (2, 2)], p),
+            Err(AtomisticError::SelfBond { bond: 1, i: 2 })
+        ));
+        let mut s2 = sys.clone();
+        s2.x[1] = s2.x[0];
+        let bonds = BondList::new(&s2, vec![(0, 1)], p).expect("valid");
+        let mut f = Forces::new(&s2);
+        assert!(matches!(
+            bonds.compute(&s2, Evaluate::Forces, &mut f),
+            Err(AtomisticError::CoincidentAtoms { bond: 0, .. })
+        ));
+        let mut short = Forces::new(&s2);
+        short.all.pop();
+        assert!(matches!(
+            bonds.compute(&s2, Evaluate::Forces, &mut short),
+            Err(AtomisticError::LengthMismatch { .. })
+        ));
     }
 }

@@ -81,7 +81,7 @@ mod tests {
 
     #[test]
     fn bad_lattice_constant_is_named() {
-        let e = Lattice::chain_1d(-1.0).unwrap_err();
+        let e = Lattice::chain_1d(-1.0).expect_err("a < 0 is invalid");
         assert!(e.to_string().contains("chain_1d.a"), "{e}");
         let e = Lattice::chain_1d(1.0).expect("valid").sites_in_range(3, 2);
         assert!(matches!(e, Err(AtomisticError::EmptyRange { .. })));
