@@ -1,20 +1,32 @@
 //! Reproducing-kernel particle method (RKPM) on a total-Lagrangian particle set.
 //!
 //! Dimension is data (`dim` = 1, 2 or 3); arrays are flat and interleaved (`x[i*dim + k]`).
+//!
+//! Pipeline (DESIGN §8): [`ParticleSet`] (reference positions and kernel supports) →
+//! [`ShapeFunctions::evaluate`] (RK shape functions with a linear basis, tabulated once at the
+//! quadrature points in a [`ShapeTable`]) → [`GaussQuadrature`] background cells →
+//! [`RkpmBar`] (1D small-strain bar: lumped mass, internal force, energies, stable time step) →
+//! [`integrate`] (explicit central difference).
+//!
+//! No I/O, no global state; every floating-point reduction runs in a fixed order (DESIGN §9).
 #![deny(missing_docs)]
 
-/// Shape-function values (and optionally gradients) of every particle that covers each evaluation point,
-/// stored row-compressed: the entries of point `p` are `offsets[p]..offsets[p+1]`.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct ShapeTable {
-    /// Spatial dimension of the points and particles.
-    pub dim: usize,
-    /// Row offsets, length = number of points + 1.
-    pub offsets: Vec<usize>,
-    /// Particle index of each entry.
-    pub index: Vec<u32>,
-    /// Shape-function value N_I(x_p) of each entry.
-    pub value: Vec<f64>,
-    /// Gradient ∂N_I/∂X_k(x_p), `dim` numbers per entry (empty when gradients were not asked for).
-    pub grad: Vec<f64>,
-}
+pub mod integrate;
+pub mod kernel;
+pub mod material;
+pub mod model;
+pub mod particles;
+pub mod quadrature;
+pub mod shape;
+mod table;
+#[cfg(test)]
+mod testutil;
+
+//pub use integrate::{ContinuumState, ExplicitModel};
+pub use kernel::RkKernel;
+pub use material::{LinearElastic1d, Material1d, MaterialError};
+//pub use model::{ModelError, RkpmBar};
+pub use particles::{ParticleError, ParticleSet};
+pub use quadrature::{GaussQuadrature, Quadrature, QuadratureError};
+pub use shape::{ShapeError, ShapeFunctions, ShapeOptions};
+pub use table::ShapeTable;

@@ -1,0 +1,205 @@
+//! Background-cell Gauss quadrature.
+
+use thiserror::Error;
+
+/// Invalid quadrature input.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum QuadratureError {
+    /// Gauss–Legendre order outside the supported range.
+    #[error("Gauss quadrature: order {0} not supported (1..=8)")]
+    Order(usize),
+    /// Fewer than two breakpoints, or not strictly increasing / not finite.
+    #[error("Gauss quadrature: breakpoints must be finite, strictly increasing and at least two (problem at index {index})")]
+    Breakpoints {
+        /// Index of the first offending breakpoint.
+        index: usize,
+    },
+    /// An excluded interval is empty, reversed or not finite.
+    #[error("Gauss quadrature: excluded interval {index} ({lo}, {hi}) is not a finite interval with lo < hi")]
+    Exclusion {
+        /// Index into `exclude`.
+        index: usize,
+        /// Lower end (length).
+        lo: f64,
+        /// Upper end (length).
+        hi: f64,
+    },
+    /// A cell straddles an end of an excluded interval: put a breakpoint at that end.
+    #[error("Gauss quadrature: cell [{cell_lo}, {cell_hi}] straddles an end of excluded interval ({lo}, {hi}); add a breakpoint there")]
+    Straddle {
+        /// Cell lower end (length).
+        cell_lo: f64,
+        /// Cell upper end (length).
+        cell_hi: f64,
+        /// Excluded interval lower end (length).
+        lo: f64,
+        /// Excluded interval upper end (length).
+        hi: f64,
+    },
+}
+
+/// Quadrature points and weights: ∫_Ω f dΩ ≈ Σ_q w_q f(x_q).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Quadrature {
+    /// Spatial dimension.
+    pub dim: usize,
+    /// Point coordinates, interleaved `points[q*dim + k]` (length, scene units).
+    pub points: Vec<f64>,
+    /// Weights (length^dim, scene units: the measure of the region each point represents).
+    pub weights: Vec<f64>,
+}
+
+impl Quadrature {
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.weights.len()
+    }
+
+    /// Whether there are no points.
+    pub fn is_empty(&self) -> bool {
+        self.weights.is_empty()
+    }
+
+    /// Σ_q w_q: the measure of the integrated region (length^dim).
+    pub fn total_weight(&self) -> f64 {
+        self.weights.iter().sum()
+    }
+}
+
+/// Gauss–Legendre rules on background cells.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GaussQuadrature;
+
+impl GaussQuadrature {
+    /// Gauss–Legendre nodes and weights on [−1, 1] with `order` points (1..=8); exact for polynomials
+    /// of degree 2·order − 1. Nodes are the roots of P_n found by Newton's method from
+    /// cos(π(i − ¼)/(n + ½)); w_i = 2 / ((1 − ξ_i²) P_n'(ξ_i)²). Ascending order.
+    pub fn legendre(order: usize) -> Result<(Vec<f64>, Vec<f64>), QuadratureError> {
+        if !(1..=8).contains(&order) {
+            return Err(QuadratureError::Order(order));
+        }
+        let n = order;
+        let mut nodes = vec![0.0; n];
+        let mut weights = vec![0.0; n];
+        for i in 0..n.div_ceil(2) {
+            let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+            let mut dp = 1.0;
+            for _ in 0..100 {
+                // Recurrence: (j+1) P_{j+1} = (2j+1) z P_j − j P_{j−1}.
+                let (mut p0, mut p1) = (1.0, z);
+                for j in 1..n {
+                    let p2 = ((2 * j + 1) as f64 * z * p1 - j as f64 * p0) / (j + 1) as f64;
+                    p0 = p1;
+                    p1 = p2;
+                }
+                let pn = if n == 1 { z } else { p1 };
+                let pm = if n == 1 { 1.0 } else { p0 };
+                dp = n as f64 * (z * pn - pm) / (z * z - 1.0);
+                if n == 1 {
+                    dp = 1.0;
+                }
+                let dz = pn / dp;
+                z -= dz;
+                if dz.abs() < 1e-16 {
+                    break;
+                }
+            }
+            let w = 2.0 / ((1.0 - z * z) * dp * dp);
+            nodes[i] = -z;
+            nodes[n - 1 - i] = z;
+            weights[i] = w;
+            weights[n - 1 - i] = w;
+        }
+        if n % 2 == 1 {
+            nodes[n / 2] = 0.0;
+        }
+        Ok((nodes, weights))
+    }
+
+    /// 1D Gauss–Legendre quadrature with `order` points on each cell [b_j, b_{j+1}] of `breakpoints`.
+    ///
+    /// Cells lying inside an excluded interval (lo, hi) are dropped (the overlap region where MD supplies
+    /// the internal force). A cell that overlaps an excluded interval without lying inside it is an error:
+    /// cells must not straddle an interval's ends. Ends are compared with a tolerance of
+    /// 1e-12 × (b_last − b_0).
+    pub fn cells_1d(breakpoints: &[f64], order: usize, exclude: &[(f64, f64)]) -> Result<Quadrature, QuadratureError> {
+        let (xi, wi) = Self::legendre(order)?;
+        if breakpoints.len() < 2 {
+            return Err(QuadratureError::Breakpoints { index: breakpoints.len() });
+        }
+        for (index, w) in breakpoints.windows(2).enumerate() {
+            if !(w[0].is_finite() && w[1].is_finite() && w[1] > w[0]) {
+                return Err(QuadratureError::Breakpoints { index: index + 1 });
+            }
+        }
+        for (index, &(lo, hi)) in exclude.iter().enumerate() {
+            if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+                return Err(QuadratureError::Exclusion { index, lo, hi });
+            }
+        }
+        let tol = 1e-12 * (breakpoints[breakpoints.len() - 1] - breakpoints[0]);
+        let mut q = Quadrature { dim: 1, ..Quadrature::default() };
+        'cells: for w in breakpoints.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            for &(lo, hi) in exclude {
+                let inside = a >= lo - tol && b <= hi + tol;
+                let overlaps = b > lo + tol && a < hi - tol;
+                if inside {
+                    continue 'cells;
+                }
+                if overlaps {
+                    return Err(QuadratureError::Straddle { cell_lo: a, cell_hi: b, lo, hi });
+                }
+            }
+            let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
+            for (x, wt) in xi.iter().zip(&wi) {
+                q.points.push(mid + half * x);
+                q.weights.push(half * wt);
+            }
+        }
+        Ok(q)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gauss_integrates_degree_2n_minus_1_exactly_and_not_2n() {
+        let (a, b) = (-0.7, 1.9);
+        let bps = [a, 0.1, 0.4, b];
+        for n in 1..=8 {
+            let q = GaussQuadrature::cells_1d(&bps, n, &[]).expect("valid");
+            let mut worst: f64 = 0.0;
+            for k in 0..=(2 * n - 1) {
+                let exact = (b.powi(k as i32 + 1) - a.powi(k as i32 + 1)) / (k + 1) as f64;
+                let num: f64 = q.points.iter().zip(&q.weights).map(|(x, w)| w * x.powi(k as i32)).sum();
+                worst = worst.max((num - exact).abs() / exact.abs().max(1.0));
+            }
+            assert!(worst < 1e-13, "order {n}: {worst}");
+            // Degree 2n is not exact on a single cell [−1, 1] (the test can fail).
+            let q1 = GaussQuadrature::cells_1d(&[-1.0, 1.0], n, &[]).expect("valid");
+            let k = 2 * n as i32;
+            let num: f64 = q1.points.iter().zip(&q1.weights).map(|(x, w)| w * x.powi(k)).sum();
+            assert!((num - 2.0 / (k + 1) as f64).abs() > 1e-6, "order {n} too exact");
+        }
+        assert!(matches!(GaussQuadrature::legendre(0), Err(QuadratureError::Order(0))));
+        assert!(matches!(GaussQuadrature::legendre(9), Err(QuadratureError::Order(9))));
+    }
+
+    #[test]
+    fn excluded_cells_are_dropped_and_straddling_is_an_error() {
+        let bps: Vec<f64> = (0..=10).map(|i| i as f64 * 0.1).collect();
+        let q = GaussQuadrature::cells_1d(&bps, 2, &[(0.3, 0.6)]).expect("valid");
+        assert_eq!(q.len(), 2 * 7);
+        assert!((q.total_weight() - 0.7).abs() < 1e-14);
+        assert!(q.points.iter().all(|&x| !(0.3..=0.6).contains(&x)));
+        assert!(matches!(
+            GaussQuadrature::cells_1d(&bps, 2, &[(0.35, 0.6)]),
+            Err(QuadratureError::Straddle { .. })
+        ));
+        assert!(GaussQuadrature::cells_1d(&[0.0, 0.0], 2, &[]).is_err());
+        assert!(GaussQuadrature::cells_1d(&bps, 2, &[(0.5, 0.4)]).is_err());
+    }
+}
