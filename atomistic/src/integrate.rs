@@ -51,7 +51,6 @@ impl VelocityVerlet {
     /// Advance one step `t → t + dt` (see the type's documentation). `substep` is passed to
     /// `set_ghosts` (the index of this step within the caller's outer step); `eval` says whether
     /// the force evaluation at `t + dt` also computes energies and virial.
-    #[allow(clippy::too_many_arguments)]
     pub fn step<P: PairPotential>(
         &self,
         sys: &mut System,

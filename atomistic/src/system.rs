@@ -218,3 +218,74 @@ impl System {
         (0..self.n_atoms()).filter(|&i| !self.is_real(i)).collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chain_layout_ids_and_groups() {
+        let s = System::chain_1d(&ChainSpec {
+            i_min: -1,
+            i_max: 2,
+            a: 2.0,
+            mass: 3.0,
+            ghosts_left: 2,
+            ghosts_right: 1,
+        })
+        .expect("valid");
+        assert_eq!(s.id, vec![-3, -2, -1, 0, 1, 2, 3]);
+        assert_eq!(s.x0, vec![-6.0, -4.0, -2.0, 0.0, 2.0, 4.0, 6.0]);
+        use Group::{Ghost, Real};
+        assert_eq!(s.group, vec![Ghost, Ghost, Real, Real, Real, Real, Ghost]);
+        assert_eq!(s.n_real(), 4);
+        assert_eq!(s.ghost_indices(), vec![0, 1, 6]);
+        let mut s = s;
+        s.set_displacement(3, &[0.25]);
+        assert_eq!(s.displacement(3), [0.25, 0.0, 0.0]);
+        assert_eq!(s.position(3), &[0.25]);
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        let spec = ChainSpec {
+            i_min: 0,
+            i_max: 3,
+            a: 1.0,
+            mass: 1.0,
+            ghosts_left: 0,
+            ghosts_right: 0,
+        };
+        let e = System::chain_1d(&ChainSpec {
+            mass: 0.0,
+            ..spec.clone()
+        })
+        .expect_err("mass 0");
+        assert!(e.to_string().contains("chain.mass"), "{e}");
+        let e = System::chain_1d(&ChainSpec {
+            a: f64::INFINITY,
+            ..spec.clone()
+        })
+        .expect_err("a");
+        assert!(e.to_string().contains("chain_1d.a"), "{e}");
+        assert!(matches!(
+            System::chain_1d(&ChainSpec { i_min: 4, ..spec }),
+            Err(AtomisticError::EmptyRange { .. })
+        ));
+        assert_eq!(
+            System::new(4, vec![0.0; 4], vec![1.0], vec![Group::Real], vec![0]),
+            Err(AtomisticError::InvalidDimension(4))
+        );
+        assert!(matches!(
+            System::new(2, vec![0.0; 3], vec![1.0], vec![Group::Real], vec![0]),
+            Err(AtomisticError::LengthMismatch { name: "x", .. })
+        ));
+        assert!(matches!(
+            System::new(1, vec![f64::NAN], vec![1.0], vec![Group::Real], vec![0]),
+            Err(AtomisticError::NonFinite {
+                name: "x",
+                index: 0
+            })
+        ));
+    }
+}
