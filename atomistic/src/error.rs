@@ -77,16 +77,6 @@ pub enum AtomisticError {
         /// Flat index of the first non-finite entry.
         index: usize,
     },
-    /// The operation needs a lattice of another dimension.
-    #[error("lattice `{lattice}` is {dim}-dimensional; this operation needs a {needed}-dimensional lattice")]
-    LatticeDimension {
-        /// Lattice name.
-        lattice: &'static str,
-        /// Its dimension.
-        dim: usize,
-        /// The dimension needed.
-        needed: usize,
-    },
 }
 
 /// Check that `value` is finite and strictly positive; the error names `name`.

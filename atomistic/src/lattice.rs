@@ -49,7 +49,8 @@ impl Lattice {
 
     /// The sites `(i, x_i = i·a)` for `i ∈ [i_min, i_max]` of a 1D lattice, ascending.
     ///
-    /// Errors: an empty range, or a lattice that is not 1D.
+    /// Errors: an empty range. (Only 1D lattices exist yet; 2D/3D lattices will get their own
+    /// site enumeration.)
     pub fn sites_in_range(&self, i_min: i64, i_max: i64) -> Result<Vec<(i64, f64)>> {
         if i_min > i_max {
             return Err(AtomisticError::EmptyRange { i_min, i_max });
