@@ -22,7 +22,10 @@ impl RkKernel {
     #[inline]
     pub fn profile(z: f64) -> (f64, f64) {
         if z <= 0.5 {
-            (2.0 / 3.0 - 4.0 * z * z + 4.0 * z * z * z, -8.0 * z + 12.0 * z * z)
+            (
+                2.0 / 3.0 - 4.0 * z * z + 4.0 * z * z * z,
+                -8.0 * z + 12.0 * z * z,
+            )
         } else if z < 1.0 {
             let w = 1.0 - z;
             // 4/3 (1 − z)³ expanded is the same polynomial as above, evaluated stably.
@@ -86,7 +89,10 @@ mod tests {
         assert_eq!(RkKernel::profile(1.5), (0.0, 0.0));
         // Integral over z ∈ [−1, 1] is ½ (so Σ over a unit-spaced grid with a = 2 is 1).
         let n = 200_000;
-        let s: f64 = (0..n).map(|i| RkKernel::profile((i as f64 + 0.5) / n as f64).0).sum::<f64>() / n as f64;
+        let s: f64 = (0..n)
+            .map(|i| RkKernel::profile((i as f64 + 0.5) / n as f64).0)
+            .sum::<f64>()
+            / n as f64;
         assert!((2.0 * s - 0.5).abs() < 1e-9, "{s}");
     }
 

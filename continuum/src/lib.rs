@@ -22,10 +22,10 @@ mod table;
 #[cfg(test)]
 mod testutil;
 
-//pub use integrate::{ContinuumState, ExplicitModel};
+pub use integrate::{ContinuumState, ExplicitModel};
 pub use kernel::RkKernel;
 pub use material::{LinearElastic1d, Material1d, MaterialError};
-//pub use model::{ModelError, RkpmBar};
+pub use model::{ModelError, PowerIteration, RkpmBar};
 pub use particles::{ParticleError, ParticleSet};
 pub use quadrature::{GaussQuadrature, Quadrature, QuadratureError};
 pub use shape::{ShapeError, ShapeFunctions, ShapeOptions};

@@ -43,7 +43,10 @@ impl LinearElastic1d {
         if youngs.is_finite() && youngs > 0.0 {
             Ok(Self { youngs })
         } else {
-            Err(MaterialError::NonPositive { name: "youngs", value: youngs })
+            Err(MaterialError::NonPositive {
+                name: "youngs",
+                value: youngs,
+            })
         }
     }
 }

@@ -76,7 +76,12 @@ fn intervals(axis: usize, lo: f64, hi: f64, spacing: f64) -> Result<usize, Parti
     let ratio = extent / spacing;
     let n = ratio.round();
     if (ratio - n).abs() > 1e-9 || n < 1.0 {
-        return Err(ParticleError::NotInteger { axis, extent, spacing, ratio });
+        return Err(ParticleError::NotInteger {
+            axis,
+            extent,
+            spacing,
+            ratio,
+        });
     }
     Ok(n as usize)
 }
@@ -88,10 +93,18 @@ impl ParticleSet {
             return Err(ParticleError::Dimension(dim));
         }
         if x.len() % dim != 0 {
-            return Err(ParticleError::Length { what: "x", expected: x.len() / dim * dim, got: x.len() });
+            return Err(ParticleError::Length {
+                what: "x",
+                expected: x.len() / dim * dim,
+                got: x.len(),
+            });
         }
         if support.len() != x.len() {
-            return Err(ParticleError::Length { what: "support", expected: x.len(), got: support.len() });
+            return Err(ParticleError::Length {
+                what: "support",
+                expected: x.len(),
+                got: support.len(),
+            });
         }
         if x.len() / dim > u32::MAX as usize {
             return Err(ParticleError::TooMany(x.len() / dim));
@@ -107,7 +120,12 @@ impl ParticleSet {
 
     /// Uniform 1D row: particles at `x_min + j·spacing`, j = 0..=n with `n = (x_max − x_min)/spacing`
     /// (must be an integer within 1e-9), support `a = support_factor × spacing`.
-    pub fn uniform_1d(x_min: f64, x_max: f64, spacing: f64, support_factor: f64) -> Result<Self, ParticleError> {
+    pub fn uniform_1d(
+        x_min: f64,
+        x_max: f64,
+        spacing: f64,
+        support_factor: f64,
+    ) -> Result<Self, ParticleError> {
         positive("spacing", spacing)?;
         positive("support_factor", support_factor)?;
         if !x_min.is_finite() {
@@ -122,7 +140,12 @@ impl ParticleSet {
     /// Uniform 2D grid over `[min[0], max[0]] × [min[1], max[1]]`, same spacing on both axes, both ends
     /// included; x varies fastest (`I = j_x + (n_x + 1) j_y`). Support `a = support_factor × spacing` on
     /// both axes.
-    pub fn uniform_2d(min: [f64; 2], max: [f64; 2], spacing: f64, support_factor: f64) -> Result<Self, ParticleError> {
+    pub fn uniform_2d(
+        min: [f64; 2],
+        max: [f64; 2],
+        spacing: f64,
+        support_factor: f64,
+    ) -> Result<Self, ParticleError> {
         positive("spacing", spacing)?;
         positive("support_factor", support_factor)?;
         if let Some(index) = min.iter().position(|v| !v.is_finite()) {
@@ -177,10 +200,22 @@ mod tests {
 
     #[test]
     fn bad_inputs_are_typed_errors() {
-        assert!(matches!(ParticleSet::uniform_1d(0.0, 1.0, 0.3, 2.0), Err(ParticleError::NotInteger { .. })));
-        assert!(matches!(ParticleSet::uniform_1d(0.0, 1.0, -0.1, 2.0), Err(ParticleError::NonPositive { .. })));
-        assert!(matches!(ParticleSet::uniform_1d(0.0, 1.0, 0.1, 0.0), Err(ParticleError::NonPositive { .. })));
-        assert!(matches!(ParticleSet::uniform_1d(1.0, 0.0, 0.1, 2.0), Err(ParticleError::NonPositive { .. })));
+        assert!(matches!(
+            ParticleSet::uniform_1d(0.0, 1.0, 0.3, 2.0),
+            Err(ParticleError::NotInteger { .. })
+        ));
+        assert!(matches!(
+            ParticleSet::uniform_1d(0.0, 1.0, -0.1, 2.0),
+            Err(ParticleError::NonPositive { .. })
+        ));
+        assert!(matches!(
+            ParticleSet::uniform_1d(0.0, 1.0, 0.1, 0.0),
+            Err(ParticleError::NonPositive { .. })
+        ));
+        assert!(matches!(
+            ParticleSet::uniform_1d(1.0, 0.0, 0.1, 2.0),
+            Err(ParticleError::NonPositive { .. })
+        ));
         assert!(ParticleSet::new(2, vec![0.0; 3], vec![1.0; 3]).is_err());
     }
 

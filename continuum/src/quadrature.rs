@@ -92,13 +92,9 @@ impl GaussQuadrature {
                     p0 = p1;
                     p1 = p2;
                 }
-                let pn = if n == 1 { z } else { p1 };
-                let pm = if n == 1 { 1.0 } else { p0 };
-                dp = n as f64 * (z * pn - pm) / (z * z - 1.0);
-                if n == 1 {
-                    dp = 1.0;
-                }
-                let dz = pn / dp;
+                // P_n' = n (z P_n − P_{n−1}) / (z² − 1)
+                dp = n as f64 * (z * p1 - p0) / (z * z - 1.0);
+                let dz = p1 / dp;
                 z -= dz;
                 if dz.abs() < 1e-16 {
                     break;
@@ -116,16 +112,46 @@ impl GaussQuadrature {
         Ok((nodes, weights))
     }
 
+    /// Refines breakpoints near given locations: every cell [b_j, b_{j+1}] that comes closer than
+    /// `radius` (length) to one of `near` is split into `parts` equal sub-cells.
+    ///
+    /// RK shape functions are rational near the ends of the integration domain (where the moment matrix
+    /// varies), so Gauss cells there integrate ∂N_I/∂X only approximately and the linear patch test
+    /// fails by the quadrature error (integration-consistency error). Refining the cells within 2a of
+    /// the bar ends and of excluded-interval ends (a = support radius) restores it to round-off.
+    pub fn refine_near(breakpoints: &[f64], near: &[f64], radius: f64, parts: usize) -> Vec<f64> {
+        let mut out = Vec::with_capacity(breakpoints.len());
+        if let Some(&first) = breakpoints.first() {
+            out.push(first);
+        }
+        for w in breakpoints.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let close = near.iter().any(|&x| x > a - radius && x < b + radius);
+            let k = if close { parts.max(1) } else { 1 };
+            for j in 1..k {
+                out.push(a + (b - a) * j as f64 / k as f64);
+            }
+            out.push(b);
+        }
+        out
+    }
+
     /// 1D Gauss–Legendre quadrature with `order` points on each cell [b_j, b_{j+1}] of `breakpoints`.
     ///
     /// Cells lying inside an excluded interval (lo, hi) are dropped (the overlap region where MD supplies
     /// the internal force). A cell that overlaps an excluded interval without lying inside it is an error:
     /// cells must not straddle an interval's ends. Ends are compared with a tolerance of
     /// 1e-12 × (b_last − b_0).
-    pub fn cells_1d(breakpoints: &[f64], order: usize, exclude: &[(f64, f64)]) -> Result<Quadrature, QuadratureError> {
+    pub fn cells_1d(
+        breakpoints: &[f64],
+        order: usize,
+        exclude: &[(f64, f64)],
+    ) -> Result<Quadrature, QuadratureError> {
         let (xi, wi) = Self::legendre(order)?;
         if breakpoints.len() < 2 {
-            return Err(QuadratureError::Breakpoints { index: breakpoints.len() });
+            return Err(QuadratureError::Breakpoints {
+                index: breakpoints.len(),
+            });
         }
         for (index, w) in breakpoints.windows(2).enumerate() {
             if !(w[0].is_finite() && w[1].is_finite() && w[1] > w[0]) {
@@ -138,7 +164,10 @@ impl GaussQuadrature {
             }
         }
         let tol = 1e-12 * (breakpoints[breakpoints.len() - 1] - breakpoints[0]);
-        let mut q = Quadrature { dim: 1, ..Quadrature::default() };
+        let mut q = Quadrature {
+            dim: 1,
+            ..Quadrature::default()
+        };
         'cells: for w in breakpoints.windows(2) {
             let (a, b) = (w[0], w[1]);
             for &(lo, hi) in exclude {
@@ -148,7 +177,12 @@ impl GaussQuadrature {
                     continue 'cells;
                 }
                 if overlaps {
-                    return Err(QuadratureError::Straddle { cell_lo: a, cell_hi: b, lo, hi });
+                    return Err(QuadratureError::Straddle {
+                        cell_lo: a,
+                        cell_hi: b,
+                        lo,
+                        hi,
+                    });
                 }
             }
             let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
@@ -174,18 +208,37 @@ mod tests {
             let mut worst: f64 = 0.0;
             for k in 0..=(2 * n - 1) {
                 let exact = (b.powi(k as i32 + 1) - a.powi(k as i32 + 1)) / (k + 1) as f64;
-                let num: f64 = q.points.iter().zip(&q.weights).map(|(x, w)| w * x.powi(k as i32)).sum();
+                let num: f64 = q
+                    .points
+                    .iter()
+                    .zip(&q.weights)
+                    .map(|(x, w)| w * x.powi(k as i32))
+                    .sum();
                 worst = worst.max((num - exact).abs() / exact.abs().max(1.0));
             }
             assert!(worst < 1e-13, "order {n}: {worst}");
             // Degree 2n is not exact on a single cell [−1, 1] (the test can fail).
             let q1 = GaussQuadrature::cells_1d(&[-1.0, 1.0], n, &[]).expect("valid");
             let k = 2 * n as i32;
-            let num: f64 = q1.points.iter().zip(&q1.weights).map(|(x, w)| w * x.powi(k)).sum();
-            assert!((num - 2.0 / (k + 1) as f64).abs() > 1e-6, "order {n} too exact");
+            let num: f64 = q1
+                .points
+                .iter()
+                .zip(&q1.weights)
+                .map(|(x, w)| w * x.powi(k))
+                .sum();
+            assert!(
+                (num - 2.0 / (k + 1) as f64).abs() > 1e-6,
+                "order {n} too exact"
+            );
         }
-        assert!(matches!(GaussQuadrature::legendre(0), Err(QuadratureError::Order(0))));
-        assert!(matches!(GaussQuadrature::legendre(9), Err(QuadratureError::Order(9))));
+        assert!(matches!(
+            GaussQuadrature::legendre(0),
+            Err(QuadratureError::Order(0))
+        ));
+        assert!(matches!(
+            GaussQuadrature::legendre(9),
+            Err(QuadratureError::Order(9))
+        ));
     }
 
     #[test]

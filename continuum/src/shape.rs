@@ -130,7 +130,14 @@ impl CellGrid {
             items[fill[c]] = i as u32;
             fill[c] += 1;
         }
-        Self { dim, lo, h, n, start, items }
+        Self {
+            dim,
+            lo,
+            h,
+            n,
+            start,
+            items,
+        }
     }
 
     /// Appends every particle in the 3^dim cells around `x` to `out` (unsorted).
@@ -162,7 +169,11 @@ impl ShapeFunctions {
     /// Evaluates N_I (and ∇N_I when `gradients`) of `particles` at `points` (`n_points × dim`,
     /// interleaved, length in scene units) with default [`ShapeOptions`]. Entries of each row are sorted
     /// by particle index.
-    pub fn evaluate(particles: &ParticleSet, points: &[f64], gradients: bool) -> Result<ShapeTable, ShapeError> {
+    pub fn evaluate(
+        particles: &ParticleSet,
+        points: &[f64],
+        gradients: bool,
+    ) -> Result<ShapeTable, ShapeError> {
         Self::evaluate_with(particles, points, gradients, &ShapeOptions::default())
     }
 
@@ -178,14 +189,21 @@ impl ShapeFunctions {
             return Err(ShapeError::NoParticles);
         }
         if points.len() % dim != 0 {
-            return Err(ShapeError::PointsLength { len: points.len(), dim });
+            return Err(ShapeError::PointsLength {
+                len: points.len(),
+                dim,
+            });
         }
         let n_points = points.len() / dim;
         let grid = CellGrid::new(particles);
         let kernel = RkKernel;
         let m = dim + 1;
 
-        let mut table = ShapeTable { dim, offsets: Vec::with_capacity(n_points + 1), ..ShapeTable::default() };
+        let mut table = ShapeTable {
+            dim,
+            offsets: Vec::with_capacity(n_points + 1),
+            ..ShapeTable::default()
+        };
         table.offsets.push(0);
         let mut cand = Vec::new();
         // Per-neighbour scratch: index, φ, ∇φ, scaled basis H.
@@ -224,7 +242,11 @@ impl ShapeFunctions {
                     }
                 }
             }
-            let ill = |rcond: f64| ShapeError::IllConditioned { point: p, position: x.to_vec(), rcond };
+            let ill = |rcond: f64| ShapeError::IllConditioned {
+                point: p,
+                position: x.to_vec(),
+                rcond,
+            };
             if nb.is_empty() {
                 return Err(ill(0.0));
             }
@@ -249,8 +271,14 @@ impl ShapeFunctions {
                 }
             }
             let eig = mm.clone().symmetric_eigenvalues();
-            let (lmin, lmax) = eig.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &l| (lo.min(l), hi.max(l)));
-            let rcond = if lmax > 0.0 { (lmin / lmax).max(0.0) } else { 0.0 };
+            let (lmin, lmax) = eig.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &l| {
+                (lo.min(l), hi.max(l))
+            });
+            let rcond = if lmax > 0.0 {
+                (lmin / lmax).max(0.0)
+            } else {
+                0.0
+            };
             if !(rcond >= options.rcond_min) {
                 return Err(ill(rcond));
             }
@@ -260,7 +288,9 @@ impl ShapeFunctions {
             };
             // b = M⁻¹ H(0) = first column of M⁻¹.
             let b: Vec<f64> = (0..m).map(|a| minv[(a, 0)]).collect();
-            let hb: Vec<f64> = (0..nb.len()).map(|e| dot(&basis[e * m..(e + 1) * m], &b)).collect();
+            let hb: Vec<f64> = (0..nb.len())
+                .map(|e| dot(&basis[e * m..(e + 1) * m], &b))
+                .collect();
             let start = table.value.len();
             for (e, &i) in nb.iter().enumerate() {
                 table.index.push(i);
@@ -289,13 +319,16 @@ impl ShapeFunctions {
                         }
                     }
                     // ∂_k b = −M⁻¹ (∂_k M) b
-                    let dmb: Vec<f64> = (0..m).map(|a| (0..m).map(|c| dm[(a, c)] * b[c]).sum()).collect();
+                    let dmb: Vec<f64> = (0..m)
+                        .map(|a| (0..m).map(|c| dm[(a, c)] * b[c]).sum())
+                        .collect();
                     for (a, dba) in db.iter_mut().enumerate() {
                         *dba = -(0..m).map(|c| minv[(a, c)] * dmb[c]).sum::<f64>();
                     }
                     for e in 0..nb.len() {
                         let h = &basis[e * m..(e + 1) * m];
-                        let v = phi[e] * (dot(h, &db) + b[k + 1] / scale[k]) + dphi[e * dim + k] * hb[e];
+                        let v = phi[e] * (dot(h, &db) + b[k + 1] / scale[k])
+                            + dphi[e * dim + k] * hb[e];
                         table.grad[(start + e) * dim + k] = v;
                     }
                 }
@@ -375,7 +408,8 @@ mod tests {
     }
 
     fn jittered_grid(n: usize, h: f64, jitter: f64, factor: f64, rng: &mut Rng) -> ParticleSet {
-        let mut p = ParticleSet::uniform_2d([0.0, 0.0], [n as f64 * h, n as f64 * h], h, factor).expect("valid");
+        let mut p = ParticleSet::uniform_2d([0.0, 0.0], [n as f64 * h, n as f64 * h], h, factor)
+            .expect("valid");
         for v in p.x.iter_mut() {
             *v += jitter * h * rng.range(-1.0, 1.0);
         }
@@ -454,7 +488,12 @@ mod tests {
         let p = ParticleSet::uniform_1d(0.0, 1.0, 0.1, 0.4).expect("valid");
         // Point 0 sits on a particle (covered by one particle only), point 1 is between particles.
         let err = ShapeFunctions::evaluate(&p, &[0.3, 0.35], false).expect_err("must fail");
-        let ShapeError::IllConditioned { point, ref position, rcond } = err else {
+        let ShapeError::IllConditioned {
+            point,
+            ref position,
+            rcond,
+        } = err
+        else {
             panic!("wrong error {err:?}")
         };
         assert_eq!(point, 0);
@@ -462,7 +501,9 @@ mod tests {
         assert!(rcond < 1e-6);
         let msg = err.to_string();
         println!("{msg}");
-        assert!(msg.contains("point 0") && msg.contains("0.3") && msg.contains("support too small?"));
+        assert!(
+            msg.contains("point 0") && msg.contains("0.3") && msg.contains("support too small?")
+        );
         assert!(!msg.contains('\n'));
         // 2D as well.
         let p2 = ParticleSet::uniform_2d([0.0, 0.0], [1.0, 1.0], 0.25, 0.4).expect("valid");
