@@ -151,3 +151,143 @@ pub fn velocity_at_n(state: &ContinuumState, dt: f64) -> Vec<f64> {
         .map(|(v, a)| v + 0.5 * dt * a)
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::tests::bar;
+    use crate::quadrature::GaussQuadrature;
+    use crate::shape::ShapeFunctions;
+    use crate::LinearElastic1d;
+    use crate::Material1d;
+    use nalgebra::{DMatrix, DVector};
+
+    const SIGMA: f64 = 1.0;
+
+    fn pulse(x: f64) -> f64 {
+        (-x * x / (2.0 * SIGMA * SIGMA)).exp()
+    }
+
+    /// Coefficients d with Σ_I N_I(x_J) d_I = g(x_J) at every particle J (square least-squares fit).
+    fn fit(b: &RkpmBar<LinearElastic1d>, g: impl Fn(f64) -> f64) -> Vec<f64> {
+        let x = &b.particles().x;
+        let n = x.len();
+        let t = ShapeFunctions::evaluate(b.particles(), x, false).expect("ok");
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        for p in 0..n {
+            for e in t.row(p) {
+                a[(p, t.index[e] as usize)] = t.value[e];
+            }
+        }
+        let rhs = DVector::from_iterator(n, x.iter().map(|&x| g(x)));
+        let sol = a
+            .lu()
+            .solve(&rhs)
+            .expect("shape table at the particles is invertible");
+        sol.iter().cloned().collect()
+    }
+
+    fn energy(b: &RkpmBar<LinearElastic1d>, s: &ContinuumState, dt: f64) -> f64 {
+        b.kinetic_energy(&velocity_at_n(s, dt)).expect("ok") + b.strain_energy(&s.d).expect("ok")
+    }
+
+    #[test]
+    fn elastic_wave_conserves_energy() {
+        let h = 0.1;
+        let b = bar(-30.0, 30.0, h, 2.0, 4, &[], 4, 1.0, 1.0);
+        let dt = 0.5 * b.stable_dt();
+        let d0 = fit(&b, pulse);
+        let n = b.len();
+        let mut s = ContinuumState::start(&b, d0, &vec![0.0; n], dt, &[]).expect("ok");
+        let mut energies = Vec::with_capacity(2001);
+        // Shadow energy of linear central difference, exactly conserved:
+        // E_{n+½} = ½ v_{n+½}ᵀ M v_{n+½} + ½ d_nᵀ K d_{n+1}, with K d_{n+1} = −M a_{n+1}.
+        let m = b.lumped_mass().to_vec();
+        let mut shadow: Vec<f64> = Vec::new();
+        let mut d_prev = vec![0.0; n];
+        for it in 0..2000 {
+            accelerations(&b, &s.d, &[], &mut s.a).expect("ok");
+            if it > 0 {
+                let kin: f64 = 0.5
+                    * (0..n)
+                        .map(|i| m[i] * s.v_half[i] * s.v_half[i])
+                        .sum::<f64>();
+                let pot: f64 = -0.5 * (0..n).map(|i| d_prev[i] * m[i] * s.a[i]).sum::<f64>();
+                shadow.push(kin + pot);
+            }
+            energies.push(energy(&b, &s, dt));
+            d_prev.copy_from_slice(&s.d);
+            advance(&mut s, dt);
+        }
+        accelerations(&b, &s.d, &[], &mut s.a).expect("ok");
+        energies.push(energy(&b, &s, dt));
+        let e0 = energies[0];
+        let max_dev = energies.iter().map(|e| (e - e0).abs()).fold(0.0, f64::max) / e0;
+        let w = 200;
+        let first: f64 = energies[..w].iter().sum::<f64>() / w as f64;
+        let last: f64 = energies[energies.len() - w..].iter().sum::<f64>() / w as f64;
+        let drift = (last - first).abs() / e0;
+        println!("energy: E0 = {e0:.6e}, dt = {dt:.4e}, t_end = {:.2}, max |E−E0|/E0 = {max_dev:.2e}, drift (mean of last vs first {w} steps) = {drift:.2e}, final rel = {:.2e}",
+            2000.0 * dt, (energies[2000] - e0) / e0);
+        let sh0 = shadow[0];
+        let shadow_dev = shadow.iter().map(|e| (e - sh0).abs()).fold(0.0, f64::max) / sh0;
+        println!("shadow energy ½v_{{n+½}}ᵀMv_{{n+½}} + ½d_nᵀKd_{{n+1}}: max relative deviation {shadow_dev:.2e}");
+        assert!(drift < 1e-4, "{drift}");
+        assert!(max_dev < 5e-3, "{max_dev}");
+        assert!(shadow_dev < 1e-10, "{shadow_dev}");
+    }
+
+    #[test]
+    fn elastic_wave_converges_to_dalembert() {
+        // Fixed evaluation quadrature, independent of the refinement level.
+        let (x_min, x_max, t_end) = (-30.0, 30.0, 20.0);
+        let eval_bps: Vec<f64> = (0..=1200).map(|i| x_min + i as f64 * 0.05).collect();
+        let eval = GaussQuadrature::cells_1d(&eval_bps, 4, &[]).expect("ok");
+        let exact: Vec<f64> = eval
+            .points
+            .iter()
+            .map(|&x| 0.5 * (pulse(x - t_end) + pulse(x + t_end)))
+            .collect();
+        let norm: f64 = eval
+            .weights
+            .iter()
+            .zip(&exact)
+            .map(|(w, u)| w * u * u)
+            .sum::<f64>()
+            .sqrt();
+        let mut errors = Vec::new();
+        println!("    h      particles  steps     dt         L2 rel error   rate");
+        for h in [0.2, 0.1, 0.05, 0.025] {
+            let b = bar(x_min, x_max, h, 2.0, 4, &[], 4, 1.0, 1.0);
+            assert_eq!(b.material().stress(1.0), 1.0);
+            let steps = (t_end / (0.5 * b.stable_dt())).ceil() as usize;
+            let dt = t_end / steps as f64;
+            let d0 = fit(&b, pulse);
+            let n = b.len();
+            let mut s = ContinuumState::start(&b, d0, &vec![0.0; n], dt, &[]).expect("ok");
+            for _ in 0..steps {
+                step(&b, &mut s, dt, &[]).expect("ok");
+            }
+            let table = ShapeFunctions::evaluate(b.particles(), &eval.points, false).expect("ok");
+            let u = b.displacement_at(&table, &s.d).expect("ok");
+            let err: f64 = eval
+                .weights
+                .iter()
+                .zip(u.iter().zip(&exact))
+                .map(|(w, (a, e))| w * (a - e) * (a - e))
+                .sum::<f64>()
+                .sqrt()
+                / norm;
+            let rate = errors.last().map(|&p: &f64| (p / err).log2());
+            println!(
+                "    {h:<6} {n:<10} {steps:<9} {dt:.4e}  {err:.4e}     {}",
+                rate.map_or("-".into(), |r| format!("{r:.3}"))
+            );
+            errors.push(err);
+        }
+        for w in errors.windows(2) {
+            let rate = (w[0] / w[1]).log2();
+            assert!(rate >= 1.8, "convergence rate {rate} < 1.8: {errors:?}");
+        }
+    }
+}

@@ -130,7 +130,7 @@ impl<M: Material1d> RkpmBar<M> {
                 lumped[mass_table.index[e] as usize] += w * density * mass_table.value[e];
             }
         }
-        if let Some(particle) = lumped.iter().position(|&m| !(m > 0.0)) {
+        if let Some(particle) = lumped.iter().position(|&m| !m.is_finite() || m <= 0.0) {
             return Err(ModelError::NonPositiveMass {
                 particle,
                 mass: lumped[particle],
@@ -394,6 +394,7 @@ pub(crate) mod tests {
     use nalgebra::DMatrix;
 
     /// Bar on [x_min, x_max], particles every `h`, Gauss cells between particles.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn bar(
         x_min: f64,
         x_max: f64,

@@ -279,7 +279,7 @@ impl ShapeFunctions {
             } else {
                 0.0
             };
-            if !(rcond >= options.rcond_min) {
+            if rcond.is_nan() || rcond < options.rcond_min {
                 return Err(ill(rcond));
             }
             let minv = match mm.clone().cholesky() {
@@ -350,6 +350,7 @@ mod tests {
     use crate::testutil::Rng;
 
     /// Max over points of |Σ N_I − 1| and |Σ N_I x_I − x|, and of |Σ ∇N_I| and |Σ ∇N_I ⊗ x_I − 1|.
+    #[allow(clippy::needless_range_loop)]
     fn reproduction_errors(p: &ParticleSet, pts: &[f64], t: &ShapeTable) -> (f64, f64) {
         let dim = p.dim;
         let (mut e0, mut e1) = (0.0f64, 0.0f64);
