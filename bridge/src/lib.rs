@@ -1,1 +1,24 @@
-//! bridge
+//! Coupling mathematics between the RKPM particle solver and molecular dynamics (DESIGN §1, §8 "Bridge").
+//!
+//! Pure numerical library: no transport, no I/O. Every routine is deterministic (fixed summation order).
+//!
+//! - [`thk`]: time-history kernels (THK) of the eliminated fine-scale lattice — the exact 1D harmonic-chain
+//!   kernels and the numeric impulse response of a generic half-lattice under velocity Verlet — plus the
+//!   lock-step convolution split ([`thk::ThkHistory`], [`thk::NearField`]).
+//! - [`bessel`]: Bessel functions of the first kind, integer order, for the chain kernels.
+//! - [`ghost`]: coarse (particle) displacement at ghost and boundary atom sites over the MD sub-steps.
+//! - [`projection`]: mass-weighted least-squares projection of atomic displacements onto particle coefficients.
+//! - [`overlap`]: atomistic internal force lumped onto the particles whose support touches an atom.
+//!
+//! References: G. J. Wagner, W. K. Liu, "Coupling of atomistic and continuum simulations using a bridging
+//! scale decomposition", J. Comput. Phys. 190 (2003); Xu, Yu, Chen (2013), the paper in `seed/`.
+#![deny(missing_docs)]
+
+pub mod bessel;
+mod error;
+pub mod ghost;
+pub mod overlap;
+pub mod projection;
+pub mod thk;
+
+pub use error::BridgeError;

@@ -1,0 +1,1 @@
+//! Projection of atomic displacements onto particle coefficients.
