@@ -75,6 +75,12 @@ pub struct PowerIteration {
 ///
 /// Summation order is fixed (quadrature points ascending, entries by particle index): results are
 /// bit-identical run to run.
+///
+/// Quadrature advice (measured by the patch test in this module): use support factor 2 (the kernel
+/// knots then fall on particles, so cells between particles see smooth integrands), Gauss order ≥ 4,
+/// and split the cells within 2a of every end of the integration domain (bar ends, excluded-interval
+/// ends) with [`crate::GaussQuadrature::refine_near`]: order 8 with 4 sub-cells passes the linear patch
+/// test to ~1e-13, order 4 without refinement leaves a force imbalance of ~5e-5 Eβ near the ends.
 #[derive(Debug, Clone)]
 pub struct RkpmBar<M: Material1d> {
     particles: ParticleSet,
@@ -425,7 +431,13 @@ pub(crate) mod tests {
         .expect("valid bar")
     }
 
-    fn patch(exclude: &[(f64, f64)], order: usize, factor: f64, refine: usize) -> (f64, f64, f64) {
+    /// (max strain error, |Σ f|, interior max |f|/(Eβ), max |f|/(Eβ) next to the excluded interval).
+    fn patch(
+        exclude: &[(f64, f64)],
+        order: usize,
+        factor: f64,
+        refine: usize,
+    ) -> (f64, f64, f64, f64) {
         let (e, alpha, beta) = (2.5, 0.3, 0.01);
         let b = bar(0.0, 4.0, 0.1, factor, order, exclude, refine, e, 1.0);
         let x = &b.particles().x;
@@ -442,6 +454,7 @@ pub(crate) mod tests {
             ends.extend([lo, hi]);
         }
         let mut interior_max = 0.0f64;
+        let mut excluded_end_max = 0.0f64;
         for (i, &xi) in x.iter().enumerate() {
             let a = b.particles().support[i];
             let near = ends.iter().any(|&xe| (xi - xe).abs() < a);
@@ -449,8 +462,16 @@ pub(crate) mod tests {
             if !near && !inside {
                 interior_max = interior_max.max(f[i].abs());
             }
+            if ends[2..].iter().any(|&xe| (xi - xe).abs() < a) {
+                excluded_end_max = excluded_end_max.max(f[i].abs());
+            }
         }
-        (strain_err, sum.abs(), interior_max / (e * beta))
+        (
+            strain_err,
+            sum.abs(),
+            interior_max / (e * beta),
+            excluded_end_max / (e * beta),
+        )
     }
 
     #[test]
@@ -462,7 +483,7 @@ pub(crate) mod tests {
             for factor in [1.5, 2.0] {
                 for order in [2, 4, 8] {
                     for refine in [1, 4] {
-                        let (se, sum, interior) = patch(exclude, order, factor, refine);
+                        let (se, sum, interior, _) = patch(exclude, order, factor, refine);
                         println!("patch {label}, support {factor}h, order {order}, end cells split {refine}: strain err {se:.2e}, |Σf| {sum:.2e}, interior |f|/(Eβ) {interior:.2e}");
                     }
                 }
@@ -470,7 +491,14 @@ pub(crate) mod tests {
             // Without refinement the Gauss error near the ends shows (the test can fail) ...
             assert!(patch(exclude, 4, 2.0, 1).2 > 1e-8);
             // ... with it the patch test passes to round-off.
-            let (se, sum, interior) = patch(exclude, 8, 2.0, 4);
+            let (se, sum, interior, at_excluded_ends) = patch(exclude, 8, 2.0, 4);
+            if !exclude.is_empty() {
+                // The excluded interval's ends carry traction (MD supplies the force inside).
+                println!(
+                    "patch {label}: max |f|/(Eβ) next to the excluded ends {at_excluded_ends:.3e}"
+                );
+                assert!(at_excluded_ends > 0.1, "{at_excluded_ends}");
+            }
             assert!(se < 1e-12, "strain {se}");
             assert!(sum < 1e-12, "sum {sum}");
             assert!(interior < 1e-10, "interior {interior}");
@@ -561,5 +589,47 @@ pub(crate) mod tests {
         println!("random start, 2000 steps: growth at 0.98 dt_crit = {below:.3e}, at 1.05 dt_crit = {above:.3e}");
         assert!(below < 20.0, "{below}");
         assert!(above > 1e6, "{above}");
+    }
+
+    #[test]
+    fn bad_model_inputs_are_typed_errors() {
+        let p = ParticleSet::uniform_1d(0.0, 1.0, 0.1, 2.0).expect("valid");
+        let q = GaussQuadrature::cells_1d(&p.x, 2, &[]).expect("valid");
+        let mat = LinearElastic1d::new(1.0).expect("valid");
+        assert!(matches!(
+            RkpmBar::new(p.clone(), q.clone(), &q, -1.0, mat),
+            Err(ModelError::NonPositive {
+                name: "density",
+                ..
+            })
+        ));
+        // A mass quadrature that misses part of the bar leaves end particles without mass.
+        let half = GaussQuadrature::cells_1d(&[0.5, 1.0], 2, &[]).expect("valid");
+        assert!(matches!(
+            RkpmBar::new(p.clone(), q.clone(), &half, 1.0, mat),
+            Err(ModelError::NonPositiveMass { .. })
+        ));
+        let b = RkpmBar::new(
+            p,
+            q,
+            &GaussQuadrature::cells_1d(&[0.0, 1.0], 8, &[]).expect("valid"),
+            1.0,
+            mat,
+        )
+        .expect("valid");
+        let mut f = vec![0.0; 3];
+        assert!(matches!(
+            b.internal_force(&[0.0; 11], &mut f),
+            Err(ModelError::Length { .. })
+        ));
+        // Deterministic: repeated evaluation is bit-identical.
+        let d: Vec<f64> = (0..11).map(|i| ((i * 7) % 5) as f64 * 0.01).collect();
+        let (mut f1, mut f2) = (vec![0.0; 11], vec![0.0; 11]);
+        b.internal_force(&d, &mut f1).expect("ok");
+        b.internal_force(&d, &mut f2).expect("ok");
+        assert_eq!(
+            f1.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            f2.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
     }
 }
