@@ -85,12 +85,10 @@ impl ThkKernel {
 
     /// Number of lags K + 1.
     pub fn lags(&self) -> usize {
-        let block = self.n_ghost * self.n_boundary;
-        if block == 0 {
-            0
-        } else {
-            self.coeffs.len() / block
-        }
+        self.coeffs
+            .len()
+            .checked_div(self.n_ghost * self.n_boundary)
+            .unwrap_or(0)
     }
 
     /// Truncation time t_c = K δt [scene time unit].
