@@ -19,6 +19,7 @@ mod error;
 pub mod ghost;
 pub mod overlap;
 pub mod projection;
+mod table;
 pub mod thk;
 
 pub use error::BridgeError;

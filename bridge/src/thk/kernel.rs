@@ -291,7 +291,7 @@ pub(crate) fn truncation(dt: f64, t_c: f64) -> Result<usize, BridgeError> {
     positive("dt", dt)?;
     positive("t_c", t_c)?;
     let k = (t_c / dt).round();
-    if k < 1.0 || k > 1e8 {
+    if !(1.0..=1e8).contains(&k) {
         return Err(BridgeError::InvalidParameter {
             name: "t_c",
             value: t_c,
