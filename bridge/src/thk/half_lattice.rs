@@ -403,3 +403,44 @@ mod tests {
         ));
     }
 }
+
+#[cfg(test)]
+mod determinism {
+    use super::*;
+
+    #[test]
+    fn numeric_kernel_is_bit_identical_for_any_thread_count() {
+        let lat = HalfLattice {
+            dofs_per_layer: 3,
+            components: 1,
+            mass: 1.0,
+            couplings: vec![
+                LayerCoupling {
+                    layer_offset: 0,
+                    matrix: vec![3.0, -0.4, 0.0, -0.4, 3.0, -0.4, 0.0, -0.4, 3.0],
+                },
+                LayerCoupling {
+                    layer_offset: 1,
+                    matrix: vec![-1.0, -0.1, 0.0, -0.1, -1.0, -0.1, 0.0, -0.1, -1.0],
+                },
+            ],
+        };
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool")
+                .install(|| {
+                    ThkKernel::numeric(&lat, 0.05, 3.0, KernelForm::Velocity).expect("kernel")
+                })
+        };
+        let one = run(1);
+        let two = run(2);
+        assert_eq!(one.coeffs.len(), 61 * 9);
+        assert!(one
+            .coeffs
+            .iter()
+            .zip(&two.coeffs)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
+}
