@@ -1,0 +1,257 @@
+//! The MCAP recorder (DESIGN §7) and the reader used by replay and by `summary.json`.
+//!
+//! File layout: zstd-compressed chunks, one channel per topic with message encoding `bincode` and the
+//! schema name/version in the channel metadata; `diag/<role>` also on a JSON channel (`<topic>.json`,
+//! jsonschema) for Foxglove; the scene as the attachment `scene.toml`; run id and versions as the metadata
+//! record `atp`. The current chunk is closed and flushed to disk every `flush_every` steps of the clock
+//! topic, so a crash loses at most those steps and leaves every flushed chunk readable by a streaming
+//! reader. The recorder also closes the run: once every expected role has sent `ctl/done` it finishes the
+//! file and publishes `ctl/finish`.
+
+use crate::participant::{Outgoing, Participant, ParticipantError};
+use schemas::{decode, encode, peek_envelope, Diag, Envelope, Finish, Role, Topic, SCHEMA_VERSION};
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+/// What to record.
+#[derive(Debug, Clone)]
+pub struct RecorderConfig {
+    /// Output file.
+    pub path: PathBuf,
+    /// Run id.
+    pub run_id: String,
+    /// Roles whose `ctl/done` ends the run.
+    pub roles: Vec<Role>,
+    /// Scene text, stored as an attachment.
+    pub scene: String,
+    /// Topic whose envelope step drives flushing.
+    pub clock: Topic,
+    /// Close and flush the chunk every this many steps of the clock topic (≥ 1).
+    pub flush_every: u64,
+    /// Extra metadata (versions, scene hash, …).
+    pub metadata: BTreeMap<String, String>,
+}
+
+/// The recorder as a bus participant.
+pub struct Recorder {
+    cfg: RecorderConfig,
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    channels: HashMap<Topic, u16>,
+    json_channels: HashMap<Role, u16>,
+    sequence: u32,
+    done: HashSet<Role>,
+    last_step: u64,
+}
+
+fn now_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
+}
+
+const DIAG_JSON_SCHEMA: &str = r#"{"type":"object","properties":{"role":{"type":"string"},"step":{"type":"integer"},"compute_s":{"type":"number"},"wait_s":{"type":"number"}}}"#;
+
+impl Recorder {
+    /// Creates the file and writes the header, metadata and scene attachment.
+    pub fn create(cfg: RecorderConfig) -> Result<Recorder, ParticipantError> {
+        let file = File::create(&cfg.path).map_err(|e| format!("cannot create {}: {e}", cfg.path.display()))?;
+        let opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("atp")
+            .library(format!("atp {}", env!("CARGO_PKG_VERSION")));
+        let mut writer = opts.create(BufWriter::new(file))?;
+        let mut meta = cfg.metadata.clone();
+        meta.insert("run_id".into(), cfg.run_id.clone());
+        meta.insert("schema_version".into(), SCHEMA_VERSION.to_string());
+        meta.insert("atp_version".into(), env!("CARGO_PKG_VERSION").into());
+        meta.insert("roles".into(), cfg.roles.iter().map(|r| r.name()).collect::<Vec<_>>().join(","));
+        writer.write_metadata(&mcap::records::Metadata { name: "atp".into(), metadata: meta })?;
+        let t = now_ns();
+        writer.attach(&mcap::Attachment {
+            log_time: t,
+            create_time: t,
+            name: "scene.toml".into(),
+            media_type: "application/toml".into(),
+            data: std::borrow::Cow::Borrowed(cfg.scene.as_bytes()),
+        })?;
+        let mut channels = HashMap::new();
+        let mut topics: Vec<Topic> = Topic::DATA.to_vec();
+        topics.extend([Topic::CtlDone, Topic::CtlFinish]);
+        topics.extend(cfg.roles.iter().map(|r| Topic::Diag(*r)));
+        for t in topics {
+            let sid = writer.add_schema(t.schema_name(), "bincode", &[])?;
+            let mut m = BTreeMap::new();
+            m.insert("schema".into(), t.schema_name().to_string());
+            m.insert("schema_version".into(), SCHEMA_VERSION.to_string());
+            m.insert("codec".into(), "bincode 2.0.1 serde, standard config (varint, little endian)".into());
+            channels.insert(t, writer.add_channel(sid, &t.path(), "bincode", &m)?);
+        }
+        let jsid = writer.add_schema("atp.Diag", "jsonschema", DIAG_JSON_SCHEMA.as_bytes())?;
+        let mut json_channels = HashMap::new();
+        for r in &cfg.roles {
+            let id = writer.add_channel(jsid, &format!("{}.json", Topic::Diag(*r).path()), "json", &BTreeMap::new())?;
+            json_channels.insert(*r, id);
+        }
+        writer.flush()?;
+        Ok(Recorder { cfg, writer: Some(writer), channels, json_channels, sequence: 0, done: HashSet::new(), last_step: 0 })
+    }
+
+    fn write(&mut self, channel: u16, bytes: &[u8]) -> Result<(), ParticipantError> {
+        let w = self.writer.as_mut().ok_or("recording already finished")?;
+        let t = now_ns();
+        self.sequence += 1;
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t, publish_time: t },
+            bytes,
+        )?;
+        Ok(())
+    }
+
+    /// Finishes the file (summary, footer). Called at the end of a run and when the run is aborted, so
+    /// an aborted run's recording is complete up to the abort.
+    pub fn finish(&mut self) -> Result<(), ParticipantError> {
+        if let Some(mut w) = self.writer.take() {
+            w.finish()?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        let _ = self.finish();
+    }
+}
+
+impl Participant for Recorder {
+    fn role(&self) -> Role {
+        Role::Record
+    }
+    fn inputs(&self) -> Option<Vec<Topic>> {
+        None
+    }
+    fn outputs(&self) -> Vec<Topic> {
+        vec![Topic::CtlFinish]
+    }
+    fn start(&mut self) -> Result<Vec<Outgoing>, ParticipantError> {
+        Ok(vec![])
+    }
+    fn handle(&mut self, topic: Topic, bytes: &[u8]) -> Result<Vec<Outgoing>, ParticipantError> {
+        if topic == Topic::CtlFinish {
+            return Ok(vec![]);
+        }
+        let Some(&ch) = self.channels.get(&topic) else {
+            return Ok(vec![]); // diag of a role that is not part of this run: not ours to record
+        };
+        self.write(ch, bytes)?;
+        let env = peek_envelope(topic, bytes)?;
+        if let Topic::Diag(r) = topic {
+            let (_, d): (Envelope, Diag) = decode(topic, &self.cfg.run_id, bytes)?;
+            let json = format!(
+                r#"{{"role":"{}","step":{},"compute_s":{},"wait_s":{}}}"#,
+                r.name(),
+                d.step,
+                d.compute_s,
+                d.wait_s
+            );
+            if let Some(&jc) = self.json_channels.get(&r) {
+                self.write(jc, json.as_bytes())?;
+            }
+        }
+        if topic == self.cfg.clock && env.step >= self.last_step + self.cfg.flush_every.max(1) {
+            self.last_step = env.step;
+            self.writer.as_mut().ok_or("recording already finished")?.flush()?;
+        }
+        if topic == Topic::CtlDone {
+            self.done.insert(env.sender);
+            if self.cfg.roles.iter().all(|r| self.done.contains(r)) {
+                self.finish()?;
+                let env = Envelope::new(Topic::CtlFinish, &self.cfg.run_id, Role::Record, env.step, 0.0);
+                return Ok(vec![Outgoing { topic: Topic::CtlFinish, bytes: encode(Topic::CtlFinish, &env, &Finish {})? }]);
+            }
+        }
+        Ok(vec![])
+    }
+    fn finished(&self) -> bool {
+        self.writer.is_none()
+    }
+    fn steps_done(&self) -> u64 {
+        self.last_step
+    }
+}
+
+/// One recorded message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedMessage {
+    /// Topic (the MCAP channel).
+    pub topic: Topic,
+    /// Encoded envelope + body, as it crossed the bus.
+    pub bytes: Vec<u8>,
+}
+
+/// A recording read back.
+#[derive(Debug, Clone, Default)]
+pub struct Recording {
+    /// Messages on bincode channels, in file order.
+    pub messages: Vec<RecordedMessage>,
+    /// Attachments by name.
+    pub attachments: BTreeMap<String, Vec<u8>>,
+    /// The `atp` metadata record.
+    pub metadata: BTreeMap<String, String>,
+}
+
+impl Recording {
+    /// The scene attachment as text.
+    pub fn scene(&self) -> Option<String> {
+        self.attachments.get("scene.toml").map(|b| String::from_utf8_lossy(b).into_owned())
+    }
+    /// Run id from the metadata.
+    pub fn run_id(&self) -> Option<&str> {
+        self.metadata.get("run_id").map(|s| s.as_str())
+    }
+}
+
+/// Reads a recording written by [`Recorder`]. Error: one line naming the file and what is wrong.
+pub fn read_recording(path: &Path) -> Result<Recording, String> {
+    let buf = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let bad = |e: mcap::McapError| format!("{}: not a readable MCAP recording: {e}", path.display());
+    let mut rec = Recording::default();
+    let mut channel_topic: HashMap<u16, Option<Topic>> = HashMap::new();
+    let reader = mcap::read::LinearReader::new(&buf).map_err(bad)?;
+    let mut records = Vec::new();
+    for r in reader {
+        records.push(r.map_err(bad)?);
+    }
+    for r in records {
+        match r {
+            mcap::records::Record::Chunk { header, data } => {
+                for r in mcap::read::ChunkReader::new(header, &data).map_err(bad)? {
+                    handle_record(r.map_err(bad)?, &mut rec, &mut channel_topic);
+                }
+            }
+            other => handle_record(other, &mut rec, &mut channel_topic),
+        }
+    }
+    Ok(rec)
+}
+
+fn handle_record(r: mcap::records::Record<'_>, rec: &mut Recording, channels: &mut HashMap<u16, Option<Topic>>) {
+    use mcap::records::Record;
+    match r {
+        Record::Channel(c) => {
+            let t = if c.message_encoding == "bincode" { Topic::from_path(&c.topic) } else { None };
+            channels.insert(c.id, t);
+        }
+        Record::Message { header, data } => {
+            if let Some(Some(t)) = channels.get(&header.channel_id) {
+                rec.messages.push(RecordedMessage { topic: *t, bytes: data.into_owned() });
+            }
+        }
+        Record::Attachment { header, data, .. } => {
+            rec.attachments.insert(header.name, data.into_owned());
+        }
+        Record::Metadata(m) if m.name == "atp" => rec.metadata = m.metadata,
+        _ => {}
+    }
+}

@@ -1,0 +1,273 @@
+//! Zenoh transport (DESIGN §6): a peer session on the given endpoints with multicast scouting off, one
+//! liveliness token per role (`atp/<run-id>/alive/<role>`), `CongestionControl::Block` publishers, and a
+//! start barrier that waits for every role's token and for this participant's publishers to be matched —
+//! no sleeps. Losing a peer's token before the run has finished is an error naming the peer.
+//!
+//! Topology: the recorder listens on the run's endpoint; every other process connects to it and listens
+//! on an ephemeral loopback port of its own, which gossip scouting passes to the others so that peers
+//! connect directly (Zenoh's peer-to-peer routing expects a full mesh).
+
+use crate::{BusError, Transport};
+use schemas::{Role, Topic};
+use std::collections::{HashMap, HashSet, VecDeque};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError};
+use std::time::{Duration, Instant};
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+use zenoh::{Session, Wait};
+
+enum Event {
+    Msg(Topic, Vec<u8>),
+    Alive(Role),
+    Lost(Role),
+}
+
+/// How to open a session.
+#[derive(Debug, Clone)]
+pub struct ZenohOptions {
+    /// Run id: the key prefix `atp/<run-id>/`.
+    pub run_id: String,
+    /// This participant's role.
+    pub role: Role,
+    /// Endpoints to listen on (e.g. `tcp/127.0.0.1:7447`; `tcp/127.0.0.1:0` for an ephemeral port).
+    pub listen: Vec<String>,
+    /// Endpoints to connect to (retried until the start barrier's timeout).
+    pub connect: Vec<String>,
+    /// Topics to subscribe to (`None`: every topic of the run — the recorder).
+    pub inputs: Option<Vec<Topic>>,
+    /// Topics to publish.
+    pub outputs: Vec<Topic>,
+    /// Also declare the liveliness token (false for observers such as the supervisor).
+    pub declare_token: bool,
+}
+
+/// A participant's Zenoh session.
+pub struct ZenohTransport {
+    role: Role,
+    run_id: String,
+    _session: Session,
+    publishers: HashMap<Topic, Publisher<'static>>,
+    _subscribers: Vec<Subscriber<()>>,
+    _token: Option<LivelinessToken>,
+    rx: Receiver<Event>,
+    pending: VecDeque<(Topic, Vec<u8>)>,
+    alive: HashSet<Role>,
+    finished: bool,
+}
+
+fn zerr(role: Role, e: impl std::fmt::Display) -> BusError {
+    BusError::Transport { role, reason: e.to_string() }
+}
+
+fn json_list(v: &[String]) -> String {
+    serde_json::to_string(v).unwrap_or_else(|_| "[]".into())
+}
+
+impl ZenohTransport {
+    /// Opens the session, declares subscribers, publishers and then the liveliness token (in that
+    /// order, so a peer that sees the token also sees the subscriptions).
+    pub fn open(opts: &ZenohOptions) -> Result<ZenohTransport, BusError> {
+        let role = opts.role;
+        let mut config = zenoh::Config::default();
+        let sets = [
+            ("mode", "\"peer\"".to_string()),
+            ("scouting/multicast/enabled", "false".to_string()),
+            ("scouting/gossip/enabled", "true".to_string()),
+            ("listen/endpoints", json_list(&opts.listen)),
+            ("connect/endpoints", json_list(&opts.connect)),
+            ("connect/timeout_ms", "-1".to_string()),
+            ("connect/exit_on_failure", "false".to_string()),
+        ];
+        for (k, v) in sets {
+            config.insert_json5(k, &v).map_err(|e| zerr(role, format!("config {k}: {e}")))?;
+        }
+        let session = zenoh::open(config).wait().map_err(|e| zerr(role, format!("cannot open session: {e}")))?;
+        let (tx, rx) = channel();
+        let mut subscribers = Vec::new();
+        let run_prefix = format!("atp/{}/", opts.run_id);
+        match &opts.inputs {
+            Some(topics) => {
+                for &t in topics.iter().chain([Topic::CtlFinish].iter()) {
+                    let tx = tx.clone();
+                    let s = session
+                        .declare_subscriber(t.key(&opts.run_id))
+                        .callback(move |s| {
+                            let _ = tx.send(Event::Msg(t, s.payload().to_bytes().into_owned()));
+                        })
+                        .wait()
+                        .map_err(|e| zerr(role, e))?;
+                    subscribers.push(s);
+                }
+            }
+            None => {
+                let tx = tx.clone();
+                let prefix = run_prefix.clone();
+                let s = session
+                    .declare_subscriber(format!("atp/{}/**", opts.run_id))
+                    .callback(move |s| {
+                        let key = s.key_expr().as_str();
+                        if let Some(t) = key.strip_prefix(&prefix).and_then(Topic::from_path) {
+                            let _ = tx.send(Event::Msg(t, s.payload().to_bytes().into_owned()));
+                        }
+                    })
+                    .wait()
+                    .map_err(|e| zerr(role, e))?;
+                subscribers.push(s);
+            }
+        }
+        let mut publishers = HashMap::new();
+        for &t in opts.outputs.iter().chain([Topic::Diag(role), Topic::CtlDone].iter()) {
+            let p = session
+                .declare_publisher(t.key(&opts.run_id))
+                .congestion_control(CongestionControl::Block)
+                .wait()
+                .map_err(|e| zerr(role, e))?;
+            publishers.insert(t, p);
+        }
+        let alive_prefix = format!("atp/{}/alive/", opts.run_id);
+        let ltx = tx.clone();
+        let lsub = session
+            .liveliness()
+            .declare_subscriber(format!("atp/{}/alive/*", opts.run_id))
+            .history(true)
+            .callback(move |s| {
+                let Some(r) = s.key_expr().as_str().strip_prefix(&alive_prefix).and_then(Role::from_name) else {
+                    return;
+                };
+                let ev = match s.kind() {
+                    SampleKind::Put => Event::Alive(r),
+                    SampleKind::Delete => Event::Lost(r),
+                };
+                let _ = ltx.send(ev);
+            })
+            .wait()
+            .map_err(|e| zerr(role, e))?;
+        subscribers.push(lsub);
+        let token = if opts.declare_token {
+            Some(
+                session
+                    .liveliness()
+                    .declare_token(format!("atp/{}/alive/{}", opts.run_id, role.name()))
+                    .wait()
+                    .map_err(|e| zerr(role, e))?,
+            )
+        } else {
+            None
+        };
+        Ok(ZenohTransport {
+            role,
+            run_id: opts.run_id.clone(),
+            _session: session,
+            publishers,
+            _subscribers: subscribers,
+            _token: token,
+            rx,
+            pending: VecDeque::new(),
+            alive: HashSet::new(),
+            finished: false,
+        })
+    }
+
+    /// Run id of the session.
+    pub fn run_id(&self) -> &str {
+        &self.run_id
+    }
+
+    /// Roles seen alive so far.
+    pub fn alive(&self) -> &HashSet<Role> {
+        &self.alive
+    }
+
+    fn next_event(&mut self, timeout: Duration) -> Result<Event, RecvTimeoutError> {
+        self.rx.recv_timeout(timeout)
+    }
+}
+
+impl Transport for ZenohTransport {
+    fn wait_ready(&mut self, roles: &[Role], timeout: Duration) -> Result<(), BusError> {
+        let deadline = Instant::now() + timeout;
+        let timed_out = |role: Role, what: String| BusError::Timeout { role, what, secs: timeout.as_secs_f64() };
+        while !roles.iter().all(|r| self.alive.contains(r)) {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.next_event(left) {
+                Ok(Event::Alive(r)) => {
+                    self.alive.insert(r);
+                }
+                Ok(Event::Lost(r)) => {
+                    self.alive.remove(&r);
+                }
+                Ok(Event::Msg(t, b)) => self.pending.push_back((t, b)),
+                Err(RecvTimeoutError::Timeout) => {
+                    let missing: Vec<&str> =
+                        roles.iter().filter(|r| !self.alive.contains(r)).map(|r| r.name()).collect();
+                    return Err(timed_out(self.role, format!("roles to come alive: {}", missing.join(", "))));
+                }
+                Err(RecvTimeoutError::Disconnected) => return Err(zerr(self.role, "session closed")),
+            }
+        }
+        // Publishers matched: wait on each publisher's matching listener (no polling sleeps).
+        let mut topics: Vec<Topic> = self.publishers.keys().copied().collect();
+        topics.sort();
+        for t in topics {
+            let p = &self.publishers[&t];
+            if p.matching_status().wait().map_err(|e| zerr(self.role, e))?.matching() {
+                continue;
+            }
+            let listener = p.matching_listener().wait().map_err(|e| zerr(self.role, e))?;
+            loop {
+                let left = deadline.saturating_duration_since(Instant::now());
+                match listener.recv_timeout(left) {
+                    Ok(Some(s)) if s.matching() => break,
+                    Ok(Some(_)) => continue,
+                    Ok(None) => return Err(timed_out(self.role, format!("a subscriber of {t}"))),
+                    Err(e) => return Err(zerr(self.role, e)),
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn publish(&mut self, topic: Topic, bytes: &[u8]) -> Result<(), BusError> {
+        let p = self
+            .publishers
+            .get(&topic)
+            .ok_or_else(|| zerr(self.role, format!("no publisher declared for {topic}")))?;
+        p.put(bytes.to_vec()).wait().map_err(|e| zerr(self.role, e))
+    }
+
+    fn recv(&mut self, timeout: Duration) -> Result<(Topic, Vec<u8>), BusError> {
+        if let Some(m) = self.pending.pop_front() {
+            return Ok(m);
+        }
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.next_event(left) {
+                Ok(Event::Msg(t, b)) => return Ok((t, b)),
+                Ok(Event::Alive(r)) => {
+                    self.alive.insert(r);
+                }
+                Ok(Event::Lost(r)) => {
+                    self.alive.remove(&r);
+                    if !self.finished && r != Role::Supervisor {
+                        return Err(BusError::PeerLost { role: self.role, peer: r });
+                    }
+                }
+                Err(RecvTimeoutError::Timeout) => {
+                    return Err(BusError::Timeout {
+                        role: self.role,
+                        what: "the next message".into(),
+                        secs: timeout.as_secs_f64(),
+                    })
+                }
+                Err(RecvTimeoutError::Disconnected) => return Err(zerr(self.role, "session closed")),
+            }
+        }
+    }
+
+    fn mark_finished(&mut self) {
+        self.finished = true;
+    }
+}
