@@ -1,1 +1,408 @@
-fn main() {}
+//! `atp`: the one binary. See README.md for the commands.
+
+mod metrics;
+mod physics;
+mod runner;
+mod scene;
+
+use schemas::Role;
+use std::io::{BufRead, BufReader, IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+const USAGE: &str = "usage:
+  atp run SCENE [--out DIR] [--set key=value ...] [--reference DIR] [--memory]
+  atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--out FILE]
+  atp replay RECORDING --role continuum|md|bridge
+  atp summary RECORDING [--reference DIR]
+  atp bench bus [SCENE]";
+
+/// A failure: message and exit code (2 = bad input, 1 = the run failed).
+struct Fail(String, u8);
+
+fn bad(s: impl Into<String>) -> Fail {
+    Fail(s.into(), 2)
+}
+fn failed(s: impl Into<String>) -> Fail {
+    Fail(s.into(), 1)
+}
+
+#[derive(Default)]
+struct Args {
+    positional: Vec<String>,
+    sets: Vec<String>,
+    out: Option<String>,
+    reference: Option<String>,
+    run_id: Option<String>,
+    connect: Option<String>,
+    role: Option<String>,
+    memory: bool,
+}
+
+fn parse_args(args: &[String]) -> Result<Args, Fail> {
+    let mut a = Args::default();
+    let mut it = args.iter();
+    while let Some(x) = it.next() {
+        let mut val = |name: &str| it.next().cloned().ok_or_else(|| bad(format!("{name} needs a value")));
+        match x.as_str() {
+            "--set" => a.sets.push(val("--set")?),
+            "--out" => a.out = Some(val("--out")?),
+            "--reference" => a.reference = Some(val("--reference")?),
+            "--run-id" => a.run_id = Some(val("--run-id")?),
+            "--connect" => a.connect = Some(val("--connect")?),
+            "--role" => a.role = Some(val("--role")?),
+            "--memory" => a.memory = true,
+            s if s.starts_with("--") => return Err(bad(format!("unknown option {s}\n{USAGE}"))),
+            s => a.positional.push(s.to_string()),
+        }
+    }
+    Ok(a)
+}
+
+fn one_positional(a: &Args, what: &str) -> Result<String, Fail> {
+    match a.positional.as_slice() {
+        [p] => Ok(p.clone()),
+        _ => Err(bad(format!("expected exactly one {what}\n{USAGE}"))),
+    }
+}
+
+fn load_scene(path: &str, sets: &[String]) -> Result<(scene::Scene, String), Fail> {
+    let s = scene::load(Path::new(path), sets).map_err(|e| bad(e.0))?;
+    let text = scene::to_toml(&s);
+    Ok((s, text))
+}
+
+fn new_run_id() -> String {
+    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let h = runner::scene_hash(&format!("{t}-{}", std::process::id()));
+    h[..12].to_string()
+}
+
+fn write_summary(out: &Path, reference: Option<&str>, steps: u64) -> Result<serde_json::Value, Fail> {
+    let rec = bus::recorder::read_recording(&out.join("run.mcap")).map_err(failed)?;
+    let reference = match reference {
+        Some(r) => Some(bus::recorder::read_recording(&Path::new(r).join("run.mcap")).map_err(bad)?),
+        None => None,
+    };
+    let s = metrics::summary(&rec, reference.as_ref(), steps).map_err(failed)?;
+    let tmp = out.join("summary.json.tmp");
+    std::fs::write(&tmp, serde_json::to_string_pretty(&s).unwrap_or_default() + "\n").map_err(|e| failed(e.to_string()))?;
+    std::fs::rename(&tmp, out.join("summary.json")).map_err(|e| failed(e.to_string()))?;
+    Ok(s)
+}
+
+struct ChildProc {
+    role: Role,
+    child: Child,
+    tail: Arc<Mutex<Vec<String>>>,
+    done: Option<std::process::ExitStatus>,
+}
+
+fn spawn_child(role: Role, run_id: &str, ep: &str, scene_path: &Path, out: &Path) -> Result<ChildProc, Fail> {
+    let exe = std::env::current_exe().map_err(|e| failed(e.to_string()))?;
+    let mut cmd = Command::new(exe);
+    cmd.arg(role.name()).args(["--run-id", run_id, "--connect", ep]).arg(scene_path);
+    if role == Role::Record {
+        cmd.arg("--out").arg(out.join("run.mcap"));
+    }
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| failed(format!("cannot start {role}: {e}")))?;
+    let tail = Arc::new(Mutex::new(Vec::new()));
+    if let Some(err) = child.stderr.take() {
+        let tail = tail.clone();
+        let log = out.join(format!("{}.log", role.name()));
+        std::thread::spawn(move || {
+            let mut file = std::fs::File::create(log).ok();
+            for line in BufReader::new(err).lines().map_while(Result::ok) {
+                if let Some(f) = file.as_mut() {
+                    let _ = writeln!(f, "{line}");
+                }
+                let mut t = tail.lock().unwrap_or_else(|e| e.into_inner());
+                t.push(line);
+                if t.len() > 5 {
+                    t.remove(0);
+                }
+            }
+        });
+    }
+    Ok(ChildProc { role, child, tail, done: None })
+}
+
+fn free_port() -> Result<u16, Fail> {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").map_err(|e| failed(format!("no free port: {e}")))?;
+    l.local_addr().map(|a| a.port()).map_err(|e| failed(e.to_string()))
+}
+
+struct Progress {
+    total: u64,
+    t0: Instant,
+    tty: bool,
+    last_pct: u64,
+}
+
+impl Progress {
+    fn show(&mut self, step: u64) {
+        let el = self.t0.elapsed().as_secs_f64();
+        let frac = (step as f64 / self.total.max(1) as f64).min(1.0);
+        let eta = if step > 0 { el / frac - el } else { f64::NAN };
+        if self.tty {
+            let w = 30;
+            let filled = (frac * w as f64) as usize;
+            eprint!(
+                "\r[{}{}] {step}/{} steps  {el:.1} s  ETA {eta:.1} s ",
+                "=".repeat(filled),
+                " ".repeat(w - filled),
+                self.total
+            );
+        } else {
+            let pct = (frac * 10.0) as u64 * 10;
+            if pct > self.last_pct {
+                self.last_pct = pct;
+                eprintln!("atp run: {step}/{} steps ({pct} %), {el:.1} s, ETA {eta:.1} s", self.total);
+            }
+        }
+    }
+}
+
+fn supervise(sc: &scene::Scene, out: &Path, scene_path: &Path, run_id: &str) -> Result<(), Fail> {
+    let ep = format!("tcp/127.0.0.1:{}", free_port()?);
+    let mut roles = vec![Role::Record];
+    roles.extend(sc.roles());
+    let mut children = Vec::new();
+    for r in roles {
+        match spawn_child(r, run_id, &ep, scene_path, out) {
+            Ok(c) => children.push(c),
+            Err(e) => {
+                for c in children.iter_mut() {
+                    let _ = c.child.kill();
+                }
+                return Err(e);
+            }
+        }
+    }
+    let clock = if sc.roles().contains(&Role::Continuum) { Role::Continuum } else { Role::Md };
+    let mut observer = bus::zenoh_transport::ZenohTransport::open(&bus::zenoh_transport::ZenohOptions {
+        run_id: run_id.into(),
+        role: Role::Supervisor,
+        listen: vec!["tcp/127.0.0.1:0".into()],
+        connect: vec![ep.clone()],
+        inputs: Some(vec![schemas::Topic::Diag(clock)]),
+        outputs: vec![],
+        declare_token: false,
+    })
+    .ok();
+    let mut progress = Progress { total: sc.time.steps, t0: Instant::now(), tty: std::io::stderr().is_terminal(), last_pct: 0 };
+    let mut failure: Option<(Role, String)> = None;
+    loop {
+        if let Some(o) = observer.as_mut() {
+            use bus::Transport;
+            while let Ok((t, b)) = o.recv(Duration::from_millis(50)) {
+                if let Ok(e) = schemas::peek_envelope(t, &b) {
+                    progress.show(e.step);
+                }
+            }
+        } else {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        for c in children.iter_mut().filter(|c| c.done.is_none()) {
+            if let Ok(Some(st)) = c.child.try_wait() {
+                c.done = Some(st);
+                if !st.success() && failure.is_none() {
+                    let how = match st.code() {
+                        Some(code) => format!("exit code {code}"),
+                        None => {
+                            #[cfg(unix)]
+                            {
+                                use std::os::unix::process::ExitStatusExt;
+                                format!("killed by signal {}", st.signal().unwrap_or(0))
+                            }
+                            #[cfg(not(unix))]
+                            {
+                                "killed".to_string()
+                            }
+                        }
+                    };
+                    failure = Some((c.role, how));
+                }
+            }
+        }
+        if failure.is_some() || children.iter().all(|c| c.done.is_some()) {
+            break;
+        }
+    }
+    if progress.tty {
+        eprintln!();
+    }
+    if let Some((role, how)) = failure {
+        // The others notice the lost peer and stop (the recorder finishes its file); force after 2 s.
+        let deadline = Instant::now() + Duration::from_secs(2);
+        while Instant::now() < deadline && children.iter_mut().any(|c| c.done.is_none() && c.child.try_wait().ok().flatten().is_none()) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        for c in children.iter_mut() {
+            let _ = c.child.kill();
+            let _ = c.child.wait();
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        let tail = children.iter().find(|c| c.role == role).map(|c| c.tail.lock().map(|t| t.join(" | ")).unwrap_or_default()).unwrap_or_default();
+        let tail = if tail.is_empty() { "(no stderr output)".to_string() } else { tail };
+        return Err(failed(format!("atp run: role `{role}` failed ({how}); its last stderr lines: {tail}")));
+    }
+    Ok(())
+}
+
+fn cmd_run(a: &Args) -> Result<(), Fail> {
+    let path = one_positional(a, "SCENE")?;
+    let (sc, text) = load_scene(&path, &a.sets)?;
+    if let Some(r) = &a.reference {
+        if !Path::new(r).join("run.mcap").is_file() {
+            return Err(bad(format!("--reference {r}: no run.mcap there (run the reference scene first)")));
+        }
+    }
+    let out = PathBuf::from(a.out.clone().unwrap_or_else(|| "out".into()));
+    std::fs::create_dir_all(&out).map_err(|e| bad(format!("--out {}: {e}", out.display())))?;
+    let _ = std::fs::remove_file(out.join("summary.json"));
+    let scene_path = out.join("scene.toml");
+    std::fs::write(&scene_path, &text).map_err(|e| failed(e.to_string()))?;
+    let run_id = new_run_id();
+    let t0 = Instant::now();
+    if a.memory {
+        runner::run_in_memory(&sc, &text, &run_id, &out.join("run.mcap")).map_err(failed)?;
+    } else {
+        supervise(&sc, &out, &scene_path, &run_id)?;
+    }
+    let s = write_summary(&out, a.reference.as_deref(), sc.time.steps)?;
+    let m = &s["metrics"];
+    let mut line = format!(
+        "atp run: {} steps in {:.2} s, bus {:.1} µs/round, reflected energy fraction {:.3e}",
+        s["steps"],
+        t0.elapsed().as_secs_f64(),
+        s["bus_s_per_round"].as_f64().unwrap_or(f64::NAN) * 1e6,
+        m["reflected_energy_fraction"].as_f64().unwrap_or(f64::NAN)
+    );
+    if let Some(e) = m.get("md_displacement_rel_l2").and_then(|v| v.as_f64()) {
+        line += &format!(", md displacement rel L2 {e:.3e}");
+    }
+    println!("{line}; wrote {}", out.join("summary.json").display());
+    Ok(())
+}
+
+fn cmd_role(role: Role, a: &Args) -> Result<(), Fail> {
+    let path = one_positional(a, "SCENE")?;
+    let run_id = a.run_id.clone().ok_or_else(|| bad(format!("atp {role}: --run-id is required")))?;
+    let ep = a.connect.clone().ok_or_else(|| bad(format!("atp {role}: --connect is required")))?;
+    let (sc, text) = load_scene(&path, &a.sets)?;
+    let out = PathBuf::from(a.out.clone().unwrap_or_else(|| "run.mcap".into()));
+    runner::run_role(&sc, &text, role, &run_id, &ep, &out).map_err(failed)?;
+    Ok(())
+}
+
+fn cmd_replay(a: &Args) -> Result<(), Fail> {
+    let path = one_positional(a, "RECORDING")?;
+    let role_name = a.role.clone().ok_or_else(|| bad("atp replay: --role is required"))?;
+    let role = Role::from_name(&role_name)
+        .filter(|r| matches!(r, Role::Continuum | Role::Md | Role::Bridge))
+        .ok_or_else(|| bad(format!("--role {role_name}: expected continuum, md or bridge")))?;
+    let rec = bus::recorder::read_recording(Path::new(&path)).map_err(bad)?;
+    let text = rec.scene().ok_or_else(|| bad(format!("{path}: the recording has no scene attachment")))?;
+    let run_id = rec.run_id().ok_or_else(|| bad(format!("{path}: the recording has no run id")))?.to_string();
+    let sc = scene::load_str(&text, &format!("{path} (scene attachment)"), &[]).map_err(|e| bad(e.0))?;
+    if !sc.roles().contains(&role) {
+        return Err(bad(format!("--role {role}: this recording's scene has no {role}")));
+    }
+    let mut p = physics::participant(&sc, role, &run_id).map_err(|e| bad(e.0))?;
+    match bus::replay::replay(p.as_mut(), &rec.messages).map_err(failed)? {
+        bus::replay::ReplayOutcome::Identical { compared } => {
+            println!("identical ({compared} messages of {role})");
+            Ok(())
+        }
+        bus::replay::ReplayOutcome::Differs { topic, step, offset, detail } => {
+            Err(failed(format!("differs: topic {topic}, step {step}, byte offset {offset} ({detail})")))
+        }
+    }
+}
+
+fn cmd_summary(a: &Args) -> Result<(), Fail> {
+    let path = one_positional(a, "RECORDING")?;
+    let rec = bus::recorder::read_recording(Path::new(&path)).map_err(bad)?;
+    let reference = match &a.reference {
+        Some(r) => Some(bus::recorder::read_recording(&Path::new(r).join("run.mcap")).map_err(bad)?),
+        None => None,
+    };
+    let s = metrics::summary(&rec, reference.as_ref(), u64::MAX >> 1).map_err(failed)?;
+    println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
+    Ok(())
+}
+
+fn cmd_bench(a: &Args) -> Result<(), Fail> {
+    match a.positional.first().map(|s| s.as_str()) {
+        Some("bus") => {}
+        _ => return Err(bad(format!("atp bench: expected `bus`\n{USAGE}"))),
+    }
+    let scene_path = a.positional.get(1).cloned().unwrap_or_else(|| "scenes/chain1d.toml".into());
+    let (sc, text) = load_scene(&scene_path, &a.sets)?;
+    let dir = std::env::temp_dir().join(format!("atp-bench-{}", new_run_id()));
+    std::fs::create_dir_all(&dir).map_err(|e| failed(e.to_string()))?;
+    println!("atp bench bus: {scene_path}, {} lock-step rounds per run, 3 runs per transport", sc.time.steps);
+    println!("{:<28} {:>22} {:>16}", "transport", "bus µs/round (median)", "run wall s");
+    for (name, memory) in [("zenoh peer, loopback tcp", false), ("in-memory channels", true)] {
+        let mut per_round = Vec::new();
+        let mut walls = Vec::new();
+        for _ in 0..3 {
+            let out = dir.join(if memory { "memory" } else { "zenoh" });
+            std::fs::create_dir_all(&out).map_err(|e| failed(e.to_string()))?;
+            let sp = out.join("scene.toml");
+            std::fs::write(&sp, &text).map_err(|e| failed(e.to_string()))?;
+            let t0 = Instant::now();
+            let id = new_run_id();
+            if memory {
+                runner::run_in_memory(&sc, &text, &id, &out.join("run.mcap")).map_err(failed)?;
+            } else {
+                supervise(&sc, &out, &sp, &id)?;
+            }
+            walls.push(t0.elapsed().as_secs_f64());
+            let s = write_summary(&out, None, sc.time.steps)?;
+            per_round.push(s["bus_s_per_round"].as_f64().unwrap_or(f64::NAN));
+        }
+        per_round.sort_by(|a, b| a.total_cmp(b));
+        walls.sort_by(|a, b| a.total_cmp(b));
+        println!("{:<28} {:>22.1} {:>16.3}", name, per_round[1] * 1e6, walls[1]);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(cmd) = args.first() else {
+        eprintln!("{USAGE}");
+        return ExitCode::from(2);
+    };
+    let result = parse_args(&args[1..]).and_then(|a| match cmd.as_str() {
+        "run" => cmd_run(&a),
+        "replay" => cmd_replay(&a),
+        "summary" => cmd_summary(&a),
+        "bench" => cmd_bench(&a),
+        "-h" | "--help" | "help" => {
+            println!("{USAGE}");
+            Ok(())
+        }
+        other => match Role::from_name(other).filter(|r| *r != Role::Supervisor) {
+            Some(r) => cmd_role(r, &a),
+            None => Err(bad(format!("unknown command `{other}`\n{USAGE}"))),
+        },
+    });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Fail(m, code)) => {
+            eprintln!("{}", if m.starts_with("atp") { m } else { format!("atp {cmd}: {m}") });
+            ExitCode::from(code)
+        }
+    }
+}

@@ -103,6 +103,12 @@ pub struct SetupMd {
     pub linear_k: f64,
     /// Energies of the initial state.
     pub energy0: MdEnergy,
+    /// Initial displacement of every real atom, `[atom][dim]`, length.
+    pub u0: Vec<f64>,
+    /// Initial velocity of every real atom, length/time.
+    pub v0: Vec<f64>,
+    /// Initial force on every real atom from interactions among real atoms, force.
+    pub f0_interior: Vec<f64>,
 }
 
 /// Near-field part of a time-history kernel: the lags inside one particle step, applied by the MD process.

@@ -1,0 +1,127 @@
+//! `summary.json` from a recording (documented in README.md): steps, wall time per role, bus time per
+//! lock-step round, and the accuracy metrics.
+
+use bus::recorder::Recording;
+use schemas::{decode, Diag, Done, Envelope, MdOut, Role, SetupMd, Topic};
+use serde_json::{json, Map, Value};
+use std::collections::BTreeMap;
+
+fn median(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+}
+
+/// The atomic trajectory of a recording: setup and every `md_out`, in step order.
+pub struct MdTrace {
+    /// Initial state.
+    pub setup: SetupMd,
+    /// `md_out(n)` (state at t_{n+1}) by n.
+    pub out: Vec<MdOut>,
+}
+
+/// Extracts the MD trace.
+pub fn md_trace(rec: &Recording) -> Result<MdTrace, String> {
+    let run = rec.run_id().ok_or("recording has no run id")?.to_string();
+    let mut setup = None;
+    let mut out: BTreeMap<u64, MdOut> = BTreeMap::new();
+    for m in &rec.messages {
+        match m.topic {
+            Topic::SetupMd => setup = Some(decode::<SetupMd>(m.topic, &run, &m.bytes).map_err(|e| e.to_string())?.1),
+            Topic::MdOut => {
+                let (e, b): (Envelope, MdOut) = decode(m.topic, &run, &m.bytes).map_err(|e| e.to_string())?;
+                out.insert(e.step, b);
+            }
+            _ => {}
+        }
+    }
+    Ok(MdTrace { setup: setup.ok_or("recording has no setup/md")?, out: out.into_values().collect() })
+}
+
+/// Relative space–time L2 difference of the coupled run's MD displacements against the reference's, on
+/// the atoms of the coupled run, over the steps while the packet crosses Γ_md: from the first step at
+/// which the reference's Σu² over those atoms has fallen below 95 % of its initial value to the last at
+/// which it is still above 5 %. Returns (error, first step, last step).
+pub fn displacement_rel_l2(run: &MdTrace, reference: &MdTrace) -> Result<(f64, usize, usize), String> {
+    let index: BTreeMap<i64, usize> = reference.setup.atom_id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+    let map: Vec<usize> = run
+        .setup
+        .atom_id
+        .iter()
+        .map(|id| index.get(id).copied().ok_or(format!("reference has no atom {id}")))
+        .collect::<Result<_, _>>()?;
+    let s = |u: &[f64]| map.iter().map(|&j| u[j] * u[j]).sum::<f64>();
+    let s0 = s(&reference.setup.u0);
+    let n = run.out.len().min(reference.out.len());
+    let sr: Vec<f64> = (0..n).map(|k| s(&reference.out[k].u)).collect();
+    let first = sr.iter().position(|&x| x < 0.95 * s0).ok_or("the packet never leaves Ω_md in the reference")?;
+    let last = sr.iter().rposition(|&x| x > 0.05 * s0).unwrap_or(n - 1).max(first);
+    let (mut num, mut den) = (0.0, 0.0);
+    for k in first..=last {
+        for (i, &j) in map.iter().enumerate() {
+            let d = run.out[k].u[i] - reference.out[k].u[j];
+            num += d * d;
+            den += reference.out[k].u[j] * reference.out[k].u[j];
+        }
+    }
+    Ok(((num / den).sqrt(), first, last))
+}
+
+/// Builds the summary of a run.
+pub fn summary(rec: &Recording, reference: Option<&Recording>, steps: u64) -> Result<Value, String> {
+    let run = rec.run_id().ok_or("recording has no run id")?.to_string();
+    let mut wall = Map::new();
+    let mut compute: BTreeMap<(Role, u64), f64> = BTreeMap::new();
+    let mut cont_wait: BTreeMap<u64, f64> = BTreeMap::new();
+    for m in &rec.messages {
+        match m.topic {
+            Topic::CtlDone => {
+                let (e, d): (Envelope, Done) = decode(m.topic, &run, &m.bytes).map_err(|e| e.to_string())?;
+                wall.insert(e.sender.name().into(), json!(d.wall_s));
+            }
+            Topic::Diag(r) => {
+                let (_, d): (Envelope, Diag) = decode(m.topic, &run, &m.bytes).map_err(|e| e.to_string())?;
+                *compute.entry((r, d.step)).or_default() += d.compute_s;
+                if r == Role::Continuum {
+                    cont_wait.insert(d.step, d.wait_s);
+                }
+            }
+            _ => {}
+        }
+    }
+    // Round n: the continuum's wait for correction(n+1) minus what bridge and md computed for step n.
+    let mut bus_rounds: Vec<f64> = (0..steps)
+        .filter_map(|n| {
+            let w = cont_wait.get(&(n + 1))?;
+            let c = compute.get(&(Role::Bridge, n)).unwrap_or(&0.0) + compute.get(&(Role::Md, n)).unwrap_or(&0.0);
+            Some((w - c).max(0.0))
+        })
+        .collect();
+    let mut metrics = Map::new();
+    let trace = md_trace(rec)?;
+    let e0 = trace.setup.energy0.total();
+    if let Some(last) = trace.out.last() {
+        metrics.insert("reflected_energy_fraction".into(), json!(last.energy.total() / e0));
+        metrics.insert("md_energy_initial".into(), json!(e0));
+        metrics.insert("md_energy_final".into(), json!(last.energy.total()));
+    }
+    if let Some(r) = reference {
+        let rt = md_trace(r)?;
+        let (err, first, last) = displacement_rel_l2(&trace, &rt)?;
+        metrics.insert("md_displacement_rel_l2".into(), json!(err));
+        metrics.insert("md_displacement_window_steps".into(), json!([first, last]));
+    }
+    let scene_hash = rec.metadata.get("scene_hash").cloned().unwrap_or_default();
+    Ok(json!({
+        "run_id": run,
+        "scene_hash": scene_hash,
+        "steps": trace.out.len(),
+        "wall_s": wall,
+        "bus_s_per_round": median(&mut bus_rounds),
+        "bus_rounds_measured": bus_rounds.len(),
+        "metrics": metrics,
+    }))
+}

@@ -1,0 +1,102 @@
+//! Runs participants: one role over Zenoh (a process), or every role in one process over the in-memory
+//! transport (tests, benchmarks).
+
+use crate::physics::participant;
+use crate::scene::Scene;
+use bus::memory::MemoryBus;
+use bus::recorder::{Recorder, RecorderConfig};
+use bus::zenoh_transport::{ZenohOptions, ZenohTransport};
+use bus::{run_participant, LoopConfig, LoopStats, Participant};
+use schemas::{Role, Topic};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Duration;
+
+/// Roles that must be alive before the start: the scene's roles and the recorder.
+pub fn all_roles(scene: &Scene) -> Vec<Role> {
+    let mut r = scene.roles();
+    r.push(Role::Record);
+    r
+}
+
+fn loop_config(scene: &Scene, run_id: &str) -> LoopConfig {
+    LoopConfig { run_id: run_id.into(), roles: all_roles(scene), timeout: Duration::from_secs_f64(scene.bus.timeout_s) }
+}
+
+/// The recorder of a run.
+pub fn recorder(scene: &Scene, scene_text: &str, run_id: &str, path: &Path) -> Result<Recorder, String> {
+    let mut metadata = BTreeMap::new();
+    metadata.insert("scene_hash".into(), scene_hash(scene_text));
+    Recorder::create(RecorderConfig {
+        path: path.to_path_buf(),
+        run_id: run_id.into(),
+        roles: scene.roles(),
+        scene: scene_text.into(),
+        clock: if scene.roles().contains(&Role::Continuum) { Topic::Coarse } else { Topic::MdOut },
+        flush_every: scene.bus.flush_every,
+        metadata,
+    })
+    .map_err(|e| e.to_string())
+}
+
+/// FNV-1a 64-bit hash of the scene text, hex (identifies the scene in summaries and recordings).
+pub fn scene_hash(text: &str) -> String {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for b in text.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    format!("{h:016x}")
+}
+
+/// Runs every role of the scene and the recorder in this process over the in-memory transport.
+pub fn run_in_memory(scene: &Scene, scene_text: &str, run_id: &str, mcap: &Path) -> Result<(), String> {
+    let bus = MemoryBus::new();
+    let cfg = loop_config(scene, run_id);
+    let mut parts: Vec<Box<dyn Participant + Send>> = Vec::new();
+    for r in scene.roles() {
+        parts.push(participant(scene, r, run_id).map_err(|e| e.to_string())?);
+    }
+    parts.push(Box::new(recorder(scene, scene_text, run_id, mcap)?));
+    let endpoints: Vec<_> = parts.iter().map(|p| bus.endpoint(p.role(), p.inputs())).collect();
+    let results: Vec<Result<LoopStats, String>> = std::thread::scope(|s| {
+        let handles: Vec<_> = parts
+            .into_iter()
+            .zip(endpoints)
+            .map(|(mut p, mut t)| {
+                let cfg = cfg.clone();
+                s.spawn(move || run_participant(p.as_mut(), &mut t, &cfg).map_err(|e| e.to_string()))
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err("a participant panicked".into()))).collect()
+    });
+    for r in results {
+        r?;
+    }
+    Ok(())
+}
+
+/// Runs one role as this process over Zenoh. The recorder listens on `endpoint`; the others connect to
+/// it and listen on an ephemeral loopback port.
+pub fn run_role(scene: &Scene, scene_text: &str, role: Role, run_id: &str, endpoint: &str, out: &Path) -> Result<LoopStats, String> {
+    let mut p: Box<dyn Participant> = match role {
+        Role::Record => Box::new(recorder(scene, scene_text, run_id, out)?),
+        r => participant(scene, r, run_id).map_err(|e| e.to_string())?,
+    };
+    let (listen, connect) = if role == Role::Record {
+        (vec![endpoint.to_string()], vec![])
+    } else {
+        (vec!["tcp/127.0.0.1:0".to_string()], vec![endpoint.to_string()])
+    };
+    let mut t = ZenohTransport::open(&ZenohOptions {
+        run_id: run_id.into(),
+        role,
+        listen,
+        connect,
+        inputs: p.inputs(),
+        outputs: p.outputs(),
+        declare_token: true,
+    })
+    .map_err(|e| e.to_string())?;
+    run_participant(p.as_mut(), &mut t, &loop_config(scene, run_id)).map_err(|e| e.to_string())
+}
