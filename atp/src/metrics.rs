@@ -103,7 +103,8 @@ pub fn summary(rec: &Recording, reference: Option<&Recording>, steps: u64) -> Re
     let mut metrics = Map::new();
     let trace = md_trace(rec)?;
     let e0 = trace.setup.energy0.total();
-    if let Some(last) = trace.out.last() {
+    let coupled = rec.messages.iter().any(|m| m.topic == Topic::SetupBridge);
+    if let (true, Some(last)) = (coupled, trace.out.last()) {
         metrics.insert("reflected_energy_fraction".into(), json!(last.energy.total() / e0));
         metrics.insert("md_energy_initial".into(), json!(e0));
         metrics.insert("md_energy_final".into(), json!(last.energy.total()));

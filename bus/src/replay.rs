@@ -44,7 +44,15 @@ pub fn replay(p: &mut dyn Participant, recording: &[RecordedMessage]) -> Result<
         produced.extend(outs.into_iter().filter(|o| is_data(o.topic)));
     };
     keep(p.start().map_err(|e| format!("{role}: {e}"))?, &mut produced);
-    for m in recording.iter().filter(|m| is_data(m.topic) && inputs.contains(&m.topic)) {
+    // Inputs in causal (lock-step) order: a recorder receives messages from different senders over
+    // different links, so its file order need not be the order the role saw them in.
+    let mut feed: Vec<(u64, u8, &RecordedMessage)> = recording
+        .iter()
+        .filter(|m| is_data(m.topic) && inputs.contains(&m.topic))
+        .map(|m| (peek_envelope(m.topic, &m.bytes).map(|e| e.step).unwrap_or(0), m.topic.lockstep_rank(), m))
+        .collect();
+    feed.sort_by_key(|(step, rank, _)| (*step, *rank));
+    for m in feed.into_iter().map(|(_, _, m)| m) {
         while let Some(outs) = p.tick().map_err(|e| format!("{role}: {e}"))? {
             keep(outs, &mut produced);
         }

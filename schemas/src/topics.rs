@@ -146,6 +146,23 @@ impl Topic {
         }
     }
 
+    /// Position of the topic inside one lock-step round (DESIGN §6): setup, coarse, md_bc, md_out,
+    /// correction, then diagnostics and control. Sorting messages by (envelope step, rank) gives the
+    /// causal order of a run, whatever order a recorder received them in over different links.
+    pub fn lockstep_rank(self) -> u8 {
+        match self {
+            Topic::SetupContinuum | Topic::SetupMd => 0,
+            Topic::SetupBridge => 1,
+            Topic::Coarse => 2,
+            Topic::MdBc => 3,
+            Topic::MdOut => 4,
+            Topic::Correction => 5,
+            Topic::Diag(_) => 6,
+            Topic::CtlDone => 7,
+            Topic::CtlFinish => 8,
+        }
+    }
+
     /// The role allowed to send on this topic (`None`: control topics any role may use).
     pub fn sender(self) -> Option<Role> {
         match self {
