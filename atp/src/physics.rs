@@ -88,13 +88,8 @@ pub fn build_kernel(scene: &Scene) -> Result<ThkKernel, SceneError> {
         FormType::Displacement => KernelForm::Displacement,
     };
     let kernel = match b.kernel {
-        KernelType::Exact => {
-            if scene.md.potential.style != PotentialStyle::Harmonic {
-                // The closed form belongs to the harmonic chain; for anharmonic potentials it is the
-                // kernel of the linearised chain, which is what the numeric kernel computes too.
-            }
-            ThkKernel::exact_chain((k / m).sqrt(), dt, t_c, form)
-        }
+        // For anharmonic potentials both kernels are those of the linearised chain (k = φ''(a)).
+        KernelType::Exact => ThkKernel::exact_chain((k / m).sqrt(), dt, t_c, form),
         KernelType::Numeric => ThkKernel::numeric(&HalfLattice::chain(m, k), dt, t_c, form),
     }
     .map_err(|e| SceneError(format!("key `boundary`: {e}")))?;
@@ -110,9 +105,9 @@ pub fn check_stability(scene: &Scene) -> Result<(), SceneError> {
         return Err(SceneError(format!("key `md.potential`: φ''(a) = {k}: the chain is not stable at a")));
     }
     let md_limit = atomistic::linear::stable_dt(k, scene.md.mass).map_err(|e| SceneError(format!("key `md`: {e}")))?;
-    if scene.md_dt() > md_limit {
+    if scene.md_dt() >= md_limit {
         return Err(SceneError(format!(
-            "key `md.n_sub` = {}: MD step δt = Δt/n_sub = {:.4} is above the velocity-Verlet limit {:.4} (2/ω_max)",
+            "key `md.n_sub` = {}: MD step δt = Δt/n_sub = {:.4} is not below the velocity-Verlet limit {:.4} (2/ω_max)",
             scene.md.n_sub,
             scene.md_dt(),
             md_limit

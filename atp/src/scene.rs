@@ -305,8 +305,7 @@ fn from_table(table: toml::Table, origin: &str) -> Result<Scene, SceneError> {
     let de = toml::Value::Table(table);
     serde_path_to_error::deserialize::<_, Scene>(de).map_err(|e| {
         let path = e.path().to_string();
-        let inner = e.inner().to_string();
-        let inner = inner.lines().filter(|l| !l.trim().is_empty()).last().unwrap_or("").trim().to_string();
+        let inner = e.inner().message().replace('\n', " ").trim().to_string();
         if path == "." || path.is_empty() {
             err(format!("{origin}: {inner}"))
         } else {
@@ -481,5 +480,69 @@ impl Scene {
         }
         crate::physics::check_stability(self)?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str, sets: &[&str]) -> Result<Scene, SceneError> {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        load_str(text, "t.toml", &sets)
+    }
+
+    #[test]
+    fn the_empty_scene_is_the_default_and_valid() {
+        assert_eq!(load("", &[]).unwrap(), Scene::default());
+    }
+
+    #[test]
+    fn committed_scenes_load() {
+        for f in ["chain1d.toml", "chain1d-fullmd.toml"] {
+            let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes").join(f);
+            super::load(&p, &[]).unwrap_or_else(|e| panic!("{f}: {e}"));
+        }
+    }
+
+    #[test]
+    fn set_is_typed_by_the_schema() {
+        let s = load("", &["time.dt=0.5", "md.n_sub=10", "boundary.type=fixed", "packet.sigma=12"]).unwrap();
+        assert_eq!(s.time.dt, 0.5);
+        assert_eq!(s.md.n_sub, 10);
+        assert_eq!(s.boundary.kind, BoundaryType::Fixed);
+        assert_eq!(s.packet.sigma, 12.0);
+        // An integer where a float is expected is accepted; a string where an integer is expected is not.
+        assert_eq!(load("", &["time.dt=1"]).unwrap().time.dt, 1.0);
+        let e = load("", &["md.n_sub=abc"]).unwrap_err().0;
+        assert!(e.contains("md.n_sub") && e.contains("invalid type"), "{e}");
+    }
+
+    #[test]
+    fn errors_name_the_key_in_one_line() {
+        let cases: &[(&str, &[&str], &str)] = &[
+            ("[md]\nmasss = 1.0\n", &[], "t.toml:2: key `md.masss`: unknown field `masss`"),
+            ("", &["nosuch.key=1"], "unknown field `nosuch`"),
+            ("", &["time.dt"], "expected key=value"),
+            ("", &["=3"], "malformed key"),
+            ("[md]\nmass = -1.0\n", &[], "key `md.mass` = -1"),
+            ("[time]\ndt = 8.0\n", &[], "key `time.dt` = 8: above the stable limit"),
+            ("", &["md.n_sub=1"], "key `md.n_sub` = 1"),
+            ("", &["boundary.form=displacement", "boundary.t_c=3"], "boundary.t_c"),
+            ("", &["packet.sigma=30"], "outside Ω_md"),
+            ("", &["md.first=-99"], "must lie on particles"),
+            ("time = [\n", &[], "t.toml:1:"),
+        ];
+        for (text, sets, want) in cases {
+            let e = load(text, sets).unwrap_err().0;
+            assert!(e.contains(want), "{text:?} {sets:?}: {e}");
+            assert_eq!(e.lines().count(), 1, "{e}");
+        }
+    }
+
+    #[test]
+    fn the_resolved_scene_round_trips() {
+        let s = load("", &["boundary.kernel=numeric", "boundary.t_c=10"]).unwrap();
+        assert_eq!(load(&to_toml(&s), &[]).unwrap(), s);
     }
 }
