@@ -45,7 +45,11 @@ fn parse_args(args: &[String]) -> Result<Args, Fail> {
     let mut a = Args::default();
     let mut it = args.iter();
     while let Some(x) = it.next() {
-        let mut val = |name: &str| it.next().cloned().ok_or_else(|| bad(format!("{name} needs a value")));
+        let mut val = |name: &str| {
+            it.next()
+                .cloned()
+                .ok_or_else(|| bad(format!("{name} needs a value")))
+        };
         match x.as_str() {
             "--set" => a.sets.push(val("--set")?),
             "--out" => a.out = Some(val("--out")?),
@@ -75,20 +79,33 @@ fn load_scene(path: &str, sets: &[String]) -> Result<(scene::Scene, String), Fai
 }
 
 fn new_run_id() -> String {
-    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
     let h = runner::scene_hash(&format!("{t}-{}", std::process::id()));
     h[..12].to_string()
 }
 
-fn write_summary(out: &Path, reference: Option<&str>, steps: u64) -> Result<serde_json::Value, Fail> {
+fn write_summary(
+    out: &Path,
+    reference: Option<&str>,
+    steps: u64,
+) -> Result<serde_json::Value, Fail> {
     let rec = bus::recorder::read_recording(&out.join("run.mcap")).map_err(failed)?;
     let reference = match reference {
-        Some(r) => Some(bus::recorder::read_recording(&Path::new(r).join("run.mcap")).map_err(bad)?),
+        Some(r) => {
+            Some(bus::recorder::read_recording(&Path::new(r).join("run.mcap")).map_err(bad)?)
+        }
         None => None,
     };
     let s = metrics::summary(&rec, reference.as_ref(), steps).map_err(failed)?;
     let tmp = out.join("summary.json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(&s).unwrap_or_default() + "\n").map_err(|e| failed(e.to_string()))?;
+    std::fs::write(
+        &tmp,
+        serde_json::to_string_pretty(&s).unwrap_or_default() + "\n",
+    )
+    .map_err(|e| failed(e.to_string()))?;
     std::fs::rename(&tmp, out.join("summary.json")).map_err(|e| failed(e.to_string()))?;
     Ok(s)
 }
@@ -100,10 +117,18 @@ struct ChildProc {
     done: Option<std::process::ExitStatus>,
 }
 
-fn spawn_child(role: Role, run_id: &str, ep: &str, scene_path: &Path, out: &Path) -> Result<ChildProc, Fail> {
+fn spawn_child(
+    role: Role,
+    run_id: &str,
+    ep: &str,
+    scene_path: &Path,
+    out: &Path,
+) -> Result<ChildProc, Fail> {
     let exe = std::env::current_exe().map_err(|e| failed(e.to_string()))?;
     let mut cmd = Command::new(exe);
-    cmd.arg(role.name()).args(["--run-id", run_id, "--connect", ep]).arg(scene_path);
+    cmd.arg(role.name())
+        .args(["--run-id", run_id, "--connect", ep])
+        .arg(scene_path);
     if role == Role::Record {
         cmd.arg("--out").arg(out.join("run.mcap"));
     }
@@ -131,12 +156,20 @@ fn spawn_child(role: Role, run_id: &str, ep: &str, scene_path: &Path, out: &Path
             }
         });
     }
-    Ok(ChildProc { role, child, tail, done: None })
+    Ok(ChildProc {
+        role,
+        child,
+        tail,
+        done: None,
+    })
 }
 
 fn free_port() -> Result<u16, Fail> {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").map_err(|e| failed(format!("no free port: {e}")))?;
-    l.local_addr().map(|a| a.port()).map_err(|e| failed(e.to_string()))
+    let l = std::net::TcpListener::bind("127.0.0.1:0")
+        .map_err(|e| failed(format!("no free port: {e}")))?;
+    l.local_addr()
+        .map(|a| a.port())
+        .map_err(|e| failed(e.to_string()))
 }
 
 struct Progress {
@@ -164,7 +197,10 @@ impl Progress {
             let pct = (frac * 10.0) as u64 * 10;
             if pct > self.last_pct {
                 self.last_pct = pct;
-                eprintln!("atp run: {step}/{} steps ({pct} %), {el:.1} s, ETA {eta:.1} s", self.total);
+                eprintln!(
+                    "atp run: {step}/{} steps ({pct} %), {el:.1} s, ETA {eta:.1} s",
+                    self.total
+                );
             }
         }
     }
@@ -186,18 +222,28 @@ fn supervise(sc: &scene::Scene, out: &Path, scene_path: &Path, run_id: &str) -> 
             }
         }
     }
-    let clock = if sc.roles().contains(&Role::Continuum) { Role::Continuum } else { Role::Md };
-    let mut observer = bus::zenoh_transport::ZenohTransport::open(&bus::zenoh_transport::ZenohOptions {
-        run_id: run_id.into(),
-        role: Role::Supervisor,
-        listen: vec!["tcp/127.0.0.1:0".into()],
-        connect: vec![ep.clone()],
-        inputs: Some(vec![schemas::Topic::Diag(clock)]),
-        outputs: vec![],
-        declare_token: false,
-    })
-    .ok();
-    let mut progress = Progress { total: sc.time.steps, t0: Instant::now(), tty: std::io::stderr().is_terminal(), last_pct: 0 };
+    let clock = if sc.roles().contains(&Role::Continuum) {
+        Role::Continuum
+    } else {
+        Role::Md
+    };
+    let mut observer =
+        bus::zenoh_transport::ZenohTransport::open(&bus::zenoh_transport::ZenohOptions {
+            run_id: run_id.into(),
+            role: Role::Supervisor,
+            listen: vec!["tcp/127.0.0.1:0".into()],
+            connect: vec![ep.clone()],
+            inputs: Some(vec![schemas::Topic::Diag(clock)]),
+            outputs: vec![],
+            declare_token: false,
+        })
+        .ok();
+    let mut progress = Progress {
+        total: sc.time.steps,
+        t0: Instant::now(),
+        tty: std::io::stderr().is_terminal(),
+        last_pct: 0,
+    };
     let mut failure: Option<(Role, String)> = None;
     loop {
         if let Some(o) = observer.as_mut() {
@@ -242,7 +288,11 @@ fn supervise(sc: &scene::Scene, out: &Path, scene_path: &Path, run_id: &str) -> 
     if let Some((role, how)) = failure {
         // The others notice the lost peer and stop (the recorder finishes its file); force after 2 s.
         let deadline = Instant::now() + Duration::from_secs(2);
-        while Instant::now() < deadline && children.iter_mut().any(|c| c.done.is_none() && c.child.try_wait().ok().flatten().is_none()) {
+        while Instant::now() < deadline
+            && children
+                .iter_mut()
+                .any(|c| c.done.is_none() && c.child.try_wait().ok().flatten().is_none())
+        {
             std::thread::sleep(Duration::from_millis(20));
         }
         for c in children.iter_mut() {
@@ -250,9 +300,19 @@ fn supervise(sc: &scene::Scene, out: &Path, scene_path: &Path, run_id: &str) -> 
             let _ = c.child.wait();
         }
         std::thread::sleep(Duration::from_millis(50));
-        let tail = children.iter().find(|c| c.role == role).map(|c| c.tail.lock().map(|t| t.join(" | ")).unwrap_or_default()).unwrap_or_default();
-        let tail = if tail.is_empty() { "(no stderr output)".to_string() } else { tail };
-        return Err(failed(format!("atp run: role `{role}` failed ({how}); its last stderr lines: {tail}")));
+        let tail = children
+            .iter()
+            .find(|c| c.role == role)
+            .map(|c| c.tail.lock().map(|t| t.join(" | ")).unwrap_or_default())
+            .unwrap_or_default();
+        let tail = if tail.is_empty() {
+            "(no stderr output)".to_string()
+        } else {
+            tail
+        };
+        return Err(failed(format!(
+            "atp run: role `{role}` failed ({how}); its last stderr lines: {tail}"
+        )));
     }
     Ok(())
 }
@@ -262,7 +322,9 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
     let (sc, text) = load_scene(&path, &a.sets)?;
     if let Some(r) = &a.reference {
         if !Path::new(r).join("run.mcap").is_file() {
-            return Err(bad(format!("--reference {r}: no run.mcap there (run the reference scene first)")));
+            return Err(bad(format!(
+                "--reference {r}: no run.mcap there (run the reference scene first)"
+            )));
         }
     }
     let out = PathBuf::from(a.out.clone().unwrap_or_else(|| "out".into()));
@@ -295,8 +357,14 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
 
 fn cmd_role(role: Role, a: &Args) -> Result<(), Fail> {
     let path = one_positional(a, "SCENE")?;
-    let run_id = a.run_id.clone().ok_or_else(|| bad(format!("atp {role}: --run-id is required")))?;
-    let ep = a.connect.clone().ok_or_else(|| bad(format!("atp {role}: --connect is required")))?;
+    let run_id = a
+        .run_id
+        .clone()
+        .ok_or_else(|| bad(format!("atp {role}: --run-id is required")))?;
+    let ep = a
+        .connect
+        .clone()
+        .ok_or_else(|| bad(format!("atp {role}: --connect is required")))?;
     let (sc, text) = load_scene(&path, &a.sets)?;
     let out = PathBuf::from(a.out.clone().unwrap_or_else(|| "run.mcap".into()));
     runner::run_role(&sc, &text, role, &run_id, &ep, &out).map_err(failed)?;
@@ -305,16 +373,31 @@ fn cmd_role(role: Role, a: &Args) -> Result<(), Fail> {
 
 fn cmd_replay(a: &Args) -> Result<(), Fail> {
     let path = one_positional(a, "RECORDING")?;
-    let role_name = a.role.clone().ok_or_else(|| bad("atp replay: --role is required"))?;
+    let role_name = a
+        .role
+        .clone()
+        .ok_or_else(|| bad("atp replay: --role is required"))?;
     let role = Role::from_name(&role_name)
         .filter(|r| matches!(r, Role::Continuum | Role::Md | Role::Bridge))
-        .ok_or_else(|| bad(format!("--role {role_name}: expected continuum, md or bridge")))?;
+        .ok_or_else(|| {
+            bad(format!(
+                "--role {role_name}: expected continuum, md or bridge"
+            ))
+        })?;
     let rec = bus::recorder::read_recording(Path::new(&path)).map_err(bad)?;
-    let text = rec.scene().ok_or_else(|| bad(format!("{path}: the recording has no scene attachment")))?;
-    let run_id = rec.run_id().ok_or_else(|| bad(format!("{path}: the recording has no run id")))?.to_string();
-    let sc = scene::load_str(&text, &format!("{path} (scene attachment)"), &[]).map_err(|e| bad(e.0))?;
+    let text = rec
+        .scene()
+        .ok_or_else(|| bad(format!("{path}: the recording has no scene attachment")))?;
+    let run_id = rec
+        .run_id()
+        .ok_or_else(|| bad(format!("{path}: the recording has no run id")))?
+        .to_string();
+    let sc =
+        scene::load_str(&text, &format!("{path} (scene attachment)"), &[]).map_err(|e| bad(e.0))?;
     if !sc.roles().contains(&role) {
-        return Err(bad(format!("--role {role}: this recording's scene has no {role}")));
+        return Err(bad(format!(
+            "--role {role}: this recording's scene has no {role}"
+        )));
     }
     let mut p = physics::participant(&sc, role, &run_id).map_err(|e| bad(e.0))?;
     match bus::replay::replay(p.as_mut(), &rec.messages).map_err(failed)? {
@@ -322,9 +405,14 @@ fn cmd_replay(a: &Args) -> Result<(), Fail> {
             println!("identical ({compared} messages of {role})");
             Ok(())
         }
-        bus::replay::ReplayOutcome::Differs { topic, step, offset, detail } => {
-            Err(failed(format!("differs: topic {topic}, step {step}, byte offset {offset} ({detail})")))
-        }
+        bus::replay::ReplayOutcome::Differs {
+            topic,
+            step,
+            offset,
+            detail,
+        } => Err(failed(format!(
+            "differs: topic {topic}, step {step}, byte offset {offset} ({detail})"
+        ))),
     }
 }
 
@@ -332,7 +420,9 @@ fn cmd_summary(a: &Args) -> Result<(), Fail> {
     let path = one_positional(a, "RECORDING")?;
     let rec = bus::recorder::read_recording(Path::new(&path)).map_err(bad)?;
     let reference = match &a.reference {
-        Some(r) => Some(bus::recorder::read_recording(&Path::new(r).join("run.mcap")).map_err(bad)?),
+        Some(r) => {
+            Some(bus::recorder::read_recording(&Path::new(r).join("run.mcap")).map_err(bad)?)
+        }
         None => None,
     };
     let s = metrics::summary(&rec, reference.as_ref(), u64::MAX >> 1).map_err(failed)?;
@@ -345,13 +435,26 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
         Some("bus") => {}
         _ => return Err(bad(format!("atp bench: expected `bus`\n{USAGE}"))),
     }
-    let scene_path = a.positional.get(1).cloned().unwrap_or_else(|| "scenes/chain1d.toml".into());
+    let scene_path = a
+        .positional
+        .get(1)
+        .cloned()
+        .unwrap_or_else(|| "scenes/chain1d.toml".into());
     let (sc, text) = load_scene(&scene_path, &a.sets)?;
     let dir = std::env::temp_dir().join(format!("atp-bench-{}", new_run_id()));
     std::fs::create_dir_all(&dir).map_err(|e| failed(e.to_string()))?;
-    println!("atp bench bus: {scene_path}, {} lock-step rounds per run, 3 runs per transport", sc.time.steps);
-    println!("{:<28} {:>22} {:>16}", "transport", "bus µs/round (median)", "run wall s");
-    for (name, memory) in [("zenoh peer, loopback tcp", false), ("in-memory channels", true)] {
+    println!(
+        "atp bench bus: {scene_path}, {} lock-step rounds per run, 3 runs per transport",
+        sc.time.steps
+    );
+    println!(
+        "{:<28} {:>22} {:>16}",
+        "transport", "bus µs/round (median)", "run wall s"
+    );
+    for (name, memory) in [
+        ("zenoh peer, loopback tcp", false),
+        ("in-memory channels", true),
+    ] {
         let mut per_round = Vec::new();
         let mut walls = Vec::new();
         for _ in 0..3 {
@@ -372,7 +475,12 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
         }
         per_round.sort_by(|a, b| a.total_cmp(b));
         walls.sort_by(|a, b| a.total_cmp(b));
-        println!("{:<28} {:>22.1} {:>16.3}", name, per_round[1] * 1e6, walls[1]);
+        println!(
+            "{:<28} {:>22.1} {:>16.3}",
+            name,
+            per_round[1] * 1e6,
+            walls[1]
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
@@ -401,7 +509,14 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(Fail(m, code)) => {
-            eprintln!("{}", if m.starts_with("atp") { m } else { format!("atp {cmd}: {m}") });
+            eprintln!(
+                "{}",
+                if m.starts_with("atp") {
+                    m
+                } else {
+                    format!("atp {cmd}: {m}")
+                }
+            );
             ExitCode::from(code)
         }
     }

@@ -12,7 +12,11 @@ fn median(v: &mut [f64]) -> Option<f64> {
     }
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
-    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
 }
 
 /// The atomic trajectory of a recording: setup and every `md_out`, in step order.
@@ -30,35 +34,66 @@ pub fn md_trace(rec: &Recording) -> Result<MdTrace, String> {
     let mut out: BTreeMap<u64, MdOut> = BTreeMap::new();
     for m in &rec.messages {
         match m.topic {
-            Topic::SetupMd => setup = Some(decode::<SetupMd>(m.topic, &run, &m.bytes).map_err(|e| e.to_string())?.1),
+            Topic::SetupMd => {
+                setup = Some(
+                    decode::<SetupMd>(m.topic, &run, &m.bytes)
+                        .map_err(|e| e.to_string())?
+                        .1,
+                )
+            }
             Topic::MdOut => {
-                let (e, b): (Envelope, MdOut) = decode(m.topic, &run, &m.bytes).map_err(|e| e.to_string())?;
+                let (e, b): (Envelope, MdOut) =
+                    decode(m.topic, &run, &m.bytes).map_err(|e| e.to_string())?;
                 out.insert(e.step, b);
             }
             _ => {}
         }
     }
-    Ok(MdTrace { setup: setup.ok_or("recording has no setup/md")?, out: out.into_values().collect() })
+    Ok(MdTrace {
+        setup: setup.ok_or("recording has no setup/md")?,
+        out: out.into_values().collect(),
+    })
 }
 
 /// Relative space–time L2 difference of the coupled run's MD displacements against the reference's, on
 /// the atoms of the coupled run, over the steps while the packet crosses Γ_md: from the first step at
 /// which the reference's Σu² over those atoms has fallen below 95 % of its initial value to the last at
 /// which it is still above 5 %. Returns (error, first step, last step).
-pub fn displacement_rel_l2(run: &MdTrace, reference: &MdTrace) -> Result<(f64, usize, usize), String> {
-    let index: BTreeMap<i64, usize> = reference.setup.atom_id.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+pub fn displacement_rel_l2(
+    run: &MdTrace,
+    reference: &MdTrace,
+) -> Result<(f64, usize, usize), String> {
+    let index: BTreeMap<i64, usize> = reference
+        .setup
+        .atom_id
+        .iter()
+        .enumerate()
+        .map(|(i, &id)| (id, i))
+        .collect();
     let map: Vec<usize> = run
         .setup
         .atom_id
         .iter()
-        .map(|id| index.get(id).copied().ok_or(format!("reference has no atom {id}")))
+        .map(|id| {
+            index
+                .get(id)
+                .copied()
+                .ok_or(format!("reference has no atom {id}"))
+        })
         .collect::<Result<_, _>>()?;
     let s = |u: &[f64]| map.iter().map(|&j| u[j] * u[j]).sum::<f64>();
     let s0 = s(&reference.setup.u0);
     let n = run.out.len().min(reference.out.len());
     let sr: Vec<f64> = (0..n).map(|k| s(&reference.out[k].u)).collect();
-    let first = sr.iter().position(|&x| x < 0.95 * s0).ok_or("the packet never leaves Ω_md in the reference")?;
-    let last = sr.iter().rposition(|&x| x > 0.05 * s0).unwrap_or(n - 1).max(first);
+    let first = sr
+        .iter()
+        .position(|&x| x < 0.95 * s0)
+        .ok_or("the packet never leaves Ω_md in the reference")?;
+    let last = sr
+        .iter()
+        .rposition(|&x| x > 0.05 * s0)
+        .unwrap_or(n - 1)
+        .max(first);
     let (mut num, mut den) = (0.0, 0.0);
     for k in first..=last {
         for (i, &j) in map.iter().enumerate() {
@@ -71,7 +106,11 @@ pub fn displacement_rel_l2(run: &MdTrace, reference: &MdTrace) -> Result<(f64, u
 }
 
 /// Builds the summary of a run.
-pub fn summary(rec: &Recording, reference: Option<&Recording>, steps: u64) -> Result<Value, String> {
+pub fn summary(
+    rec: &Recording,
+    reference: Option<&Recording>,
+    steps: u64,
+) -> Result<Value, String> {
     let run = rec.run_id().ok_or("recording has no run id")?.to_string();
     let mut wall = Map::new();
     let mut compute: BTreeMap<(Role, u64), f64> = BTreeMap::new();
@@ -79,11 +118,13 @@ pub fn summary(rec: &Recording, reference: Option<&Recording>, steps: u64) -> Re
     for m in &rec.messages {
         match m.topic {
             Topic::CtlDone => {
-                let (e, d): (Envelope, Done) = decode(m.topic, &run, &m.bytes).map_err(|e| e.to_string())?;
+                let (e, d): (Envelope, Done) =
+                    decode(m.topic, &run, &m.bytes).map_err(|e| e.to_string())?;
                 wall.insert(e.sender.name().into(), json!(d.wall_s));
             }
             Topic::Diag(r) => {
-                let (_, d): (Envelope, Diag) = decode(m.topic, &run, &m.bytes).map_err(|e| e.to_string())?;
+                let (_, d): (Envelope, Diag) =
+                    decode(m.topic, &run, &m.bytes).map_err(|e| e.to_string())?;
                 *compute.entry((r, d.step)).or_default() += d.compute_s;
                 if r == Role::Continuum {
                     cont_wait.insert(d.step, d.wait_s);
@@ -96,7 +137,8 @@ pub fn summary(rec: &Recording, reference: Option<&Recording>, steps: u64) -> Re
     let mut bus_rounds: Vec<f64> = (0..steps)
         .filter_map(|n| {
             let w = cont_wait.get(&(n + 1))?;
-            let c = compute.get(&(Role::Bridge, n)).unwrap_or(&0.0) + compute.get(&(Role::Md, n)).unwrap_or(&0.0);
+            let c = compute.get(&(Role::Bridge, n)).unwrap_or(&0.0)
+                + compute.get(&(Role::Md, n)).unwrap_or(&0.0);
             Some((w - c).max(0.0))
         })
         .collect();
@@ -105,7 +147,10 @@ pub fn summary(rec: &Recording, reference: Option<&Recording>, steps: u64) -> Re
     let e0 = trace.setup.energy0.total();
     let coupled = rec.messages.iter().any(|m| m.topic == Topic::SetupBridge);
     if let (true, Some(last)) = (coupled, trace.out.last()) {
-        metrics.insert("reflected_energy_fraction".into(), json!(last.energy.total() / e0));
+        metrics.insert(
+            "reflected_energy_fraction".into(),
+            json!(last.energy.total() / e0),
+        );
         metrics.insert("md_energy_initial".into(), json!(e0));
         metrics.insert("md_energy_final".into(), json!(last.energy.total()));
     }

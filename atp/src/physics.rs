@@ -20,17 +20,29 @@ use bridge::projection::Projection;
 use bridge::thk::{HalfLattice, KernelForm, NearField, ThkHistory, ThkKernel};
 use bus::{Outgoing, Participant, ParticipantError};
 use continuum::integrate::{accelerations, advance, ContinuumState};
-use continuum::{GaussQuadrature, LinearElastic1d, ParticleSet, RkpmBar, ShapeFunctions, ShapeTable};
+use continuum::{
+    GaussQuadrature, LinearElastic1d, ParticleSet, RkpmBar, ShapeFunctions, ShapeTable,
+};
 use schemas::{
-    decode, encode, BoundaryKind, Coarse, Correction, Envelope, KernelKind, MdBc, MdEnergy, MdOut, Role,
-    SetupBridge, SetupContinuum, SetupMd, Topic,
+    decode, encode, BoundaryKind, Coarse, Correction, Envelope, KernelKind, MdBc, MdEnergy, MdOut,
+    Role, SetupBridge, SetupContinuum, SetupMd, Topic,
 };
 
 type PResult<T> = Result<T, ParticipantError>;
 
-fn msg<T: serde::Serialize>(topic: Topic, run_id: &str, sender: Role, step: u64, time: f64, body: &T) -> PResult<Outgoing> {
+fn msg<T: serde::Serialize>(
+    topic: Topic,
+    run_id: &str,
+    sender: Role,
+    step: u64,
+    time: f64,
+    body: &T,
+) -> PResult<Outgoing> {
     let env = Envelope::new(topic, run_id, sender, step, time);
-    Ok(Outgoing { topic, bytes: encode(topic, &env, body)? })
+    Ok(Outgoing {
+        topic,
+        bytes: encode(topic, &env, body)?,
+    })
 }
 
 /// The chain's pair potential.
@@ -39,7 +51,9 @@ pub fn potential(scene: &Scene) -> Result<PairStyle, SceneError> {
     let e = |e: atomistic::AtomisticError| SceneError(format!("key `md.potential`: {e}"));
     Ok(match p.style {
         PotentialStyle::Harmonic => PairStyle::Harmonic(Harmonic::new(p.k, p.r0).map_err(e)?),
-        PotentialStyle::Lj => PairStyle::LennardJones(LennardJones::new(p.epsilon, p.sigma).map_err(e)?),
+        PotentialStyle::Lj => {
+            PairStyle::LennardJones(LennardJones::new(p.epsilon, p.sigma).map_err(e)?)
+        }
         PotentialStyle::Morse => PairStyle::Morse(Morse::new(p.d0, p.alpha, p.r0).map_err(e)?),
     })
 }
@@ -65,15 +79,20 @@ pub fn build_bar(scene: &Scene, exclude_md: bool) -> Result<RkpmBar<LinearElasti
     let particles = ParticleSet::uniform_1d(c.x_min, c.x_max, c.spacing, c.support_factor)
         .map_err(|x| e("continuum.spacing", &x))?;
     let (lo, hi) = (scene.md.first as f64 * a, scene.md.last as f64 * a);
-    let breaks: Vec<f64> = (0..particles.len()).map(|i| particles.position(i)[0]).collect();
+    let breaks: Vec<f64> = (0..particles.len())
+        .map(|i| particles.position(i)[0])
+        .collect();
     let radius = c.support_factor * c.spacing;
     let breaks = GaussQuadrature::refine_near(&breaks, &[c.x_min, c.x_max, lo, hi], radius, 4);
     let exclude = if exclude_md { vec![(lo, hi)] } else { vec![] };
-    let stiff = GaussQuadrature::cells_1d(&breaks, c.gauss, &exclude).map_err(|x| e("continuum.gauss", &x))?;
-    let mass = GaussQuadrature::cells_1d(&breaks, c.gauss, &[]).map_err(|x| e("continuum.gauss", &x))?;
+    let stiff = GaussQuadrature::cells_1d(&breaks, c.gauss, &exclude)
+        .map_err(|x| e("continuum.gauss", &x))?;
+    let mass =
+        GaussQuadrature::cells_1d(&breaks, c.gauss, &[]).map_err(|x| e("continuum.gauss", &x))?;
     let k = linear_k(scene)?;
     let material = LinearElastic1d::new(k * a).map_err(|x| e("md.potential", &x))?;
-    RkpmBar::new(particles, stiff, &mass, scene.md.mass / a, material).map_err(|x| e("continuum", &x))
+    RkpmBar::new(particles, stiff, &mass, scene.md.mass / a, material)
+        .map_err(|x| e("continuum", &x))
 }
 
 /// The THK kernel of the scene (for `boundary.type = "thk"`).
@@ -82,7 +101,11 @@ pub fn build_kernel(scene: &Scene) -> Result<ThkKernel, SceneError> {
     let k = linear_k(scene)?;
     let m = scene.md.mass;
     let dt = scene.md_dt();
-    let t_c = if b.t_c > 0.0 { b.t_c } else { scene.time.dt * scene.time.steps as f64 };
+    let t_c = if b.t_c > 0.0 {
+        b.t_c
+    } else {
+        scene.time.dt * scene.time.steps as f64
+    };
     let form = match b.form {
         FormType::Velocity => KernelForm::Velocity,
         FormType::Displacement => KernelForm::Displacement,
@@ -93,7 +116,9 @@ pub fn build_kernel(scene: &Scene) -> Result<ThkKernel, SceneError> {
         KernelType::Numeric => ThkKernel::numeric(&HalfLattice::chain(m, k), dt, t_c, form),
     }
     .map_err(|e| SceneError(format!("key `boundary`: {e}")))?;
-    kernel.validate().map_err(|e| SceneError(format!("keys `boundary.form`/`boundary.t_c` = {t_c}: {e}")))?;
+    kernel
+        .validate()
+        .map_err(|e| SceneError(format!("keys `boundary.form`/`boundary.t_c` = {t_c}: {e}")))?;
     Ok(kernel)
 }
 
@@ -102,9 +127,12 @@ pub fn build_kernel(scene: &Scene) -> Result<ThkKernel, SceneError> {
 pub fn check_stability(scene: &Scene) -> Result<(), SceneError> {
     let k = linear_k(scene)?;
     if !(k.is_finite() && k > 0.0) {
-        return Err(SceneError(format!("key `md.potential`: φ''(a) = {k}: the chain is not stable at a")));
+        return Err(SceneError(format!(
+            "key `md.potential`: φ''(a) = {k}: the chain is not stable at a"
+        )));
     }
-    let md_limit = atomistic::linear::stable_dt(k, scene.md.mass).map_err(|e| SceneError(format!("key `md`: {e}")))?;
+    let md_limit = atomistic::linear::stable_dt(k, scene.md.mass)
+        .map_err(|e| SceneError(format!("key `md`: {e}")))?;
     if scene.md_dt() >= md_limit {
         return Err(SceneError(format!(
             "key `md.n_sub` = {}: MD step δt = Δt/n_sub = {:.4} is not below the velocity-Verlet limit {:.4} (2/ω_max)",
@@ -137,10 +165,16 @@ pub fn packet(scene: &Scene, x: f64) -> f64 {
     if xi.abs() > 5.0 * p.sigma {
         return 0.0;
     }
-    let h = if p.wavelength > 0.0 { p.wavelength } else { p.sigma / 4.0 };
+    let h = if p.wavelength > 0.0 {
+        p.wavelength
+    } else {
+        p.sigma / 4.0
+    };
     let amp = p.amplitude;
     let uc = amp * (-25f64).exp();
-    a * amp / (amp - uc) * (1.0 + p.modulation * (2.0 * std::f64::consts::PI * xi / h).cos()) * (amp * (-(xi / p.sigma).powi(2)).exp() - uc)
+    a * amp / (amp - uc)
+        * (1.0 + p.modulation * (2.0 * std::f64::consts::PI * xi / h).cos())
+        * (amp * (-(xi / p.sigma).powi(2)).exp() - uc)
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -204,26 +238,51 @@ impl Participant for ContinuumProc {
             dt: self.dt,
             steps: self.steps,
         };
-        Ok(vec![msg(Topic::SetupContinuum, &self.run_id, Role::Continuum, 0, 0.0, &body)?])
+        Ok(vec![msg(
+            Topic::SetupContinuum,
+            &self.run_id,
+            Role::Continuum,
+            0,
+            0.0,
+            &body,
+        )?])
     }
     fn handle(&mut self, topic: Topic, bytes: &[u8]) -> PResult<Vec<Outgoing>> {
         match topic {
             Topic::SetupBridge => {
                 let (_, s): (Envelope, SetupBridge) = decode(topic, &self.run_id, bytes)?;
                 let n = self.bar.len() as u32;
-                if let Some(bad) = s.projected_set.iter().chain(&s.force_set).chain(&s.coarse_set).find(|&&i| i >= n) {
-                    return Err(format!("setup/bridge names particle {bad}, the bar has {n}").into());
+                if let Some(bad) = s
+                    .projected_set
+                    .iter()
+                    .chain(&s.force_set)
+                    .chain(&s.coarse_set)
+                    .find(|&&i| i >= n)
+                {
+                    return Err(
+                        format!("setup/bridge names particle {bad}, the bar has {n}").into(),
+                    );
                 }
                 self.setup = Some(s);
                 Ok(vec![])
             }
             Topic::Correction => {
                 let (env, c): (Envelope, Correction) = decode(topic, &self.run_id, bytes)?;
-                let s = self.setup.as_ref().ok_or("correction before setup/bridge")?;
+                let s = self
+                    .setup
+                    .as_ref()
+                    .ok_or("correction before setup/bridge")?;
                 if env.step != self.next {
-                    return Err(format!("correction for step {} while at step {}", env.step, self.next).into());
+                    return Err(format!(
+                        "correction for step {} while at step {}",
+                        env.step, self.next
+                    )
+                    .into());
                 }
-                if c.d.len() != s.projected_set.len() || c.v.len() != s.projected_set.len() || c.force.len() != s.force_set.len() {
+                if c.d.len() != s.projected_set.len()
+                    || c.v.len() != s.projected_set.len()
+                    || c.force.len() != s.force_set.len()
+                {
                     return Err("correction: array lengths do not match setup/bridge".into());
                 }
                 for (k, &i) in s.projected_set.iter().enumerate() {
@@ -249,8 +308,19 @@ impl Participant for ContinuumProc {
                     self.done = true;
                     return Ok(vec![]);
                 }
-                let vn: Vec<f64> = self.state.v_half.iter().zip(&self.state.a).map(|(v, a)| v + half * a).collect();
-                let pick = |x: &[f64]| s.coarse_set.iter().map(|&i| x[i as usize]).collect::<Vec<f64>>();
+                let vn: Vec<f64> = self
+                    .state
+                    .v_half
+                    .iter()
+                    .zip(&self.state.a)
+                    .map(|(v, a)| v + half * a)
+                    .collect();
+                let pick = |x: &[f64]| {
+                    s.coarse_set
+                        .iter()
+                        .map(|&i| x[i as usize])
+                        .collect::<Vec<f64>>()
+                };
                 let body = Coarse {
                     d: pick(&self.state.d),
                     v: pick(&vn),
@@ -261,7 +331,14 @@ impl Participant for ContinuumProc {
                     strain: self.bar.strain_energy(&self.state.d)?,
                 };
                 let n = self.next;
-                let out = msg(Topic::Coarse, &self.run_id, Role::Continuum, n, n as f64 * self.dt, &body)?;
+                let out = msg(
+                    Topic::Coarse,
+                    &self.run_id,
+                    Role::Continuum,
+                    n,
+                    n as f64 * self.dt,
+                    &body,
+                )?;
                 advance(&mut self.state, self.dt);
                 self.next += 1;
                 Ok(vec![out])
@@ -312,7 +389,11 @@ impl MdProc {
     pub fn new(scene: &Scene, run_id: &str) -> Result<MdProc, SceneError> {
         let a = scene.lattice_constant();
         let fullmd = scene.mode == Mode::Fullmd;
-        let kind = if fullmd { BoundaryType::Fixed } else { scene.boundary.kind };
+        let kind = if fullmd {
+            BoundaryType::Fixed
+        } else {
+            scene.boundary.kind
+        };
         let ng = if kind == BoundaryType::Free { 0 } else { 1 };
         let e = |x: atomistic::AtomisticError| SceneError(format!("key `md`: {x}"));
         let mut sys = System::chain_1d(&ChainSpec {
@@ -330,12 +411,17 @@ impl MdProc {
             let u = packet(scene, sys.x0[i]);
             sys.x[i] = sys.x0[i] + u;
         }
-        let (ghost, boundary) = if ng == 1 { (vec![0, n_real + 1], vec![1, n_real]) } else { (vec![], vec![]) };
+        let (ghost, boundary) = if ng == 1 {
+            (vec![0, n_real + 1], vec![1, n_real])
+        } else {
+            (vec![], vec![])
+        };
         let bonds = BondList::nearest_neighbour_chain(&sys, potential(scene)?).map_err(e)?;
         let mut forces = Forces::new(&sys);
         let units = atomistic_units(scene);
         let vv = VelocityVerlet::new(scene.md_dt(), units).map_err(e)?;
-        vv.init_forces(&mut sys, &bonds, Evaluate::ForcesAndEnergy, &mut forces).map_err(e)?;
+        vv.init_forces(&mut sys, &bonds, Evaluate::ForcesAndEnergy, &mut forces)
+            .map_err(e)?;
         Ok(MdProc {
             run_id: run_id.into(),
             schema_units: scene.units(),
@@ -383,30 +469,42 @@ impl MdProc {
         let mut fine = [0.0];
         let mut failure: Option<String> = None;
         for s in 1..=n_sub {
-            let eval = if s == n_sub { Evaluate::ForcesAndEnergy } else { Evaluate::Forces };
-            let (ghost, boundary, kind, near) = (&self.ghost, &self.boundary, self.kind, self.near.as_ref());
+            let eval = if s == n_sub {
+                Evaluate::ForcesAndEnergy
+            } else {
+                Evaluate::Forces
+            };
+            let (ghost, boundary, kind, near) =
+                (&self.ghost, &self.boundary, self.kind, self.near.as_ref());
             let ub = &mut u_boundary;
             let cur = &mut current;
             let fail = &mut failure;
             self.vv
-                .step(&mut self.sys, &self.bonds, &mut self.forces, eval, s, |_, sys| {
-                    for (i, (&g, &b)) in ghost.iter().zip(boundary).enumerate() {
-                        let u_b = sys.x[b] - sys.x0[b];
-                        ub[(s - 1) * nb + i] = u_b;
-                        let u_g = match (kind, bc, near) {
-                            (BoundaryType::Thk, Some(bc), Some(near)) => {
-                                cur[i][s - 1] = u_b - bc.boundary_coarse[(s - 1) * nb + i];
-                                let h = [bc.thk_history[(s - 1) * nb + i]];
-                                if let Err(e) = near.ghost_into(s, &cur[i], &h, &mut fine) {
-                                    *fail = Some(e.to_string());
+                .step(
+                    &mut self.sys,
+                    &self.bonds,
+                    &mut self.forces,
+                    eval,
+                    s,
+                    |_, sys| {
+                        for (i, (&g, &b)) in ghost.iter().zip(boundary).enumerate() {
+                            let u_b = sys.x[b] - sys.x0[b];
+                            ub[(s - 1) * nb + i] = u_b;
+                            let u_g = match (kind, bc, near) {
+                                (BoundaryType::Thk, Some(bc), Some(near)) => {
+                                    cur[i][s - 1] = u_b - bc.boundary_coarse[(s - 1) * nb + i];
+                                    let h = [bc.thk_history[(s - 1) * nb + i]];
+                                    if let Err(e) = near.ghost_into(s, &cur[i], &h, &mut fine) {
+                                        *fail = Some(e.to_string());
+                                    }
+                                    bc.ghost_coarse[(s - 1) * nb + i] + fine[0]
                                 }
-                                bc.ghost_coarse[(s - 1) * nb + i] + fine[0]
-                            }
-                            _ => 0.0,
-                        };
-                        sys.x[g] = sys.x0[g] + u_g;
-                    }
-                })
+                                _ => 0.0,
+                            };
+                            sys.x[g] = sys.x0[g] + u_g;
+                        }
+                    },
+                )
                 .map_err(|e| e.to_string())?;
             if let Some(f) = failure.take() {
                 return Err(f.into());
@@ -426,7 +524,14 @@ impl MdProc {
         };
         let n = self.next;
         self.next += 1;
-        msg(Topic::MdOut, &self.run_id, Role::Md, n, (n + 1) as f64 * self.dt, &body)
+        msg(
+            Topic::MdOut,
+            &self.run_id,
+            Role::Md,
+            n,
+            (n + 1) as f64 * self.dt,
+            &body,
+        )
     }
 }
 
@@ -435,7 +540,11 @@ impl Participant for MdProc {
         Role::Md
     }
     fn inputs(&self) -> Option<Vec<Topic>> {
-        Some(if self.fullmd { vec![] } else { vec![Topic::SetupBridge, Topic::MdBc] })
+        Some(if self.fullmd {
+            vec![]
+        } else {
+            vec![Topic::SetupBridge, Topic::MdBc]
+        })
     }
     fn outputs(&self) -> Vec<Topic> {
         vec![Topic::SetupMd, Topic::MdOut]
@@ -449,7 +558,11 @@ impl Participant for MdProc {
             atom_id: self.real.clone().map(|i| self.sys.id[i]).collect(),
             x0: self.flat(|i| self.sys.x0[i]),
             mass: self.flat(|i| self.sys.mass[i]),
-            boundary: self.boundary.iter().map(|&b| (b - self.real.start) as u32).collect(),
+            boundary: self
+                .boundary
+                .iter()
+                .map(|&b| (b - self.real.start) as u32)
+                .collect(),
             ghost_x0: self.ghost.iter().map(|&g| self.sys.x0[g]).collect(),
             dt: self.vv.dt,
             n_sub: self.n_sub as u32,
@@ -459,7 +572,14 @@ impl Participant for MdProc {
             v0: self.flat(|i| self.sys.v[i]),
             f0_interior: self.flat(|i| self.forces.interior[i]),
         };
-        Ok(vec![msg(Topic::SetupMd, &self.run_id, Role::Md, 0, 0.0, &body)?])
+        Ok(vec![msg(
+            Topic::SetupMd,
+            &self.run_id,
+            Role::Md,
+            0,
+            0.0,
+            &body,
+        )?])
     }
     fn tick(&mut self) -> PResult<Option<Vec<Outgoing>>> {
         if !self.fullmd || !self.setup_sent || self.next >= self.steps {
@@ -475,9 +595,16 @@ impl Participant for MdProc {
                 if s.boundary == BoundaryKind::Thk {
                     let nf = &s.near_field;
                     if nf.n_ghost != 1 || nf.n_boundary != 1 || nf.coeffs.len() != self.n_sub {
-                        return Err("setup/bridge: the near field does not match n_sub or the chain".into());
+                        return Err(
+                            "setup/bridge: the near field does not match n_sub or the chain".into(),
+                        );
                     }
-                    self.near = Some(NearField { n_ghost: 1, n_boundary: 1, n_sub: self.n_sub, coeffs: nf.coeffs.clone() });
+                    self.near = Some(NearField {
+                        n_ghost: 1,
+                        n_boundary: 1,
+                        n_sub: self.n_sub,
+                        coeffs: nf.coeffs.clone(),
+                    });
                 }
                 self.have_setup = true;
                 Ok(vec![])
@@ -488,13 +615,19 @@ impl Participant for MdProc {
                     return Err("md_bc before setup/bridge".into());
                 }
                 if env.step != self.next {
-                    return Err(format!("md_bc for step {} while at step {}", env.step, self.next).into());
+                    return Err(
+                        format!("md_bc for step {} while at step {}", env.step, self.next).into(),
+                    );
                 }
                 let want = self.n_sub * self.ghost.len();
                 if self.kind == BoundaryType::Thk
-                    && (bc.ghost_coarse.len() != want || bc.boundary_coarse.len() != want || bc.thk_history.len() != want)
+                    && (bc.ghost_coarse.len() != want
+                        || bc.boundary_coarse.len() != want
+                        || bc.thk_history.len() != want)
                 {
-                    return Err(format!("md_bc: arrays must hold n_sub × ghosts = {want} values").into());
+                    return Err(
+                        format!("md_bc: arrays must hold n_sub × ghosts = {want} values").into(),
+                    );
                 }
                 let ub = self.run_step(Some(&bc))?;
                 Ok(vec![self.out_message(ub)?])
@@ -555,7 +688,11 @@ fn berr(e: impl std::fmt::Display) -> ParticipantError {
 impl BridgeProc {
     /// A bridge for the scene's boundary condition.
     pub fn new(scene: &Scene, run_id: &str) -> Result<BridgeProc, SceneError> {
-        let kernel = if scene.boundary.kind == BoundaryType::Thk { Some(build_kernel(scene)?) } else { None };
+        let kernel = if scene.boundary.kind == BoundaryType::Thk {
+            Some(build_kernel(scene)?)
+        } else {
+            None
+        };
         Ok(BridgeProc {
             run_id: run_id.into(),
             kind: scene.boundary.kind,
@@ -579,18 +716,30 @@ impl BridgeProc {
         let particles = ParticleSet::new(1, sc.x.clone(), sc.support.clone()).map_err(berr)?;
         let n_particles = particles.len();
         let atoms = ShapeFunctions::evaluate(&particles, &sm.x0, false).map_err(berr)?;
-        let ghost_table = ShapeFunctions::evaluate(&particles, &sm.ghost_x0, false).map_err(berr)?;
+        let ghost_table =
+            ShapeFunctions::evaluate(&particles, &sm.ghost_x0, false).map_err(berr)?;
         let bx: Vec<f64> = sm.boundary.iter().map(|&b| sm.x0[b as usize]).collect();
         let boundary_table = ShapeFunctions::evaluate(&particles, &bx, false).map_err(berr)?;
-        let (lo, hi) = sm.x0.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
+        let (lo, hi) = sm
+            .x0
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                (l.min(x), h.max(x))
+            });
         let projected: Vec<u32> = (0..n_particles)
             .filter(|&i| sc.x[i] - sc.support[i] >= lo && sc.x[i] + sc.support[i] <= hi)
             .map(|i| i as u32)
             .collect();
-        let projection = Projection::new(atoms.clone(), &sm.mass, &projected, n_particles).map_err(berr)?;
+        let projection =
+            Projection::new(atoms.clone(), &sm.mass, &projected, n_particles).map_err(berr)?;
         let overlap = OverlapForce::new(atoms.clone()).map_err(berr)?;
-        let mut coarse_set: Vec<u32> =
-            atoms.index.iter().chain(&ghost_table.index).chain(&boundary_table.index).copied().collect();
+        let mut coarse_set: Vec<u32> = atoms
+            .index
+            .iter()
+            .chain(&ghost_table.index)
+            .chain(&boundary_table.index)
+            .copied()
+            .collect();
         coarse_set.sort_unstable();
         coarse_set.dedup();
         let n_sub = sm.n_sub as usize;
@@ -608,7 +757,12 @@ impl BridgeProc {
                     coeffs: nf.coeffs,
                 }
             }
-            _ => schemas::NearField { form: schemas::KernelForm::Velocity, n_ghost: 0, n_boundary: 0, coeffs: vec![] },
+            _ => schemas::NearField {
+                form: schemas::KernelForm::Velocity,
+                n_ghost: 0,
+                n_boundary: 0,
+                coeffs: vec![],
+            },
         };
         let setup = SetupBridge {
             coarse_set: coarse_set.clone(),
@@ -649,7 +803,14 @@ impl BridgeProc {
         let corr = c.correction(&u0, &v0, &f0, false)?;
         self.c = Some(c);
         Ok(vec![
-            msg(Topic::SetupBridge, &self.run_id, Role::Bridge, 0, 0.0, &setup)?,
+            msg(
+                Topic::SetupBridge,
+                &self.run_id,
+                Role::Bridge,
+                0,
+                0.0,
+                &setup,
+            )?,
             msg(Topic::Correction, &self.run_id, Role::Bridge, 0, 0.0, &corr)?,
         ])
     }
@@ -658,11 +819,22 @@ impl BridgeProc {
 impl Coupling {
     /// Projection of the atoms onto the projected set and the overlap force, with the non-projected
     /// particles' coefficients predicted to the end of the step (`advance`) or as they are.
-    fn correction(&mut self, u: &[f64], v: &[f64], f: &[f64], advance: bool) -> PResult<Correction> {
+    fn correction(
+        &mut self,
+        u: &[f64],
+        v: &[f64],
+        f: &[f64],
+        advance: bool,
+    ) -> PResult<Correction> {
         let dt = self.dt;
         let (d_pred, v_pred): (Vec<f64>, Vec<f64>) = if advance {
             (0..self.n_particles)
-                .map(|i| (self.d[i] + dt * self.v[i] + 0.5 * dt * dt * self.a[i], self.v[i] + dt * self.a[i]))
+                .map(|i| {
+                    (
+                        self.d[i] + dt * self.v[i] + 0.5 * dt * dt * self.a[i],
+                        self.v[i] + dt * self.a[i],
+                    )
+                })
                 .unzip()
         } else {
             (self.d.clone(), self.v.clone())
@@ -670,13 +842,25 @@ impl Coupling {
         let np = self.projected.len();
         let mut wd = vec![0.0; np];
         let mut wv = vec![0.0; np];
-        self.projection.unprojected(&d_pred, &mut self.scratch_r).map_err(berr)?;
-        self.projection.project(u, &self.scratch_r, &mut wd).map_err(berr)?;
-        self.projection.unprojected(&v_pred, &mut self.scratch_r).map_err(berr)?;
-        self.projection.project(v, &self.scratch_r, &mut wv).map_err(berr)?;
+        self.projection
+            .unprojected(&d_pred, &mut self.scratch_r)
+            .map_err(berr)?;
+        self.projection
+            .project(u, &self.scratch_r, &mut wd)
+            .map_err(berr)?;
+        self.projection
+            .unprojected(&v_pred, &mut self.scratch_r)
+            .map_err(berr)?;
+        self.projection
+            .project(v, &self.scratch_r, &mut wv)
+            .map_err(berr)?;
         let mut force = vec![0.0; self.overlap.particles().len()];
         self.overlap.apply(f, &mut force).map_err(berr)?;
-        Ok(Correction { d: wd, v: wv, force })
+        Ok(Correction {
+            d: wd,
+            v: wv,
+            force,
+        })
     }
 }
 
@@ -685,7 +869,12 @@ impl Participant for BridgeProc {
         Role::Bridge
     }
     fn inputs(&self) -> Option<Vec<Topic>> {
-        Some(vec![Topic::SetupContinuum, Topic::SetupMd, Topic::Coarse, Topic::MdOut])
+        Some(vec![
+            Topic::SetupContinuum,
+            Topic::SetupMd,
+            Topic::Coarse,
+            Topic::MdOut,
+        ])
     }
     fn outputs(&self) -> Vec<Topic> {
         vec![Topic::SetupBridge, Topic::MdBc, Topic::Correction]
@@ -709,11 +898,18 @@ impl Participant for BridgeProc {
                 let (env, m): (Envelope, Coarse) = decode(topic, &self.run_id, bytes)?;
                 let c = self.c.as_mut().ok_or("coarse before both setups")?;
                 if env.step != self.next_coarse {
-                    return Err(format!("coarse for step {} while at step {}", env.step, self.next_coarse).into());
+                    return Err(format!(
+                        "coarse for step {} while at step {}",
+                        env.step, self.next_coarse
+                    )
+                    .into());
                 }
                 let n = c.coarse_set.len();
                 if m.d.len() != n || m.v.len() != n || m.a.len() != n {
-                    return Err(format!("coarse: arrays must hold the {n} particles of the coarse set").into());
+                    return Err(format!(
+                        "coarse: arrays must hold the {n} particles of the coarse set"
+                    )
+                    .into());
                 }
                 for (k, &i) in c.coarse_set.iter().enumerate() {
                     let i = i as usize;
@@ -724,7 +920,9 @@ impl Participant for BridgeProc {
                 let nb = c.u_b0.len();
                 let n_sub = c.n_sub;
                 let mut ghost_coarse = vec![0.0; n_sub * nb];
-                c.ghost_field.trajectory_into(&c.d, &c.v, &c.a, c.md_dt, n_sub, &mut ghost_coarse).map_err(berr)?;
+                c.ghost_field
+                    .trajectory_into(&c.d, &c.v, &c.a, c.md_dt, n_sub, &mut ghost_coarse)
+                    .map_err(berr)?;
                 c.boundary_field
                     .trajectory_into(&c.d, &c.v, &c.a, c.md_dt, n_sub, &mut c.boundary_coarse)
                     .map_err(berr)?;
@@ -733,9 +931,12 @@ impl Participant for BridgeProc {
                     if c.histories.is_empty() {
                         // Fine-scale part of the boundary atoms at t_0.
                         let mut ubar = vec![0.0; nb];
-                        c.boundary_table.interpolate(&c.d, 1, &mut ubar).ok_or("boundary table")?;
+                        c.boundary_table
+                            .interpolate(&c.d, 1, &mut ubar)
+                            .ok_or("boundary table")?;
                         for i in 0..nb {
-                            c.histories.push(ThkHistory::new(k, &[c.u_b0[i] - ubar[i]]).map_err(berr)?);
+                            c.histories
+                                .push(ThkHistory::new(k, &[c.u_b0[i] - ubar[i]]).map_err(berr)?);
                         }
                     }
                     for (i, h) in c.histories.iter().enumerate() {
@@ -746,8 +947,20 @@ impl Participant for BridgeProc {
                     }
                 }
                 self.next_coarse += 1;
-                let body = MdBc { ghost_coarse, boundary_coarse: c.boundary_coarse.clone(), thk_history, lambda: vec![] };
-                Ok(vec![msg(Topic::MdBc, &self.run_id, Role::Bridge, env.step, env.time, &body)?])
+                let body = MdBc {
+                    ghost_coarse,
+                    boundary_coarse: c.boundary_coarse.clone(),
+                    thk_history,
+                    lambda: vec![],
+                };
+                Ok(vec![msg(
+                    Topic::MdBc,
+                    &self.run_id,
+                    Role::Bridge,
+                    env.step,
+                    env.time,
+                    &body,
+                )?])
             }
             Topic::MdOut => {
                 let (env, m): (Envelope, MdOut) = decode(topic, &self.run_id, bytes)?;
@@ -774,7 +987,14 @@ impl Participant for BridgeProc {
                     self.done = true;
                 }
                 let n = self.next_out;
-                Ok(vec![msg(Topic::Correction, &self.run_id, Role::Bridge, n, n as f64 * c.dt, &corr)?])
+                Ok(vec![msg(
+                    Topic::Correction,
+                    &self.run_id,
+                    Role::Bridge,
+                    n,
+                    n as f64 * c.dt,
+                    &corr,
+                )?])
             }
             other => Err(format!("bridge does not take {other}").into()),
         }
@@ -788,7 +1008,11 @@ impl Participant for BridgeProc {
 }
 
 /// The participant of `role` for a scene.
-pub fn participant(scene: &Scene, role: Role, run_id: &str) -> Result<Box<dyn Participant + Send>, SceneError> {
+pub fn participant(
+    scene: &Scene,
+    role: Role,
+    run_id: &str,
+) -> Result<Box<dyn Participant + Send>, SceneError> {
     Ok(match role {
         Role::Continuum => Box::new(ContinuumProc::new(scene, run_id)?),
         Role::Md => Box::new(MdProc::new(scene, run_id)?),

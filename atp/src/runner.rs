@@ -20,11 +20,20 @@ pub fn all_roles(scene: &Scene) -> Vec<Role> {
 }
 
 fn loop_config(scene: &Scene, run_id: &str) -> LoopConfig {
-    LoopConfig { run_id: run_id.into(), roles: all_roles(scene), timeout: Duration::from_secs_f64(scene.bus.timeout_s) }
+    LoopConfig {
+        run_id: run_id.into(),
+        roles: all_roles(scene),
+        timeout: Duration::from_secs_f64(scene.bus.timeout_s),
+    }
 }
 
 /// The recorder of a run.
-pub fn recorder(scene: &Scene, scene_text: &str, run_id: &str, path: &Path) -> Result<Recorder, String> {
+pub fn recorder(
+    scene: &Scene,
+    scene_text: &str,
+    run_id: &str,
+    path: &Path,
+) -> Result<Recorder, String> {
     let mut metadata = BTreeMap::new();
     metadata.insert("scene_hash".into(), scene_hash(scene_text));
     Recorder::create(RecorderConfig {
@@ -32,7 +41,11 @@ pub fn recorder(scene: &Scene, scene_text: &str, run_id: &str, path: &Path) -> R
         run_id: run_id.into(),
         roles: scene.roles(),
         scene: scene_text.into(),
-        clock: if scene.roles().contains(&Role::Continuum) { Topic::Coarse } else { Topic::MdOut },
+        clock: if scene.roles().contains(&Role::Continuum) {
+            Topic::Coarse
+        } else {
+            Topic::MdOut
+        },
         flush_every: scene.bus.flush_every,
         metadata,
     })
@@ -50,7 +63,12 @@ pub fn scene_hash(text: &str) -> String {
 }
 
 /// Runs every role of the scene and the recorder in this process over the in-memory transport.
-pub fn run_in_memory(scene: &Scene, scene_text: &str, run_id: &str, mcap: &Path) -> Result<(), String> {
+pub fn run_in_memory(
+    scene: &Scene,
+    scene_text: &str,
+    run_id: &str,
+    mcap: &Path,
+) -> Result<(), String> {
     let bus = MemoryBus::new();
     let cfg = loop_config(scene, run_id);
     let mut parts: Vec<Box<dyn Participant + Send>> = Vec::new();
@@ -58,17 +76,28 @@ pub fn run_in_memory(scene: &Scene, scene_text: &str, run_id: &str, mcap: &Path)
         parts.push(participant(scene, r, run_id).map_err(|e| e.to_string())?);
     }
     parts.push(Box::new(recorder(scene, scene_text, run_id, mcap)?));
-    let endpoints: Vec<_> = parts.iter().map(|p| bus.endpoint(p.role(), p.inputs())).collect();
+    let endpoints: Vec<_> = parts
+        .iter()
+        .map(|p| bus.endpoint(p.role(), p.inputs()))
+        .collect();
     let results: Vec<Result<LoopStats, String>> = std::thread::scope(|s| {
         let handles: Vec<_> = parts
             .into_iter()
             .zip(endpoints)
             .map(|(mut p, mut t)| {
                 let cfg = cfg.clone();
-                s.spawn(move || run_participant(p.as_mut(), &mut t, &cfg).map_err(|e| e.to_string()))
+                s.spawn(move || {
+                    run_participant(p.as_mut(), &mut t, &cfg).map_err(|e| e.to_string())
+                })
             })
             .collect();
-        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err("a participant panicked".into()))).collect()
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err("a participant panicked".into()))
+            })
+            .collect()
     });
     for r in results {
         r?;
@@ -78,7 +107,14 @@ pub fn run_in_memory(scene: &Scene, scene_text: &str, run_id: &str, mcap: &Path)
 
 /// Runs one role as this process over Zenoh. The recorder listens on `endpoint`; the others connect to
 /// it and listen on an ephemeral loopback port.
-pub fn run_role(scene: &Scene, scene_text: &str, role: Role, run_id: &str, endpoint: &str, out: &Path) -> Result<LoopStats, String> {
+pub fn run_role(
+    scene: &Scene,
+    scene_text: &str,
+    role: Role,
+    run_id: &str,
+    endpoint: &str,
+    out: &Path,
+) -> Result<LoopStats, String> {
     let mut p: Box<dyn Participant> = match role {
         Role::Record => Box::new(recorder(scene, scene_text, run_id, out)?),
         r => participant(scene, r, run_id).map_err(|e| e.to_string())?,
@@ -86,7 +122,10 @@ pub fn run_role(scene: &Scene, scene_text: &str, role: Role, run_id: &str, endpo
     let (listen, connect) = if role == Role::Record {
         (vec![endpoint.to_string()], vec![])
     } else {
-        (vec!["tcp/127.0.0.1:0".to_string()], vec![endpoint.to_string()])
+        (
+            vec!["tcp/127.0.0.1:0".to_string()],
+            vec![endpoint.to_string()],
+        )
     };
     let mut t = ZenohTransport::open(&ZenohOptions {
         run_id: run_id.into(),

@@ -215,17 +215,32 @@ impl Default for Scene {
 }
 impl Default for TimeKeys {
     fn default() -> Self {
-        TimeKeys { dt: 1.0, steps: 400 }
+        TimeKeys {
+            dt: 1.0,
+            steps: 400,
+        }
     }
 }
 impl Default for ContinuumKeys {
     fn default() -> Self {
-        ContinuumKeys { x_min: -300.0, x_max: 300.0, spacing: 5.0, support_factor: 2.0, gauss: 5 }
+        ContinuumKeys {
+            x_min: -300.0,
+            x_max: 300.0,
+            spacing: 5.0,
+            support_factor: 2.0,
+            gauss: 5,
+        }
     }
 }
 impl Default for MdKeys {
     fn default() -> Self {
-        MdKeys { first: -100, last: 100, mass: 1.0, n_sub: 20, potential: PotentialKeys::default() }
+        MdKeys {
+            first: -100,
+            last: 100,
+            mass: 1.0,
+            n_sub: 20,
+            potential: PotentialKeys::default(),
+        }
     }
 }
 impl Default for PotentialKeys {
@@ -243,17 +258,31 @@ impl Default for PotentialKeys {
 }
 impl Default for BoundaryKeys {
     fn default() -> Self {
-        BoundaryKeys { kind: BoundaryType::Thk, kernel: KernelType::Exact, form: FormType::Velocity, t_c: 0.0 }
+        BoundaryKeys {
+            kind: BoundaryType::Thk,
+            kernel: KernelType::Exact,
+            form: FormType::Velocity,
+            t_c: 0.0,
+        }
     }
 }
 impl Default for PacketKeys {
     fn default() -> Self {
-        PacketKeys { amplitude: 0.15, sigma: 15.0, wavelength: 0.0, modulation: 0.1, center: 0.0 }
+        PacketKeys {
+            amplitude: 0.15,
+            sigma: 15.0,
+            wavelength: 0.0,
+            modulation: 0.1,
+            center: 0.0,
+        }
     }
 }
 impl Default for BusKeys {
     fn default() -> Self {
-        BusKeys { timeout_s: 60.0, flush_every: 10 }
+        BusKeys {
+            timeout_s: 60.0,
+            flush_every: 10,
+        }
     }
 }
 
@@ -283,9 +312,11 @@ fn parse_value(v: &str) -> toml::Value {
 
 /// Applies one `key=value` override to a TOML table.
 pub fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), SceneError> {
-    let (key, value) = set
-        .split_once('=')
-        .ok_or_else(|| err(format!("--set {set}: expected key=value (e.g. --set boundary.type=fixed)")))?;
+    let (key, value) = set.split_once('=').ok_or_else(|| {
+        err(format!(
+            "--set {set}: expected key=value (e.g. --set boundary.type=fixed)"
+        ))
+    })?;
     let key = key.trim();
     if key.is_empty() || key.split('.').any(|p| p.is_empty()) {
         return Err(err(format!("--set {set}: malformed key `{key}`")));
@@ -293,10 +324,17 @@ pub fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), SceneError> {
     let parts: Vec<&str> = key.split('.').collect();
     let mut t = table;
     for p in &parts[..parts.len() - 1] {
-        let e = t.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        t = e.as_table_mut().ok_or_else(|| err(format!("--set {set}: `{p}` is not a table")))?;
+        let e = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = e
+            .as_table_mut()
+            .ok_or_else(|| err(format!("--set {set}: `{p}` is not a table")))?;
     }
-    t.insert(parts[parts.len() - 1].to_string(), parse_value(value.trim()));
+    t.insert(
+        parts[parts.len() - 1].to_string(),
+        parse_value(value.trim()),
+    );
     Ok(())
 }
 
@@ -316,14 +354,17 @@ fn from_table(table: toml::Table, origin: &str) -> Result<Scene, SceneError> {
 
 /// Loads a scene file with `--set` overrides and validates it.
 pub fn load(path: &Path, sets: &[String]) -> Result<Scene, SceneError> {
-    let text = std::fs::read_to_string(path).map_err(|e| err(format!("{}: {e}", path.display())))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| err(format!("{}: {e}", path.display())))?;
     load_str(&text, &path.display().to_string(), sets)
 }
 
 /// [`load`] from text; `origin` names the source in errors.
 pub fn load_str(text: &str, origin: &str, sets: &[String]) -> Result<Scene, SceneError> {
     let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-        let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+        let line = e
+            .span()
+            .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
         let msg = e.message().replace('\n', " ");
         match line {
             Some(l) => err(format!("{origin}:{l}: {msg}")),
@@ -346,8 +387,15 @@ pub fn load_str(text: &str, origin: &str, sets: &[String]) -> Result<Scene, Scen
 fn locate(e: SceneError, text: &str, origin: &str) -> SceneError {
     // serde reports "unknown field `name`"; the key path tells the table.
     let msg = e.0.clone();
-    let name = msg.split("unknown field `").nth(1).and_then(|s| s.split('`').next());
-    let key = msg.split("key `").nth(1).and_then(|s| s.split('`').next()).map(|k| k.rsplit('.').next().unwrap_or(k).to_string());
+    let name = msg
+        .split("unknown field `")
+        .nth(1)
+        .and_then(|s| s.split('`').next());
+    let key = msg
+        .split("key `")
+        .nth(1)
+        .and_then(|s| s.split('`').next())
+        .map(|k| k.rsplit('.').next().unwrap_or(k).to_string());
     let wanted = name.map(|s| s.to_string()).or(key);
     if let Some(w) = wanted {
         for (i, l) in text.lines().enumerate() {
@@ -403,7 +451,9 @@ impl Scene {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(err(format!("key `{name}` = {v}: must be a positive number")))
+                Err(err(format!(
+                    "key `{name}` = {v}: must be a positive number"
+                )))
             }
         };
         pos("time.dt", self.time.dt)?;
@@ -439,7 +489,10 @@ impl Scene {
         pos("packet.amplitude", self.packet.amplitude)?;
         pos("packet.sigma", self.packet.sigma)?;
         if self.packet.wavelength < 0.0 || !self.packet.wavelength.is_finite() {
-            return Err(err(format!("key `packet.wavelength` = {}: must be ≥ 0", self.packet.wavelength)));
+            return Err(err(format!(
+                "key `packet.wavelength` = {}: must be ≥ 0",
+                self.packet.wavelength
+            )));
         }
         let a = self.lattice_constant();
         let (lo, hi) = (self.md.first as f64 * a, self.md.last as f64 * a);
@@ -457,19 +510,29 @@ impl Scene {
             return Err(err("key `bus.flush_every` = 0: must be at least 1"));
         }
         if !(self.boundary.t_c.is_finite() && self.boundary.t_c >= 0.0) {
-            return Err(err(format!("key `boundary.t_c` = {}: must be ≥ 0 (0 = whole run)", self.boundary.t_c)));
+            return Err(err(format!(
+                "key `boundary.t_c` = {}: must be ≥ 0 (0 = whole run)",
+                self.boundary.t_c
+            )));
         }
         if self.mode == Mode::Coupled {
             let c = &self.continuum;
             pos("continuum.spacing", c.spacing)?;
             pos("continuum.support_factor", c.support_factor)?;
             if !(1..=8).contains(&c.gauss) {
-                return Err(err(format!("key `continuum.gauss` = {}: must be in 1..=8", c.gauss)));
+                return Err(err(format!(
+                    "key `continuum.gauss` = {}: must be in 1..=8",
+                    c.gauss
+                )));
             }
             if c.x_max <= c.x_min {
-                return Err(err("keys `continuum.x_min`/`continuum.x_max`: need x_min < x_max"));
+                return Err(err(
+                    "keys `continuum.x_min`/`continuum.x_max`: need x_min < x_max",
+                ));
             }
-            let on_grid = |x: f64| ((x - c.x_min) / c.spacing - ((x - c.x_min) / c.spacing).round()).abs() < 1e-9;
+            let on_grid = |x: f64| {
+                ((x - c.x_min) / c.spacing - ((x - c.x_min) / c.spacing).round()).abs() < 1e-9
+            };
             if !on_grid(lo) || !on_grid(hi) || lo - a < c.x_min || hi + a > c.x_max {
                 return Err(err(format!(
                     "keys `md.first`/`md.last`: the ends of Ω_md ({lo}, {hi}) must lie on particles of the bar \
@@ -500,14 +563,25 @@ mod tests {
     #[test]
     fn committed_scenes_load() {
         for f in ["chain1d.toml", "chain1d-fullmd.toml"] {
-            let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes").join(f);
+            let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../scenes")
+                .join(f);
             super::load(&p, &[]).unwrap_or_else(|e| panic!("{f}: {e}"));
         }
     }
 
     #[test]
     fn set_is_typed_by_the_schema() {
-        let s = load("", &["time.dt=0.5", "md.n_sub=10", "boundary.type=fixed", "packet.sigma=12"]).unwrap();
+        let s = load(
+            "",
+            &[
+                "time.dt=0.5",
+                "md.n_sub=10",
+                "boundary.type=fixed",
+                "packet.sigma=12",
+            ],
+        )
+        .unwrap();
         assert_eq!(s.time.dt, 0.5);
         assert_eq!(s.md.n_sub, 10);
         assert_eq!(s.boundary.kind, BoundaryType::Fixed);
@@ -521,14 +595,26 @@ mod tests {
     #[test]
     fn errors_name_the_key_in_one_line() {
         let cases: &[(&str, &[&str], &str)] = &[
-            ("[md]\nmasss = 1.0\n", &[], "t.toml:2: key `md.masss`: unknown field `masss`"),
+            (
+                "[md]\nmasss = 1.0\n",
+                &[],
+                "t.toml:2: key `md.masss`: unknown field `masss`",
+            ),
             ("", &["nosuch.key=1"], "unknown field `nosuch`"),
             ("", &["time.dt"], "expected key=value"),
             ("", &["=3"], "malformed key"),
             ("[md]\nmass = -1.0\n", &[], "key `md.mass` = -1"),
-            ("[time]\ndt = 8.0\n", &[], "key `time.dt` = 8: above the stable limit"),
+            (
+                "[time]\ndt = 8.0\n",
+                &[],
+                "key `time.dt` = 8: above the stable limit",
+            ),
             ("", &["md.n_sub=1"], "key `md.n_sub` = 1"),
-            ("", &["boundary.form=displacement", "boundary.t_c=3"], "boundary.t_c"),
+            (
+                "",
+                &["boundary.form=displacement", "boundary.t_c=3"],
+                "boundary.t_c",
+            ),
             ("", &["packet.sigma=30"], "outside Ω_md"),
             ("", &["md.first=-99"], "must lie on particles"),
             ("time = [\n", &[], "t.toml:1:"),

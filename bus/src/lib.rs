@@ -12,7 +12,9 @@ pub mod recorder;
 pub mod replay;
 pub mod zenoh_transport;
 
-pub use participant::{run_participant, LoopConfig, LoopStats, Outgoing, Participant, ParticipantError};
+pub use participant::{
+    run_participant, LoopConfig, LoopStats, Outgoing, Participant, ParticipantError,
+};
 
 use schemas::{Role, Topic};
 use std::time::Duration;

@@ -45,8 +45,16 @@ impl MemoryBus {
     pub fn endpoint(&self, role: Role, inputs: Option<Vec<Topic>>) -> MemoryTransport {
         let (tx, rx) = channel();
         let inputs = inputs.map(|v| v.into_iter().chain([Topic::CtlFinish]).collect());
-        self.members.lock().unwrap_or_else(|e| e.into_inner()).push(Member { role, inputs, tx });
-        MemoryTransport { role, bus: self.clone(), rx, finished: false }
+        self.members
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(Member { role, inputs, tx });
+        MemoryTransport {
+            role,
+            bus: self.clone(),
+            rx,
+            finished: false,
+        }
     }
 }
 
@@ -55,7 +63,10 @@ impl Transport for MemoryTransport {
         let members = self.bus.members.lock().unwrap_or_else(|e| e.into_inner());
         for r in roles {
             if !members.iter().any(|m| m.role == *r) {
-                return Err(BusError::Transport { role: self.role, reason: format!("no endpoint for role {r}") });
+                return Err(BusError::Transport {
+                    role: self.role,
+                    reason: format!("no endpoint for role {r}"),
+                });
             }
         }
         Ok(())
@@ -78,15 +89,19 @@ impl Transport for MemoryTransport {
     fn recv(&mut self, timeout: Duration) -> Result<(Topic, Vec<u8>), BusError> {
         match self.rx.recv_timeout(timeout) {
             Ok(Event::Msg(t, b)) => Ok((t, b)),
-            Ok(Event::Lost(peer)) => Err(BusError::PeerLost { role: self.role, peer }),
+            Ok(Event::Lost(peer)) => Err(BusError::PeerLost {
+                role: self.role,
+                peer,
+            }),
             Err(RecvTimeoutError::Timeout) => Err(BusError::Timeout {
                 role: self.role,
                 what: "the next message".into(),
                 secs: timeout.as_secs_f64(),
             }),
-            Err(RecvTimeoutError::Disconnected) => {
-                Err(BusError::Transport { role: self.role, reason: "bus closed".into() })
-            }
+            Err(RecvTimeoutError::Disconnected) => Err(BusError::Transport {
+                role: self.role,
+                reason: "bus closed".into(),
+            }),
         }
     }
 

@@ -63,7 +63,10 @@ pub struct LoopStats {
 }
 
 fn part_err(role: Role, e: ParticipantError) -> BusError {
-    BusError::Participant { role, reason: e.to_string() }
+    BusError::Participant {
+        role,
+        reason: e.to_string(),
+    }
 }
 
 fn publish_all(t: &mut dyn Transport, outs: Vec<Outgoing>) -> Result<(), BusError> {
@@ -73,10 +76,25 @@ fn publish_all(t: &mut dyn Transport, outs: Vec<Outgoing>) -> Result<(), BusErro
     Ok(())
 }
 
-fn diag(cfg: &LoopConfig, role: Role, step: u64, compute_s: f64, wait_s: f64) -> Result<Vec<u8>, BusError> {
+fn diag(
+    cfg: &LoopConfig,
+    role: Role,
+    step: u64,
+    compute_s: f64,
+    wait_s: f64,
+) -> Result<Vec<u8>, BusError> {
     let topic = Topic::Diag(role);
     let env = Envelope::new(topic, &cfg.run_id, role, step, 0.0);
-    encode(topic, &env, &Diag { step, compute_s, wait_s }).map_err(|source| BusError::Codec { role, source })
+    encode(
+        topic,
+        &env,
+        &Diag {
+            step,
+            compute_s,
+            wait_s,
+        },
+    )
+    .map_err(|source| BusError::Codec { role, source })
 }
 
 /// Runs `p` over `t` to the end of the run:
@@ -88,7 +106,11 @@ fn diag(cfg: &LoopConfig, role: Role, step: u64, compute_s: f64, wait_s: f64) ->
 ///    participant is finished.
 ///
 /// Every wait is bounded by `cfg.timeout`.
-pub fn run_participant(p: &mut dyn Participant, t: &mut dyn Transport, cfg: &LoopConfig) -> Result<LoopStats, BusError> {
+pub fn run_participant(
+    p: &mut dyn Participant,
+    t: &mut dyn Transport,
+    cfg: &LoopConfig,
+) -> Result<LoopStats, BusError> {
     let role = p.role();
     t.wait_ready(&cfg.roles, cfg.timeout)?;
     let t0 = Instant::now();
@@ -111,7 +133,10 @@ pub fn run_participant(p: &mut dyn Participant, t: &mut dyn Transport, cfg: &Loo
         let (topic, bytes) = t.recv(cfg.timeout)?;
         let wait = w0.elapsed().as_secs_f64();
         if topic == Topic::CtlFinish && role != Role::Record {
-            return Err(BusError::Participant { role, reason: "the recorder ended the run before this role finished".into() });
+            return Err(BusError::Participant {
+                role,
+                reason: "the recorder ended the run before this role finished".into(),
+            });
         }
         let step = peek_envelope(topic, &bytes).map(|e| e.step).unwrap_or(0);
         let c0 = Instant::now();
@@ -128,8 +153,13 @@ pub fn run_participant(p: &mut dyn Participant, t: &mut dyn Transport, cfg: &Loo
     stats.wall_s = t0.elapsed().as_secs_f64();
     if role != Role::Record {
         let env = Envelope::new(Topic::CtlDone, &cfg.run_id, role, p.steps_done(), 0.0);
-        let done = Done { steps: p.steps_done(), wall_s: stats.wall_s, compute_s: stats.compute_s };
-        let bytes = encode(Topic::CtlDone, &env, &done).map_err(|source| BusError::Codec { role, source })?;
+        let done = Done {
+            steps: p.steps_done(),
+            wall_s: stats.wall_s,
+            compute_s: stats.compute_s,
+        };
+        let bytes = encode(Topic::CtlDone, &env, &done)
+            .map_err(|source| BusError::Codec { role, source })?;
         t.publish(Topic::CtlDone, &bytes)?;
         loop {
             let (topic, _) = t.recv(cfg.timeout)?;

@@ -47,7 +47,10 @@ pub struct Recorder {
 }
 
 fn now_ns() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
 }
 
 const DIAG_JSON_SCHEMA: &str = r#"{"type":"object","properties":{"role":{"type":"string"},"step":{"type":"integer"},"compute_s":{"type":"number"},"wait_s":{"type":"number"}}}"#;
@@ -55,7 +58,8 @@ const DIAG_JSON_SCHEMA: &str = r#"{"type":"object","properties":{"role":{"type":
 impl Recorder {
     /// Creates the file and writes the header, metadata and scene attachment.
     pub fn create(cfg: RecorderConfig) -> Result<Recorder, ParticipantError> {
-        let file = File::create(&cfg.path).map_err(|e| format!("cannot create {}: {e}", cfg.path.display()))?;
+        let file = File::create(&cfg.path)
+            .map_err(|e| format!("cannot create {}: {e}", cfg.path.display()))?;
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile("atp")
@@ -65,8 +69,18 @@ impl Recorder {
         meta.insert("run_id".into(), cfg.run_id.clone());
         meta.insert("schema_version".into(), SCHEMA_VERSION.to_string());
         meta.insert("atp_version".into(), env!("CARGO_PKG_VERSION").into());
-        meta.insert("roles".into(), cfg.roles.iter().map(|r| r.name()).collect::<Vec<_>>().join(","));
-        writer.write_metadata(&mcap::records::Metadata { name: "atp".into(), metadata: meta })?;
+        meta.insert(
+            "roles".into(),
+            cfg.roles
+                .iter()
+                .map(|r| r.name())
+                .collect::<Vec<_>>()
+                .join(","),
+        );
+        writer.write_metadata(&mcap::records::Metadata {
+            name: "atp".into(),
+            metadata: meta,
+        })?;
         let t = now_ns();
         writer.attach(&mcap::Attachment {
             log_time: t,
@@ -84,17 +98,33 @@ impl Recorder {
             let mut m = BTreeMap::new();
             m.insert("schema".into(), t.schema_name().to_string());
             m.insert("schema_version".into(), SCHEMA_VERSION.to_string());
-            m.insert("codec".into(), "bincode 2.0.1 serde, standard config (varint, little endian)".into());
+            m.insert(
+                "codec".into(),
+                "bincode 2.0.1 serde, standard config (varint, little endian)".into(),
+            );
             channels.insert(t, writer.add_channel(sid, &t.path(), "bincode", &m)?);
         }
         let jsid = writer.add_schema("atp.Diag", "jsonschema", DIAG_JSON_SCHEMA.as_bytes())?;
         let mut json_channels = HashMap::new();
         for r in &cfg.roles {
-            let id = writer.add_channel(jsid, &format!("{}.json", Topic::Diag(*r).path()), "json", &BTreeMap::new())?;
+            let id = writer.add_channel(
+                jsid,
+                &format!("{}.json", Topic::Diag(*r).path()),
+                "json",
+                &BTreeMap::new(),
+            )?;
             json_channels.insert(*r, id);
         }
         writer.flush()?;
-        Ok(Recorder { cfg, writer: Some(writer), channels, json_channels, sequence: 0, done: HashSet::new(), last_step: 0 })
+        Ok(Recorder {
+            cfg,
+            writer: Some(writer),
+            channels,
+            json_channels,
+            sequence: 0,
+            done: HashSet::new(),
+            last_step: 0,
+        })
     }
 
     fn write(&mut self, channel: u16, bytes: &[u8]) -> Result<(), ParticipantError> {
@@ -102,7 +132,12 @@ impl Recorder {
         let t = now_ns();
         self.sequence += 1;
         w.write_to_known_channel(
-            &mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t, publish_time: t },
+            &mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: self.sequence,
+                log_time: t,
+                publish_time: t,
+            },
             bytes,
         )?;
         Ok(())
@@ -161,14 +196,26 @@ impl Participant for Recorder {
         }
         if topic == self.cfg.clock && env.step >= self.last_step + self.cfg.flush_every.max(1) {
             self.last_step = env.step;
-            self.writer.as_mut().ok_or("recording already finished")?.flush()?;
+            self.writer
+                .as_mut()
+                .ok_or("recording already finished")?
+                .flush()?;
         }
         if topic == Topic::CtlDone {
             self.done.insert(env.sender);
             if self.cfg.roles.iter().all(|r| self.done.contains(r)) {
                 self.finish()?;
-                let env = Envelope::new(Topic::CtlFinish, &self.cfg.run_id, Role::Record, env.step, 0.0);
-                return Ok(vec![Outgoing { topic: Topic::CtlFinish, bytes: encode(Topic::CtlFinish, &env, &Finish {})? }]);
+                let env = Envelope::new(
+                    Topic::CtlFinish,
+                    &self.cfg.run_id,
+                    Role::Record,
+                    env.step,
+                    0.0,
+                );
+                return Ok(vec![Outgoing {
+                    topic: Topic::CtlFinish,
+                    bytes: encode(Topic::CtlFinish, &env, &Finish {})?,
+                }]);
             }
         }
         Ok(vec![])
@@ -204,7 +251,9 @@ pub struct Recording {
 impl Recording {
     /// The scene attachment as text.
     pub fn scene(&self) -> Option<String> {
-        self.attachments.get("scene.toml").map(|b| String::from_utf8_lossy(b).into_owned())
+        self.attachments
+            .get("scene.toml")
+            .map(|b| String::from_utf8_lossy(b).into_owned())
     }
     /// Run id from the metadata.
     pub fn run_id(&self) -> Option<&str> {
@@ -215,7 +264,8 @@ impl Recording {
 /// Reads a recording written by [`Recorder`]. Error: one line naming the file and what is wrong.
 pub fn read_recording(path: &Path) -> Result<Recording, String> {
     let buf = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let bad = |e: mcap::McapError| format!("{}: not a readable MCAP recording: {e}", path.display());
+    let bad =
+        |e: mcap::McapError| format!("{}: not a readable MCAP recording: {e}", path.display());
     let mut rec = Recording::default();
     let mut channel_topic: HashMap<u16, Option<Topic>> = HashMap::new();
     let reader = mcap::read::LinearReader::new(&buf).map_err(bad)?;
@@ -236,16 +286,27 @@ pub fn read_recording(path: &Path) -> Result<Recording, String> {
     Ok(rec)
 }
 
-fn handle_record(r: mcap::records::Record<'_>, rec: &mut Recording, channels: &mut HashMap<u16, Option<Topic>>) {
+fn handle_record(
+    r: mcap::records::Record<'_>,
+    rec: &mut Recording,
+    channels: &mut HashMap<u16, Option<Topic>>,
+) {
     use mcap::records::Record;
     match r {
         Record::Channel(c) => {
-            let t = if c.message_encoding == "bincode" { Topic::from_path(&c.topic) } else { None };
+            let t = if c.message_encoding == "bincode" {
+                Topic::from_path(&c.topic)
+            } else {
+                None
+            };
             channels.insert(c.id, t);
         }
         Record::Message { header, data } => {
             if let Some(Some(t)) = channels.get(&header.channel_id) {
-                rec.messages.push(RecordedMessage { topic: *t, bytes: data.into_owned() });
+                rec.messages.push(RecordedMessage {
+                    topic: *t,
+                    bytes: data.into_owned(),
+                });
             }
         }
         Record::Attachment { header, data, .. } => {

@@ -55,10 +55,16 @@ pub struct ZenohTransport {
     pending: VecDeque<(Topic, Vec<u8>)>,
     alive: HashSet<Role>,
     finished: bool,
+    /// Publishers the start barrier waits to be matched: the outputs and `ctl/done` (diagnostics are
+    /// best-effort observers' business).
+    must_match: Vec<Topic>,
 }
 
 fn zerr(role: Role, e: impl std::fmt::Display) -> BusError {
-    BusError::Transport { role, reason: e.to_string() }
+    BusError::Transport {
+        role,
+        reason: e.to_string(),
+    }
 }
 
 fn json_list(v: &[String]) -> String {
@@ -81,9 +87,13 @@ impl ZenohTransport {
             ("connect/exit_on_failure", "false".to_string()),
         ];
         for (k, v) in sets {
-            config.insert_json5(k, &v).map_err(|e| zerr(role, format!("config {k}: {e}")))?;
+            config
+                .insert_json5(k, &v)
+                .map_err(|e| zerr(role, format!("config {k}: {e}")))?;
         }
-        let session = zenoh::open(config).wait().map_err(|e| zerr(role, format!("cannot open session: {e}")))?;
+        let session = zenoh::open(config)
+            .wait()
+            .map_err(|e| zerr(role, format!("cannot open session: {e}")))?;
         let (tx, rx) = channel();
         let mut subscribers = Vec::new();
         let run_prefix = format!("atp/{}/", opts.run_id);
@@ -118,7 +128,11 @@ impl ZenohTransport {
             }
         }
         let mut publishers = HashMap::new();
-        for &t in opts.outputs.iter().chain([Topic::Diag(role), Topic::CtlDone].iter()) {
+        for &t in opts
+            .outputs
+            .iter()
+            .chain([Topic::Diag(role), Topic::CtlDone].iter())
+        {
             let p = session
                 .declare_publisher(t.key(&opts.run_id))
                 .congestion_control(CongestionControl::Block)
@@ -133,7 +147,12 @@ impl ZenohTransport {
             .declare_subscriber(format!("atp/{}/alive/*", opts.run_id))
             .history(true)
             .callback(move |s| {
-                let Some(r) = s.key_expr().as_str().strip_prefix(&alive_prefix).and_then(Role::from_name) else {
+                let Some(r) = s
+                    .key_expr()
+                    .as_str()
+                    .strip_prefix(&alive_prefix)
+                    .and_then(Role::from_name)
+                else {
                     return;
                 };
                 let ev = match s.kind() {
@@ -167,6 +186,12 @@ impl ZenohTransport {
             pending: VecDeque::new(),
             alive: HashSet::new(),
             finished: false,
+            must_match: opts
+                .outputs
+                .iter()
+                .copied()
+                .chain([Topic::CtlDone])
+                .collect(),
         })
     }
 
@@ -188,7 +213,11 @@ impl ZenohTransport {
 impl Transport for ZenohTransport {
     fn wait_ready(&mut self, roles: &[Role], timeout: Duration) -> Result<(), BusError> {
         let deadline = Instant::now() + timeout;
-        let timed_out = |role: Role, what: String| BusError::Timeout { role, what, secs: timeout.as_secs_f64() };
+        let timed_out = |role: Role, what: String| BusError::Timeout {
+            role,
+            what,
+            secs: timeout.as_secs_f64(),
+        };
         while !roles.iter().all(|r| self.alive.contains(r)) {
             let left = deadline.saturating_duration_since(Instant::now());
             match self.next_event(left) {
@@ -200,22 +229,37 @@ impl Transport for ZenohTransport {
                 }
                 Ok(Event::Msg(t, b)) => self.pending.push_back((t, b)),
                 Err(RecvTimeoutError::Timeout) => {
-                    let missing: Vec<&str> =
-                        roles.iter().filter(|r| !self.alive.contains(r)).map(|r| r.name()).collect();
-                    return Err(timed_out(self.role, format!("roles to come alive: {}", missing.join(", "))));
+                    let missing: Vec<&str> = roles
+                        .iter()
+                        .filter(|r| !self.alive.contains(r))
+                        .map(|r| r.name())
+                        .collect();
+                    return Err(timed_out(
+                        self.role,
+                        format!("roles to come alive: {}", missing.join(", ")),
+                    ));
                 }
-                Err(RecvTimeoutError::Disconnected) => return Err(zerr(self.role, "session closed")),
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(zerr(self.role, "session closed"))
+                }
             }
         }
         // Publishers matched: wait on each publisher's matching listener (no polling sleeps).
-        let mut topics: Vec<Topic> = self.publishers.keys().copied().collect();
+        let mut topics = self.must_match.clone();
         topics.sort();
         for t in topics {
             let p = &self.publishers[&t];
-            if p.matching_status().wait().map_err(|e| zerr(self.role, e))?.matching() {
+            if p.matching_status()
+                .wait()
+                .map_err(|e| zerr(self.role, e))?
+                .matching()
+            {
                 continue;
             }
-            let listener = p.matching_listener().wait().map_err(|e| zerr(self.role, e))?;
+            let listener = p
+                .matching_listener()
+                .wait()
+                .map_err(|e| zerr(self.role, e))?;
             loop {
                 let left = deadline.saturating_duration_since(Instant::now());
                 match listener.recv_timeout(left) {
@@ -252,7 +296,10 @@ impl Transport for ZenohTransport {
                 Ok(Event::Lost(r)) => {
                     self.alive.remove(&r);
                     if !self.finished && r != Role::Supervisor {
-                        return Err(BusError::PeerLost { role: self.role, peer: r });
+                        return Err(BusError::PeerLost {
+                            role: self.role,
+                            peer: r,
+                        });
                     }
                 }
                 Err(RecvTimeoutError::Timeout) => {
@@ -262,7 +309,9 @@ impl Transport for ZenohTransport {
                         secs: timeout.as_secs_f64(),
                     })
                 }
-                Err(RecvTimeoutError::Disconnected) => return Err(zerr(self.role, "session closed")),
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(zerr(self.role, "session closed"))
+                }
             }
         }
     }

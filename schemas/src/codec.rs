@@ -41,7 +41,14 @@ pub struct Envelope {
 impl Envelope {
     /// Envelope for a message on `topic` from `sender`.
     pub fn new(topic: Topic, run_id: &str, sender: Role, step: u64, time: f64) -> Envelope {
-        Envelope { schema: topic.schema_id(), version: SCHEMA_VERSION, run_id: run_id.to_string(), step, time, sender }
+        Envelope {
+            schema: topic.schema_id(),
+            version: SCHEMA_VERSION,
+            run_id: run_id.to_string(),
+            step,
+            time,
+            sender,
+        }
     }
 }
 
@@ -122,45 +129,81 @@ pub enum CodecError {
 
 /// Encodes `body` headed by `env` for `topic`.
 pub fn encode<T: Serialize>(topic: Topic, env: &Envelope, body: &T) -> Result<Vec<u8>, CodecError> {
-    bincode::serde::encode_to_vec((env, body), config())
-        .map_err(|e| CodecError::Encode { topic, reason: e.to_string() })
+    bincode::serde::encode_to_vec((env, body), config()).map_err(|e| CodecError::Encode {
+        topic,
+        reason: e.to_string(),
+    })
 }
 
 /// Decodes only the envelope (for routing and recording), checking nothing.
 pub fn peek_envelope(topic: Topic, bytes: &[u8]) -> Result<Envelope, CodecError> {
     if bytes.len() > MAX_MESSAGE_BYTES {
-        return Err(CodecError::TooLarge { topic, len: bytes.len() });
+        return Err(CodecError::TooLarge {
+            topic,
+            len: bytes.len(),
+        });
     }
     bincode::serde::decode_from_slice::<Envelope, _>(bytes, config())
         .map(|(e, _)| e)
-        .map_err(|e| CodecError::Malformed { topic, reason: e.to_string() })
+        .map_err(|e| CodecError::Malformed {
+            topic,
+            reason: e.to_string(),
+        })
 }
 
 /// Decodes a message that arrived on `topic` for run `run_id`, checking size, schema id, version, run id,
 /// sender and that no bytes are left over.
-pub fn decode<T: DeserializeOwned>(topic: Topic, run_id: &str, bytes: &[u8]) -> Result<(Envelope, T), CodecError> {
+pub fn decode<T: DeserializeOwned>(
+    topic: Topic,
+    run_id: &str,
+    bytes: &[u8],
+) -> Result<(Envelope, T), CodecError> {
     if bytes.len() > MAX_MESSAGE_BYTES {
-        return Err(CodecError::TooLarge { topic, len: bytes.len() });
+        return Err(CodecError::TooLarge {
+            topic,
+            len: bytes.len(),
+        });
     }
     let env = peek_envelope(topic, bytes)?;
     if env.schema != topic.schema_id() {
-        return Err(CodecError::WrongSchema { topic, expected: topic.schema_id(), found: env.schema });
+        return Err(CodecError::WrongSchema {
+            topic,
+            expected: topic.schema_id(),
+            found: env.schema,
+        });
     }
     if env.version != SCHEMA_VERSION {
-        return Err(CodecError::WrongVersion { topic, found: env.version });
+        return Err(CodecError::WrongVersion {
+            topic,
+            found: env.version,
+        });
     }
     if env.run_id != run_id {
-        return Err(CodecError::WrongRun { topic, expected: run_id.to_string(), found: env.run_id });
+        return Err(CodecError::WrongRun {
+            topic,
+            expected: run_id.to_string(),
+            found: env.run_id,
+        });
     }
     if let Some(s) = topic.sender() {
         if env.sender != s {
-            return Err(CodecError::WrongSender { topic, expected: s, found: env.sender });
+            return Err(CodecError::WrongSender {
+                topic,
+                expected: s,
+                found: env.sender,
+            });
         }
     }
-    let ((_, body), used): ((Envelope, T), usize) = bincode::serde::decode_from_slice(bytes, config())
-        .map_err(|e| CodecError::Malformed { topic, reason: e.to_string() })?;
+    let ((_, body), used): ((Envelope, T), usize) =
+        bincode::serde::decode_from_slice(bytes, config()).map_err(|e| CodecError::Malformed {
+            topic,
+            reason: e.to_string(),
+        })?;
     if used != bytes.len() {
-        return Err(CodecError::Trailing { topic, extra: bytes.len() - used });
+        return Err(CodecError::Trailing {
+            topic,
+            extra: bytes.len() - used,
+        });
     }
     Ok((env, body))
 }
@@ -196,10 +239,21 @@ mod tests {
         assert_eq!(
             hex(&bytes),
             concat!(
-                "0401", "0272 31", "03", "000000000000e03f", "00",
-                "02", "000000000000f03f", "00000000000004c0",
-                "01", "000000000000d03f", "00", "00", "00",
-                "000000000000f83f", "0000000000000000"
+                "0401",
+                "0272 31",
+                "03",
+                "000000000000e03f",
+                "00",
+                "02",
+                "000000000000f03f",
+                "00000000000004c0",
+                "01",
+                "000000000000d03f",
+                "00",
+                "00",
+                "00",
+                "000000000000f83f",
+                "0000000000000000"
             )
             .replace(' ', "")
         );
@@ -210,11 +264,23 @@ mod tests {
     #[test]
     fn golden_bytes_envelope_of_setup_md() {
         let env = Envelope::new(Topic::SetupMd, "abc", Role::Md, 0, 0.0);
-        let body = MdEnergy { kinetic: 0.0, potential_interior: 1.0, potential_boundary: 0.0 };
+        let body = MdEnergy {
+            kinetic: 0.0,
+            potential_interior: 1.0,
+            potential_boundary: 0.0,
+        };
         let bytes = encode(Topic::SetupMd, &env, &body).unwrap();
         assert_eq!(
             hex(&bytes),
-            concat!("020103616263", "00", "0000000000000000", "01", "0000000000000000", "000000000000f03f", "0000000000000000")
+            concat!(
+                "020103616263",
+                "00",
+                "0000000000000000",
+                "01",
+                "0000000000000000",
+                "000000000000f03f",
+                "0000000000000000"
+            )
         );
     }
 
@@ -222,11 +288,20 @@ mod tests {
     fn decode_refuses_what_does_not_belong() {
         let (env, body) = sample_coarse();
         let bytes = encode(Topic::Coarse, &env, &body).unwrap();
-        assert!(matches!(decode::<Coarse>(Topic::MdOut, "r1", &bytes), Err(CodecError::WrongSchema { .. })));
-        assert!(matches!(decode::<Coarse>(Topic::Coarse, "r2", &bytes), Err(CodecError::WrongRun { .. })));
+        assert!(matches!(
+            decode::<Coarse>(Topic::MdOut, "r1", &bytes),
+            Err(CodecError::WrongSchema { .. })
+        ));
+        assert!(matches!(
+            decode::<Coarse>(Topic::Coarse, "r2", &bytes),
+            Err(CodecError::WrongRun { .. })
+        ));
         let mut trailing = bytes.clone();
         trailing.push(0);
-        assert!(matches!(decode::<Coarse>(Topic::Coarse, "r1", &trailing), Err(CodecError::Trailing { .. })));
+        assert!(matches!(
+            decode::<Coarse>(Topic::Coarse, "r1", &trailing),
+            Err(CodecError::Trailing { .. })
+        ));
         for cut in [0, 1, 5, bytes.len() - 1] {
             assert!(matches!(
                 decode::<Coarse>(Topic::Coarse, "r1", &bytes[..cut]),
@@ -236,11 +311,17 @@ mod tests {
         let mut v2 = env.clone();
         v2.version = 99;
         let b = encode(Topic::Coarse, &v2, &body).unwrap();
-        assert!(matches!(decode::<Coarse>(Topic::Coarse, "r1", &b), Err(CodecError::WrongVersion { .. })));
+        assert!(matches!(
+            decode::<Coarse>(Topic::Coarse, "r1", &b),
+            Err(CodecError::WrongVersion { .. })
+        ));
         let mut s = env.clone();
         s.sender = Role::Md;
         let b = encode(Topic::Coarse, &s, &body).unwrap();
-        assert!(matches!(decode::<Coarse>(Topic::Coarse, "r1", &b), Err(CodecError::WrongSender { .. })));
+        assert!(matches!(
+            decode::<Coarse>(Topic::Coarse, "r1", &b),
+            Err(CodecError::WrongSender { .. })
+        ));
     }
 
     #[test]

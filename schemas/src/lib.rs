@@ -14,6 +14,8 @@ pub mod codec;
 pub mod messages;
 pub mod topics;
 
-pub use codec::{decode, encode, peek_envelope, CodecError, Envelope, MAX_MESSAGE_BYTES, SCHEMA_VERSION};
+pub use codec::{
+    decode, encode, peek_envelope, CodecError, Envelope, MAX_MESSAGE_BYTES, SCHEMA_VERSION,
+};
 pub use messages::*;
 pub use topics::{Role, Topic};

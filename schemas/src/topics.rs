@@ -20,7 +20,13 @@ pub enum Role {
 
 impl Role {
     /// Every role, in a fixed order.
-    pub const ALL: [Role; 5] = [Role::Continuum, Role::Md, Role::Bridge, Role::Record, Role::Supervisor];
+    pub const ALL: [Role; 5] = [
+        Role::Continuum,
+        Role::Md,
+        Role::Bridge,
+        Role::Record,
+        Role::Supervisor,
+    ];
 
     /// Lower-case name used on the command line, in key expressions and in messages to the user.
     pub fn name(self) -> &'static str {
@@ -194,7 +200,11 @@ mod tests {
         for t in &all {
             assert_eq!(Topic::from_path(&t.path()), Some(*t), "{t}");
         }
-        let mut ids: Vec<u16> = all.iter().filter(|t| !matches!(t, Topic::Diag(_))).map(|t| t.schema_id()).collect();
+        let mut ids: Vec<u16> = all
+            .iter()
+            .filter(|t| !matches!(t, Topic::Diag(_)))
+            .map(|t| t.schema_id())
+            .collect();
         ids.sort();
         ids.dedup();
         assert_eq!(ids.len(), 9);
