@@ -9,7 +9,10 @@ use std::process::{Command, Output};
 
 /// The workspace root (the parent of this crate).
 pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from(".."))
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from(".."))
 }
 
 /// The `atp` binary under test: `$ATP_BIN`, else `<workspace>/target/release/atp`.
@@ -45,7 +48,8 @@ impl TempDir {
     pub fn new(name: &str) -> TempDir {
         let p = std::env::temp_dir().join(format!("atp-tests-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).unwrap_or_else(|e| panic!("cannot create {}: {e}", p.display()));
+        std::fs::create_dir_all(&p)
+            .unwrap_or_else(|e| panic!("cannot create {}: {e}", p.display()));
         TempDir(p)
     }
     /// The directory.
@@ -86,12 +90,14 @@ where
     S: AsRef<std::ffi::OsStr>,
 {
     let mut c = atp_cmd(args);
-    c.output().unwrap_or_else(|e| panic!("cannot start {:?}: {e}", c))
+    c.output()
+        .unwrap_or_else(|e| panic!("cannot start {:?}: {e}", c))
 }
 
 /// `atp run SCENE --out OUT [extra...]`, asserting exit 0; returns the parsed `summary.json`.
 pub fn run_ok(scene: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
-    let mut args: Vec<std::ffi::OsString> = vec!["run".into(), scene.into(), "--out".into(), out.into()];
+    let mut args: Vec<std::ffi::OsString> =
+        vec!["run".into(), scene.into(), "--out".into(), out.into()];
     args.extend(extra.iter().map(Into::into));
     let o = atp(&args);
     assert!(
@@ -113,7 +119,9 @@ pub fn summary(out: &Path) -> serde_json::Value {
 
 /// A metric from a summary, as f64 (panics naming it when missing).
 pub fn metric(s: &serde_json::Value, name: &str) -> f64 {
-    s["metrics"][name].as_f64().unwrap_or_else(|| panic!("summary has no numeric metrics.{name}: {s}"))
+    s["metrics"][name]
+        .as_f64()
+        .unwrap_or_else(|| panic!("summary has no numeric metrics.{name}: {s}"))
 }
 
 /// Reads a recording (panics with the reader's message).
@@ -124,13 +132,17 @@ pub fn recording(path: &Path) -> bus::recorder::Recording {
 /// The `md_out` bodies of a recording by envelope step, envelope stripped (so independent of the run id).
 pub fn md_out_bodies(path: &Path) -> Vec<(u64, MdOut)> {
     let rec = recording(path);
-    let run = rec.run_id().unwrap_or_else(|| panic!("{}: no run id", path.display())).to_string();
+    let run = rec
+        .run_id()
+        .unwrap_or_else(|| panic!("{}: no run id", path.display()))
+        .to_string();
     let mut v: Vec<(u64, MdOut)> = rec
         .messages
         .iter()
         .filter(|m| m.topic == Topic::MdOut)
         .map(|m| {
-            let (e, b) = schemas::decode::<MdOut>(m.topic, &run, &m.bytes).unwrap_or_else(|e| panic!("{e}"));
+            let (e, b) =
+                schemas::decode::<MdOut>(m.topic, &run, &m.bytes).unwrap_or_else(|e| panic!("{e}"));
             (e.step, b)
         })
         .collect();
@@ -158,5 +170,7 @@ pub fn data_bodies(path: &Path) -> Vec<(Topic, u64, Vec<u8>)> {
 
 /// Encoded length of an envelope (the body follows it).
 fn envelope_len(topic: Topic, e: &schemas::Envelope) -> usize {
-    schemas::encode(topic, e, &()).map(|b| b.len()).unwrap_or_else(|err| panic!("{err}"))
+    schemas::encode(topic, e, &())
+        .map(|b| b.len())
+        .unwrap_or_else(|err| panic!("{err}"))
 }

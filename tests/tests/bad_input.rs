@@ -11,25 +11,59 @@ fn check(case: &str) {
     let expected = expected.trim();
     assert!(!expected.is_empty(), "tests/bad/{case}.expected is empty");
     let toml = bad.join(format!("{case}.toml"));
-    let scene_path = if toml.is_file() { toml } else { scene("chain1d.toml") };
+    let scene_path = if toml.is_file() {
+        toml
+    } else {
+        scene("chain1d.toml")
+    };
     let extra: Vec<String> = match std::fs::read_to_string(bad.join(format!("{case}.args"))) {
-        Ok(t) => t.lines().filter(|l| !l.is_empty()).map(String::from).collect(),
+        Ok(t) => t
+            .lines()
+            .filter(|l| !l.is_empty())
+            .map(String::from)
+            .collect(),
         Err(_) => vec![],
     };
     let dir = TempDir::new(&format!("bad-{case}"));
     let out = dir.join("out");
-    let mut args: Vec<OsString> = vec!["run".into(), scene_path.into(), "--out".into(), out.clone().into(), "--memory".into()];
+    let mut args: Vec<OsString> = vec![
+        "run".into(),
+        scene_path.into(),
+        "--out".into(),
+        out.clone().into(),
+        "--memory".into(),
+    ];
     args.extend(extra.iter().map(OsString::from));
     let o = atp(&args);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{case}: expected exit 2 (bad input), got {}; stderr: {err}", o.status);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{case}: expected exit 2 (bad input), got {}; stderr: {err}",
+        o.status
+    );
     assert!(!err.contains("panicked"), "{case}: atp panicked: {err}");
     let lines: Vec<&str> = err.lines().collect();
-    assert_eq!(lines.len(), 1, "{case}: expected exactly one line on stderr, got {}: {err}", lines.len());
-    assert!(lines[0].contains(expected), "{case}: stderr should contain {expected:?}: {err}");
-    assert!(o.stdout.is_empty(), "{case}: nothing on stdout expected: {}", String::from_utf8_lossy(&o.stdout));
+    assert_eq!(
+        lines.len(),
+        1,
+        "{case}: expected exactly one line on stderr, got {}: {err}",
+        lines.len()
+    );
+    assert!(
+        lines[0].contains(expected),
+        "{case}: stderr should contain {expected:?}: {err}"
+    );
+    assert!(
+        o.stdout.is_empty(),
+        "{case}: nothing on stdout expected: {}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     for f in ["summary.json", "run.mcap"] {
-        assert!(!out.join(f).exists(), "{case}: a refused run must not write {f}");
+        assert!(
+            !out.join(f).exists(),
+            "{case}: a refused run must not write {f}"
+        );
     }
 }
 
@@ -77,10 +111,18 @@ fn every_bad_fixture_is_checked() {
     let mut found: Vec<String> = std::fs::read_dir(fixture("bad"))
         .expect("tests/bad")
         .filter_map(|e| e.ok())
-        .filter_map(|e| e.file_name().to_str().and_then(|n| n.strip_suffix(".expected")).map(String::from))
+        .filter_map(|e| {
+            e.file_name()
+                .to_str()
+                .and_then(|n| n.strip_suffix(".expected"))
+                .map(String::from)
+        })
         .collect();
     found.sort();
     let mut known: Vec<String> = known.iter().map(|s| s.to_string()).collect();
     known.sort();
-    assert_eq!(found, known, "tests/bad/*.expected and the tests in bad_input.rs disagree");
+    assert_eq!(
+        found, known,
+        "tests/bad/*.expected and the tests in bad_input.rs disagree"
+    );
 }

@@ -5,16 +5,36 @@ use atp_tests::{atp, data_bodies, fixture, md_out_bodies, run_ok, scene, TempDir
 use std::path::Path;
 
 fn replay(recording: &Path, role: &str) -> (Option<i32>, String, String) {
-    let o = atp(["replay".as_ref(), recording.as_os_str(), "--role".as_ref(), role.as_ref()]);
-    (o.status.code(), String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
+    let o = atp([
+        "replay".as_ref(),
+        recording.as_os_str(),
+        "--role".as_ref(),
+        role.as_ref(),
+    ]);
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
 }
 
 fn assert_replays_identical(recording: &Path) {
     for role in ["continuum", "md", "bridge"] {
         let (code, out, err) = replay(recording, role);
-        assert_eq!(code, Some(0), "replay --role {role} of {}: exit {code:?}\nstdout: {out}\nstderr: {err}", recording.display());
-        assert!(out.starts_with("identical ("), "replay --role {role}: expected `identical (...)`, got: {out}{err}");
-        assert!(!out.contains("(0 messages"), "replay --role {role} compared nothing: {out}");
+        assert_eq!(
+            code,
+            Some(0),
+            "replay --role {role} of {}: exit {code:?}\nstdout: {out}\nstderr: {err}",
+            recording.display()
+        );
+        assert!(
+            out.starts_with("identical ("),
+            "replay --role {role}: expected `identical (...)`, got: {out}{err}"
+        );
+        assert!(
+            !out.contains("(0 messages"),
+            "replay --role {role} compared nothing: {out}"
+        );
     }
 }
 
@@ -23,68 +43,159 @@ fn committed_zenoh_recording_replays_identical_for_every_role() {
     let f = fixture("fixtures/chain1d-30steps.mcap");
     assert!(f.is_file(), "missing fixture {}", f.display());
     let len = std::fs::metadata(&f).expect("fixture metadata").len();
-    assert!(len < 1_000_000, "fixture is {len} bytes; keep it under 1 MB");
+    assert!(
+        len < 1_000_000,
+        "fixture is {len} bytes; keep it under 1 MB"
+    );
     assert_replays_identical(&f);
 }
 
 #[test]
 fn fresh_zenoh_recording_replays_identical_for_every_role() {
     let dir = TempDir::new("replay-fresh-zenoh");
-    run_ok(&scene("chain1d.toml"), dir.path(), &["--set", "time.steps=30"]);
+    run_ok(
+        &scene("chain1d.toml"),
+        dir.path(),
+        &["--set", "time.steps=30"],
+    );
     assert_replays_identical(&dir.join("run.mcap"));
 }
 
 #[test]
 fn replay_of_unknown_role_is_bad_input() {
     let (code, _, err) = replay(&fixture("fixtures/chain1d-30steps.mcap"), "record");
-    assert_eq!(code, Some(2), "replay --role record: expected exit 2, stderr: {err}");
+    assert_eq!(
+        code,
+        Some(2),
+        "replay --role record: expected exit 2, stderr: {err}"
+    );
 }
 
 #[test]
 fn two_memory_runs_give_identical_data_bodies_and_different_run_ids() {
     let a = TempDir::new("replay-det-a");
     let b = TempDir::new("replay-det-b");
-    run_ok(&scene("chain1d.toml"), a.path(), &["--memory", "--set", "time.steps=60"]);
-    run_ok(&scene("chain1d.toml"), b.path(), &["--memory", "--set", "time.steps=60"]);
+    run_ok(
+        &scene("chain1d.toml"),
+        a.path(),
+        &["--memory", "--set", "time.steps=60"],
+    );
+    run_ok(
+        &scene("chain1d.toml"),
+        b.path(),
+        &["--memory", "--set", "time.steps=60"],
+    );
     let ra = atp_tests::recording(&a.join("run.mcap"));
     let rb = atp_tests::recording(&b.join("run.mcap"));
-    assert_ne!(ra.run_id(), rb.run_id(), "two runs must get different run ids");
-    let (da, db) = (data_bodies(&a.join("run.mcap")), data_bodies(&b.join("run.mcap")));
-    assert!(da.len() > 60 * 3, "expected coarse, md_bc, md_out, correction per step; got {} data messages", da.len());
-    assert_eq!(da.len(), db.len(), "the two runs recorded different numbers of data messages");
+    assert_ne!(
+        ra.run_id(),
+        rb.run_id(),
+        "two runs must get different run ids"
+    );
+    let (da, db) = (
+        data_bodies(&a.join("run.mcap")),
+        data_bodies(&b.join("run.mcap")),
+    );
+    assert!(
+        da.len() > 60 * 3,
+        "expected coarse, md_bc, md_out, correction per step; got {} data messages",
+        da.len()
+    );
+    assert_eq!(
+        da.len(),
+        db.len(),
+        "the two runs recorded different numbers of data messages"
+    );
     for (x, y) in da.iter().zip(&db) {
         assert_eq!((x.0, x.1), (y.0, y.1), "data messages differ in topic/step");
-        assert!(x.2 == y.2, "topic {} step {}: message bodies differ between two identical runs", x.0, x.1);
+        assert!(
+            x.2 == y.2,
+            "topic {} step {}: message bodies differ between two identical runs",
+            x.0,
+            x.1
+        );
     }
-    assert_eq!(md_out_bodies(&a.join("run.mcap")), md_out_bodies(&b.join("run.mcap")));
+    assert_eq!(
+        md_out_bodies(&a.join("run.mcap")),
+        md_out_bodies(&b.join("run.mcap"))
+    );
 }
 
 #[test]
 fn md_out_differs_when_the_packet_amplitude_differs() {
     let a = TempDir::new("replay-amp-a");
     let b = TempDir::new("replay-amp-b");
-    run_ok(&scene("chain1d.toml"), a.path(), &["--memory", "--set", "time.steps=20", "--set", "packet.amplitude=0.15"]);
-    run_ok(&scene("chain1d.toml"), b.path(), &["--memory", "--set", "time.steps=20", "--set", "packet.amplitude=0.16"]);
-    let (ma, mb) = (md_out_bodies(&a.join("run.mcap")), md_out_bodies(&b.join("run.mcap")));
+    run_ok(
+        &scene("chain1d.toml"),
+        a.path(),
+        &[
+            "--memory",
+            "--set",
+            "time.steps=20",
+            "--set",
+            "packet.amplitude=0.15",
+        ],
+    );
+    run_ok(
+        &scene("chain1d.toml"),
+        b.path(),
+        &[
+            "--memory",
+            "--set",
+            "time.steps=20",
+            "--set",
+            "packet.amplitude=0.16",
+        ],
+    );
+    let (ma, mb) = (
+        md_out_bodies(&a.join("run.mcap")),
+        md_out_bodies(&b.join("run.mcap")),
+    );
     assert_eq!(ma.len(), 20);
     assert_eq!(ma.len(), mb.len());
-    assert!(ma.iter().zip(&mb).all(|(x, y)| x.0 == y.0 && x.1 != y.1), "every md_out must differ when the amplitude does");
-    let (da, db) = (data_bodies(&a.join("run.mcap")), data_bodies(&b.join("run.mcap")));
-    assert_ne!(da, db, "the body comparison used by the determinism tests cannot tell the runs apart");
+    assert!(
+        ma.iter().zip(&mb).all(|(x, y)| x.0 == y.0 && x.1 != y.1),
+        "every md_out must differ when the amplitude does"
+    );
+    let (da, db) = (
+        data_bodies(&a.join("run.mcap")),
+        data_bodies(&b.join("run.mcap")),
+    );
+    assert_ne!(
+        da, db,
+        "the body comparison used by the determinism tests cannot tell the runs apart"
+    );
 }
 
 #[test]
 fn zenoh_and_memory_runs_give_identical_md_out_and_data_bodies() {
     let z = TempDir::new("replay-zenoh");
     let m = TempDir::new("replay-memory");
-    run_ok(&scene("chain1d.toml"), z.path(), &["--set", "time.steps=60"]);
-    run_ok(&scene("chain1d.toml"), m.path(), &["--memory", "--set", "time.steps=60"]);
-    let (mz, mm) = (md_out_bodies(&z.join("run.mcap")), md_out_bodies(&m.join("run.mcap")));
+    run_ok(
+        &scene("chain1d.toml"),
+        z.path(),
+        &["--set", "time.steps=60"],
+    );
+    run_ok(
+        &scene("chain1d.toml"),
+        m.path(),
+        &["--memory", "--set", "time.steps=60"],
+    );
+    let (mz, mm) = (
+        md_out_bodies(&z.join("run.mcap")),
+        md_out_bodies(&m.join("run.mcap")),
+    );
     assert_eq!(mz.len(), 60, "zenoh run: expected 60 md_out messages");
     assert_eq!(mz.len(), mm.len());
     for ((sz, bz), (sm, bm)) in mz.iter().zip(&mm) {
         assert_eq!(sz, sm);
-        assert!(bz == bm, "step {sz}: md_out differs between the zenoh and the memory transport");
+        assert!(
+            bz == bm,
+            "step {sz}: md_out differs between the zenoh and the memory transport"
+        );
     }
-    assert!(data_bodies(&z.join("run.mcap")) == data_bodies(&m.join("run.mcap")), "data bodies differ between transports");
+    assert!(
+        data_bodies(&z.join("run.mcap")) == data_bodies(&m.join("run.mcap")),
+        "data bodies differ between transports"
+    );
 }
