@@ -934,9 +934,9 @@ impl Participant for BridgeProc {
                         c.boundary_table
                             .interpolate(&c.d, 1, &mut ubar)
                             .ok_or("boundary table")?;
-                        for i in 0..nb {
+                        for (u0, ub) in c.u_b0.iter().zip(&ubar) {
                             c.histories
-                                .push(ThkHistory::new(k, &[c.u_b0[i] - ubar[i]]).map_err(berr)?);
+                                .push(ThkHistory::new(k, &[u0 - ub]).map_err(berr)?);
                         }
                     }
                     for (i, h) in c.histories.iter().enumerate() {
@@ -975,8 +975,8 @@ impl Participant for BridgeProc {
                 if !c.histories.is_empty() {
                     let mut fine = vec![0.0; c.n_sub];
                     for (i, h) in c.histories.iter_mut().enumerate() {
-                        for s in 0..c.n_sub {
-                            fine[s] = m.u_boundary[s * nb + i] - c.boundary_coarse[s * nb + i];
+                        for (s, f) in fine.iter_mut().enumerate() {
+                            *f = m.u_boundary[s * nb + i] - c.boundary_coarse[s * nb + i];
                         }
                         h.push(&fine).map_err(berr)?;
                     }
