@@ -382,6 +382,8 @@ pub struct MdProc {
     next: u64,
     a: f64,
     k_lin: f64,
+    /// φ(a): energy of one bond of the perfect lattice, energy.
+    phi_a: f64,
 }
 
 impl MdProc {
@@ -444,14 +446,19 @@ impl MdProc {
             next: 0,
             a,
             k_lin: linear_k(scene)?,
+            phi_a: potential(scene)?.energy_force(a).0,
         })
     }
 
+    /// Energies of the real atoms; potential energies are measured from the perfect lattice at rest
+    /// (φ(a) per bond subtracted), so that an anharmonic chain's binding energy does not swamp the wave.
     fn energy(&self) -> MdEnergy {
+        let n_interior = (self.real.len() - 1) as f64;
+        let n_boundary = self.ghost.len() as f64;
         MdEnergy {
             kinetic: kinetic_energy(&self.sys, self.units),
-            potential_interior: self.forces.pe_interior,
-            potential_boundary: self.forces.pe_boundary,
+            potential_interior: self.forces.pe_interior - n_interior * self.phi_a,
+            potential_boundary: self.forces.pe_boundary - n_boundary * self.phi_a,
         }
     }
 

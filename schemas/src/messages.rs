@@ -58,7 +58,7 @@ pub struct SetupContinuum {
     pub steps: u64,
 }
 
-/// Energies of the real atoms of Ω_md.
+/// Energies of the real atoms of Ω_md; potential energies are measured from the perfect lattice at rest.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct MdEnergy {
     /// Kinetic energy of the real atoms, energy.
