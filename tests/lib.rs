@@ -164,7 +164,7 @@ pub fn data_bodies(path: &Path) -> Vec<(Topic, u64, Vec<u8>)> {
             (m.topic, e.step, m.bytes[env_len..].to_vec())
         })
         .collect();
-    v.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+    v.sort_by_key(|a| (a.0, a.1));
     v
 }
 
