@@ -164,6 +164,23 @@ fn spawn_child(
     })
 }
 
+fn describe_exit(st: std::process::ExitStatus) -> String {
+    match st.code() {
+        Some(code) => format!("exit code {code}"),
+        None => {
+            #[cfg(unix)]
+            {
+                use std::os::unix::process::ExitStatusExt;
+                format!("killed by signal {}", st.signal().unwrap_or(0))
+            }
+            #[cfg(not(unix))]
+            {
+                "killed".to_string()
+            }
+        }
+    }
+}
+
 fn free_port() -> Result<u16, Fail> {
     let l = std::net::TcpListener::bind("127.0.0.1:0")
         .map_err(|e| failed(format!("no free port: {e}")))?;
@@ -207,7 +224,14 @@ impl Progress {
 }
 
 fn supervise(sc: &scene::Scene, out: &Path, scene_path: &Path, run_id: &str) -> Result<(), Fail> {
-    let ep = format!("tcp/127.0.0.1:{}", free_port()?);
+    // The recorder listens on a Unix socket inside the output directory: unique per run, no port race
+    // between concurrent runs. TCP on a free loopback port when the path is too long for a socket.
+    let sock = std::fs::canonicalize(out).map_err(|e| failed(e.to_string()))?.join("bus.sock");
+    let _ = std::fs::remove_file(&sock);
+    let ep = match sock.to_str() {
+        Some(p) if p.len() < 100 => format!("unixsock-stream/{p}"),
+        _ => format!("tcp/127.0.0.1:{}", free_port()?),
+    };
     let mut roles = vec![Role::Record];
     roles.extend(sc.roles());
     let mut children = Vec::new();
@@ -260,26 +284,37 @@ fn supervise(sc: &scene::Scene, out: &Path, scene_path: &Path, run_id: &str) -> 
             if let Ok(Some(st)) = c.child.try_wait() {
                 c.done = Some(st);
                 if !st.success() && failure.is_none() {
-                    let how = match st.code() {
-                        Some(code) => format!("exit code {code}"),
-                        None => {
-                            #[cfg(unix)]
-                            {
-                                use std::os::unix::process::ExitStatusExt;
-                                format!("killed by signal {}", st.signal().unwrap_or(0))
-                            }
-                            #[cfg(not(unix))]
-                            {
-                                "killed".to_string()
-                            }
-                        }
-                    };
-                    failure = Some((c.role, how));
+                    failure = Some((c.role, describe_exit(st)));
                 }
             }
         }
         if failure.is_some() || children.iter().all(|c| c.done.is_some()) {
             break;
+        }
+    }
+    // Blame the role that failed first, not one that stopped because it lost that peer: give the others
+    // a moment to exit, then prefer a child killed by a signal, then one whose error is not a lost peer.
+    if failure.is_some() {
+        let settle = Instant::now() + Duration::from_millis(300);
+        while Instant::now() < settle {
+            for c in children.iter_mut().filter(|c| c.done.is_none()) {
+                if let Ok(Some(st)) = c.child.try_wait() {
+                    c.done = Some(st);
+                }
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let failed_children: Vec<&ChildProc> =
+            children.iter().filter(|c| c.done.is_some_and(|s| !s.success())).collect();
+        let lost_peer = |c: &ChildProc| c.tail.lock().map(|t| t.iter().any(|l| l.contains("lost peer"))).unwrap_or(false);
+        let pick = failed_children
+            .iter()
+            .find(|c| c.done.is_some_and(|s| s.code().is_none()))
+            .or_else(|| failed_children.iter().find(|c| !lost_peer(c)))
+            .or(failed_children.first());
+        if let Some(c) = pick {
+            let st = c.done.unwrap_or_default();
+            failure = Some((c.role, describe_exit(st)));
         }
     }
     if progress.tty {

@@ -150,7 +150,9 @@ pub fn check_stability(scene: &Scene) -> Result<(), SceneError> {
                 scene.time.dt, limit
             )));
         }
-        if scene.boundary.kind == BoundaryType::Thk {
+        // A velocity-form kernel has static gain 1 by construction; a displacement-form one must be
+        // checked (the bridge builds the kernel it uses itself).
+        if scene.boundary.kind == BoundaryType::Thk && scene.boundary.form == FormType::Displacement {
             build_kernel(scene)?;
         }
     }

@@ -18,6 +18,11 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
+/// How long a peer's liveliness token may be absent before the peer counts as lost. While peers mesh up
+/// (gossip), Zenoh may close a duplicate link between two peers and move their declarations to the other
+/// one: the token is then undeclared and redeclared at once. A crashed process stays absent.
+pub const LOSS_GRACE: Duration = Duration::from_millis(1000);
+
 enum Event {
     Msg(Topic, Vec<u8>),
     Alive(Role),
@@ -54,6 +59,8 @@ pub struct ZenohTransport {
     rx: Receiver<Event>,
     pending: VecDeque<(Topic, Vec<u8>)>,
     alive: HashSet<Role>,
+    /// Roles whose token disappeared, and when: lost for good once absent for [`LOSS_GRACE`].
+    lost_since: HashMap<Role, Instant>,
     finished: bool,
     /// Publishers the start barrier waits to be matched: the outputs and `ctl/done` (diagnostics are
     /// best-effort observers' business).
@@ -185,6 +192,7 @@ impl ZenohTransport {
             rx,
             pending: VecDeque::new(),
             alive: HashSet::new(),
+            lost_since: HashMap::new(),
             finished: false,
             must_match: opts
                 .outputs
@@ -287,21 +295,27 @@ impl Transport for ZenohTransport {
         }
         let deadline = Instant::now() + timeout;
         loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match self.next_event(left) {
+            let now = Instant::now();
+            if !self.finished {
+                if let Some((&peer, _)) = self.lost_since.iter().find(|(_, t)| now.duration_since(**t) >= LOSS_GRACE) {
+                    return Err(BusError::PeerLost { role: self.role, peer });
+                }
+            }
+            let next_grace = self.lost_since.values().map(|t| *t + LOSS_GRACE).min();
+            let wake = next_grace.map_or(deadline, |g| g.min(deadline));
+            match self.next_event(wake.saturating_duration_since(now)) {
                 Ok(Event::Msg(t, b)) => return Ok((t, b)),
                 Ok(Event::Alive(r)) => {
                     self.alive.insert(r);
+                    self.lost_since.remove(&r);
                 }
                 Ok(Event::Lost(r)) => {
                     self.alive.remove(&r);
-                    if !self.finished && r != Role::Supervisor {
-                        return Err(BusError::PeerLost {
-                            role: self.role,
-                            peer: r,
-                        });
+                    if r != Role::Supervisor {
+                        self.lost_since.entry(r).or_insert_with(Instant::now);
                     }
                 }
+                Err(RecvTimeoutError::Timeout) if Instant::now() < deadline => continue,
                 Err(RecvTimeoutError::Timeout) => {
                     return Err(BusError::Timeout {
                         role: self.role,
@@ -309,9 +323,7 @@ impl Transport for ZenohTransport {
                         secs: timeout.as_secs_f64(),
                     })
                 }
-                Err(RecvTimeoutError::Disconnected) => {
-                    return Err(zerr(self.role, "session closed"))
-                }
+                Err(RecvTimeoutError::Disconnected) => return Err(zerr(self.role, "session closed")),
             }
         }
     }
