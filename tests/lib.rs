@@ -19,7 +19,11 @@ pub fn workspace_root() -> PathBuf {
 pub fn atp_bin() -> PathBuf {
     let p = match std::env::var_os("ATP_BIN") {
         Some(p) => PathBuf::from(p),
-        None => workspace_root().join("target").join("release").join("atp"),
+        None => std::env::var_os("CARGO_TARGET_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| workspace_root().join("target"))
+            .join("release")
+            .join("atp"),
     };
     assert!(
         p.is_file(),

@@ -226,7 +226,9 @@ impl Progress {
 fn supervise(sc: &scene::Scene, out: &Path, scene_path: &Path, run_id: &str) -> Result<(), Fail> {
     // The recorder listens on a Unix socket inside the output directory: unique per run, no port race
     // between concurrent runs. TCP on a free loopback port when the path is too long for a socket.
-    let sock = std::fs::canonicalize(out).map_err(|e| failed(e.to_string()))?.join("bus.sock");
+    let sock = std::fs::canonicalize(out)
+        .map_err(|e| failed(e.to_string()))?
+        .join("bus.sock");
     let _ = std::fs::remove_file(&sock);
     let ep = match sock.to_str() {
         Some(p) if p.len() < 100 => format!("unixsock-stream/{p}"),
@@ -304,9 +306,16 @@ fn supervise(sc: &scene::Scene, out: &Path, scene_path: &Path, run_id: &str) -> 
             }
             std::thread::sleep(Duration::from_millis(20));
         }
-        let failed_children: Vec<&ChildProc> =
-            children.iter().filter(|c| c.done.is_some_and(|s| !s.success())).collect();
-        let lost_peer = |c: &ChildProc| c.tail.lock().map(|t| t.iter().any(|l| l.contains("lost peer"))).unwrap_or(false);
+        let failed_children: Vec<&ChildProc> = children
+            .iter()
+            .filter(|c| c.done.is_some_and(|s| !s.success()))
+            .collect();
+        let lost_peer = |c: &ChildProc| {
+            c.tail
+                .lock()
+                .map(|t| t.iter().any(|l| l.contains("lost peer")))
+                .unwrap_or(false)
+        };
         let pick = failed_children
             .iter()
             .find(|c| c.done.is_some_and(|s| s.code().is_none()))

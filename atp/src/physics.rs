@@ -152,7 +152,8 @@ pub fn check_stability(scene: &Scene) -> Result<(), SceneError> {
         }
         // A velocity-form kernel has static gain 1 by construction; a displacement-form one must be
         // checked (the bridge builds the kernel it uses itself).
-        if scene.boundary.kind == BoundaryType::Thk && scene.boundary.form == FormType::Displacement {
+        if scene.boundary.kind == BoundaryType::Thk && scene.boundary.form == FormType::Displacement
+        {
             build_kernel(scene)?;
         }
     }

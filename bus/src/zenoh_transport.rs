@@ -297,8 +297,15 @@ impl Transport for ZenohTransport {
         loop {
             let now = Instant::now();
             if !self.finished {
-                if let Some((&peer, _)) = self.lost_since.iter().find(|(_, t)| now.duration_since(**t) >= LOSS_GRACE) {
-                    return Err(BusError::PeerLost { role: self.role, peer });
+                if let Some((&peer, _)) = self
+                    .lost_since
+                    .iter()
+                    .find(|(_, t)| now.duration_since(**t) >= LOSS_GRACE)
+                {
+                    return Err(BusError::PeerLost {
+                        role: self.role,
+                        peer,
+                    });
                 }
             }
             let next_grace = self.lost_since.values().map(|t| *t + LOSS_GRACE).min();
@@ -323,7 +330,9 @@ impl Transport for ZenohTransport {
                         secs: timeout.as_secs_f64(),
                     })
                 }
-                Err(RecvTimeoutError::Disconnected) => return Err(zerr(self.role, "session closed")),
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(zerr(self.role, "session closed"))
+                }
             }
         }
     }

@@ -108,10 +108,17 @@ fn sigkill_of_md_fails_the_run_naming_md_and_leaves_a_readable_recording() {
     ]);
     // t_c = 100 bounds the THK history: with t_c = 0 (whole run) building the 4000-step kernel alone takes
     // tens of seconds in each process before the first step.
-    cmd.args(["--set", "time.steps=4000", "--set", "bus.flush_every=5", "--set", "boundary.t_c=100"])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped());
+    cmd.args([
+        "--set",
+        "time.steps=4000",
+        "--set",
+        "bus.flush_every=5",
+        "--set",
+        "boundary.t_c=100",
+    ])
+    .stdin(Stdio::null())
+    .stdout(Stdio::null())
+    .stderr(Stdio::piped());
     let mut sup = Guard(cmd.spawn().expect("start atp run"));
     let pid = sup.0.id();
     let mut stderr_pipe = sup.0.stderr.take().expect("stderr");
