@@ -8,9 +8,18 @@ use std::f64::consts::PI;
 /// intervals. The integrand extends to a smooth 2π-periodic function, so the rule converges exponentially: its
 /// error is a sum of J_{2Nj±n}(x), j ≥ 1, negligible for 2N ≥ 2|x| + 2n + 80, the N used here
 /// (N = ⌈|x|⌉ + n + 40). Absolute accuracy ≈ 1e-16·√N; cost O(|x| + n). Non-finite x gives NaN.
+///
+/// For |x| ≥ [`ASYMPTOTIC_FROM`] (where the integral costs O(|x|)) the Hankel asymptotic expansion is used
+/// instead: J_n(x) = √(2/(πx)) (P cos χ − Q sin χ), χ = x − nπ/2 − π/4, summed until the terms stop
+/// decreasing or fall below 1e-17; it agrees with the integral to ≈ 1e-14 absolute over the range the
+/// kernels need (tested) and costs O(1), so an untruncated kernel over a long run builds in linear time.
 pub fn bessel_j(n: u32, x: f64) -> f64 {
     if !x.is_finite() {
         return f64::NAN;
+    }
+    if x.abs() >= ASYMPTOTIC_FROM {
+        let sign = if x < 0.0 && n % 2 == 1 { -1.0 } else { 1.0 };
+        return sign * bessel_j_asymptotic(n, x.abs());
     }
     let nf = f64::from(n);
     let intervals = x.abs().ceil() as usize + n as usize + 40;
@@ -22,6 +31,33 @@ pub fn bessel_j(n: u32, x: f64) -> f64 {
         sum += (nf * tau - x * tau.sin()).cos();
     }
     sum * h / PI
+}
+
+/// Argument from which [`bessel_j`] uses the asymptotic expansion.
+pub const ASYMPTOTIC_FROM: f64 = 60.0;
+
+/// Hankel's asymptotic expansion of J_n(x), x > 0 large: a_k = Π_{j=1..k}(4n² − (2j−1)²) / (k! 8^k x^k),
+/// P = Σ_even (−1)^{k/2} a_k, Q = Σ_odd (−1)^{(k−1)/2} a_k.
+fn bessel_j_asymptotic(n: u32, x: f64) -> f64 {
+    let mu = 4.0 * f64::from(n) * f64::from(n);
+    let (mut p, mut q) = (1.0, 0.0);
+    let mut term: f64 = 1.0;
+    for k in 1..60 {
+        let j = (2 * k - 1) as f64;
+        let next = term * (mu - j * j) / (k as f64 * 8.0 * x);
+        if next.abs() >= term.abs() || next.abs() < 1e-17 {
+            break;
+        }
+        term = next;
+        match k % 4 {
+            1 => q += term,
+            2 => p -= term,
+            3 => q -= term,
+            _ => p += term,
+        }
+    }
+    let chi = x - (f64::from(n) / 2.0 + 0.25) * PI;
+    (2.0 / (PI * x)).sqrt() * (p * chi.cos() - q * chi.sin())
 }
 
 /// Exact displacement kernel of the semi-infinite nearest-neighbour harmonic chain, time in units of 1/ω:
@@ -56,6 +92,30 @@ pub fn chain_beta(t: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn asymptotic_expansion_agrees_with_the_integral() {
+        for n in [0u32, 1, 2] {
+            for x in [60.0, 61.5, 100.0, 333.3, 1000.0, 4000.0, 16000.0] {
+                // The integral directly (the public function switches to the expansion here).
+                let intervals = (x as f64).ceil() as usize + n as usize + 40;
+                let h = PI / intervals as f64;
+                let end = if n % 2 == 0 { 1.0 } else { -1.0 };
+                let mut sum = 0.5 * (1.0 + end);
+                for i in 1..intervals {
+                    let tau = i as f64 * h;
+                    sum += (f64::from(n) * tau - x * tau.sin()).cos();
+                }
+                let integral = sum * h / PI;
+                let asym = bessel_j(n, x);
+                assert!(
+                    (integral - asym).abs() < 2e-14,
+                    "J_{n}({x}): integral {integral}, asymptotic {asym}"
+                );
+            }
+        }
+        assert!((bessel_j(1, -100.0) + bessel_j(1, 100.0)).abs() < 1e-18);
+    }
 
     #[test]
     fn bessel_reference_values() {

@@ -63,9 +63,10 @@ impl ThkKernel {
         let k_max = truncation(dt, t_c)?;
         let h = omega * dt;
         let coeffs = match form {
-            KernelForm::Velocity => (0..=k_max)
-                .map(|k| 0.5 * (chain_beta(k as f64 * h) + chain_beta((k + 1) as f64 * h)))
-                .collect(),
+            KernelForm::Velocity => {
+                let beta: Vec<f64> = (0..=k_max + 1).map(|k| chain_beta(k as f64 * h)).collect();
+                beta.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect()
+            }
             KernelForm::Displacement => (0..=k_max)
                 .map(|k| {
                     let w = if k == 0 || k == k_max { 0.5 } else { 1.0 };
