@@ -8,25 +8,39 @@
 //! [`RkpmBar`] (1D small-strain bar: lumped mass, internal force, energies, stable time step) →
 //! [`integrate`] (explicit central difference).
 //!
+//! 2D plane strain: [`Region`] (polygon with holes) → [`ParticleSet::on_region`] → [`scni::scni`] or
+//! [`scni::gauss`] on [`GaussQuadrature::cells_2d`] → [`PlaneModel`] with a [`PlaneMaterial`]
+//! (linear elastic or J2/Johnson–Cook with adiabatic heating, [`material2d`]).
+//!
 //! No I/O, no global state; every floating-point reduction runs in a fixed order (DESIGN §9).
 #![deny(missing_docs)]
 
+pub mod geometry;
 pub mod integrate;
 pub mod kernel;
 pub mod material;
+pub mod material2d;
 pub mod model;
 pub mod particles;
+pub mod plane;
 pub mod quadrature;
+pub mod scni;
 pub mod shape;
 mod table;
 #[cfg(test)]
 mod testutil;
 
+pub use geometry::{GeometryError, Layout, Region};
 pub use integrate::{ContinuumState, ExplicitModel};
 pub use kernel::RkKernel;
 pub use material::{LinearElastic1d, Material1d, MaterialError};
+pub use material2d::{
+    ElasticPlane, JohnsonCook, JohnsonCookPlane, Material2dError, PlaneMaterial, PointState,
+};
 pub use model::{ModelError, PowerIteration, RkpmBar};
 pub use particles::{ParticleError, ParticleSet};
+pub use plane::{BulkViscosity, Constraint, PlaneError, PlaneModel};
 pub use quadrature::{GaussQuadrature, Quadrature, QuadratureError};
-pub use shape::{ShapeError, ShapeFunctions, ShapeOptions};
+pub use scni::{Integration, ScniError};
+pub use shape::{ShapeError, ShapeEvaluator, ShapeFunctions, ShapeOptions};
 pub use table::ShapeTable;

@@ -195,6 +195,51 @@ impl GaussQuadrature {
     }
 }
 
+impl GaussQuadrature {
+    /// 2D background-cell Gauss quadrature: square cells of side `cell` (length) anchored at the
+    /// region's bounding-box minimum, an `order` × `order` tensor Gauss–Legendre rule in each, keeping the
+    /// points inside the region (points within 1e-12·cell of the boundary count as inside).
+    ///
+    /// Exact area for regions whose edges lie on cell lines; otherwise cells cut by the boundary are
+    /// integrated by point exclusion (first-order accurate area).
+    pub fn cells_2d(
+        region: &crate::geometry::Region,
+        cell: f64,
+        order: usize,
+    ) -> Result<Quadrature, QuadratureError> {
+        let (xi, wi) = Self::legendre(order)?;
+        if !(cell.is_finite() && cell > 0.0) {
+            return Err(QuadratureError::Breakpoints { index: 0 });
+        }
+        let (lo, hi) = region.bbox();
+        let nx = ((hi[0] - lo[0]) / cell - 1e-9).ceil().max(1.0) as usize;
+        let ny = ((hi[1] - lo[1]) / cell - 1e-9).ceil().max(1.0) as usize;
+        let half = 0.5 * cell;
+        let mut q = Quadrature {
+            dim: 2,
+            ..Quadrature::default()
+        };
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = [
+                    lo[0] + (i as f64 + 0.5) * cell,
+                    lo[1] + (j as f64 + 0.5) * cell,
+                ];
+                for (b, wb) in xi.iter().zip(&wi) {
+                    for (a, wa) in xi.iter().zip(&wi) {
+                        let p = [c[0] + half * a, c[1] + half * b];
+                        if region.contains(p, 1e-12 * cell) {
+                            q.points.extend_from_slice(&p);
+                            q.weights.push(half * half * wa * wb);
+                        }
+                    }
+                }
+            }
+        }
+        Ok(q)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,6 +4,7 @@ use crate::kernel::RkKernel;
 use crate::particles::ParticleSet;
 use crate::table::ShapeTable;
 use nalgebra::DMatrix;
+use rayon::prelude::*;
 use thiserror::Error;
 
 /// Why shape functions could not be evaluated.
@@ -196,6 +197,101 @@ impl ShapeFunctions {
         }
         let n_points = points.len() / dim;
         let grid = CellGrid::new(particles);
+        // Fixed chunks of points, evaluated in parallel and concatenated in order: the table (and the
+        // first error, by point index) does not depend on the thread count.
+        let chunks: Vec<usize> = (0..n_points.div_ceil(CHUNK)).collect();
+        let parts: Vec<Result<ShapeTable, ShapeError>> = chunks
+            .par_iter()
+            .map(|&c| {
+                let lo = c * CHUNK;
+                let hi = ((c + 1) * CHUNK).min(n_points);
+                evaluate_chunk(
+                    &grid,
+                    particles,
+                    &points[lo * dim..hi * dim],
+                    lo,
+                    gradients,
+                    options,
+                )
+            })
+            .collect();
+        let mut table = ShapeTable {
+            dim,
+            offsets: Vec::with_capacity(n_points + 1),
+            ..ShapeTable::default()
+        };
+        table.offsets.push(0);
+        for part in parts {
+            let part = part?;
+            let base = table.value.len();
+            table
+                .offsets
+                .extend(part.offsets[1..].iter().map(|o| o + base));
+            table.index.extend_from_slice(&part.index);
+            table.value.extend_from_slice(&part.value);
+            table.grad.extend_from_slice(&part.grad);
+        }
+        Ok(table)
+    }
+}
+
+/// A reusable serial evaluator: the particles' bucket grid built once, for many small batches of points
+/// (e.g. SCNI cell edges evaluated chunk by chunk inside a parallel loop).
+pub struct ShapeEvaluator<'a> {
+    particles: &'a ParticleSet,
+    grid: CellGrid,
+}
+
+impl<'a> ShapeEvaluator<'a> {
+    /// Builds the bucket grid of `particles`.
+    pub fn new(particles: &'a ParticleSet) -> Self {
+        Self {
+            particles,
+            grid: CellGrid::new(particles),
+        }
+    }
+
+    /// As [`ShapeFunctions::evaluate_with`] on one thread; `first` is the global index of the first
+    /// point (used in errors).
+    pub fn evaluate(
+        &self,
+        points: &[f64],
+        first: usize,
+        gradients: bool,
+        options: &ShapeOptions,
+    ) -> Result<ShapeTable, ShapeError> {
+        if points.len() % self.particles.dim != 0 {
+            return Err(ShapeError::PointsLength {
+                len: points.len(),
+                dim: self.particles.dim,
+            });
+        }
+        evaluate_chunk(
+            &self.grid,
+            self.particles,
+            points,
+            first,
+            gradients,
+            options,
+        )
+    }
+}
+
+/// Points per parallel chunk of [`ShapeFunctions::evaluate_with`] (fixed: results do not depend on threads).
+const CHUNK: usize = 1024;
+
+/// Shape functions at `points` (a contiguous run starting at global point index `first`).
+fn evaluate_chunk(
+    grid: &CellGrid,
+    particles: &ParticleSet,
+    points: &[f64],
+    first: usize,
+    gradients: bool,
+    options: &ShapeOptions,
+) -> Result<ShapeTable, ShapeError> {
+    let dim = particles.dim;
+    let n_points = points.len() / dim;
+    {
         let kernel = RkKernel;
         let m = dim + 1;
 
@@ -217,7 +313,7 @@ impl ShapeFunctions {
         for p in 0..n_points {
             let x = &points[p * dim..(p + 1) * dim];
             if x.iter().any(|v| !v.is_finite()) {
-                return Err(ShapeError::NonFinitePoint { point: p });
+                return Err(ShapeError::NonFinitePoint { point: first + p });
             }
             cand.clear();
             grid.candidates(x, &mut cand);
@@ -243,7 +339,7 @@ impl ShapeFunctions {
                 }
             }
             let ill = |rcond: f64| ShapeError::IllConditioned {
-                point: p,
+                point: first + p,
                 position: x.to_vec(),
                 rcond,
             };

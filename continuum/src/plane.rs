@@ -1,0 +1,486 @@
+//! The 2D plane-strain RKPM solid, total Lagrangian, explicit central difference.
+
+use crate::integrate::ContinuumState;
+use crate::material2d::{det, piola_from_cauchy, PlaneMaterial, PointState};
+use crate::particles::ParticleSet;
+use crate::scni::Integration;
+use crate::ShapeTable;
+use rayon::prelude::*;
+use thiserror::Error;
+
+/// Why a plane model could not be built or stepped.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PlaneError {
+    /// A parameter out of range.
+    #[error("plane model: `{name}` must be positive and finite, got {value}")]
+    NonPositive {
+        /// Parameter.
+        name: &'static str,
+        /// Value.
+        value: f64,
+    },
+    /// Lumped mass not positive.
+    #[error("plane model: lumped mass of particle {particle} at {position:?} is {mass} (no integration point covers it)")]
+    Mass {
+        /// Particle.
+        particle: usize,
+        /// Position (length).
+        position: [f64; 2],
+        /// Mass.
+        mass: f64,
+    },
+    /// A field became NaN or infinite.
+    #[error("plane model: non-finite deformation at integration point {point} (position {position:?}) at step {step}: the run is unstable (Δt too large or the material failed)")]
+    NonFinite {
+        /// Integration point.
+        point: usize,
+        /// Its reference position (length).
+        position: [f64; 2],
+        /// Step.
+        step: u64,
+    },
+    /// Inverted or crushed point: det F ≤ 0.
+    #[error("plane model: det F = {jac:.3e} ≤ 0 at integration point {point} (position {position:?}) at step {step}: material inverted")]
+    Inverted {
+        /// Integration point.
+        point: usize,
+        /// Position (length).
+        position: [f64; 2],
+        /// det F.
+        jac: f64,
+        /// Step.
+        step: u64,
+    },
+}
+
+/// Artificial bulk viscosity (von Neumann–Richtmyer + linear term; Wilkins 1980):
+/// q = ρ ℓ (c_q ℓ (tr D)² − c_l c tr D) for tr D < 0, else 0, added to the pressure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BulkViscosity {
+    /// Quadratic coefficient c_q (dimensionless; 1.5 typical).
+    pub quadratic: f64,
+    /// Linear coefficient c_l (dimensionless; 0.06 typical).
+    pub linear: f64,
+}
+
+/// Prescribed motion of one degree of freedom (2I + k, k = 0 for x, 1 for y).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Constraint {
+    /// Degree of freedom.
+    pub dof: usize,
+    /// Velocity (length/time) reached at `ramp` and held after (0 = fixed).
+    pub velocity: f64,
+    /// Ramp time (time); 0 = applied from t = 0.
+    pub ramp: f64,
+}
+
+impl Constraint {
+    /// Prescribed velocity at time t.
+    pub fn velocity_at(&self, t: f64) -> f64 {
+        if self.ramp > 0.0 {
+            self.velocity * (t / self.ramp).min(1.0)
+        } else {
+            self.velocity
+        }
+    }
+}
+
+/// Integration points per parallel chunk (fixed: results do not depend on the thread count).
+const CHUNK: usize = 1024;
+
+/// Plane-strain RKPM solid (unit thickness), total Lagrangian (Chen et al. 1996; Xu, Yu & Chen 2013).
+///
+/// ```text
+///   F_q  = I + Σ_I d_I ⊗ ∇_X N_I(X_q)
+///   f_I  = −Σ_q w_q P(F_q) · ∇_X N_I(X_q)          (M a = f_int + f_ext)
+///   m_I  = Σ_q w_q ρ₀ N_I(X_q)  (Gauss, row sum)    or  ρ₀ A_I  (SCNI)
+/// ```
+///
+/// The stress update runs in parallel over fixed chunks of integration points (each point independent);
+/// the force gather runs in parallel over particles, each particle summing its entries in ascending
+/// point order: bytes do not depend on the thread count. Essential conditions are imposed on the
+/// coefficients of the constrained particles (exact for constant and linear boundary data, which RK
+/// reproduces; not the full transformation method).
+#[derive(Debug, Clone)]
+pub struct PlaneModel {
+    particles: ParticleSet,
+    integration: Integration,
+    t_off: Vec<usize>,
+    t_point: Vec<u32>,
+    t_entry: Vec<u32>,
+    mass: Vec<f64>,
+    material: PlaneMaterial,
+    density: f64,
+    spacing: f64,
+    viscosity: Option<BulkViscosity>,
+    /// State of every integration point.
+    pub states: Vec<PointState>,
+    wp: Vec<[f64; 4]>,
+    f_scratch: Vec<[f64; 4]>,
+}
+
+impl PlaneModel {
+    /// Builds the model. `density` ρ₀ (mass per volume), `spacing` h (length, for the viscosity length),
+    /// `t0` initial temperature (K).
+    pub fn new(
+        particles: ParticleSet,
+        integration: Integration,
+        material: PlaneMaterial,
+        density: f64,
+        spacing: f64,
+        viscosity: Option<BulkViscosity>,
+        t0: f64,
+    ) -> Result<Self, PlaneError> {
+        if !(density.is_finite() && density > 0.0) {
+            return Err(PlaneError::NonPositive {
+                name: "density",
+                value: density,
+            });
+        }
+        let n = particles.len();
+        let t = &integration.table;
+        let nq = integration.quadrature.len();
+        let mut mass = vec![0.0; n];
+        if integration.nodal {
+            for (i, m) in mass.iter_mut().enumerate() {
+                *m = density * integration.quadrature.weights[i];
+            }
+        } else {
+            for q in 0..nq {
+                let w = integration.quadrature.weights[q];
+                for e in t.row(q) {
+                    mass[t.index[e] as usize] += w * density * t.value[e];
+                }
+            }
+        }
+        if let Some(i) = mass.iter().position(|m| !(m.is_finite() && *m > 0.0)) {
+            let x = particles.position(i);
+            return Err(PlaneError::Mass {
+                particle: i,
+                position: [x[0], x[1]],
+                mass: mass[i],
+            });
+        }
+        // Transpose: entries of each particle, ascending point.
+        let mut t_off = vec![0usize; n + 1];
+        for &i in &t.index {
+            t_off[i as usize + 1] += 1;
+        }
+        for i in 0..n {
+            t_off[i + 1] += t_off[i];
+        }
+        let mut fill = t_off.clone();
+        let mut t_point = vec![0u32; t.index.len()];
+        let mut t_entry = vec![0u32; t.index.len()];
+        for q in 0..nq {
+            for e in t.row(q) {
+                let i = t.index[e] as usize;
+                t_point[fill[i]] = q as u32;
+                t_entry[fill[i]] = e as u32;
+                fill[i] += 1;
+            }
+        }
+        Ok(Self {
+            particles,
+            t_off,
+            t_point,
+            t_entry,
+            mass,
+            material,
+            density,
+            spacing,
+            viscosity,
+            states: vec![PointState::reference(t0); nq],
+            wp: vec![[0.0; 4]; nq],
+            f_scratch: vec![[1.0, 0.0, 0.0, 1.0]; nq],
+            integration,
+        })
+    }
+
+    /// Particles (reference configuration).
+    pub fn particles(&self) -> &ParticleSet {
+        &self.particles
+    }
+
+    /// Integration points and gradient table.
+    pub fn integration(&self) -> &Integration {
+        &self.integration
+    }
+
+    /// Lumped mass per particle (mass per unit thickness).
+    pub fn lumped_mass(&self) -> &[f64] {
+        &self.mass
+    }
+
+    /// The material.
+    pub fn material(&self) -> &PlaneMaterial {
+        &self.material
+    }
+
+    /// Number of integration points.
+    pub fn n_points(&self) -> usize {
+        self.states.len()
+    }
+
+    fn gradient(table: &ShapeTable, q: usize, d: &[f64]) -> [f64; 4] {
+        let mut f = [1.0, 0.0, 0.0, 1.0];
+        for e in table.row(q) {
+            let i = table.index[e] as usize;
+            let (gx, gy) = (table.grad[2 * e], table.grad[2 * e + 1]);
+            let (ux, uy) = (d[2 * i], d[2 * i + 1]);
+            f[0] += ux * gx;
+            f[1] += ux * gy;
+            f[2] += uy * gx;
+            f[3] += uy * gy;
+        }
+        f
+    }
+
+    /// Deformation gradients at every integration point for coefficients `d` (2 per particle).
+    pub fn deformation_gradients(&self, d: &[f64]) -> Vec<[f64; 4]> {
+        let t = &self.integration.table;
+        (0..self.n_points())
+            .map(|q| Self::gradient(t, q, d))
+            .collect()
+    }
+
+    /// Updates every integration point to the deformation of `d` (time step `dt` since the last update)
+    /// and writes the internal force into `out` (2 per particle, force per thickness). `step` only names
+    /// the step in errors.
+    pub fn internal_force(
+        &mut self,
+        d: &[f64],
+        dt: f64,
+        step: u64,
+        out: &mut [f64],
+    ) -> Result<(), PlaneError> {
+        let table = &self.integration.table;
+        let weights = &self.integration.quadrature.weights;
+        let material = self.material;
+        let visc = self.viscosity;
+        let (lam, mu) = material.lame();
+        let c = ((lam + 2.0 * mu) / self.density).sqrt();
+        let (rho0, ell) = (self.density, self.spacing);
+        let fs = &mut self.f_scratch;
+        fs.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(ch, chunk)| {
+                for (k, f) in chunk.iter_mut().enumerate() {
+                    *f = Self::gradient(table, ch * CHUNK + k, d);
+                }
+            });
+        // Check before the material sees it.
+        for (q, f) in self.f_scratch.iter().enumerate() {
+            let j = det(f);
+            let x = &self.integration.quadrature.points[2 * q..2 * q + 2];
+            if !j.is_finite() || f.iter().any(|v| !v.is_finite()) {
+                return Err(PlaneError::NonFinite {
+                    point: q,
+                    position: [x[0], x[1]],
+                    step,
+                });
+            }
+            if j <= 0.0 {
+                return Err(PlaneError::Inverted {
+                    point: q,
+                    position: [x[0], x[1]],
+                    jac: j,
+                    step,
+                });
+            }
+        }
+        let fs = &self.f_scratch;
+        self.states
+            .par_chunks_mut(CHUNK)
+            .zip(self.wp.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(ch, (st, wp))| {
+                for k in 0..st.len() {
+                    let q = ch * CHUNK + k;
+                    let f = &fs[q];
+                    let j_old = det(&st[k].f);
+                    let mut p = material.update(&mut st[k], f, dt);
+                    let mut qv = 0.0;
+                    if let Some(v) = visc {
+                        let j = det(f);
+                        let trd = if dt > 0.0 {
+                            (j - j_old) / (dt * 0.5 * (j + j_old))
+                        } else {
+                            0.0
+                        };
+                        if trd < 0.0 {
+                            let rho = rho0 / j;
+                            qv = rho * ell * (v.quadratic * ell * trd * trd - v.linear * c * trd);
+                            let pv = piola_from_cauchy(&[0.0; 4], f, qv);
+                            for (a, b) in p.iter_mut().zip(pv) {
+                                *a += b;
+                            }
+                        }
+                    }
+                    st[k].q_visc = qv;
+                    let w = weights[q];
+                    wp[k] = [w * p[0], w * p[1], w * p[2], w * p[3]];
+                }
+            });
+        self.gather(out);
+        Ok(())
+    }
+
+    /// f_I = −Σ_q (w P)_q · ∇N_I(X_q), parallel over particles, ascending q within each.
+    fn gather(&self, out: &mut [f64]) {
+        let t = &self.integration.table;
+        let wp = &self.wp;
+        out.par_chunks_mut(2 * CHUNK)
+            .enumerate()
+            .for_each(|(ch, o)| {
+                for k in 0..o.len() / 2 {
+                    let i = ch * CHUNK + k;
+                    let (mut fx, mut fy) = (0.0, 0.0);
+                    for r in self.t_off[i]..self.t_off[i + 1] {
+                        let q = self.t_point[r] as usize;
+                        let e = self.t_entry[r] as usize;
+                        let (gx, gy) = (t.grad[2 * e], t.grad[2 * e + 1]);
+                        let p = &wp[q];
+                        fx -= p[0] * gx + p[1] * gy;
+                        fy -= p[2] * gx + p[3] * gy;
+                    }
+                    o[2 * k] = fx;
+                    o[2 * k + 1] = fy;
+                }
+            });
+    }
+
+    /// K v with the small-strain elastic tangent of the material at the reference state (force).
+    pub fn stiffness_apply(&mut self, v: &[f64], out: &mut [f64]) {
+        let (lam, mu) = self.material.lame();
+        let table = &self.integration.table;
+        let weights = &self.integration.quadrature.weights;
+        self.wp
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(ch, wp)| {
+                for (k, o) in wp.iter_mut().enumerate() {
+                    let q = ch * CHUNK + k;
+                    let f = Self::gradient(table, q, v);
+                    let (exx, eyy, exy) = (f[0] - 1.0, f[3] - 1.0, 0.5 * (f[1] + f[2]));
+                    let tr = exx + eyy;
+                    let w = weights[q];
+                    let (sxx, syy, sxy) = (
+                        lam * tr + 2.0 * mu * exx,
+                        lam * tr + 2.0 * mu * eyy,
+                        2.0 * mu * exy,
+                    );
+                    *o = [w * sxx, w * sxy, w * sxy, w * syy];
+                }
+            });
+        self.gather(out);
+        for o in out.iter_mut() {
+            *o = -*o;
+        }
+    }
+
+    /// Critical central-difference step 2/ω_max (time), ω²_max of M⁻¹K by power iteration on
+    /// M^{-½}KM^{-½} (deterministic sawtooth start, Rayleigh quotient, relative tolerance 1e-6, at most
+    /// 20 000 iterations). `constrained` dofs are held at zero.
+    pub fn stable_dt(&mut self, constrained: &[usize]) -> f64 {
+        let n = 2 * self.particles.len();
+        let sqm: Vec<f64> = (0..n).map(|k| self.mass[k / 2].sqrt()).collect();
+        let mut fixed = vec![false; n];
+        for &c in constrained {
+            if c < n {
+                fixed[c] = true;
+            }
+        }
+        let mut y: Vec<f64> = (0..n)
+            .map(|k| {
+                let i = k / 2;
+                let x = self.particles.position(i);
+                let s = ((x[0] / self.spacing).round() + (x[1] / self.spacing).round()) as i64;
+                let sign = if (s + k as i64) % 2 == 0 { 1.0 } else { -1.0 };
+                if fixed[k] {
+                    0.0
+                } else {
+                    sign * (1.0 + (k % 7) as f64 / 14.0)
+                }
+            })
+            .collect();
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let ny = norm(&y);
+        y.iter_mut().for_each(|v| *v /= ny);
+        let mut v = vec![0.0; n];
+        let mut kv = vec![0.0; n];
+        let mut theta_old = f64::NAN;
+        let mut theta = 0.0;
+        for _ in 0..20_000 {
+            for k in 0..n {
+                v[k] = y[k] / sqm[k];
+            }
+            self.stiffness_apply(&v, &mut kv);
+            for k in 0..n {
+                kv[k] = if fixed[k] { 0.0 } else { kv[k] / sqm[k] };
+            }
+            theta = y.iter().zip(&kv).map(|(a, b)| a * b).sum();
+            let nz = norm(&kv);
+            if nz == 0.0 {
+                break;
+            }
+            for k in 0..n {
+                y[k] = kv[k] / nz;
+            }
+            if (theta - theta_old).abs() <= 1e-6 * theta.abs() {
+                break;
+            }
+            theta_old = theta;
+        }
+        if theta > 0.0 {
+            2.0 / theta.sqrt()
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// Kinetic energy ½ Σ m_I |v_I|² (energy per thickness).
+    pub fn kinetic_energy(&self, v: &[f64]) -> f64 {
+        0.5 * v
+            .iter()
+            .enumerate()
+            .map(|(k, v)| self.mass[k / 2] * v * v)
+            .sum::<f64>()
+    }
+
+    /// Σ_q w_q W_q: strain energy (elastic) or stress work (plastic), energy per thickness.
+    pub fn stress_work(&self) -> f64 {
+        self.states
+            .iter()
+            .zip(&self.integration.quadrature.weights)
+            .map(|(s, w)| w * s.work)
+            .sum()
+    }
+
+    /// One central-difference step from t_n = `t`: a_n = M⁻¹(f_int(d_n) + f_ext), constrained dofs get
+    /// a_n = (v̄(t_n + ½Δt) − v_{n−½})/Δt, then v_{n+½}, d_{n+1}.
+    pub fn step(
+        &mut self,
+        s: &mut ContinuumState,
+        dt: f64,
+        t: f64,
+        step: u64,
+        constraints: &[Constraint],
+    ) -> Result<(), PlaneError> {
+        let mut a = std::mem::take(&mut s.a);
+        let r = self.internal_force(&s.d, dt, step, &mut a);
+        if let Err(e) = r {
+            s.a = a;
+            return Err(e);
+        }
+        for (k, ak) in a.iter_mut().enumerate() {
+            *ak /= self.mass[k / 2];
+        }
+        for c in constraints {
+            a[c.dof] = (c.velocity_at(t + 0.5 * dt) - s.v_half[c.dof]) / dt;
+        }
+        s.a = a;
+        crate::integrate::advance(s, dt);
+        Ok(())
+    }
+}

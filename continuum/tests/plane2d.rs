@@ -1,0 +1,264 @@
+//! 2D plane strain: linear patch test (SCNI and Gauss n×n), plane-wave convergence, energy conservation.
+//!
+//! `cargo test --release -p continuum --test plane2d -- --nocapture` prints the tables.
+
+use continuum::integrate::ContinuumState;
+use continuum::scni::{gauss, scni, Integration};
+use continuum::{
+    ElasticPlane, GaussQuadrature, Layout, ParticleSet, PlaneMaterial, PlaneModel, Region,
+    ShapeFunctions, ShapeOptions,
+};
+use nalgebra::{DMatrix, DVector};
+
+const E: f64 = 2.0;
+const NU: f64 = 0.3;
+
+fn integration(p: &ParticleSet, r: &Region, h: f64, order: usize) -> Integration {
+    if order == 0 {
+        scni(p, r, h, 4, &ShapeOptions::default()).expect("scni")
+    } else {
+        let q = GaussQuadrature::cells_2d(r, h, order).expect("cells");
+        gauss(p, q, &ShapeOptions::default()).expect("gauss")
+    }
+}
+
+/// Boundary rule of the square [0, L]²: SCNI's own edge points, or order-n Gauss on every cell edge.
+fn boundary_rule(int: &Integration, l: f64, h: f64, order: usize) -> Vec<[f64; 4]> {
+    if int.nodal {
+        return int.boundary.clone();
+    }
+    let (xi, wi) = GaussQuadrature::legendre(order).expect("order");
+    let n = (l / h).round() as usize;
+    let mut out = Vec::new();
+    for c in 0..n {
+        for (x, w) in xi.iter().zip(&wi) {
+            let s = (c as f64 + 0.5 + 0.5 * x) * h;
+            let wl = 0.5 * h * w;
+            out.push([s, 0.0, 0.0, -wl]);
+            out.push([s, l, 0.0, wl]);
+            out.push([0.0, s, -wl, 0.0]);
+            out.push([l, s, wl, 0.0]);
+        }
+    }
+    out
+}
+
+struct Patch {
+    disp: f64,
+    stress: f64,
+}
+
+/// Linear field u = (a0 + a1 X + a2 Y, b0 + b1 X + b2 Y): boundary particles prescribed, consistent
+/// traction σ·n on the boundary, the interior solved from K d = f. Returns the largest relative errors
+/// of the interior coefficients and of the stress at the integration points.
+fn patch(jitter: f64, order: usize) -> Patch {
+    let (l, h) = (1.0, 0.1);
+    let r = Region::rectangle([0.0, 0.0], [l, l]).expect("region");
+    let p = ParticleSet::on_region(
+        &r,
+        &Layout {
+            spacing: h,
+            support_factor: 2.0,
+            jitter,
+            seed: 11,
+        },
+    )
+    .expect("particles");
+    let int = integration(&p, &r, h, order);
+    let bnd = boundary_rule(&int, l, h, order);
+    let mat = ElasticPlane::new(E, NU, false).expect("mat");
+    let mut m = PlaneModel::new(
+        p.clone(),
+        int,
+        PlaneMaterial::Elastic(mat),
+        1.0,
+        h,
+        None,
+        0.0,
+    )
+    .expect("model");
+    let (a, b) = ([1e-3, 2e-3, -1e-3], [-2e-3, 0.5e-3, 1.5e-3]);
+    let u = |x: &[f64]| {
+        [
+            a[0] + a[1] * x[0] + a[2] * x[1],
+            b[0] + b[1] * x[0] + b[2] * x[1],
+        ]
+    };
+    let f_exact = [1.0 + a[1], a[2], b[1], 1.0 + b[2]];
+    let (_, _, sig) = mat.stress(&f_exact);
+    let n = p.len();
+    let exact: Vec<f64> = (0..n).flat_map(|i| u(p.position(i))).collect();
+    // External force f_I = Σ_b N_I(x_b) σ·(n ℓ)_b.
+    let pts: Vec<f64> = bnd.iter().flat_map(|b| [b[0], b[1]]).collect();
+    let t = ShapeFunctions::evaluate(&p, &pts, false).expect("boundary shape");
+    let mut fext = vec![0.0; 2 * n];
+    for (k, bb) in bnd.iter().enumerate() {
+        let tx = sig[0] * bb[2] + sig[3] * bb[3];
+        let ty = sig[3] * bb[2] + sig[1] * bb[3];
+        for e in t.row(k) {
+            let i = t.index[e] as usize;
+            fext[2 * i] += t.value[e] * tx;
+            fext[2 * i + 1] += t.value[e] * ty;
+        }
+    }
+    let on_boundary: Vec<bool> = (0..n)
+        .map(|i| r.boundary_distance([p.position(i)[0], p.position(i)[1]]) < 1e-9)
+        .collect();
+    let free: Vec<usize> = (0..2 * n).filter(|&k| !on_boundary[k / 2]).collect();
+    // Dense K by columns.
+    let mut kmat = DMatrix::<f64>::zeros(2 * n, 2 * n);
+    let mut e = vec![0.0; 2 * n];
+    let mut col = vec![0.0; 2 * n];
+    for j in 0..2 * n {
+        e[j] = 1.0;
+        m.stiffness_apply(&e, &mut col);
+        e[j] = 0.0;
+        for i in 0..2 * n {
+            kmat[(i, j)] = col[i];
+        }
+    }
+    let mut db = exact.clone();
+    for &k in &free {
+        db[k] = 0.0;
+    }
+    let kdb = &kmat * DVector::from_vec(db.clone());
+    let nf = free.len();
+    let kff = DMatrix::from_fn(nf, nf, |i, j| kmat[(free[i], free[j])]);
+    let rhs = DVector::from_fn(nf, |i, _| fext[free[i]] - kdb[free[i]]);
+    let sol = kff.lu().solve(&rhs).expect("solvable");
+    let mut d = db;
+    for (i, &k) in free.iter().enumerate() {
+        d[k] = sol[i];
+    }
+    let umax = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let disp = free
+        .iter()
+        .map(|&k| (d[k] - exact[k]).abs())
+        .fold(0.0, f64::max)
+        / umax;
+    let mut fi = vec![0.0; 2 * n];
+    m.internal_force(&d, 0.0, 0, &mut fi).expect("force");
+    let smax = sig.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let stress = m
+        .states
+        .iter()
+        .flat_map(|s| (0..4).map(move |k| (s.sigma[k] - sig[k]).abs()))
+        .fold(0.0, f64::max)
+        / smax;
+    Patch { disp, stress }
+}
+
+#[test]
+fn linear_patch_test_scni_regular_and_jittered_and_gauss_orders() {
+    println!("linear patch test, [0,1]², h = 0.1, support 2h, boundary particles prescribed + consistent traction");
+    println!(
+        "  quadrature   jitter   max rel coefficient error   max rel stress error   pass (≤1e-10)"
+    );
+    for jitter in [0.0, 0.2] {
+        for order in [0usize, 2, 3, 4, 6, 8] {
+            let r = patch(jitter, order);
+            let name = if order == 0 {
+                "SCNI".to_string()
+            } else {
+                format!("Gauss {order}x{order}")
+            };
+            let pass = r.disp <= 1e-10 && r.stress <= 1e-10;
+            println!(
+                "  {name:<12} {jitter:<8} {:<27.3e} {:<22.3e} {pass}",
+                r.disp, r.stress
+            );
+            if order == 0 {
+                assert!(pass, "SCNI jitter {jitter}: {} {}", r.disp, r.stress);
+            }
+        }
+    }
+}
+
+/// Plane wave along x in a strip (ν = 0: no lateral coupling, traction-free sides are exact):
+/// u_x = ½[g(x − ct) + g(x + ct)], g Gaussian of width 1, c = √(E/ρ).
+fn plane_wave_error(h: f64, order: usize) -> (usize, f64) {
+    let (x0, x1, t_end) = (-15.0, 15.0, 8.0);
+    let w = 5.0 * h;
+    let r = Region::rectangle([x0, 0.0], [x1, w]).expect("region");
+    let p = ParticleSet::on_region(
+        &r,
+        &Layout {
+            spacing: h,
+            support_factor: 2.0,
+            jitter: 0.0,
+            seed: 1,
+        },
+    )
+    .expect("particles");
+    let int = integration(&p, &r, h, order);
+    let mat = ElasticPlane::new(1.0, 0.0, false).expect("mat");
+    let mut m = PlaneModel::new(
+        p.clone(),
+        int,
+        PlaneMaterial::Elastic(mat),
+        1.0,
+        h,
+        None,
+        0.0,
+    )
+    .expect("model");
+    let g = |x: f64| (-x * x / 2.0).exp();
+    let n = p.len();
+    let dt_crit = m.stable_dt(&[]);
+    let steps = (t_end / (0.5 * dt_crit)).ceil() as usize;
+    let dt = t_end / steps as f64;
+    let mut d = vec![0.0; 2 * n];
+    for i in 0..n {
+        d[2 * i] = g(p.position(i)[0]);
+    }
+    let mut s = ContinuumState {
+        d,
+        v_half: vec![0.0; 2 * n],
+        a: vec![0.0; 2 * n],
+    };
+    // v_{−½} = −½Δt a_0.
+    let mut a0 = vec![0.0; 2 * n];
+    m.internal_force(&s.d, 0.0, 0, &mut a0).expect("f");
+    for k in 0..2 * n {
+        s.v_half[k] = -0.5 * dt * a0[k] / m.lumped_mass()[k / 2];
+    }
+    for k in 0..steps {
+        m.step(&mut s, dt, k as f64 * dt, k as u64, &[])
+            .expect("step");
+    }
+    // L2 error of u_x on a fixed evaluation rule (Gauss 4×4 on cells of 0.1), relative.
+    let ev = GaussQuadrature::cells_2d(&r, 0.1_f64.min(w), 4).expect("eval");
+    let t = ShapeFunctions::evaluate(&p, &ev.points, false).expect("eval shape");
+    let (mut num, mut den) = (0.0, 0.0);
+    for q in 0..ev.len() {
+        let x = ev.points[2 * q];
+        let mut uh = 0.0;
+        for e in t.row(q) {
+            uh += t.value[e] * s.d[2 * t.index[e] as usize];
+        }
+        let ue = 0.5 * (g(x - t_end) + g(x + t_end));
+        num += ev.weights[q] * (uh - ue).powi(2);
+        den += ev.weights[q] * ue * ue;
+    }
+    (n, (num / den).sqrt())
+}
+
+#[test]
+fn plane_wave_converges_at_second_order_scni() {
+    let mut errs = Vec::new();
+    println!("2D plane-strain plane wave (ν = 0, strip 30 × 5h, t = 8), SCNI, dt = ½ dt_crit");
+    println!("  h        particles   L2 rel error   rate");
+    for h in [0.2, 0.1, 0.05, 0.025] {
+        let (n, e) = plane_wave_error(h, 0);
+        let rate = errs.last().map(|p: &f64| (p / e).log2());
+        println!(
+            "  {h:<8} {n:<11} {e:<14.4e} {}",
+            rate.map_or("-".into(), |r| format!("{r:.3}"))
+        );
+        errs.push(e);
+    }
+    for w in errs.windows(2) {
+        let rate = (w[0] / w[1]).log2();
+        assert!(rate >= 1.8, "rate {rate} < 1.8: {errs:?}");
+    }
+}
