@@ -1,5 +1,7 @@
 //! `atp`: the one binary. See README.md for the commands.
 
+mod continuum_run;
+mod md_run;
 mod metrics;
 mod physics;
 mod runner;
@@ -12,12 +14,24 @@ use std::process::{Child, Command, ExitCode, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// `println!` that ignores a closed stdout (e.g. `atp summary x | head`) instead of panicking.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
 const USAGE: &str = "usage:
   atp run SCENE [--out DIR] [--set key=value ...] [--reference DIR] [--memory]
   atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--out FILE]
   atp replay RECORDING --role continuum|md|bridge
   atp summary RECORDING [--reference DIR]
-  atp bench bus [SCENE]";
+  atp continuum-run SCENE.toml [--out DIR] [--set key=value ...]
+  atp bench continuum [PARTICLES]
+  atp bench bus [SCENE]
+  atp md-run SCENE.toml [--out DIR]
+  atp bench md [REPEAT]";
 
 /// A failure: message and exit code (2 = bad input, 1 = the run failed).
 struct Fail(String, u8);
@@ -395,7 +409,7 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
     if let Some(e) = m.get("md_displacement_rel_l2").and_then(|v| v.as_f64()) {
         line += &format!(", md displacement rel L2 {e:.3e}");
     }
-    println!("{line}; wrote {}", out.join("summary.json").display());
+    out!("{line}; wrote {}", out.join("summary.json").display());
     Ok(())
 }
 
@@ -446,7 +460,7 @@ fn cmd_replay(a: &Args) -> Result<(), Fail> {
     let mut p = physics::participant(&sc, role, &run_id).map_err(|e| bad(e.0))?;
     match bus::replay::replay(p.as_mut(), &rec.messages).map_err(failed)? {
         bus::replay::ReplayOutcome::Identical { compared } => {
-            println!("identical ({compared} messages of {role})");
+            out!("identical ({compared} messages of {role})");
             Ok(())
         }
         bus::replay::ReplayOutcome::Differs {
@@ -470,14 +484,18 @@ fn cmd_summary(a: &Args) -> Result<(), Fail> {
         None => None,
     };
     let s = metrics::summary(&rec, reference.as_ref(), u64::MAX >> 1).map_err(failed)?;
-    println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
+    out!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
     Ok(())
 }
 
 fn cmd_bench(a: &Args) -> Result<(), Fail> {
     match a.positional.first().map(|s| s.as_str()) {
         Some("bus") => {}
-        _ => return Err(bad(format!("atp bench: expected `bus`\n{USAGE}"))),
+        Some("continuum") => {
+            return continuum_run::bench_cli(&a.positional[1..]).map_err(|e| Fail(e.0, e.1))
+        }
+        Some("md") => return md_run::bench(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
+        _ => return Err(bad(format!("atp bench: expected `bus` or `md`\n{USAGE}"))),
     }
     let scene_path = a
         .positional
@@ -487,11 +505,11 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
     let (sc, text) = load_scene(&scene_path, &a.sets)?;
     let dir = std::env::temp_dir().join(format!("atp-bench-{}", new_run_id()));
     std::fs::create_dir_all(&dir).map_err(|e| failed(e.to_string()))?;
-    println!(
+    out!(
         "atp bench bus: {scene_path}, {} lock-step rounds per run, 3 runs per transport",
         sc.time.steps
     );
-    println!(
+    out!(
         "{:<28} {:>22} {:>16}",
         "transport", "bus µs/round (median)", "run wall s"
     );
@@ -519,7 +537,7 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
         }
         per_round.sort_by(|a, b| a.total_cmp(b));
         walls.sort_by(|a, b| a.total_cmp(b));
-        println!(
+        out!(
             "{:<28} {:>22.1} {:>16.3}",
             name,
             per_round[1] * 1e6,
@@ -541,8 +559,11 @@ fn main() -> ExitCode {
         "replay" => cmd_replay(&a),
         "summary" => cmd_summary(&a),
         "bench" => cmd_bench(&a),
+        "continuum-run" => continuum_run::cli(&a.positional, a.out.as_deref(), &a.sets)
+            .map_err(|e| Fail(e.0, e.1)),
+        "md-run" => md_run::run(&a.positional, a.out.as_deref()).map_err(|(m, c)| Fail(m, c)),
         "-h" | "--help" | "help" => {
-            println!("{USAGE}");
+            out!("{USAGE}");
             Ok(())
         }
         other => match Role::from_name(other).filter(|r| *r != Role::Supervisor) {

@@ -1,0 +1,1047 @@
+//! `atp continuum-run SCENE.toml [--out DIR] [--set k=v ...]`: a continuum-only scene (no MD, no bridge),
+//! and `atp bench continuum` (speed against error on a 2D plane wave).
+//!
+//! Units: SI throughout (m, s, kg, K, Pa). Every key has a default; unknown keys are errors.
+
+use continuum::integrate::ContinuumState;
+use continuum::material2d::{adiabatic_jc_peak, simple_shear};
+use continuum::scni::{gauss, scni, Integration};
+use continuum::{
+    BulkViscosity, Constraint, ElasticPlane, GaussQuadrature, JohnsonCook, JohnsonCookPlane,
+    Layout, ParticleSet, PlaneMaterial, PlaneModel, Region, ShapeError, ShapeFunctions,
+    ShapeOptions, ShapeTable,
+};
+use serde::Deserialize;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+/// Error: message and exit code (2 = bad input, 1 = the run failed).
+pub struct RunError(pub String, pub u8);
+
+fn bad(s: impl Into<String>) -> RunError {
+    RunError(s.into(), 2)
+}
+fn failed(s: impl Into<String>) -> RunError {
+    RunError(s.into(), 1)
+}
+
+/// A continuum-only scene.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scene {
+    /// `"plane"` (2D plane-strain particle solid) or `"simple_shear"` (one material point in
+    /// homogeneous adiabatic simple shear, through the solver's constitutive update). Default `plane`.
+    pub kind: String,
+    /// Region.
+    pub geometry: Geometry,
+    /// Particle layout.
+    pub particles: Particles,
+    /// Integration.
+    pub quadrature: Quad,
+    /// Material.
+    pub material: Material,
+    /// Artificial bulk viscosity.
+    pub viscosity: Viscosity,
+    /// Time stepping.
+    pub time: Time,
+    /// Initial conditions.
+    pub initial: Initial,
+    /// Boundary sets and their conditions.
+    pub boundary: Vec<Boundary>,
+    /// ASB mixture criterion.
+    pub asb: Asb,
+    /// Output.
+    pub output: Output,
+    /// `kind = "simple_shear"` only.
+    pub simple_shear: SimpleShear,
+}
+
+/// `[geometry]`: a polygon with holes; every ring closed (last vertex = first), vertices in m.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Geometry {
+    /// Outer ring (m). Default: the square [0, 0.01]².
+    pub outer: Vec<[f64; 2]>,
+    /// Holes (m). Default none.
+    pub holes: Vec<Vec<[f64; 2]>>,
+}
+
+/// `[particles]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Particles {
+    /// Grid spacing h (m). Default 5e-4.
+    pub spacing: f64,
+    /// Support radius / h (dimensionless). Default 2.0.
+    pub support_factor: f64,
+    /// Random move of interior particles, ±jitter·h per axis (dimensionless, [0, 0.5)). Default 0.
+    pub jitter: f64,
+    /// Jitter seed. Default 1.
+    pub seed: u64,
+}
+
+/// `[quadrature]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Quad {
+    /// `"scni"` (stabilised conforming nodal integration) or `"gauss"` (background cells). Default scni.
+    pub kind: String,
+    /// Gauss points per cell per axis, n (1..=8). Default 2.
+    pub order: usize,
+    /// Background cell side / h (dimensionless). Default 1.
+    pub cell_factor: f64,
+    /// SCNI: background sub-cells per spacing per axis (even, ≥ 2). Default 4.
+    pub subcells: usize,
+}
+
+/// `[material]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Material {
+    /// `"elastic"` or `"johnson_cook"`. Default elastic.
+    pub kind: String,
+    /// Reference density ρ₀ (kg/m³). Default 7830.
+    pub density: f64,
+    /// Young's modulus E (Pa). Default 208e9.
+    pub youngs: f64,
+    /// Poisson's ratio ν. Default 0.3.
+    pub poisson: f64,
+    /// Elastic only: St. Venant–Kirchhoff (true) or small strain (false). Default false.
+    pub finite_strain: bool,
+    /// JC A (Pa). Default 792e6 (AISI 4340).
+    pub a: f64,
+    /// JC B (Pa). Default 510e6.
+    pub b: f64,
+    /// JC n. Default 0.26.
+    pub n: f64,
+    /// JC C. Default 0.014.
+    pub c: f64,
+    /// JC ε̇₀ (1/s). Default 1.
+    pub eps0_rate: f64,
+    /// JC m. Default 1.
+    pub m: f64,
+    /// Melting temperature T_m (K). Default 1793.
+    pub t_melt: f64,
+    /// Reference temperature T_r (K). Default 298.
+    pub t_room: f64,
+    /// Taylor–Quinney β. Default 0.9.
+    pub taylor_quinney: f64,
+    /// Specific heat c (J/(kg K)). Default 477.
+    pub heat_capacity: f64,
+    /// Initial temperature (K). Default 298.
+    pub t_initial: f64,
+}
+
+/// `[viscosity]`: q = ρ ℓ (c_q ℓ (tr D)² − c_l c tr D) in compression, ℓ = h.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Viscosity {
+    /// On/off. Default false.
+    pub enabled: bool,
+    /// c_q. Default 1.5.
+    pub quadratic: f64,
+    /// c_l. Default 0.06.
+    pub linear: f64,
+}
+
+/// `[time]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Time {
+    /// Δt (s) or `"auto"` (= safety × Δt_crit). Default "auto".
+    pub dt: toml::Value,
+    /// Fraction of the stable limit used by `dt = "auto"`. Default 0.5.
+    pub safety: f64,
+    /// End time (s). Default 1e-6.
+    pub t_end: f64,
+}
+
+/// `[initial]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Initial {
+    /// Uniform initial velocity (m/s). Default [0, 0].
+    pub velocity: [f64; 2],
+}
+
+/// `[[boundary]]`: the particles within `tol`·h of the segment `from`–`to`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Boundary {
+    /// Name (in errors). Default "boundary".
+    pub name: String,
+    /// Segment start (m).
+    pub from: [f64; 2],
+    /// Segment end (m).
+    pub to: [f64; 2],
+    /// `"free"` (traction free), `"fixed"`, `"symmetry_x"` (u_x = 0), `"symmetry_y"` (u_y = 0),
+    /// `"velocity"` (prescribed `velocity`, ramped over `ramp`). Default free.
+    pub kind: String,
+    /// Prescribed velocity (m/s), `kind = "velocity"`. Default [0, 0].
+    pub velocity: [f64; 2],
+    /// Ramp time (s); 0 = at once. Default 0.
+    pub ramp: f64,
+    /// Selection distance / h. Default 0.01.
+    pub tol: f64,
+}
+
+/// `[asb]`: a point is in a band when ε_p ≥ eps_c and T ≥ t_c.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Asb {
+    /// ε_c. Default 0.3.
+    pub eps_c: f64,
+    /// T_c (K). Default 600.
+    pub t_c: f64,
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Output {
+    /// Write a VTU file every N steps (and the last); 0 = only the last. Default 0.
+    pub vtu_every: u64,
+    /// Whether to write VTU files at all. Default true.
+    pub vtu: bool,
+}
+
+/// `[simple_shear]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimpleShear {
+    /// Equivalent strain rate ε̇ (1/s); shear rate γ̇ = √3 ε̇. Default 1e4.
+    pub rate: f64,
+    /// Final shear γ. Default 2.
+    pub gamma_end: f64,
+    /// Steps. Default 20000.
+    pub steps: usize,
+}
+
+impl Default for Scene {
+    fn default() -> Self {
+        Self {
+            kind: "plane".into(),
+            geometry: Geometry::default(),
+            particles: Particles::default(),
+            quadrature: Quad::default(),
+            material: Material::default(),
+            viscosity: Viscosity::default(),
+            time: Time::default(),
+            initial: Initial::default(),
+            boundary: Vec::new(),
+            asb: Asb::default(),
+            output: Output::default(),
+            simple_shear: SimpleShear::default(),
+        }
+    }
+}
+impl Default for Geometry {
+    fn default() -> Self {
+        Self {
+            outer: vec![
+                [0.0, 0.0],
+                [0.01, 0.0],
+                [0.01, 0.01],
+                [0.0, 0.01],
+                [0.0, 0.0],
+            ],
+            holes: Vec::new(),
+        }
+    }
+}
+impl Default for Particles {
+    fn default() -> Self {
+        Self {
+            spacing: 5e-4,
+            support_factor: 2.0,
+            jitter: 0.0,
+            seed: 1,
+        }
+    }
+}
+impl Default for Quad {
+    fn default() -> Self {
+        Self {
+            kind: "scni".into(),
+            order: 2,
+            cell_factor: 1.0,
+            subcells: 4,
+        }
+    }
+}
+impl Default for Material {
+    fn default() -> Self {
+        Self {
+            kind: "elastic".into(),
+            density: 7830.0,
+            youngs: 208e9,
+            poisson: 0.3,
+            finite_strain: false,
+            a: 792e6,
+            b: 510e6,
+            n: 0.26,
+            c: 0.014,
+            eps0_rate: 1.0,
+            m: 1.0,
+            t_melt: 1793.0,
+            t_room: 298.0,
+            taylor_quinney: 0.9,
+            heat_capacity: 477.0,
+            t_initial: 298.0,
+        }
+    }
+}
+impl Default for Viscosity {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            quadratic: 1.5,
+            linear: 0.06,
+        }
+    }
+}
+impl Default for Time {
+    fn default() -> Self {
+        Self {
+            dt: toml::Value::String("auto".into()),
+            safety: 0.5,
+            t_end: 1e-6,
+        }
+    }
+}
+impl Default for Initial {
+    fn default() -> Self {
+        Self {
+            velocity: [0.0, 0.0],
+        }
+    }
+}
+impl Default for Boundary {
+    fn default() -> Self {
+        Self {
+            name: "boundary".into(),
+            from: [0.0, 0.0],
+            to: [0.0, 0.0],
+            kind: "free".into(),
+            velocity: [0.0, 0.0],
+            ramp: 0.0,
+            tol: 0.01,
+        }
+    }
+}
+impl Default for Asb {
+    fn default() -> Self {
+        Self {
+            eps_c: 0.3,
+            t_c: 600.0,
+        }
+    }
+}
+impl Default for Output {
+    fn default() -> Self {
+        Self {
+            vtu_every: 0,
+            vtu: true,
+        }
+    }
+}
+impl Default for SimpleShear {
+    fn default() -> Self {
+        Self {
+            rate: 1e4,
+            gamma_end: 2.0,
+            steps: 20000,
+        }
+    }
+}
+
+/// Loads a scene with `--set` overrides; errors name the key (and line for the file's own keys).
+pub fn load(path: &str, sets: &[String]) -> Result<Scene, RunError> {
+    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("{path}: {e}")))?;
+    let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+        let line = e
+            .span()
+            .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+        let msg = e.message().replace('\n', " ");
+        match line {
+            Some(l) => bad(format!("{path}:{l}: {msg}")),
+            None => bad(format!("{path}: {msg}")),
+        }
+    })?;
+    for s in sets {
+        crate::scene::apply_set(&mut table, s).map_err(|e| bad(e.0))?;
+    }
+    serde_path_to_error::deserialize::<_, Scene>(toml::Value::Table(table)).map_err(|e| {
+        let key = e.path().to_string();
+        let msg = e.inner().message().replace('\n', " ");
+        let name = msg
+            .split("unknown field `")
+            .nth(1)
+            .and_then(|s| s.split('`').next())
+            .map(str::to_string);
+        let line = name.and_then(|n| {
+            text.lines().position(|l| {
+                let t = l.trim_start();
+                t.starts_with(&n) && t[n.len()..].trim_start().starts_with('=')
+            })
+        });
+        match line {
+            Some(l) => bad(format!("{path}:{}: key `{key}`: {msg}", l + 1)),
+            None => bad(format!("{path}: key `{key}`: {msg}")),
+        }
+    })
+}
+
+fn plane_material(m: &Material) -> Result<PlaneMaterial, RunError> {
+    if !(m.density.is_finite() && m.density > 0.0) {
+        return Err(bad(format!(
+            "material.density must be positive, got {} kg/m³",
+            m.density
+        )));
+    }
+    let e = |x: continuum::Material2dError| bad(format!("{x}"));
+    match m.kind.as_str() {
+        "elastic" => Ok(PlaneMaterial::Elastic(
+            ElasticPlane::new(m.youngs, m.poisson, m.finite_strain).map_err(e)?,
+        )),
+        "johnson_cook" => Ok(PlaneMaterial::JohnsonCook(
+            JohnsonCookPlane::new(
+                ElasticPlane::new(m.youngs, m.poisson, false).map_err(e)?,
+                JohnsonCook {
+                    a: m.a,
+                    b: m.b,
+                    n: m.n,
+                    c: m.c,
+                    eps0_rate: m.eps0_rate,
+                    m: m.m,
+                    t_melt: m.t_melt,
+                    t_room: m.t_room,
+                },
+                m.taylor_quinney,
+                m.density,
+                m.heat_capacity,
+            )
+            .map_err(e)?,
+        )),
+        k => Err(bad(format!(
+            "material.kind `{k}`: expected `elastic` or `johnson_cook`"
+        ))),
+    }
+}
+
+/// FNV-1a over the bits of the given arrays (the determinism fingerprint in summary.json).
+fn fnv(parts: &[&[f64]]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for p in parts {
+        for v in *p {
+            for b in v.to_bits().to_le_bytes() {
+                h ^= b as u64;
+                h = h.wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+    }
+    format!("{h:016x}")
+}
+
+fn write(path: &Path, text: &str) -> Result<(), RunError> {
+    std::fs::write(path, text).map_err(|e| failed(format!("{}: {e}", path.display())))
+}
+
+/// `atp continuum-run`.
+pub fn run(path: &str, sets: &[String], out: &Path) -> Result<(), RunError> {
+    let sc = load(path, sets)?;
+    std::fs::create_dir_all(out).map_err(|e| failed(format!("{}: {e}", out.display())))?;
+    match sc.kind.as_str() {
+        "simple_shear" => run_simple_shear(&sc, out),
+        "plane" => run_plane(&sc, out),
+        k => Err(bad(format!(
+            "{path}: key `kind`: `{k}`: expected `plane` or `simple_shear`"
+        ))),
+    }
+}
+
+fn run_simple_shear(sc: &Scene, out: &Path) -> Result<(), RunError> {
+    let PlaneMaterial::JohnsonCook(m) = plane_material(&sc.material)? else {
+        return Err(bad(
+            "simple_shear needs material.kind = \"johnson_cook\"".to_string()
+        ));
+    };
+    let ss = &sc.simple_shear;
+    if !(ss.rate.is_finite() && ss.rate > 0.0 && ss.gamma_end > 0.0 && ss.steps >= 3) {
+        return Err(bad(
+            "simple_shear: rate and gamma_end must be positive and steps ≥ 3",
+        ));
+    }
+    let t0 = Instant::now();
+    let h = simple_shear(&m, ss.rate, ss.gamma_end, ss.steps, sc.material.t_initial);
+    if h.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(failed("simple_shear: non-finite stress or temperature"));
+    }
+    // Peak of σ_eq(ε_p), refined by the parabola through the three samples around the maximum.
+    let k = (1..h.len() - 1)
+        .max_by(|&a, &b| h[a][2].total_cmp(&h[b][2]))
+        .unwrap_or(1);
+    let (x0, x1, x2) = (h[k - 1][1], h[k][1], h[k + 1][1]);
+    let (y0, y1, y2) = (h[k - 1][2], h[k][2], h[k + 1][2]);
+    let d = (x0 - x1) * (x0 - x2) * (x1 - x2);
+    let (peak_e, peak_s) = if d != 0.0 {
+        let a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / d;
+        let b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / d;
+        let c =
+            (x1 * x2 * (x1 - x2) * y0 + x2 * x0 * (x2 - x0) * y1 + x0 * x1 * (x0 - x1) * y2) / d;
+        (-b / (2.0 * a), c - b * b / (4.0 * a))
+    } else {
+        (x1, y1)
+    };
+    let (cf_e, cf_s) = adiabatic_jc_peak(&m, ss.rate);
+    let last = h[h.len() - 1];
+    let onset = h
+        .iter()
+        .position(|r| r[1] >= sc.asb.eps_c && r[3] >= sc.asb.t_c);
+    let dt = ss.gamma_end / (3f64.sqrt() * ss.rate) / ss.steps as f64;
+    let summary = serde_json::json!({
+        "kind": "simple_shear",
+        "steps": ss.steps,
+        "dt_s": dt,
+        "wall_s": t0.elapsed().as_secs_f64(),
+        "simple_shear": {
+            "peak_stress": peak_s,
+            "strain_at_peak": peak_e,
+            "temperature_at_peak": h[k][3],
+            "closed_form_peak_stress": cf_s,
+            "closed_form_strain_at_peak": cf_e,
+            "peak_stress_rel_error": (peak_s - cf_s) / cf_s,
+            "strain_at_peak_rel_error": (peak_e - cf_e) / cf_e,
+            "final_gamma": last[0],
+            "final_plastic_strain": last[1],
+            "final_stress": last[2],
+            "final_temperature": last[3],
+            "homologous_temperature_final": m.jc.homologous(last[3]),
+        },
+        "asb": {
+            "onset_time": onset.map(|i| (i + 1) as f64 * dt),
+            "onset_position": onset.map(|_| [0.0, 0.0]),
+        },
+    });
+    eprintln!(
+        "simple shear: peak σ_eq {peak_s:.6e} Pa at ε_p {peak_e:.6} (closed form {cf_s:.6e} at {cf_e:.6})"
+    );
+    write(
+        &out.join("summary.json"),
+        &serde_json::to_string_pretty(&summary).unwrap_or_default(),
+    )
+}
+
+/// The plane problem built from a scene.
+pub struct Built {
+    /// Model.
+    pub model: PlaneModel,
+    /// Shape values at the particles (for u, v at particles).
+    pub at_particles: ShapeTable,
+    /// Constraints.
+    pub constraints: Vec<Constraint>,
+    /// Region.
+    pub region: Region,
+}
+
+fn build_integration(
+    sc: &Scene,
+    p: &ParticleSet,
+    region: &Region,
+) -> Result<Integration, RunError> {
+    let h = sc.particles.spacing;
+    let opts = ShapeOptions::default();
+    let shape_err = |e: ShapeError| bad(format!("{e}"));
+    match sc.quadrature.kind.as_str() {
+        "scni" => {
+            scni(p, region, h, sc.quadrature.subcells, &opts).map_err(|e| bad(format!("{e}")))
+        }
+        "gauss" => {
+            let q = GaussQuadrature::cells_2d(
+                region,
+                sc.quadrature.cell_factor * h,
+                sc.quadrature.order,
+            )
+            .map_err(|e| bad(format!("quadrature: {e}")))?;
+            gauss(p, q, &opts).map_err(shape_err)
+        }
+        k => Err(bad(format!(
+            "quadrature.kind `{k}`: expected `scni` or `gauss`"
+        ))),
+    }
+}
+
+/// Builds particles, integration, model and constraints; every failure is one line.
+pub fn build(sc: &Scene) -> Result<Built, RunError> {
+    let region = Region::new(sc.geometry.outer.clone(), sc.geometry.holes.clone())
+        .map_err(|e| bad(format!("geometry: {e}")))?;
+    let material = plane_material(&sc.material)?;
+    let h = sc.particles.spacing;
+    let p = ParticleSet::on_region(
+        &region,
+        &Layout {
+            spacing: h,
+            support_factor: sc.particles.support_factor,
+            jitter: sc.particles.jitter,
+            seed: sc.particles.seed,
+        },
+    )
+    .map_err(|e| bad(format!("{e}")))?;
+    // Moment matrices at the particles first: a support too small is named by its particle.
+    let at_particles = ShapeFunctions::evaluate(&p, &p.x, false).map_err(|e| match e {
+        ShapeError::IllConditioned {
+            point,
+            position,
+            rcond,
+        } => bad(format!(
+            "particles.support_factor = {}: RK moment matrix singular at particle {point} {position:?} (rcond {rcond:.2e}): too few neighbours in its support, raise support_factor",
+            sc.particles.support_factor
+        )),
+        e => bad(format!("{e}")),
+    })?;
+    let mut constraints = Vec::new();
+    for b in &sc.boundary {
+        let set = p
+            .boundary_set(&b.name, b.from, b.to, b.tol * h)
+            .map_err(|e| bad(format!("{e}")))?;
+        let comps: &[(usize, f64)] = match b.kind.as_str() {
+            "free" => &[],
+            "fixed" => &[(0, 0.0), (1, 0.0)],
+            "symmetry_x" => &[(0, 0.0)],
+            "symmetry_y" => &[(1, 0.0)],
+            "velocity" => &[(0, b.velocity[0]), (1, b.velocity[1])],
+            k => {
+                return Err(bad(format!(
+                "boundary `{}`: kind `{k}`: expected free, fixed, symmetry_x, symmetry_y or velocity",
+                b.name
+            )))
+            }
+        };
+        for &i in &set {
+            for &(k, v) in comps {
+                constraints.push(Constraint {
+                    dof: 2 * i + k,
+                    velocity: v,
+                    ramp: b.ramp,
+                });
+            }
+        }
+    }
+    let integration = build_integration(sc, &p, &region)?;
+    let viscosity = sc.viscosity.enabled.then_some(BulkViscosity {
+        quadratic: sc.viscosity.quadratic,
+        linear: sc.viscosity.linear,
+    });
+    let model = PlaneModel::new(
+        p,
+        integration,
+        material,
+        sc.material.density,
+        h,
+        viscosity,
+        sc.material.t_initial,
+    )
+    .map_err(|e| bad(format!("{e}")))?;
+    Ok(Built {
+        model,
+        at_particles,
+        constraints,
+        region,
+    })
+}
+
+fn interp(t: &ShapeTable, d: &[f64]) -> Vec<f64> {
+    let mut out = vec![0.0; 2 * t.n_points()];
+    for p in 0..t.n_points() {
+        for e in t.row(p) {
+            let i = t.index[e] as usize;
+            out[2 * p] += t.value[e] * d[2 * i];
+            out[2 * p + 1] += t.value[e] * d[2 * i + 1];
+        }
+    }
+    out
+}
+
+/// ASCII XML VTU of VTK_VERTEX cells at the current particle positions.
+fn vtu(b: &Built, s: &ContinuumState, asb: &Asb, time: f64) -> String {
+    let m = &b.model;
+    let p = m.particles();
+    let n = p.len();
+    let u = interp(&b.at_particles, &s.d);
+    let v = interp(&b.at_particles, &s.v_half);
+    let ep = m.at_particles(|s| s.eps_p);
+    let tt = m.at_particles(|s| s.temperature);
+    let sig: Vec<Vec<f64>> = (0..4).map(|k| m.at_particles(|s| s.sigma[k])).collect();
+    let mises = m.at_particles(|s| s.mises());
+    let mut x = String::new();
+    let _ = writeln!(x, "<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"0.1\" byte_order=\"LittleEndian\">\n<UnstructuredGrid>\n<FieldData><DataArray type=\"Float64\" Name=\"TimeValue\" NumberOfTuples=\"1\" format=\"ascii\">{time:e}</DataArray></FieldData>\n<Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">\n<Points><DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">");
+    for i in 0..n {
+        let q = p.position(i);
+        let _ = writeln!(x, "{:e} {:e} 0", q[0] + u[2 * i], q[1] + u[2 * i + 1]);
+    }
+    x.push_str("</DataArray></Points>\n<Cells>\n<DataArray type=\"Int32\" Name=\"connectivity\" format=\"ascii\">\n");
+    for i in 0..n {
+        let _ = write!(x, "{i} ");
+    }
+    x.push_str("\n</DataArray>\n<DataArray type=\"Int32\" Name=\"offsets\" format=\"ascii\">\n");
+    for i in 0..n {
+        let _ = write!(x, "{} ", i + 1);
+    }
+    x.push_str("\n</DataArray>\n<DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n");
+    for _ in 0..n {
+        x.push_str("1 ");
+    }
+    x.push_str("\n</DataArray>\n</Cells>\n<PointData>\n");
+    let vec3 = |x: &mut String, name: &str, f: &[f64]| {
+        let _ = writeln!(x, "<DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"3\" format=\"ascii\">");
+        for i in 0..n {
+            let _ = writeln!(x, "{:e} {:e} 0", f[2 * i], f[2 * i + 1]);
+        }
+        x.push_str("</DataArray>\n");
+    };
+    vec3(&mut x, "u", &u);
+    vec3(&mut x, "v", &v);
+    let scalar = |x: &mut String, name: &str, f: &[f64]| {
+        let _ = writeln!(
+            x,
+            "<DataArray type=\"Float64\" Name=\"{name}\" format=\"ascii\">"
+        );
+        for val in f {
+            let _ = write!(x, "{val:e} ");
+        }
+        x.push_str("\n</DataArray>\n");
+    };
+    scalar(&mut x, "eps_p", &ep);
+    scalar(&mut x, "T", &tt);
+    scalar(&mut x, "sigma_mises", &mises);
+    let _ = writeln!(
+        x,
+        "<DataArray type=\"Float64\" Name=\"sigma\" NumberOfComponents=\"6\" format=\"ascii\">"
+    );
+    for i in 0..n {
+        // xx yy zz xy yz xz (ParaView's symmetric-tensor order)
+        let _ = writeln!(
+            x,
+            "{:e} {:e} {:e} {:e} 0 0",
+            sig[0][i], sig[1][i], sig[2][i], sig[3][i]
+        );
+    }
+    x.push_str("</DataArray>\n<DataArray type=\"UInt8\" Name=\"flagged\" format=\"ascii\">\n");
+    for i in 0..n {
+        let f = ep[i] >= asb.eps_c && tt[i] >= asb.t_c;
+        x.push_str(if f { "1 " } else { "0 " });
+    }
+    x.push_str("\n</DataArray>\n</PointData>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n");
+    x
+}
+
+fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
+    let t_wall = Instant::now();
+    let mut b = build(sc)?;
+    let n = b.model.particles().len();
+    let fixed: Vec<usize> = b.constraints.iter().map(|c| c.dof).collect();
+    let dt_crit = b.model.stable_dt(&fixed);
+    let dt = match &sc.time.dt {
+        toml::Value::String(s) if s == "auto" => {
+            if !(sc.time.safety > 0.0 && sc.time.safety <= 1.0) {
+                return Err(bad(format!(
+                    "time.safety must be in (0, 1], got {}",
+                    sc.time.safety
+                )));
+            }
+            sc.time.safety * dt_crit
+        }
+        toml::Value::Float(v) if *v > 0.0 => *v,
+        toml::Value::Integer(v) if *v > 0 => *v as f64,
+        other => {
+            return Err(bad(format!(
+                "time.dt: expected a positive number of seconds or \"auto\", got {other}"
+            )))
+        }
+    };
+    if dt > dt_crit {
+        return Err(bad(format!(
+            "time.dt = {dt:e} s is above the stable limit {dt_crit:e} s (use dt = \"auto\" or ≤ {dt_crit:e})"
+        )));
+    }
+    if !(sc.time.t_end.is_finite() && sc.time.t_end > 0.0) {
+        return Err(bad(format!(
+            "time.t_end must be positive, got {}",
+            sc.time.t_end
+        )));
+    }
+    let steps = (sc.time.t_end / dt).ceil() as u64;
+    let mut s = ContinuumState::at_rest(2 * n);
+    for i in 0..n {
+        s.v_half[2 * i] = sc.initial.velocity[0];
+        s.v_half[2 * i + 1] = sc.initial.velocity[1];
+    }
+    for c in &b.constraints {
+        s.v_half[c.dof] = c.velocity_at(0.0);
+    }
+    let ke0 = b.model.kinetic_energy(&s.v_half);
+    eprintln!(
+        "continuum-run: {n} particles, {} integration points ({}), dt {dt:.4e} s (stable {dt_crit:.4e}), {steps} steps",
+        b.model.n_points(),
+        sc.quadrature.kind
+    );
+    let every = sc.output.vtu_every;
+    let mut files = Vec::new();
+    let mut flagged_history: Vec<(f64, usize)> = Vec::new();
+    let mut onset: Option<(f64, [f64; 2])> = None;
+    let mut t = 0.0;
+    let progress = (steps / 10).max(1);
+    for k in 0..steps {
+        b.model
+            .step(&mut s, dt, t, k, &b.constraints)
+            .map_err(|e| failed(format!("{e}")))?;
+        t = (k + 1) as f64 * dt;
+        // ASB: first flagged integration point.
+        let pts = &b.model.integration().quadrature.points;
+        let nflag = b
+            .model
+            .states
+            .iter()
+            .filter(|p| p.eps_p >= sc.asb.eps_c && p.temperature >= sc.asb.t_c)
+            .count();
+        if onset.is_none() && nflag > 0 {
+            if let Some(q) = b
+                .model
+                .states
+                .iter()
+                .position(|p| p.eps_p >= sc.asb.eps_c && p.temperature >= sc.asb.t_c)
+            {
+                onset = Some((t, [pts[2 * q], pts[2 * q + 1]]));
+            }
+        }
+        let last = k + 1 == steps;
+        if (every > 0 && (k + 1) % every == 0) || last {
+            flagged_history.push((t, nflag));
+            if sc.output.vtu {
+                let name = format!("particles_{:06}.vtu", k + 1);
+                write(&out.join(&name), &vtu(&b, &s, &sc.asb, t))?;
+                files.push(name);
+            }
+        }
+        if (k + 1) % progress == 0 {
+            eprintln!(
+                "continuum-run: step {}/{steps}, t = {t:.4e} s, {:.1} s",
+                k + 1,
+                t_wall.elapsed().as_secs_f64()
+            );
+        }
+    }
+    // Velocity at t_n needs a_n: one more force evaluation without advancing is not taken; report
+    // the half-step kinetic energy.
+    let ke = b.model.kinetic_energy(&s.v_half);
+    let work = b.model.stress_work();
+    let maxf = |f: &dyn Fn(&continuum::PointState) -> f64| {
+        b.model
+            .states
+            .iter()
+            .map(f)
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let finite = s.d.iter().chain(&s.v_half).all(|v| v.is_finite());
+    let st: Vec<f64> = b
+        .model
+        .states
+        .iter()
+        .flat_map(|p| {
+            [
+                p.sigma[0],
+                p.sigma[1],
+                p.sigma[2],
+                p.sigma[3],
+                p.eps_p,
+                p.temperature,
+            ]
+        })
+        .collect();
+    let tmax = maxf(&|p| p.temperature);
+    let summary = serde_json::json!({
+        "kind": "plane",
+        "particles": n,
+        "integration_points": b.model.n_points(),
+        "quadrature": sc.quadrature.kind,
+        "steps": steps,
+        "dt_s": dt,
+        "dt_stable_s": dt_crit,
+        "dt_fraction_of_stable": dt / dt_crit,
+        "t_end_s": t,
+        "area_m2": b.region.area(),
+        "wall_s": t_wall.elapsed().as_secs_f64(),
+        "finite": finite,
+        "energy": {
+            "kinetic_initial_j_per_m": ke0,
+            "kinetic_final_half_step_j_per_m": ke,
+            "stress_work_j_per_m": work,
+        },
+        "max_plastic_strain": maxf(&|p| p.eps_p),
+        "max_temperature_k": tmax,
+        "max_homologous_temperature": if let PlaneMaterial::JohnsonCook(j) = b.model.material() { j.jc.homologous(tmax) } else { 0.0 },
+        "max_mises_pa": maxf(&|p| p.mises()),
+        "max_displacement_m": s.d.iter().fold(0.0f64, |m, v| m.max(v.abs())),
+        "asb": {
+            "eps_c": sc.asb.eps_c,
+            "t_c_k": sc.asb.t_c,
+            "onset_time": onset.map(|o| o.0),
+            "onset_position": onset.map(|o| o.1),
+            "flagged_over_time": flagged_history,
+        },
+        "vtu": files,
+        "state_hash": fnv(&[&s.d, &s.v_half, &st]),
+    });
+    write(
+        &out.join("summary.json"),
+        &serde_json::to_string_pretty(&summary).unwrap_or_default(),
+    )?;
+    if !finite {
+        return Err(failed("continuum-run: non-finite fields at the end"));
+    }
+    Ok(())
+}
+
+/// `atp bench continuum [PARTICLES]`: 2D plane wave (ν = 0) on ~`target` particles; particle-steps/s and
+/// quadrature-point-steps/s for Gauss 2×2, 4×4 and SCNI on 1 and 2 threads, beside the L2 error.
+pub fn bench(target: usize) -> Result<(), RunError> {
+    // Strip [−15, 15] × [0, W], W = 5h rows … choose h so that (30/h + 1)·rows ≈ target.
+    let rows = ((target as f64 / 300.0).sqrt()).round().max(6.0) as usize;
+    let h = (30.0 / (target as f64 / rows as f64)).max(1e-3);
+    let w = (rows - 1) as f64 * h;
+    let t_end = 2.0;
+    println!("atp bench continuum: plane wave u_x = ½[g(x−ct)+g(x+ct)], g = exp(−x²/2), E = ρ = 1, ν = 0, strip 30 × {w:.3}, h = {h:.4}, t = {t_end}, dt = ½ dt_crit");
+    println!(
+        "{:<10} {:>7} {:>10} {:>10} {:>7} {:>8} {:>13} {:>15} {:>12} {:>9}",
+        "scheme",
+        "threads",
+        "particles",
+        "int. pts",
+        "steps",
+        "setup s",
+        "particle-st/s",
+        "qpoint-steps/s",
+        "L2 rel err",
+        "step s"
+    );
+    for (name, order) in [("gauss 2x2", 2usize), ("gauss 4x4", 4), ("scni", 0)] {
+        for threads in [1usize, 2] {
+            let r = continuum::with_threads(threads, || bench_one(h, w, t_end, order))
+                .map_err(failed)??;
+            println!(
+                "{:<10} {:>7} {:>10} {:>10} {:>7} {:>8.2} {:>13.3e} {:>15.3e} {:>12.4e} {:>9.3}",
+                name,
+                threads,
+                r.0,
+                r.1,
+                r.2,
+                r.3,
+                (r.0 * r.2) as f64 / r.4,
+                (r.1 * r.2) as f64 / r.4,
+                r.5,
+                r.4
+            );
+        }
+    }
+    Ok(())
+}
+
+/// (particles, points, steps, setup s, stepping s, L2 error)
+fn bench_one(
+    h: f64,
+    w: f64,
+    t_end: f64,
+    order: usize,
+) -> Result<(usize, usize, usize, f64, f64, f64), RunError> {
+    let t0 = Instant::now();
+    let region = Region::rectangle([-15.0, 0.0], [15.0, w]).map_err(|e| bad(e.to_string()))?;
+    let p = ParticleSet::on_region(
+        &region,
+        &Layout {
+            spacing: h,
+            support_factor: 2.0,
+            jitter: 0.0,
+            seed: 1,
+        },
+    )
+    .map_err(|e| bad(e.to_string()))?;
+    let opts = ShapeOptions::default();
+    let int = if order == 0 {
+        scni(&p, &region, h, 2, &opts).map_err(|e| bad(e.to_string()))?
+    } else {
+        let q = GaussQuadrature::cells_2d(&region, h, order).map_err(|e| bad(e.to_string()))?;
+        gauss(&p, q, &opts).map_err(|e| bad(e.to_string()))?
+    };
+    let mat = ElasticPlane::new(1.0, 0.0, false).map_err(|e| bad(e.to_string()))?;
+    let mut m = PlaneModel::new(
+        p.clone(),
+        int,
+        PlaneMaterial::Elastic(mat),
+        1.0,
+        h,
+        None,
+        0.0,
+    )
+    .map_err(|e| bad(e.to_string()))?;
+    let n = p.len();
+    let dt_crit = m.stable_dt(&[]);
+    let steps = (t_end / (0.5 * dt_crit)).ceil() as usize;
+    let dt = t_end / steps as f64;
+    let g = |x: f64| (-x * x / 2.0).exp();
+    let mut s = ContinuumState::at_rest(2 * n);
+    for i in 0..n {
+        s.d[2 * i] = g(p.position(i)[0]);
+    }
+    let mut a0 = vec![0.0; 2 * n];
+    m.internal_force(&s.d, 0.0, 0, &mut a0)
+        .map_err(|e| failed(e.to_string()))?;
+    for k in 0..2 * n {
+        s.v_half[k] = -0.5 * dt * a0[k] / m.lumped_mass()[k / 2];
+    }
+    let setup = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    for k in 0..steps {
+        m.step(&mut s, dt, k as f64 * dt, k as u64, &[])
+            .map_err(|e| failed(e.to_string()))?;
+    }
+    let stepping = t1.elapsed().as_secs_f64();
+    // Error at the particles' positions, u_h = Σ N_J(X_I) d_J, weighted equally (uniform grid).
+    let t = ShapeFunctions::evaluate(&p, &p.x, false).map_err(|e| bad(e.to_string()))?;
+    let u = interp(&t, &s.d);
+    let (mut num, mut den) = (0.0, 0.0);
+    for i in 0..n {
+        let x = p.position(i)[0];
+        let ue = 0.5 * (g(x - t_end) + g(x + t_end));
+        num += (u[2 * i] - ue).powi(2);
+        den += ue * ue;
+    }
+    Ok((n, m.n_points(), steps, setup, stepping, (num / den).sqrt()))
+}
+
+/// `atp continuum-run SCENE.toml [--out DIR] [--set k=v ...]` (default out dir `out/continuum`).
+pub fn cli(positional: &[String], out: Option<&str>, sets: &[String]) -> Result<(), RunError> {
+    let [scene] = positional else {
+        return Err(bad(
+            "usage: atp continuum-run SCENE.toml [--out DIR] [--set key=value ...]",
+        ));
+    };
+    run(scene, sets, Path::new(out.unwrap_or("out/continuum")))
+}
+
+/// `atp bench continuum [PARTICLES]` (default 100 000).
+pub fn bench_cli(args: &[String]) -> Result<(), RunError> {
+    let target = match args.first() {
+        None => 100_000,
+        Some(s) => s
+            .parse::<usize>()
+            .ok()
+            .filter(|&n| n >= 1000)
+            .ok_or_else(|| {
+                bad(format!(
+                    "atp bench continuum: PARTICLES `{s}` must be an integer ≥ 1000"
+                ))
+            })?,
+    };
+    bench(target)
+}
