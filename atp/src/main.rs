@@ -25,7 +25,7 @@ macro_rules! out {
 const USAGE: &str = "usage:
   atp run SCENE [--out DIR] [--set key=value ...] [--reference DIR] [--memory]
   atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--out FILE]
-  atp replay RECORDING --role continuum|md|bridge
+  atp replay RECORDING --role continuum|md|bridge [--set key=value ...]
   atp summary RECORDING [--reference DIR]
   atp continuum-run SCENE.toml [--out DIR] [--set key=value ...]
   atp bench continuum [PARTICLES]
@@ -450,8 +450,9 @@ fn cmd_replay(a: &Args) -> Result<(), Fail> {
         .run_id()
         .ok_or_else(|| bad(format!("{path}: the recording has no run id")))?
         .to_string();
-    let sc =
-        scene::load_str(&text, &format!("{path} (scene attachment)"), &[]).map_err(|e| bad(e.0))?;
+    // `--set` replays a role under a changed scene: a what-if that must report `differs`.
+    let sc = scene::load_str(&text, &format!("{path} (scene attachment)"), &a.sets)
+        .map_err(|e| bad(e.0))?;
     if !sc.roles().contains(&role) {
         return Err(bad(format!(
             "--role {role}: this recording's scene has no {role}"

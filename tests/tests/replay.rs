@@ -199,3 +199,32 @@ fn zenoh_and_memory_runs_give_identical_md_out_and_data_bodies() {
         "data bodies differ between transports"
     );
 }
+
+/// Replay must be able to say `differs`: replaying a role under a changed scene (`--set`) names the first
+/// differing message's topic, step and byte offset, exit 1.
+#[test]
+fn replay_under_a_changed_scene_reports_the_first_difference() {
+    let rec = fixture("fixtures/chain1d-30steps.mcap");
+    let cases = [
+        ("md", "packet.amplitude=0.16", "topic setup/md, step 0"),
+        ("continuum", "continuum.gauss=4", "topic coarse, step 0"),
+        ("bridge", "boundary.t_c=10", "topic md_bc, step "),
+    ];
+    for (role, set, want) in cases {
+        let o = atp([
+            "replay".as_ref(),
+            rec.as_os_str(),
+            "--role".as_ref(),
+            role.as_ref(),
+            "--set".as_ref(),
+            set.as_ref(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{role} --set {set}: {err}");
+        assert!(
+            err.contains("differs: ") && err.contains(want) && err.contains("byte offset"),
+            "{role} --set {set}: {err}"
+        );
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    }
+}
