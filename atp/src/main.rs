@@ -443,6 +443,9 @@ fn cmd_replay(a: &Args) -> Result<(), Fail> {
             ))
         })?;
     let rec = bus::recorder::read_recording(Path::new(&path)).map_err(bad)?;
+    if let Some(why) = &rec.truncated {
+        eprintln!("atp replay: warning: {path} is cut short ({why}); comparing the messages before the cut");
+    }
     let text = rec
         .scene()
         .ok_or_else(|| bad(format!("{path}: the recording has no scene attachment")))?;
@@ -459,7 +462,7 @@ fn cmd_replay(a: &Args) -> Result<(), Fail> {
         )));
     }
     let mut p = physics::participant(&sc, role, &run_id).map_err(|e| bad(e.0))?;
-    match bus::replay::replay(p.as_mut(), &rec.messages).map_err(failed)? {
+    match bus::replay::replay(p.as_mut(), &rec.messages, rec.truncated.is_some()).map_err(failed)? {
         bus::replay::ReplayOutcome::Identical { compared } => {
             out!("identical ({compared} messages of {role})");
             Ok(())

@@ -246,6 +246,9 @@ pub struct Recording {
     pub attachments: BTreeMap<String, Vec<u8>>,
     /// The `atp` metadata record.
     pub metadata: BTreeMap<String, String>,
+    /// Why the file ends early (a recorder killed mid-write), if it does; the messages before the cut
+    /// are all there.
+    pub truncated: Option<String>,
 }
 
 impl Recording {
@@ -271,7 +274,15 @@ pub fn read_recording(path: &Path) -> Result<Recording, String> {
     let reader = mcap::read::LinearReader::new(&buf).map_err(bad)?;
     let mut records = Vec::new();
     for r in reader {
-        records.push(r.map_err(bad)?);
+        match r {
+            Ok(r) => records.push(r),
+            // A recorder that was killed leaves a tail cut inside a record: keep what precedes it.
+            Err(e) if !records.is_empty() => {
+                rec.truncated = Some(e.to_string());
+                break;
+            }
+            Err(e) => return Err(bad(e)),
+        }
     }
     for r in records {
         match r {

@@ -31,10 +31,12 @@ fn is_data(t: Topic) -> bool {
     Topic::DATA.contains(&t)
 }
 
-/// Replays `p` against `recording`. Errors from the participant are returned as one line.
+/// Replays `p` against `recording`. Errors from the participant are returned as one line. With
+/// `truncated` (a recording cut short), outputs beyond the last recorded one are not a difference.
 pub fn replay(
     p: &mut dyn Participant,
     recording: &[RecordedMessage],
+    truncated: bool,
 ) -> Result<ReplayOutcome, String> {
     let role = p.role();
     let inputs: Vec<Topic> = p.inputs().unwrap_or_default();
@@ -134,7 +136,7 @@ pub fn replay(
             });
         }
     }
-    if produced.len() > expected.len() {
+    if produced.len() > expected.len() && !truncated {
         let extra = &produced[expected.len()];
         let step = peek_envelope(extra.topic, &extra.bytes)
             .map(|e| e.step)

@@ -228,3 +228,31 @@ fn replay_under_a_changed_scene_reports_the_first_difference() {
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     }
 }
+
+/// A recording cut short (a recorder killed mid-write) still replays: the messages before the cut are
+/// compared, with a warning that names the cut.
+#[test]
+fn a_recording_cut_short_replays_what_precedes_the_cut() {
+    let full = std::fs::read(fixture("fixtures/chain1d-30steps.mcap")).expect("fixture");
+    let dir = TempDir::new("cut-recording");
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &full[..full.len() * 2 / 3]).expect("write");
+    for role in ["continuum", "md", "bridge"] {
+        let o = atp([
+            "replay".as_ref(),
+            cut.as_os_str(),
+            "--role".as_ref(),
+            role.as_ref(),
+        ]);
+        let (out, err) = (
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr),
+        );
+        assert_eq!(o.status.code(), Some(0), "{role}: {out}{err}");
+        assert!(
+            out.starts_with("identical (") && !out.contains("(0 messages"),
+            "{role}: {out}"
+        );
+        assert!(err.contains("cut short"), "{role}: {err}");
+    }
+}
