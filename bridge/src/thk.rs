@@ -9,11 +9,19 @@
 //!
 //! (for matrix kernels "u_b^m" in the velocity form maps ghost dof i to boundary dof i, the rigid-translation
 //! response; see [`ThkKernel`]).
+//!
+//! 2D hexagonal lattice: [`HexLattice`] builds the layered half-lattice, [`ThkKernel2d`] holds one 2×2 kernel
+//! per in-plane neighbour offset (truncated in time and in neighbours), [`ThkHistory2d`] evaluates the
+//! circulant convolution per MD step.
 
 mod half_lattice;
+mod hex;
 mod history;
 mod kernel;
+mod kernel2d;
 
 pub use half_lattice::{HalfLattice, LayerCoupling};
+pub use hex::{HexLattice, Side};
 pub use history::{NearField, ThkHistory};
 pub use kernel::{KernelForm, ThkKernel, GAIN_TOLERANCE};
+pub use kernel2d::{ThkHistory2d, ThkKernel2d};

@@ -179,7 +179,7 @@ impl ThkKernel {
 }
 
 /// Ghost displacements (lags × n_ghost) for a unit impulse (`step = false`) or unit step on boundary dof `b`.
-fn response_column(
+pub(super) fn response_column(
     lat: &HalfLattice,
     dt: f64,
     k_max: usize,
@@ -202,21 +202,47 @@ fn response_column(
     let b_slot = (off - rb) * n + ib;
     let mut out = vec![0.0; (k_max + 1) * nb];
     let inv_m = 1.0 / lat.mass;
+    // Sparse rows of every block (nonzero entries in ascending column order): skipping exact zeros leaves
+    // each sum bit-identical to the dense loop (x + ±0 = x; +0 + −0 = +0) and makes layers with many sites
+    // (2D lattices: within-layer and next-layer blocks are banded circulants) cost O(nonzeros).
+    let sparse: Vec<(usize, Vec<Vec<(usize, f64)>>, Vec<Vec<(usize, f64)>>)> = lat
+        .couplings
+        .iter()
+        .map(|c| {
+            let phi = &c.matrix;
+            let direct = (0..n)
+                .map(|p| {
+                    (0..n)
+                        .filter(|&q| phi[p * n + q] != 0.0)
+                        .map(|q| (q, phi[p * n + q]))
+                        .collect()
+                })
+                .collect();
+            let transposed = (0..n)
+                .map(|p| {
+                    (0..n)
+                        .filter(|&q| phi[q * n + p] != 0.0)
+                        .map(|q| (q, phi[q * n + p]))
+                        .collect()
+                })
+                .collect();
+            (c.layer_offset, direct, transposed)
+        })
+        .collect();
     let forces = |x: &[f64], acc: &mut [f64], active: usize| {
         for j in 1..=active {
             let row = (j + off) * n;
             let acc_j = &mut acc[row..row + n];
             acc_j.iter_mut().for_each(|f| *f = 0.0);
-            for c in &lat.couplings {
-                let o = c.layer_offset;
-                let phi = &c.matrix;
+            for (o, direct, transposed) in &sparse {
+                let o = *o;
                 // −Φ_o u_{j+o}
                 if j + o <= ne {
                     let u = &x[(j + o + off) * n..(j + o + off + 1) * n];
-                    for (p, f) in acc_j.iter_mut().enumerate() {
+                    for (f, entries) in acc_j.iter_mut().zip(direct) {
                         let mut s = 0.0;
-                        for (q, uq) in u.iter().enumerate() {
-                            s += phi[p * n + q] * uq;
+                        for &(q, phi) in entries {
+                            s += phi * u[q];
                         }
                         *f -= s;
                     }
@@ -225,10 +251,10 @@ fn response_column(
                 if o >= 1 {
                     let l = j + off - o; // ≥ 0 since j ≥ 1, o ≤ R
                     let u = &x[l * n..(l + 1) * n];
-                    for (p, f) in acc_j.iter_mut().enumerate() {
+                    for (f, entries) in acc_j.iter_mut().zip(transposed) {
                         let mut s = 0.0;
-                        for (q, uq) in u.iter().enumerate() {
-                            s += phi[q * n + p] * uq;
+                        for &(q, phi) in entries {
+                            s += phi * u[q];
                         }
                         *f -= s;
                     }
