@@ -44,3 +44,13 @@ pub use quadrature::{GaussQuadrature, Quadrature, QuadratureError};
 pub use scni::{Integration, ScniError};
 pub use shape::{ShapeError, ShapeEvaluator, ShapeFunctions, ShapeOptions};
 pub use table::ShapeTable;
+
+/// Runs `f` on a dedicated rayon pool of `threads` threads (results are the same for any count; this is
+/// for measuring speed). Errors if the pool cannot be built.
+pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> Result<R, String> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map(|p| p.install(f))
+        .map_err(|e| e.to_string())
+}

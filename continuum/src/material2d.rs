@@ -595,3 +595,56 @@ mod tests {
         assert!(ElasticPlane::new(-1.0, 0.3, false).is_err());
     }
 }
+
+#[cfg(test)]
+mod shear_tests {
+    use super::*;
+
+    /// Peak of the simulated σ_eq(ε_p), refined by a parabola through the three samples around the max.
+    pub(crate) fn peak(h: &[[f64; 4]]) -> (f64, f64, f64) {
+        let k = (1..h.len() - 1)
+            .max_by(|&a, &b| h[a][2].total_cmp(&h[b][2]))
+            .unwrap_or(1);
+        let (x0, x1, x2) = (h[k - 1][1], h[k][1], h[k + 1][1]);
+        let (y0, y1, y2) = (h[k - 1][2], h[k][2], h[k + 1][2]);
+        let d = (x0 - x1) * (x0 - x2) * (x1 - x2);
+        let a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / d;
+        let b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / d;
+        let c =
+            (x1 * x2 * (x1 - x2) * y0 + x2 * x0 * (x2 - x0) * y1 + x0 * x1 * (x0 - x1) * y2) / d;
+        let xv = -b / (2.0 * a);
+        (xv, c - b * b / (4.0 * a), h[k][3])
+    }
+
+    #[test]
+    fn adiabatic_simple_shear_matches_the_closed_form_peak() {
+        let m = JohnsonCookPlane::new(
+            ElasticPlane::new(208e9, 0.3, false).expect("ok"),
+            JohnsonCook {
+                a: 792e6,
+                b: 510e6,
+                n: 0.26,
+                c: 0.014,
+                eps0_rate: 1.0,
+                m: 1.0,
+                t_melt: 1793.0,
+                t_room: 298.0,
+            },
+            0.9,
+            7830.0,
+            477.0,
+        )
+        .expect("valid");
+        let (e_cf, s_cf) = adiabatic_jc_peak(&m, 1e4);
+        for steps in [2000usize, 20000] {
+            let h = simple_shear(&m, 1e4, 2.0, steps, 298.0);
+            let (e, s, t) = peak(&h);
+            println!("simple shear {steps} steps: peak σ {s:.6e} (closed form {s_cf:.6e}, rel {:.2e}), ε_p at peak {e:.6} ({e_cf:.6}, rel {:.2e}), T {t:.1} K",
+                (s - s_cf) / s_cf, (e - e_cf) / e_cf);
+            if steps == 20000 {
+                assert!(((s - s_cf) / s_cf).abs() < 1e-3);
+                assert!(((e - e_cf) / e_cf).abs() < 1e-3);
+            }
+        }
+    }
+}

@@ -439,6 +439,28 @@ impl PlaneModel {
         }
     }
 
+    /// A point field seen at the particles: SCNI points are the particles; for Gauss points the
+    /// lumped projection Σ_q w_q N_I(X_q) f_q / Σ_q w_q N_I(X_q).
+    pub fn at_particles(&self, f: impl Fn(&PointState) -> f64) -> Vec<f64> {
+        if self.integration.nodal {
+            return self.states.iter().map(f).collect();
+        }
+        let t = &self.integration.table;
+        let w = &self.integration.quadrature.weights;
+        (0..self.particles.len())
+            .map(|i| {
+                let (mut num, mut den) = (0.0, 0.0);
+                for r in self.t_off[i]..self.t_off[i + 1] {
+                    let q = self.t_point[r] as usize;
+                    let c = w[q] * t.value[self.t_entry[r] as usize];
+                    num += c * f(&self.states[q]);
+                    den += c;
+                }
+                num / den
+            })
+            .collect()
+    }
+
     /// Kinetic energy ½ Σ m_I |v_I|² (energy per thickness).
     pub fn kinetic_energy(&self, v: &[f64]) -> f64 {
         0.5 * v
