@@ -14,12 +14,14 @@
 //! per in-plane neighbour offset (truncated in time and in neighbours), [`ThkHistory2d`] evaluates the
 //! circulant convolution per MD step.
 
+pub mod cache;
 mod half_lattice;
 mod hex;
 mod history;
 mod kernel;
 mod kernel2d;
 
+pub use cache::{CacheProblem, CacheStatus, KernelCache, KernelKey};
 pub use half_lattice::{HalfLattice, LayerCoupling};
 pub use hex::{HexLattice, Side};
 pub use history::{NearField, ThkHistory};

@@ -97,6 +97,22 @@ impl ThkKernel2d {
         })
     }
 
+    /// The offsets [`ThkKernel2d::numeric`] followed by [`ThkKernel2d::truncated`] to `neighbours` keeps, in
+    /// their order (ascending dx_j).
+    pub fn kept_offsets(lattice: &HexLattice, side: Side, neighbours: Option<usize>) -> Vec<i64> {
+        let mut offsets: Vec<i64> = (0..lattice.atoms_per_row)
+            .map(|r| lattice.canonical_offset(side, r))
+            .collect();
+        offsets.sort_by(|a, b| {
+            HexLattice::ghost_dx(side, *a).total_cmp(&HexLattice::ghost_dx(side, *b))
+        });
+        offsets.retain(|&j| match neighbours {
+            None => true,
+            Some(jn) => HexLattice::ghost_dx(side, j).abs() <= jn as f64 + 0.5,
+        });
+        offsets
+    }
+
     /// Number of offsets kept |𝒥|.
     pub fn n_offsets(&self) -> usize {
         self.offsets.len()
