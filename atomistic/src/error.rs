@@ -77,6 +77,51 @@ pub enum AtomisticError {
         /// Flat index of the first non-finite entry.
         index: usize,
     },
+    /// A LAMMPS data file or potential file could not be read or is malformed.
+    #[error("{file}: {reason}")]
+    BadFile {
+        /// The file (path as given).
+        file: String,
+        /// What is wrong, with the line number where known.
+        reason: String,
+    },
+    /// An element asked for is not in the potential file.
+    #[error("{file}: element `{element}` is not in the file (it has {available})")]
+    UnknownElement {
+        /// The potential file.
+        file: String,
+        /// The element asked for.
+        element: String,
+        /// The elements the file has, comma-separated.
+        available: String,
+    },
+    /// An atom lies outside the simulation box.
+    #[error("atom {id} at ({x}, {y}, {z}) is outside the box")]
+    AtomOutsideBox {
+        /// Atom id (tag).
+        id: i64,
+        /// x (length).
+        x: f64,
+        /// y (length).
+        y: f64,
+        /// z (length).
+        z: f64,
+    },
+    /// Two atoms sit (almost) on the same point.
+    #[error("atoms {id1} and {id2} overlap (distance {r:e} < {min:e})")]
+    OverlappingAtoms {
+        /// First atom id.
+        id1: i64,
+        /// Second atom id.
+        id2: i64,
+        /// Their distance (length).
+        r: f64,
+        /// Smallest allowed distance (length).
+        min: f64,
+    },
+    /// A configuration the engine does not support (named).
+    #[error("unsupported: {0}")]
+    Unsupported(String),
 }
 
 /// Check that `value` is finite and strictly positive; the error names `name`.

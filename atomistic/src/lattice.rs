@@ -5,8 +5,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::{positive, AtomisticError};
 use crate::Result;
 
-/// A Bravais lattice description. Only the 1D chain exists yet; `Hex2d`, `Fcc`, … will be added
-/// as variants (the enum is `non_exhaustive` so callers already match with a wildcard).
+/// A Bravais lattice description: the 1D chain, and the LAMMPS `lattice` styles `sc`, `bcc`,
+/// `fcc` (3D) and `hex` (2D) with their LAMMPS basis order. `a` is the lattice constant (the
+/// LAMMPS `xlattice`; for `hex` the cell is `a × √3 a`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 #[non_exhaustive]
@@ -14,6 +15,26 @@ pub enum Lattice {
     /// 1D chain with sites `x_i = i·a`.
     Chain1d {
         /// Lattice constant (length), > 0.
+        a: f64,
+    },
+    /// Simple cubic, 1 basis atom.
+    Sc {
+        /// Lattice constant (length), > 0.
+        a: f64,
+    },
+    /// Body-centred cubic, basis (0,0,0), (½,½,½).
+    Bcc {
+        /// Lattice constant (length), > 0.
+        a: f64,
+    },
+    /// Face-centred cubic, basis (0,0,0), (½,½,0), (½,0,½), (0,½,½).
+    Fcc {
+        /// Lattice constant (length), > 0.
+        a: f64,
+    },
+    /// 2D hexagonal (triangular) lattice: rectangular cell `a × √3 a`, basis (0,0), (½,½).
+    Hex {
+        /// Nearest-neighbour distance = lattice constant (length), > 0.
         a: f64,
     },
 }
@@ -30,6 +51,9 @@ impl Lattice {
     pub fn validate(&self) -> Result<()> {
         match *self {
             Lattice::Chain1d { a } => positive("chain_1d.a", a).map(|_| ()),
+            Lattice::Sc { a } | Lattice::Bcc { a } | Lattice::Fcc { a } | Lattice::Hex { a } => {
+                positive("lattice.a", a).map(|_| ())
+            }
         }
     }
 
@@ -37,6 +61,8 @@ impl Lattice {
     pub fn dim(&self) -> usize {
         match self {
             Lattice::Chain1d { .. } => 1,
+            Lattice::Hex { .. } => 2,
+            _ => 3,
         }
     }
 
@@ -44,6 +70,10 @@ impl Lattice {
     pub fn name(&self) -> &'static str {
         match self {
             Lattice::Chain1d { .. } => "chain_1d",
+            Lattice::Sc { .. } => "sc",
+            Lattice::Bcc { .. } => "bcc",
+            Lattice::Fcc { .. } => "fcc",
+            Lattice::Hex { .. } => "hex",
         }
     }
 
@@ -57,14 +87,148 @@ impl Lattice {
         }
         match *self {
             Lattice::Chain1d { a } => Ok((i_min..=i_max).map(|i| (i, i as f64 * a)).collect()),
+            other => Err(AtomisticError::Unsupported(format!(
+                "sites_in_range is for 1D lattices, not `{}`",
+                other.name()
+            ))),
         }
     }
 
     /// Nearest-neighbour distance (length).
     pub fn nearest_neighbour_distance(&self) -> f64 {
         match *self {
-            Lattice::Chain1d { a } => a,
+            Lattice::Chain1d { a } | Lattice::Sc { a } | Lattice::Hex { a } => a,
+            Lattice::Bcc { a } => a * 3f64.sqrt() / 2.0,
+            Lattice::Fcc { a } => a / 2f64.sqrt(),
         }
+    }
+
+    /// A lattice from the LAMMPS command `lattice STYLE SCALE` in `units`: in `lj` the scale is
+    /// the reduced density ρ* and `a = (n_basis / (ρ* V_cell))^{1/dim}` (V_cell = 1, √3 for
+    /// `hex`); otherwise the scale is the lattice constant.
+    pub fn from_lammps(style: &str, scale: f64, units: crate::Units) -> Result<Self> {
+        positive("lattice.scale", scale)?;
+        let (nb, vol, dim) = match style {
+            "sc" => (1.0, 1.0, 3.0),
+            "bcc" => (2.0, 1.0, 3.0),
+            "fcc" => (4.0, 1.0, 3.0),
+            "hex" => (2.0, 3f64.sqrt(), 2.0),
+            other => {
+                return Err(AtomisticError::Unsupported(format!(
+                    "lattice style `{other}` (expected sc, bcc, fcc or hex)"
+                )))
+            }
+        };
+        let a = match units {
+            crate::Units::Lj => (nb / vol / scale).powf(1.0 / dim),
+            _ => scale,
+        };
+        let l = match style {
+            "sc" => Lattice::Sc { a },
+            "bcc" => Lattice::Bcc { a },
+            "fcc" => Lattice::Fcc { a },
+            _ => Lattice::Hex { a },
+        };
+        l.validate()?;
+        Ok(l)
+    }
+
+    /// Unit-cell edge lengths `(xlattice, ylattice, zlattice)` (length).
+    pub fn cell(&self) -> [f64; 3] {
+        match *self {
+            Lattice::Hex { a } => [a, 3f64.sqrt() * a, a],
+            Lattice::Chain1d { a }
+            | Lattice::Sc { a }
+            | Lattice::Bcc { a }
+            | Lattice::Fcc { a } => [a, a, a],
+        }
+    }
+
+    /// Basis atoms in fractions of the unit cell, in LAMMPS order.
+    pub fn basis(&self) -> &'static [[f64; 3]] {
+        match self {
+            Lattice::Chain1d { .. } | Lattice::Sc { .. } => &[[0.0, 0.0, 0.0]],
+            Lattice::Bcc { .. } => &[[0.0, 0.0, 0.0], [0.5, 0.5, 0.5]],
+            Lattice::Fcc { .. } => &[
+                [0.0, 0.0, 0.0],
+                [0.5, 0.5, 0.0],
+                [0.5, 0.0, 0.5],
+                [0.0, 0.5, 0.5],
+            ],
+            Lattice::Hex { .. } => &[[0.0, 0.0, 0.0], [0.5, 0.5, 0.0]],
+        }
+    }
+
+    /// `region box block lo hi ...` (in lattice units) + `create_box` + `create_atoms 1 box`:
+    /// the box (periodic everywhere) and the sites, in LAMMPS's order (k, j, i, basis) and with
+    /// its inclusion rule (inside the closed region and in `[lo − ε, hi − 2ε)` with
+    /// `ε = 1e-6·L` along periodic dimensions).
+    ///
+    /// `region` is `[xlo, xhi, ylo, yhi, zlo, zhi]` in lattice units (z ignored in 2D).
+    pub fn fill_block(&self, region: [f64; 6]) -> Result<(crate::SimBox, Vec<f64>)> {
+        let dim = self.dim();
+        if dim < 2 {
+            return Err(AtomisticError::Unsupported(
+                "fill_block is for 2D/3D lattices".into(),
+            ));
+        }
+        let c = self.cell();
+        let mut lo = [0.0; 3];
+        let mut hi = [0.0; 3];
+        for k in 0..dim {
+            lo[k] = region[2 * k] * c[k];
+            hi[k] = region[2 * k + 1] * c[k];
+        }
+        if dim == 2 {
+            lo[2] = -0.5;
+            hi[2] = 0.5;
+        }
+        let sb = crate::SimBox::new(dim, lo, hi, [true, true, dim == 3])?;
+        let l = sb.lengths();
+        let mut sublo = lo;
+        let mut subhi = hi;
+        for k in 0..dim {
+            let eps = l[k] * 1e-6;
+            sublo[k] -= eps;
+            subhi[k] -= 2.0 * eps;
+        }
+        let bound = |k: usize| -> (i64, i64) {
+            (
+                (region[2 * k]).floor() as i64 - 1,
+                (region[2 * k + 1]).ceil() as i64 + 1,
+            )
+        };
+        let (ilo, ihi) = bound(0);
+        let (jlo, jhi) = bound(1);
+        let (klo, khi) = if dim == 3 { bound(2) } else { (0, 0) };
+        let a = c[0];
+        let prim_y = if dim == 2 { 3f64.sqrt() } else { 1.0 };
+        let mut x = Vec::new();
+        for kk in klo..=khi {
+            for j in jlo..=jhi {
+                for i in ilo..=ihi {
+                    for b in self.basis() {
+                        // LAMMPS lattice2box: (primitive · (i + b)) · scale
+                        let p = [
+                            (i as f64 + b[0]) * a,
+                            ((j as f64 + b[1]) * prim_y) * a,
+                            if dim == 3 {
+                                (kk as f64 + b[2]) * a
+                            } else {
+                                0.0
+                            },
+                        ];
+                        let inside = (0..dim).all(|k| {
+                            p[k] >= lo[k] && p[k] <= hi[k] && p[k] >= sublo[k] && p[k] < subhi[k]
+                        });
+                        if inside {
+                            x.extend_from_slice(&p[..dim]);
+                        }
+                    }
+                }
+            }
+        }
+        Ok((sb, x))
     }
 }
 

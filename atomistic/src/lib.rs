@@ -12,6 +12,9 @@
 //!   split into the interior (Real–Real) and boundary (Real–Ghost) parts.
 //! * [`integrate`] — [`VelocityVerlet`] and [`kinetic_energy`].
 //! * [`linear`] — linearisation helpers: spring constants, dispersion, stable time step.
+//! * [`simbox`], [`neighbor`], [`lj_cut`], [`eam`], [`md`] — the periodic many-body engine:
+//!   cell + Verlet lists, `lj/cut` and EAM as LAMMPS computes them, velocity Verlet NVE and
+//!   LAMMPS thermo ([`Md`]); [`data_file`] reads/writes LAMMPS data files, XYZ and dumps.
 //!
 //! # Units
 //!
@@ -28,22 +31,35 @@
 #![deny(missing_docs)]
 
 pub mod bonds;
+pub mod data_file;
+pub mod eam;
 pub mod error;
 pub mod integrate;
 pub mod lattice;
 pub mod linear;
+pub mod lj_cut;
+pub mod md;
+pub mod neighbor;
+pub mod par;
 pub mod potential;
+pub mod simbox;
 pub mod system;
 pub mod units;
 
 pub use bonds::{BondKind, BondList, Evaluate, Forces};
+pub use data_file::{read_data, DataFile};
+pub use eam::{Eam, EamStyle};
 pub use error::AtomisticError;
 pub use integrate::{kinetic_energy, VelocityVerlet};
 pub use lattice::Lattice;
 pub use linear::{
     cauchy_born_modulus_1d, chain_frequency, linear_spring_constant, stable_dt, verlet_frequency,
 };
+pub use lj_cut::LjCut;
+pub use md::{create_velocities, ManyBody, Md, Thermo, Timings};
+pub use neighbor::NeighborList;
 pub use potential::{Harmonic, LennardJones, Morse, PairPotential, PairStyle};
+pub use simbox::SimBox;
 pub use system::{ChainSpec, Group, System};
 pub use units::Units;
 

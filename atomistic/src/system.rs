@@ -46,6 +46,13 @@ pub struct System {
     /// Identity of every atom, `n_atoms`: for lattice-built systems the lattice index (may be
     /// negative), for data-file systems the atom tag.
     pub id: Vec<i64>,
+    /// Atom type of every atom, 0-based (LAMMPS type − 1), `n_atoms`.
+    #[serde(default)]
+    pub types: Vec<u32>,
+    /// Periodic image flags, `n_atoms × dim`: the unwrapped position is
+    /// `x + image · L` (LAMMPS `ix iy iz`).
+    #[serde(default)]
+    pub image: Vec<i32>,
 }
 
 /// A 1D chain `x = i·a`, `i ∈ [i_min, i_max]` (Real), with Ghost atoms continuing the lattice
@@ -89,6 +96,8 @@ impl System {
             mass,
             group,
             id,
+            types: vec![0; n],
+            image: vec![0; n * dim],
         };
         sys.validate()?;
         debug_assert_eq!(sys.n_atoms(), n);
@@ -140,6 +149,8 @@ impl System {
             ("f_ext", self.f_ext.len(), nd),
             ("group", self.group.len(), n),
             ("id", self.id.len(), n),
+            ("types", self.types.len(), n),
+            ("image", self.image.len(), nd),
         ] {
             if len != expected {
                 return Err(AtomisticError::LengthMismatch {

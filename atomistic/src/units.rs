@@ -38,4 +38,28 @@ impl Units {
             Units::Metal => METAL_MVV2E,
         }
     }
+
+    /// Boltzmann constant (energy/temperature): `lj` 1, `metal` 8.617343e-5 eV/K (LAMMPS
+    /// `boltz`).
+    pub fn boltz(self) -> f64 {
+        match self {
+            Units::Lj => 1.0,
+            Units::Metal => 8.617343e-5,
+        }
+    }
+
+    /// Factor turning energy/volume into pressure units: `lj` 1, `metal` 1.6021765e6
+    /// (eV/Å³ → bar, LAMMPS `nktv2p`).
+    pub fn nktv2p(self) -> f64 {
+        match self {
+            Units::Lj => 1.0,
+            Units::Metal => 1.6021765e6,
+        }
+    }
+
+    /// Whether LAMMPS normalises extensive thermo output (pe, ke, etotal) by the atom count
+    /// by default (`thermo_modify norm`): yes for `lj`, no otherwise.
+    pub fn thermo_norm(self) -> bool {
+        matches!(self, Units::Lj)
+    }
 }

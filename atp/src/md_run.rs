@@ -128,38 +128,65 @@ fn build(sc: &Scene, base: &Path, threads: Option<usize>) -> Result<Md, Fail> {
         Some(l) if l.style == "hex" => 2,
         _ => 3,
     };
-    let (mut sys, sb, masses): (System, SimBox, Vec<Option<f64>>) = match (&md.data_file, &md.lattice) {
-        (Some(f), None) => {
-            let d = read_data(&base.join(f), dim).map_err(|e| bad(e.to_string()))?;
-            (d.system, d.simbox, d.masses)
-        }
-        (None, Some(l)) => {
-            let region = md.region.ok_or_else(|| bad("md.region is required with md.lattice"))?;
-            let lat = Lattice::from_lammps(&l.style, l.scale, sc.units).map_err(|e| bad(format!("md.lattice: {e}")))?;
-            let (sb, x) = lat.fill_block(region).map_err(|e| bad(format!("md.region: {e}")))?;
-            let n = x.len() / dim;
-            if n == 0 {
-                return Err(bad("md.region holds no lattice sites"));
+    let (mut sys, sb, masses): (System, SimBox, Vec<Option<f64>>) =
+        match (&md.data_file, &md.lattice) {
+            (Some(f), None) => {
+                let d = read_data(&base.join(f), dim).map_err(|e| bad(e.to_string()))?;
+                (d.system, d.simbox, d.masses)
             }
-            let m = md.mass.unwrap_or(1.0);
-            let sys = System::new(dim, x, vec![m; n], vec![atomistic::Group::Real; n], (1..=n as i64).collect())
+            (None, Some(l)) => {
+                let region = md
+                    .region
+                    .ok_or_else(|| bad("md.region is required with md.lattice"))?;
+                let lat = Lattice::from_lammps(&l.style, l.scale, sc.units)
+                    .map_err(|e| bad(format!("md.lattice: {e}")))?;
+                let (sb, x) = lat
+                    .fill_block(region)
+                    .map_err(|e| bad(format!("md.region: {e}")))?;
+                let n = x.len() / dim;
+                if n == 0 {
+                    return Err(bad("md.region holds no lattice sites"));
+                }
+                let m = md.mass.unwrap_or(1.0);
+                let sys = System::new(
+                    dim,
+                    x,
+                    vec![m; n],
+                    vec![atomistic::Group::Real; n],
+                    (1..=n as i64).collect(),
+                )
                 .map_err(|e| bad(format!("md: {e}")))?;
-            (sys, sb, vec![Some(m)])
-        }
-        _ => return Err(bad("md: give exactly one of `data_file` or `lattice` (+ `region`)")),
-    };
+                (sys, sb, vec![Some(m)])
+            }
+            _ => {
+                return Err(bad(
+                    "md: give exactly one of `data_file` or `lattice` (+ `region`)",
+                ))
+            }
+        };
     let ntypes = masses.len().max(1);
     let p = &md.pair;
     let pot = match p.style.as_str() {
         "lj/cut" => {
-            let rc = p.cutoff.ok_or_else(|| bad("md.pair.cutoff is required for lj/cut"))?;
+            let rc = p
+                .cutoff
+                .ok_or_else(|| bad("md.pair.cutoff is required for lj/cut"))?;
             ManyBody::LjCut(
-                LjCut::new(ntypes, p.epsilon.unwrap_or(1.0), p.sigma.unwrap_or(1.0), rc, p.shift)
-                    .map_err(|e| bad(e.to_string()))?,
+                LjCut::new(
+                    ntypes,
+                    p.epsilon.unwrap_or(1.0),
+                    p.sigma.unwrap_or(1.0),
+                    rc,
+                    p.shift,
+                )
+                .map_err(|e| bad(e.to_string()))?,
             )
         }
         "eam" | "eam/alloy" | "eam/fs" => {
-            let f = p.file.as_ref().ok_or_else(|| bad(format!("md.pair.file is required for {}", p.style)))?;
+            let f = p
+                .file
+                .as_ref()
+                .ok_or_else(|| bad(format!("md.pair.file is required for {}", p.style)))?;
             let path = resolve(base, f);
             let eam = if p.style == "eam" {
                 let files = vec![path.as_path(); ntypes];
@@ -171,7 +198,11 @@ fn build(sc: &Scene, base: &Path, threads: Option<usize>) -> Result<Md, Fail> {
                         p.elements.len()
                     )));
                 }
-                let st = if p.style == "eam/fs" { EamStyle::Fs } else { EamStyle::Alloy };
+                let st = if p.style == "eam/fs" {
+                    EamStyle::Fs
+                } else {
+                    EamStyle::Alloy
+                };
                 Eam::setfl(&path, st, &p.elements)
             }
             .map_err(|e| bad(e.to_string()))?;
@@ -180,11 +211,17 @@ fn build(sc: &Scene, base: &Path, threads: Option<usize>) -> Result<Md, Fail> {
             }
             ManyBody::Eam(eam)
         }
-        other => return Err(bad(format!("md.pair.style `{other}`: expected lj/cut, eam, eam/alloy or eam/fs"))),
+        other => {
+            return Err(bad(format!(
+                "md.pair.style `{other}`: expected lj/cut, eam, eam/alloy or eam/fs"
+            )))
+        }
     };
     if let Some(v) = &md.velocity {
         if md.data_file.is_some() {
-            return Err(bad("md.velocity: only with md.lattice (a data file brings its velocities)"));
+            return Err(bad(
+                "md.velocity: only with md.lattice (a data file brings its velocities)",
+            ));
         }
         create_velocities(&mut sys, sc.units, v.temperature, v.seed);
     }
@@ -192,13 +229,22 @@ fn build(sc: &Scene, base: &Path, threads: Option<usize>) -> Result<Md, Fail> {
         Units::Lj => 0.3,
         Units::Metal => 1.0,
     });
-    Md::new(sys, sb, sc.units, pot, skin, md.timestep, threads.unwrap_or(md.threads))
-        .map_err(|e| bad(e.to_string()))
+    Md::new(
+        sys,
+        sb,
+        sc.units,
+        pot,
+        skin,
+        md.timestep,
+        threads.unwrap_or(md.threads),
+    )
+    .map_err(|e| bad(e.to_string()))
 }
 
 fn load(path: &str) -> Result<Scene, Fail> {
     let text = std::fs::read_to_string(path).map_err(|e| bad(format!("{path}: {e}")))?;
-    let de = toml::Deserializer::parse(&text).map_err(|e| bad(format!("{path}: {}", e.message())))?;
+    let de =
+        toml::Deserializer::parse(&text).map_err(|e| bad(format!("{path}: {}", e.message())))?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let inner = e.inner().message().to_string();
         bad(format!("{path}: {}: {inner}", e.path()))
@@ -218,7 +264,10 @@ pub fn run(positional: &[String], out: Option<&str>) -> Result<(), Fail> {
         return Err(bad("expected exactly one SCENE.toml"));
     };
     let sc = load(scene)?;
-    let base = Path::new(scene).parent().unwrap_or(Path::new(".")).to_path_buf();
+    let base = Path::new(scene)
+        .parent()
+        .unwrap_or(Path::new("."))
+        .to_path_buf();
     let mut md = build(&sc, &base, None)?;
     let out = PathBuf::from(out.unwrap_or("."));
     std::fs::create_dir_all(&out).map_err(|e| (format!("{}: {e}", out.display()), 1))?;
@@ -259,7 +308,10 @@ pub fn run(positional: &[String], out: Option<&str>) -> Result<(), Fail> {
     let w = |name: &str, text: String| -> Result<(), Fail> {
         std::fs::write(out.join(name), text).map_err(|e| (format!("{name}: {e}"), 1))
     };
-    w("summary.json", serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n")?;
+    w(
+        "summary.json",
+        serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n",
+    )?;
     let masses: Vec<f64> = {
         let nt = md.sys.types.iter().max().map_or(1, |&t| t as usize + 1);
         let mut m = vec![1.0; nt];
@@ -269,13 +321,22 @@ pub fn run(positional: &[String], out: Option<&str>) -> Result<(), Fail> {
         m
     };
     if let Some(f) = &sc.md.write_data {
-        w(f, atomistic::data_file::format_data(&md.sys, &md.simbox, &masses, "atp md-run"))?;
+        w(
+            f,
+            atomistic::data_file::format_data(&md.sys, &md.simbox, &masses, "atp md-run"),
+        )?;
     }
     if let Some(f) = &sc.md.write_xyz {
-        w(f, atomistic::data_file::format_xyz(&md.sys, &md.simbox, md.step))?;
+        w(
+            f,
+            atomistic::data_file::format_xyz(&md.sys, &md.simbox, md.step),
+        )?;
     }
     if let Some(f) = &sc.md.write_dump {
-        w(f, atomistic::data_file::format_dump(&md.sys, &md.simbox, md.step))?;
+        w(
+            f,
+            atomistic::data_file::format_dump(&md.sys, &md.simbox, md.step),
+        )?;
     }
     Ok(())
 }
@@ -285,16 +346,30 @@ const IN_EAM: &str = "units metal\natom_style atomic\nlattice fcc 3.615\nregion 
 
 fn lmp_rate(dir: &Path, input: &str, np: usize, steps: u64) -> Result<f64, Fail> {
     let f = dir.join(format!("in.bench{np}"));
-    std::fs::write(&f, format!("{input}thermo 50\nrun {steps}\n")).map_err(|e| (e.to_string(), 1))?;
+    std::fs::write(&f, format!("{input}thermo 50\nrun {steps}\n"))
+        .map_err(|e| (e.to_string(), 1))?;
     let mut cmd = if np > 1 {
         let mut c = Command::new("mpirun");
-        c.args(["-np", &np.to_string(), "--allow-run-as-root", "--oversubscribe", "lmp"]);
+        c.args([
+            "-np",
+            &np.to_string(),
+            "--allow-run-as-root",
+            "--oversubscribe",
+            "lmp",
+        ]);
         c
     } else {
         Command::new("lmp")
     };
     let o = cmd
-        .args(["-in", f.to_str().unwrap_or(""), "-log", "none", "-screen", "stdout"])
+        .args([
+            "-in",
+            f.to_str().unwrap_or(""),
+            "-log",
+            "none",
+            "-screen",
+            "stdout",
+        ])
         .current_dir(dir)
         .env("LAMMPS_POTENTIALS", "/usr/share/lammps/potentials")
         .output()
@@ -305,11 +380,21 @@ fn lmp_rate(dir: &Path, input: &str, np: usize, steps: u64) -> Result<f64, Fail>
         if let Some(rest) = l.strip_prefix("Loop time of ") {
             let w: Vec<&str> = rest.split_whitespace().collect();
             let t: f64 = w[0].parse().unwrap_or(f64::NAN);
-            let atoms: f64 = w.last().and_then(|_| w.get(w.len() - 2)).and_then(|a| a.parse().ok()).unwrap_or(f64::NAN);
+            let atoms: f64 = w
+                .last()
+                .and_then(|_| w.get(w.len() - 2))
+                .and_then(|a| a.parse().ok())
+                .unwrap_or(f64::NAN);
             return Ok(atoms * steps as f64 / t);
         }
     }
-    Err((format!("lmp gave no loop time: {}", String::from_utf8_lossy(&o.stderr)), 1))
+    Err((
+        format!(
+            "lmp gave no loop time: {}",
+            String::from_utf8_lossy(&o.stderr)
+        ),
+        1,
+    ))
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -331,12 +416,23 @@ pub fn bench(args: &[String]) -> Result<(), Fail> {
         "case", "lmp 1", "lmp -np 2", "atp 1 thr", "atp 2 thr", "1thr/lmp1", "2thr/np2"
     );
     for (name, input, units, pair) in [
-        ("lj", IN_LJ, "lj", "pair = { style = \"lj/cut\", cutoff = 2.5 }\nskin = 0.3\ntimestep = 0.005"),
-        ("eam", IN_EAM, "metal", "pair = { style = \"eam\", file = \"Cu_u3.eam\" }\nskin = 1.0\ntimestep = 0.005"),
+        (
+            "lj",
+            IN_LJ,
+            "lj",
+            "pair = { style = \"lj/cut\", cutoff = 2.5 }\nskin = 0.3\ntimestep = 0.005",
+        ),
+        (
+            "eam",
+            IN_EAM,
+            "metal",
+            "pair = { style = \"eam\", file = \"Cu_u3.eam\" }\nskin = 1.0\ntimestep = 0.005",
+        ),
     ] {
         // the common initial state
         let f = dir.join("in.state");
-        std::fs::write(&f, format!("{input}write_data state_{name}.data\n")).map_err(|e| (e.to_string(), 1))?;
+        std::fs::write(&f, format!("{input}write_data state_{name}.data\n"))
+            .map_err(|e| (e.to_string(), 1))?;
         let o = Command::new("lmp")
             .args(["-in", "in.state", "-log", "none", "-screen", "none"])
             .current_dir(&dir)
@@ -370,7 +466,13 @@ pub fn bench(args: &[String]) -> Result<(), Fail> {
         let m: Vec<f64> = r.into_iter().map(median).collect();
         println!(
             "{:<6} {:>12.3e} {:>12.3e} {:>12.3e} {:>12.3e} {:>10.2} {:>10.2}",
-            name, m[0], m[1], m[2], m[3], m[2] / m[0], m[3] / m[1]
+            name,
+            m[0],
+            m[1],
+            m[2],
+            m[3],
+            m[2] / m[0],
+            m[3] / m[1]
         );
         if let Some((th, wall, t, b)) = timings.iter().find(|t| t.0 == 1) {
             println!(

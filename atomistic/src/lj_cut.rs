@@ -1,0 +1,126 @@
+//! LAMMPS `pair_style lj/cut` over a half neighbour list: `E = 4ε[(σ/r)¹² − (σ/r)⁶] − E_shift`
+//! for `r < r_c` (`E_shift = E(r_c)` with `pair_modify shift yes`, else 0). Per-type-pair
+//! constants are precomputed as LAMMPS `init_one` does (`lj1 = 48εσ¹²`, `lj2 = 24εσ⁶`,
+//! `lj3 = 4εσ¹²`, `lj4 = 4εσ⁶`) and the loop works in r².
+
+use crate::error::positive;
+use crate::neighbor::{SlabList, SlabOut};
+use crate::Result;
+
+/// Per-type-pair constants, `ntypes²` entries each, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LjCut {
+    /// Number of atom types.
+    pub ntypes: usize,
+    /// Cutoff (length), the largest over type pairs.
+    pub cutoff: f64,
+    cutsq: Vec<f64>,
+    lj1: Vec<f64>,
+    lj2: Vec<f64>,
+    lj3: Vec<f64>,
+    lj4: Vec<f64>,
+    offset: Vec<f64>,
+}
+
+impl LjCut {
+    /// The same ε (energy), σ (length), cutoff (length) for every type pair; `shift` as
+    /// `pair_modify shift yes`.
+    pub fn new(ntypes: usize, epsilon: f64, sigma: f64, cutoff: f64, shift: bool) -> Result<Self> {
+        positive("pair.epsilon", epsilon)?;
+        positive("pair.sigma", sigma)?;
+        positive("pair.cutoff", cutoff)?;
+        let nt2 = ntypes.max(1) * ntypes.max(1);
+        let ratio = sigma / cutoff;
+        let offset = if shift {
+            4.0 * epsilon * (ratio.powf(12.0) - ratio.powf(6.0))
+        } else {
+            0.0
+        };
+        Ok(LjCut {
+            ntypes: ntypes.max(1),
+            cutoff,
+            cutsq: vec![cutoff * cutoff; nt2],
+            lj1: vec![48.0 * epsilon * sigma.powf(12.0); nt2],
+            lj2: vec![24.0 * epsilon * sigma.powf(6.0); nt2],
+            lj3: vec![4.0 * epsilon * sigma.powf(12.0); nt2],
+            lj4: vec![4.0 * epsilon * sigma.powf(6.0); nt2],
+            offset: vec![offset; nt2],
+        })
+    }
+
+    /// `(E(r), −E'(r)/r)` at `r² = rsq` for the type pair index `t` (energy, energy/length²).
+    #[inline(always)]
+    pub fn eval(&self, t: usize, rsq: f64) -> (f64, f64) {
+        let r2inv = 1.0 / rsq;
+        let r6inv = r2inv * r2inv * r2inv;
+        let forcelj = r6inv * (self.lj1[t] * r6inv - self.lj2[t]);
+        (
+            r6inv * (self.lj3[t] * r6inv - self.lj4[t]) - self.offset[t],
+            forcelj * r2inv,
+        )
+    }
+
+    /// Forces of one slab into `out`; returns `(energy, virial Σ r·f)` when `eflag` (else 0s).
+    #[allow(clippy::too_many_arguments)]
+    pub fn slab<const D: usize>(
+        &self,
+        x: &[f64],
+        types: &[u32],
+        list: &SlabList,
+        shifts: &[[f64; 3]; 27],
+        mut out: SlabOut<'_>,
+        eflag: bool,
+    ) -> (f64, f64) {
+        let nt = self.ntypes;
+        let single = nt == 1;
+        let (cutsq0, lj10, lj20) = (self.cutsq[0], self.lj1[0], self.lj2[0]);
+        let mut e = 0.0;
+        let mut w = 0.0;
+        for i in list.lo..list.hi {
+            let a = i - list.lo;
+            let xi: [f64; D] = x[i * D..(i + 1) * D].try_into().expect("D");
+            let ti = types[i] as usize * nt;
+            let mut fi = [0.0; D];
+            let nb = &list.neigh[list.offsets[a] as usize..list.offsets[a + 1] as usize];
+            for &p in nb {
+                let j = (p >> 5) as usize;
+                let sh = &shifts[(p & 31) as usize];
+                let mut del = [0.0; D];
+                let mut rsq = 0.0;
+                for k in 0..D {
+                    del[k] = xi[k] - (x[j * D + k] + sh[k]);
+                    rsq += del[k] * del[k];
+                }
+                let (t, cutsq) = if single {
+                    (0, cutsq0)
+                } else {
+                    let t = ti + types[j] as usize;
+                    (t, self.cutsq[t])
+                };
+                if rsq < cutsq {
+                    let fpair = if single {
+                        let r2inv = 1.0 / rsq;
+                        let r6inv = r2inv * r2inv * r2inv;
+                        r6inv * (lj10 * r6inv - lj20) * r2inv
+                    } else {
+                        self.eval(t, rsq).1
+                    };
+                    let fj = out.at::<D>(j);
+                    for k in 0..D {
+                        fi[k] += del[k] * fpair;
+                        fj[k] -= del[k] * fpair;
+                    }
+                    if eflag {
+                        e += self.eval(t, rsq).0;
+                        w += rsq * fpair;
+                    }
+                }
+            }
+            let f = out.at::<D>(i);
+            for k in 0..D {
+                f[k] += fi[k];
+            }
+        }
+        (e, w)
+    }
+}

@@ -1,0 +1,373 @@
+//! The many-body MD engine: a periodic [`SimBox`], a [`ManyBody`] potential over a
+//! [`NeighborList`], velocity Verlet (NVE) for the whole system, and thermo output in LAMMPS's
+//! conventions ([`Thermo`]).
+//!
+//! One step (LAMMPS `fix nve` + `Verlet::run`): `v += ½dt·f/m·ftm2v`, `x += dt·v`; rebuild the
+//! list if an atom moved more than half the skin; forces; `v += ½dt·f/m·ftm2v`.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::eam::Eam;
+use crate::lj_cut::LjCut;
+use crate::neighbor::{slab_phases, NeighborList};
+use crate::par::Exec;
+use crate::simbox::SimBox;
+use crate::system::System;
+use crate::units::Units;
+use crate::Result;
+
+/// A potential for the neighbour-list engine.
+#[derive(Debug, Clone)]
+pub enum ManyBody {
+    /// `lj/cut`.
+    LjCut(LjCut),
+    /// `eam`, `eam/alloy`, `eam/fs`.
+    Eam(Eam),
+}
+
+impl ManyBody {
+    /// Interaction cutoff (length).
+    pub fn cutoff(&self) -> f64 {
+        match self {
+            ManyBody::LjCut(p) => p.cutoff,
+            ManyBody::Eam(p) => p.cutoff,
+        }
+    }
+}
+
+/// One thermo line, LAMMPS `thermo_style custom step temp pe ke etotal press` (pe, ke, etotal
+/// divided by N in `lj` units, as LAMMPS's default `thermo_modify norm yes` there).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Thermo {
+    /// Step number.
+    pub step: u64,
+    /// Temperature `2 KE / (dof k_B)`, dof = dim·N − dim (temperature).
+    pub temp: f64,
+    /// Potential energy (energy, per atom in `lj`).
+    pub pe: f64,
+    /// Kinetic energy (energy, per atom in `lj`).
+    pub ke: f64,
+    /// pe + ke.
+    pub etotal: f64,
+    /// Pressure `(dof k_B T + W) / (dim V) · nktv2p` with the pair virial `W = Σ r·f`
+    /// (pressure).
+    pub press: f64,
+}
+
+/// Wall time per phase of the step (seconds).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Timings {
+    /// Force evaluation.
+    pub pair: f64,
+    /// Neighbour checks and builds.
+    pub neigh: f64,
+    /// Integration.
+    pub integrate: f64,
+}
+
+/// The engine state: atoms, box, potential, list, scratch.
+#[derive(Debug)]
+pub struct Md {
+    /// Atoms (reordered by cell at every list build; use `id` to identify them).
+    pub sys: System,
+    /// The box.
+    pub simbox: SimBox,
+    /// Units.
+    pub units: Units,
+    /// Potential.
+    pub pot: ManyBody,
+    /// Neighbour list.
+    pub list: NeighborList,
+    /// Time step (time), > 0.
+    pub dt: f64,
+    /// Steps done.
+    pub step: u64,
+    /// Potential energy at the last energy evaluation (energy, total).
+    pub pe: f64,
+    /// Pair virial `Σ r·f` at the last energy evaluation (energy).
+    pub virial: f64,
+    /// Time spent per phase.
+    pub timings: Timings,
+    exec: Exec,
+    rho: Vec<f64>,
+    fp: Vec<f64>,
+}
+
+impl Md {
+    /// A validated engine; computes the step-0 list and forces (with energies).
+    pub fn new(
+        sys: System,
+        simbox: SimBox,
+        units: Units,
+        pot: ManyBody,
+        skin: f64,
+        dt: f64,
+        threads: usize,
+    ) -> Result<Self> {
+        crate::error::positive("md.timestep", dt)?;
+        sys.validate()?;
+        if sys.dim != simbox.dim || !(2..=3).contains(&sys.dim) {
+            return Err(crate::AtomisticError::Unsupported(format!(
+                "system dim {} with box dim {}",
+                sys.dim, simbox.dim
+            )));
+        }
+        let list = NeighborList::new(pot.cutoff(), skin)?;
+        let n = sys.n_atoms();
+        let mut md = Md {
+            sys,
+            simbox,
+            units,
+            pot,
+            list,
+            dt,
+            step: 0,
+            pe: f64::NAN,
+            virial: f64::NAN,
+            timings: Timings::default(),
+            exec: Exec::new(threads)?,
+            rho: vec![0.0; n],
+            fp: vec![0.0; n],
+        };
+        md.list.build(&mut md.sys, &md.simbox, &md.exec)?;
+        md.forces(true);
+        Ok(md)
+    }
+
+    /// Number of threads.
+    pub fn threads(&self) -> usize {
+        self.exec.threads()
+    }
+
+    /// Forces at the current positions into `sys.f` (+ `f_ext`); energy and virial too when
+    /// `eflag`.
+    pub fn forces(&mut self, eflag: bool) {
+        match self.sys.dim {
+            2 => self.forces_d::<2>(eflag),
+            _ => self.forces_d::<3>(eflag),
+        }
+    }
+
+    fn forces_d<const D: usize>(&mut self, eflag: bool) {
+        let t0 = Instant::now();
+        let bounds = self.list.bounds();
+        let wrap = self.list.wrap;
+        let sys = &mut self.sys;
+        let list = &self.list;
+        let exec = &self.exec;
+        let chunk = 4096 * D;
+        exec.for_chunks(&mut sys.f, chunk, |_, c| c.fill(0.0));
+        let x = &sys.x;
+        let types = &sys.types;
+        let (mut pe, mut w) = (0.0, 0.0);
+        match &self.pot {
+            ManyBody::LjCut(lj) => {
+                let r = slab_phases(exec, &bounds, wrap, D, &mut sys.f, |s, out| {
+                    lj.slab::<D>(x, types, &list.slabs[s], &list.shifts, out, eflag)
+                });
+                for (e, v) in r {
+                    pe += e;
+                    w += v;
+                }
+            }
+            ManyBody::Eam(eam) => {
+                let rho = &mut self.rho;
+                rho.resize(types.len(), 0.0);
+                exec.for_chunks(rho, 4096, |_, c| c.fill(0.0));
+                slab_phases(exec, &bounds, wrap, 1, rho, |s, out| {
+                    eam.rho_slab::<D>(x, types, &list.slabs[s], &list.shifts, out)
+                });
+                let fp = &mut self.fp;
+                fp.resize(types.len(), 0.0);
+                let rho = &*rho;
+                exec.for_chunks(fp, 4096, |c, out| {
+                    for (a, o) in out.iter_mut().enumerate() {
+                        let i = c * 4096 + a;
+                        *o = eam.embed(types[i] as usize, rho[i]).0;
+                    }
+                });
+                if eflag {
+                    for (i, &t) in types.iter().enumerate() {
+                        pe += eam.embed(t as usize, rho[i]).1;
+                    }
+                }
+                let fp = &*fp;
+                let r = slab_phases(exec, &bounds, wrap, D, &mut sys.f, |s, out| {
+                    eam.force_slab::<D>(x, types, fp, &list.slabs[s], &list.shifts, out, eflag)
+                });
+                for (e, v) in r {
+                    pe += e;
+                    w += v;
+                }
+            }
+        }
+        if sys.f_ext.iter().any(|&v| v != 0.0) {
+            for (f, &e) in sys.f.iter_mut().zip(&sys.f_ext) {
+                *f += e;
+            }
+        }
+        if eflag {
+            self.pe = pe;
+            self.virial = w;
+        } else {
+            self.pe = f64::NAN;
+            self.virial = f64::NAN;
+        }
+        self.timings.pair += t0.elapsed().as_secs_f64();
+    }
+
+    fn kick(&mut self) {
+        let dtf = 0.5 * self.dt * self.units.force_to_accel();
+        let d = self.sys.dim;
+        let mass = &self.sys.mass;
+        let f = &self.sys.f;
+        let chunk = 4096;
+        self.exec.for_chunks(&mut self.sys.v, chunk * d, |c, v| {
+            for (a, va) in v.chunks_exact_mut(d).enumerate() {
+                let i = c * chunk + a;
+                let dtfm = dtf / mass[i];
+                for k in 0..d {
+                    va[k] += dtfm * f[i * d + k];
+                }
+            }
+        });
+    }
+
+    /// One velocity-Verlet step; energies and virial evaluated at the end when `eflag`.
+    pub fn step(&mut self, eflag: bool) -> Result<()> {
+        let t0 = Instant::now();
+        self.kick();
+        let dt = self.dt;
+        let v = &self.sys.v;
+        self.exec.for_chunks(&mut self.sys.x, 4096 * 3, |c, x| {
+            let o = c * 4096 * 3;
+            for (a, xa) in x.iter_mut().enumerate() {
+                *xa += dt * v[o + a];
+            }
+        });
+        let t1 = Instant::now();
+        self.timings.integrate += (t1 - t0).as_secs_f64();
+        if self.list.needs_rebuild(&self.sys.x) {
+            let n = self.sys.n_atoms();
+            self.list.build(&mut self.sys, &self.simbox, &self.exec)?;
+            debug_assert_eq!(n, self.sys.n_atoms());
+        }
+        self.timings.neigh += t1.elapsed().as_secs_f64();
+        self.forces(eflag);
+        let t2 = Instant::now();
+        self.kick();
+        self.timings.integrate += t2.elapsed().as_secs_f64();
+        self.step += 1;
+        Ok(())
+    }
+
+    /// Thermo of the current state (needs the energies of the last evaluation).
+    pub fn thermo(&self) -> Thermo {
+        let d = self.sys.dim;
+        let n = self.sys.n_atoms();
+        let mut t = 0.0;
+        for i in 0..n {
+            let v = &self.sys.v[i * d..(i + 1) * d];
+            let v2: f64 = match d {
+                3 => v[0] * v[0] + v[1] * v[1] + v[2] * v[2],
+                _ => v.iter().map(|a| a * a).sum(),
+            };
+            t += v2 * self.sys.mass[i];
+        }
+        let dof = (d * n - d) as f64;
+        let boltz = self.units.boltz();
+        let temp = t * (self.units.mvv_to_energy() / (dof * boltz));
+        let mut ke = temp * 0.5 * dof * boltz;
+        let mut pe = self.pe;
+        let press = (dof * boltz * temp + self.virial) / d as f64 / self.simbox.volume()
+            * self.units.nktv2p();
+        if self.units.thermo_norm() {
+            ke /= n as f64;
+            pe /= n as f64;
+        }
+        Thermo {
+            step: self.step,
+            temp,
+            pe,
+            ke,
+            etotal: pe + ke,
+            press,
+        }
+    }
+
+    /// Run `steps` steps, calling `on_thermo` at step 0 and every `thermo_every` steps and at
+    /// the last step (energies are computed only on those steps).
+    pub fn run(
+        &mut self,
+        steps: u64,
+        thermo_every: u64,
+        mut on_thermo: impl FnMut(&Thermo),
+    ) -> Result<()> {
+        let first = self.step;
+        if self.pe.is_nan() {
+            self.forces(true);
+        }
+        on_thermo(&self.thermo());
+        for s in 1..=steps {
+            let eflag = s == steps || (thermo_every > 0 && (first + s) % thermo_every == 0);
+            self.step(eflag)?;
+            if eflag {
+                on_thermo(&self.thermo());
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `velocity all create T SEED` (dist uniform, mom yes): uniform components in [−½, ½] from a
+/// SplitMix64 stream seeded with `seed` (not LAMMPS's generator: same statistics, different
+/// numbers), then the centre-of-mass velocity removed and the temperature scaled to `t`
+/// exactly (dof = dim·N − dim).
+pub fn create_velocities(sys: &mut System, units: Units, t: f64, seed: u64) {
+    let d = sys.dim;
+    let n = sys.n_atoms();
+    let mut s = seed;
+    let mut next = || {
+        s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = s;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    // in id order so the velocities do not depend on the atom order
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&i| sys.id[i]);
+    for &i in &order {
+        for k in 0..d {
+            sys.v[i * d + k] = next() / sys.mass[i].sqrt();
+        }
+    }
+    let mut p = [0.0; 3];
+    let mut m = 0.0;
+    for i in 0..n {
+        for k in 0..d {
+            p[k] += sys.mass[i] * sys.v[i * d + k];
+        }
+        m += sys.mass[i];
+    }
+    for i in 0..n {
+        for k in 0..d {
+            sys.v[i * d + k] -= p[k] / m;
+        }
+    }
+    let mut t2 = 0.0;
+    for i in 0..n {
+        for k in 0..d {
+            t2 += sys.mass[i] * sys.v[i * d + k] * sys.v[i * d + k];
+        }
+    }
+    let dof = (d * n - d) as f64;
+    let cur = t2 * units.mvv_to_energy() / (dof * units.boltz());
+    if cur > 0.0 {
+        let f = (t / cur).sqrt();
+        sys.v.iter_mut().for_each(|v| *v *= f);
+    }
+}

@@ -1,0 +1,448 @@
+//! Cell list + Verlet list with skin (half list, Newton's third law on), and the slab
+//! decomposition that makes the force loops parallel *and* independent of the thread count.
+//!
+//! At every build the atoms are wrapped into the box and sorted by cell (cell index
+//! `ix + nx·(iy + ny·iz)`), so a cell is a contiguous atom range. The list of atom `i` holds
+//! the `j` within `cutoff + skin` in its own cell (`j > i`) and in the 13 (3D) / 4 (2D)
+//! "forward" neighbour cells, whose offset along the last dimension (the *slab* dimension) is
+//! 0 or +1. Cell planes along that dimension are grouped into slabs; a pair stored with `i` in
+//! slab `s` therefore has `j` in slab `s` or `s + 1` (mod the slab count when periodic). The
+//! force loops run the even slabs in parallel, then the odd ones ([`slab_phases`]): no two
+//! concurrent slabs write the same atom, and every atom's force is summed in an order fixed by
+//! the geometry alone — 1 and N threads give the same bytes (DESIGN §9).
+//!
+//! Each neighbour is stored as `j << 5 | image` where `image ∈ 0..27` encodes the periodic
+//! shift `(sx, sy, sz) ∈ {−1,0,1}³` applied to `x_j` (LAMMPS's ghost atom `x_j + s·L`).
+//! The list is rebuilt when any atom has moved more than half the skin since the last build.
+
+use crate::error::AtomisticError;
+use crate::par::Exec;
+use crate::simbox::SimBox;
+use crate::system::System;
+use crate::Result;
+
+/// The neighbours of the atoms of one slab, CSR: the list of atom `lo + a` is
+/// `neigh[offsets[a]..offsets[a + 1]]`.
+#[derive(Debug, Clone, Default)]
+pub struct SlabList {
+    /// First atom of the slab.
+    pub lo: usize,
+    /// One past the last atom.
+    pub hi: usize,
+    /// CSR offsets, `hi − lo + 1` entries.
+    pub offsets: Vec<u32>,
+    /// Packed neighbours `j << 5 | image`.
+    pub neigh: Vec<u32>,
+}
+
+/// Half Verlet list over slabs (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct NeighborList {
+    /// Interaction cutoff (length).
+    pub cutoff: f64,
+    /// Skin (length), ≥ 0.
+    pub skin: f64,
+    /// Slabs covering `0..n_atoms` in order.
+    pub slabs: Vec<SlabList>,
+    /// Whether the slab dimension is periodic (the last slab writes into slab 0).
+    pub wrap: bool,
+    /// Shift vectors (length) per image code.
+    pub shifts: [[f64; 3]; 27],
+    /// Positions at the last build.
+    x_build: Vec<f64>,
+    /// Number of builds so far.
+    pub builds: u64,
+    /// Spatial dimension of the last build.
+    dim: usize,
+}
+
+/// Image code of the shift `(sx, sy, sz)`.
+#[inline]
+pub fn image_code(s: [i32; 3]) -> u32 {
+    ((s[0] + 1) + 3 * (s[1] + 1) + 9 * (s[2] + 1)) as u32
+}
+
+impl NeighborList {
+    /// An empty list (built by [`NeighborList::build`]).
+    pub fn new(cutoff: f64, skin: f64) -> Result<Self> {
+        crate::error::positive("pair.cutoff", cutoff)?;
+        crate::error::non_negative("md.skin", skin)?;
+        Ok(NeighborList {
+            cutoff,
+            skin,
+            slabs: Vec::new(),
+            wrap: false,
+            shifts: [[0.0; 3]; 27],
+            x_build: Vec::new(),
+            builds: 0,
+            dim: 3,
+        })
+    }
+
+    /// Whether some atom moved more than half the skin since the last build (or none yet).
+    pub fn needs_rebuild(&self, x: &[f64]) -> bool {
+        if self.x_build.len() != x.len() {
+            return true;
+        }
+        let lim = 0.25 * self.skin * self.skin;
+        let d = self.dim;
+        x.chunks_exact(d)
+            .zip(self.x_build.chunks_exact(d))
+            .any(|(a, b)| {
+                let mut r2 = 0.0;
+                for k in 0..d {
+                    let t = a[k] - b[k];
+                    r2 += t * t;
+                }
+                r2 > lim
+            })
+    }
+
+    /// Slab boundaries in atoms, `slabs.len() + 1` entries.
+    pub fn bounds(&self) -> Vec<usize> {
+        let mut b: Vec<usize> = self.slabs.iter().map(|s| s.lo).collect();
+        b.push(self.slabs.last().map_or(0, |s| s.hi));
+        b
+    }
+
+    /// Total number of stored pairs.
+    pub fn n_pairs(&self) -> usize {
+        self.slabs.iter().map(|s| s.neigh.len()).sum()
+    }
+
+    /// Wrap the atoms into the box, sort them by cell (permuting every per-atom array of
+    /// `sys`), and build the list. Errors when a periodic edge is shorter than
+    /// `2 (cutoff + skin)`.
+    pub fn build(&mut self, sys: &mut System, sb: &SimBox, exec: &Exec) -> Result<()> {
+        let dim = sys.dim;
+        if dim < 2 {
+            return Err(AtomisticError::Unsupported(
+                "neighbour lists need dim 2 or 3".into(),
+            ));
+        }
+        self.dim = dim;
+        let n = sys.n_atoms();
+        if n >= (1 << 27) {
+            return Err(AtomisticError::Unsupported("more than 2^27 atoms".into()));
+        }
+        let rc = self.cutoff + self.skin;
+        let l = sb.lengths();
+        for k in 0..dim {
+            if sb.periodic[k] && l[k] < 2.0 * rc {
+                return Err(AtomisticError::Unsupported(format!(
+                    "periodic box edge {k} ({}) is shorter than 2 × (cutoff + skin) = {}",
+                    l[k],
+                    2.0 * rc
+                )));
+            }
+        }
+        for i in 0..n {
+            sb.wrap(
+                &mut sys.x[i * dim..(i + 1) * dim],
+                &mut sys.image[i * dim..(i + 1) * dim],
+            );
+        }
+        for (c, sh) in self.shifts.iter_mut().enumerate() {
+            let s = [
+                (c % 3) as f64 - 1.0,
+                ((c / 3) % 3) as f64 - 1.0,
+                (c / 9) as f64 - 1.0,
+            ];
+            for k in 0..3 {
+                sh[k] = if k < dim { s[k] * l[k] } else { 0.0 };
+            }
+        }
+        let mut nc = [1usize; 3];
+        for k in 0..dim {
+            nc[k] = ((l[k] / rc).floor() as usize).max(1);
+        }
+        let brute = (0..dim).any(|k| sb.periodic[k] && nc[k] < 3);
+        let rc2 = rc * rc;
+        let sd = dim - 1; // slab dimension
+        if brute {
+            self.wrap = false;
+            let mut sl = SlabList {
+                lo: 0,
+                hi: n,
+                offsets: vec![0],
+                neigh: Vec::new(),
+            };
+            for i in 0..n {
+                for j in i + 1..n {
+                    let mut s = [0i32; 3];
+                    let mut r2 = 0.0;
+                    for k in 0..dim {
+                        let d = sys.x[i * dim + k] - sys.x[j * dim + k];
+                        if sb.periodic[k] {
+                            s[k] = (d / l[k]).round() as i32;
+                        }
+                        let d = sys.x[i * dim + k] - (sys.x[j * dim + k] + s[k] as f64 * l[k]);
+                        r2 += d * d;
+                    }
+                    if r2 < rc2 {
+                        sl.neigh.push(((j as u32) << 5) | image_code(s));
+                    }
+                }
+                sl.offsets.push(sl.neigh.len() as u32);
+            }
+            self.slabs = vec![sl];
+        } else {
+            // cell of every atom, then a stable counting sort
+            let ncell = nc[0] * nc[1] * nc[2];
+            let cell_of = |p: &[f64]| -> usize {
+                let mut c = [0usize; 3];
+                for k in 0..dim {
+                    let t = ((p[k] - sb.lo[k]) / l[k] * nc[k] as f64).floor();
+                    c[k] = (t.max(0.0) as usize).min(nc[k] - 1);
+                }
+                c[0] + nc[0] * (c[1] + nc[1] * c[2])
+            };
+            let cells: Vec<usize> = (0..n)
+                .map(|i| cell_of(&sys.x[i * dim..(i + 1) * dim]))
+                .collect();
+            let mut start = vec![0usize; ncell + 1];
+            for &c in &cells {
+                start[c + 1] += 1;
+            }
+            for c in 0..ncell {
+                start[c + 1] += start[c];
+            }
+            let mut fill = start.clone();
+            let mut perm = vec![0usize; n]; // perm[new] = old
+            for (i, &c) in cells.iter().enumerate() {
+                perm[fill[c]] = i;
+                fill[c] += 1;
+            }
+            if perm.iter().enumerate().any(|(a, &b)| a != b) {
+                permute(sys, &perm);
+            }
+            // slabs: groups of cell planes along the slab dimension
+            let np = nc[sd];
+            let periodic = sb.periodic[sd];
+            let mut nslab = np.min(32);
+            if periodic {
+                nslab -= nslab % 2;
+            }
+            let nslab = nslab.max(1);
+            self.wrap = periodic && nslab > 1;
+            let plane = ncell / np; // cells per plane
+            let bounds: Vec<usize> = (0..=nslab)
+                .map(|s| start[(s * np / nslab) * plane])
+                .collect();
+            // forward stencil
+            let mut stencil: Vec<[i32; 3]> = Vec::new();
+            let r = |k: usize| if k < dim { -1..=1 } else { 0..=0 };
+            for dz in r(2) {
+                for dy in r(1) {
+                    for dx in r(0) {
+                        let o = [dx, dy, dz];
+                        // lexicographic, most significant = slab dimension
+                        let key = (0..dim).rev().map(|k| o[k]).find(|&v| v != 0);
+                        if key.is_some_and(|v| v > 0) {
+                            stencil.push(o);
+                        }
+                    }
+                }
+            }
+            let x = &sys.x;
+            let cells_sorted: Vec<usize> = {
+                let mut cs = vec![0usize; n];
+                for c in 0..ncell {
+                    for a in start[c]..start[c + 1] {
+                        cs[a] = c;
+                    }
+                }
+                cs
+            };
+            let slabs = exec.map((0..nslab).collect(), |s| {
+                let (lo, hi) = (bounds[s], bounds[s + 1]);
+                let mut sl = SlabList {
+                    lo,
+                    hi,
+                    offsets: Vec::with_capacity(hi - lo + 1),
+                    neigh: Vec::with_capacity((hi - lo) * 40),
+                };
+                sl.offsets.push(0);
+                for i in lo..hi {
+                    let c = cells_sorted[i];
+                    let ci = [c % nc[0], (c / nc[0]) % nc[1], c / (nc[0] * nc[1])];
+                    let xi = &x[i * dim..(i + 1) * dim];
+                    // own cell, j > i
+                    for j in i + 1..start[c + 1] {
+                        let mut r2 = 0.0;
+                        for k in 0..dim {
+                            let d = xi[k] - x[j * dim + k];
+                            r2 += d * d;
+                        }
+                        if r2 < rc2 {
+                            sl.neigh.push(((j as u32) << 5) | image_code([0, 0, 0]));
+                        }
+                    }
+                    for o in &stencil {
+                        let mut cj = [0usize; 3];
+                        let mut sh = [0i32; 3];
+                        let mut skip = false;
+                        for k in 0..3 {
+                            let t = ci[k] as i64 + o[k] as i64;
+                            if t < 0 {
+                                if sb.periodic[k] && k < dim {
+                                    cj[k] = nc[k] - 1;
+                                    sh[k] = -1;
+                                } else {
+                                    skip = true;
+                                }
+                            } else if t >= nc[k] as i64 {
+                                if sb.periodic[k] && k < dim {
+                                    cj[k] = 0;
+                                    sh[k] = 1;
+                                } else {
+                                    skip = true;
+                                }
+                            } else {
+                                cj[k] = t as usize;
+                            }
+                        }
+                        if skip {
+                            continue;
+                        }
+                        let c2 = cj[0] + nc[0] * (cj[1] + nc[1] * cj[2]);
+                        let mut shv = [0.0; 3];
+                        for k in 0..dim {
+                            shv[k] = sh[k] as f64 * l[k];
+                        }
+                        let code = image_code(sh);
+                        for j in start[c2]..start[c2 + 1] {
+                            let mut r2 = 0.0;
+                            for k in 0..dim {
+                                let d = xi[k] - (x[j * dim + k] + shv[k]);
+                                r2 += d * d;
+                            }
+                            if r2 < rc2 {
+                                sl.neigh.push(((j as u32) << 5) | code);
+                            }
+                        }
+                    }
+                    sl.offsets.push(sl.neigh.len() as u32);
+                }
+                sl
+            });
+            self.slabs = slabs;
+        }
+        self.x_build.clear();
+        self.x_build.extend_from_slice(&sys.x);
+        self.builds += 1;
+        Ok(())
+    }
+}
+
+/// Reorder every per-atom array of `sys`: new atom `a` is old atom `perm[a]`.
+pub fn permute(sys: &mut System, perm: &[usize]) {
+    let d = sys.dim;
+    fn vec_p<T: Copy>(v: &mut Vec<T>, perm: &[usize], w: usize) {
+        let mut out = Vec::with_capacity(v.len());
+        for &p in perm {
+            out.extend_from_slice(&v[p * w..(p + 1) * w]);
+        }
+        *v = out;
+    }
+    vec_p(&mut sys.x, perm, d);
+    vec_p(&mut sys.x0, perm, d);
+    vec_p(&mut sys.v, perm, d);
+    vec_p(&mut sys.f, perm, d);
+    vec_p(&mut sys.f_ext, perm, d);
+    vec_p(&mut sys.image, perm, d);
+    vec_p(&mut sys.mass, perm, 1);
+    vec_p(&mut sys.group, perm, 1);
+    vec_p(&mut sys.id, perm, 1);
+    vec_p(&mut sys.types, perm, 1);
+}
+
+/// Where one slab may write: its own atoms and the next slab's (see the module docs).
+pub struct SlabOut<'a> {
+    /// The slab's own atoms' entries (`stride` per atom).
+    pub own: &'a mut [f64],
+    /// First atom of `own`.
+    pub own_lo: usize,
+    /// One past the last atom of `own`.
+    pub own_hi: usize,
+    /// The next slab's entries (empty when there is none).
+    pub next: &'a mut [f64],
+    /// First atom of `next`.
+    pub next_lo: usize,
+}
+
+impl SlabOut<'_> {
+    /// The entries of atom `j` (`stride` wide), in `own` or `next`.
+    #[inline(always)]
+    pub fn at<const S: usize>(&mut self, j: usize) -> &mut [f64; S] {
+        let (buf, base) = if j >= self.own_lo && j < self.own_hi {
+            (&mut *self.own, self.own_lo)
+        } else {
+            (&mut *self.next, self.next_lo)
+        };
+        let o = (j - base) * S;
+        let s: &mut [f64] = &mut buf[o..o + S];
+        s.try_into().expect("slice of length S")
+    }
+}
+
+/// Run `kernel(slab, out)` over all slabs in two phases (even slabs, then odd slabs), each
+/// phase in parallel; `data` holds `stride` values per atom. Returns the kernels' results in
+/// slab order.
+pub fn slab_phases<T: Send>(
+    exec: &Exec,
+    bounds: &[usize],
+    wrap: bool,
+    stride: usize,
+    data: &mut [f64],
+    kernel: impl Fn(usize, SlabOut<'_>) -> T + Sync,
+) -> Vec<T> {
+    let nslab = bounds.len() - 1;
+    let mut results: Vec<Option<T>> = (0..nslab).map(|_| None).collect();
+    for phase in 0..2 {
+        // split data into slab slices
+        let mut slices: Vec<Option<&mut [f64]>> = Vec::with_capacity(nslab);
+        let mut rest = &mut data[..];
+        for s in 0..nslab {
+            let len = (bounds[s + 1] - bounds[s]) * stride;
+            let (a, b) = rest.split_at_mut(len);
+            slices.push(Some(a));
+            rest = b;
+        }
+        let mut jobs: Vec<(usize, SlabOut<'_>)> = Vec::new();
+        let mut s = phase;
+        while s < nslab {
+            let own = slices[s].take().expect("slab slice taken once per phase");
+            let nxt = if s + 1 < nslab {
+                Some(s + 1)
+            } else if wrap && nslab > 1 {
+                Some(0)
+            } else {
+                None
+            };
+            let (next, next_lo): (&mut [f64], usize) = match nxt {
+                Some(t) if t != s => (slices[t].take().expect("next slab free"), bounds[t]),
+                _ => (&mut [], 0),
+            };
+            jobs.push((
+                s,
+                SlabOut {
+                    own,
+                    own_lo: bounds[s],
+                    own_hi: bounds[s + 1],
+                    next,
+                    next_lo,
+                },
+            ));
+            s += 2;
+        }
+        let out = exec.map(jobs, |(s, o)| (s, kernel(s, o)));
+        for (s, r) in out {
+            results[s] = Some(r);
+        }
+    }
+    results
+        .into_iter()
+        .map(|r| r.expect("every slab ran"))
+        .collect()
+}
