@@ -1,0 +1,139 @@
+//! `atp continuum-run`: simple shear against the closed form, bad input (tests/continuum/bad), hard cases,
+//! 1 vs 2 threads identical bytes, VTU output.
+//!
+//! Needs the release binary (`ATP_BIN`, see tests/lib.rs).
+
+use atp_tests::{atp, atp_cmd, fixture, scene, summary, TempDir};
+use std::ffi::OsString;
+use std::path::Path;
+
+fn run(scene_path: &Path, out: &Path, threads: usize, extra: &[&str]) -> serde_json::Value {
+    let mut args: Vec<OsString> = vec![
+        "continuum-run".into(),
+        scene_path.into(),
+        "--out".into(),
+        out.into(),
+    ];
+    args.extend(extra.iter().map(Into::into));
+    let o = atp_cmd(&args)
+        .env("RAYON_NUM_THREADS", threads.to_string())
+        .output()
+        .expect("start atp");
+    assert!(
+        o.status.success(),
+        "atp {args:?}: {}\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    summary(out)
+}
+
+#[test]
+fn simple_shear_matches_the_closed_form_within_1e_3() {
+    let d = TempDir::new("cont-shear");
+    let s = run(&scene("simple_shear.toml"), d.path(), 1, &[]);
+    let ss = &s["simple_shear"];
+    let f = |k: &str| ss[k].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "simple shear: peak {:.6e} Pa (closed form {:.6e}, rel {:.2e}), ε_p at peak {:.6} ({:.6}, rel {:.2e}), T at peak {:.1} K",
+        f("peak_stress"),
+        f("closed_form_peak_stress"),
+        f("peak_stress_rel_error"),
+        f("strain_at_peak"),
+        f("closed_form_strain_at_peak"),
+        f("strain_at_peak_rel_error"),
+        f("temperature_at_peak")
+    );
+    assert!(f("peak_stress_rel_error").abs() < 1e-3);
+    assert!(f("strain_at_peak_rel_error").abs() < 1e-3);
+    assert!(f("temperature_at_peak") > 298.0);
+}
+
+#[test]
+fn bad_input_is_one_line_and_exit_2() {
+    let dir = fixture("continuum/bad");
+    let mut cases: Vec<_> = std::fs::read_dir(&dir)
+        .expect("tests/continuum/bad")
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    cases.sort();
+    assert!(cases.len() >= 7);
+    for toml in cases {
+        let expected = std::fs::read_to_string(toml.with_extension("expected"))
+            .expect("expected file")
+            .trim()
+            .to_string();
+        let d = TempDir::new("cont-bad");
+        let o = atp([
+            OsString::from("continuum-run"),
+            toml.clone().into(),
+            "--out".into(),
+            d.path().into(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        println!("{}: {}", toml.display(), err.trim());
+        assert_eq!(o.status.code(), Some(2), "{}: {err}", toml.display());
+        assert_eq!(err.trim().lines().count(), 1, "{}: {err}", toml.display());
+        assert!(err.contains(&expected), "{}: `{err}` lacks `{expected}`", toml.display());
+    }
+}
+
+#[test]
+fn hard_cases_run_to_the_end_with_finite_fields() {
+    for (name, extra) in [
+        ("continuum/copper_wall.toml", vec![]),
+        ("continuum/shear_gamma5.toml", vec![]),
+        ("continuum/near_melt.toml", vec![]),
+        ("continuum/plate_dt095.toml", vec!["--set", "output.vtu=false"]),
+        ("continuum/plate_jitter.toml", vec!["--set", "output.vtu=false"]),
+    ] {
+        let d = TempDir::new("cont-hard");
+        let s = run(&scene(name), d.path(), 2, &extra);
+        if s["kind"] == "plane" {
+            assert_eq!(s["finite"], true, "{name}");
+            println!(
+                "{name}: {} particles, {} steps, dt/dt_stable {:.3}, max ε_p {:.4}, max T {:.1} K, max |u| {:.3e} m",
+                s["particles"], s["steps"], s["dt_fraction_of_stable"].as_f64().unwrap_or(0.0),
+                s["max_plastic_strain"].as_f64().unwrap_or(0.0), s["max_temperature_k"].as_f64().unwrap_or(0.0),
+                s["max_displacement_m"].as_f64().unwrap_or(0.0)
+            );
+        } else {
+            let ss = &s["simple_shear"];
+            let t = ss["final_temperature"].as_f64().unwrap_or(f64::NAN);
+            assert!(t.is_finite() && ss["final_stress"].as_f64().is_some_and(f64::is_finite));
+            println!(
+                "{name}: γ {:.2}, ε_p {:.4}, σ_eq {:.4e} Pa, T {t:.1} K (T* = {:.4})",
+                ss["final_gamma"].as_f64().unwrap_or(0.0),
+                ss["final_plastic_strain"].as_f64().unwrap_or(0.0),
+                ss["final_stress"].as_f64().unwrap_or(0.0),
+                ss["homologous_temperature_final"].as_f64().unwrap_or(0.0)
+            );
+        }
+    }
+}
+
+#[test]
+fn one_and_two_threads_give_identical_bytes() {
+    let (a, b) = (TempDir::new("cont-t1"), TempDir::new("cont-t2"));
+    let sc = scene("continuum/copper_wall.toml");
+    let extra = ["--set", "time.t_end=2e-6", "--set", "output.vtu_every=50"];
+    let s1 = run(&sc, a.path(), 1, &extra);
+    let s2 = run(&sc, b.path(), 2, &extra);
+    assert_eq!(s1["state_hash"], s2["state_hash"]);
+    let files = s1["vtu"].as_array().expect("vtu list").clone();
+    assert!(!files.is_empty());
+    for f in &files {
+        let f = f.as_str().expect("name");
+        let x = std::fs::read(a.join(f)).expect("vtu 1");
+        let y = std::fs::read(b.join(f)).expect("vtu 2");
+        assert!(x == y, "{f} differs between 1 and 2 threads");
+    }
+    let text = std::fs::read_to_string(a.join(files[0].as_str().unwrap_or(""))).expect("vtu");
+    for name in ["\"u\"", "\"v\"", "\"eps_p\"", "\"T\"", "\"sigma\"", "\"flagged\""] {
+        assert!(text.contains(name), "VTU lacks {name}");
+    }
+    assert!(text.starts_with("<?xml") && text.contains("UnstructuredGrid"));
+    println!("1 vs 2 threads: {} VTU files identical, state hash {}", files.len(), s1["state_hash"]);
+}
