@@ -63,4 +63,40 @@ pub enum BridgeError {
         /// Why.
         reason: String,
     },
+    /// A thermal cell asked to lose more kinetic energy than its peculiar kinetic energy holds.
+    #[error(
+        "thermal cell {cell}: kinetic energy change {dk:e} is below −K_peculiar = {neg_k:e}: rescaling cannot \
+         cool it that much (Δt too long or grid too fine)"
+    )]
+    CellEnergyDeficit {
+        /// Cell index (row-major, x fastest).
+        cell: usize,
+        /// Requested change ΔK_c [energy].
+        dk: f64,
+        /// −K_c^peculiar [energy].
+        neg_k: f64,
+    },
+    /// A thermal cell with a nonzero energy target but no peculiar kinetic energy to scale.
+    #[error(
+        "thermal cell {cell} holds {atoms} atom(s) and no peculiar kinetic energy: cannot take ΔK = {dk:e} by \
+         velocity rescaling (thermal grid finer than the lattice allows?)"
+    )]
+    CellCannotAbsorb {
+        /// Cell index (row-major, x fastest).
+        cell: usize,
+        /// Atoms in the cell.
+        atoms: usize,
+        /// Requested change ΔK_c [energy].
+        dk: f64,
+    },
+    /// An atom or grid node outside the thermal grid's domain Ω_md.
+    #[error("atom {atom} at ({x}, {y}) lies outside the thermal grid domain")]
+    OutsideGrid {
+        /// Atom index.
+        atom: usize,
+        /// x [length].
+        x: f64,
+        /// y [length] (0 in 1D).
+        y: f64,
+    },
 }

@@ -9,6 +9,8 @@
 //! - [`ghost`]: coarse (particle) displacement at ghost and boundary atom sites over the MD sub-steps.
 //! - [`projection`]: mass-weighted least-squares projection of atomic displacements onto particle coefficients.
 //! - [`overlap`]: atomistic internal force lumped onto the particles whose support touches an atom.
+//! - [`thermal`]: finite-difference heat diffusion over Ω_md and energy-exact velocity rescaling per cell
+//!   (seed Eq. 4–6).
 //!
 //! References: G. J. Wagner, W. K. Liu, "Coupling of atomistic and continuum simulations using a bridging
 //! scale decomposition", J. Comput. Phys. 190 (2003); Xu, Yu, Chen (2013), the paper in `seed/`.
@@ -20,6 +22,7 @@ pub mod ghost;
 pub mod overlap;
 pub mod projection;
 mod table;
+pub mod thermal;
 pub mod thk;
 
 pub use error::BridgeError;

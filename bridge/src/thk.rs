@@ -25,5 +25,6 @@ pub use cache::{CacheProblem, CacheStatus, KernelCache, KernelKey};
 pub use half_lattice::{HalfLattice, LayerCoupling};
 pub use hex::{HexLattice, Side};
 pub use history::{NearField, ThkHistory};
+pub(crate) use kernel::positive as positive_param;
 pub use kernel::{KernelForm, ThkKernel, GAIN_TOLERANCE};
 pub use kernel2d::{ThkHistory2d, ThkKernel2d};

@@ -1,0 +1,501 @@
+//! Thermal coupling (seed §2.2, Eq. 4–6; DESIGN §8 "Thermal"): heat diffusion on a uniform finite-difference
+//! grid over Ω_md with the continuum temperature on Γ_md, and velocity rescaling per cell so that the kinetic
+//! energy added over a particle step equals the heat that crossed Γ_md in it, each cell's momentum unchanged.
+//!
+//! Units: the scene's. In 2D every extensive quantity is per unit thickness (ρc_p [energy/(length²·T)],
+//! κ [energy/(time·T)], Q [energy]); in 1D the cross-section `lengths[1]` [length] multiplies volumes and
+//! faces. Boltzmann constant [`KB_LJ`] = 1 (lj), [`KB_METAL`] = 8.617333262e-5 eV/K (metal).
+
+use crate::BridgeError;
+
+/// k_B in lj units [energy/temperature].
+pub const KB_LJ: f64 = 1.0;
+/// k_B in metal units [eV/K].
+pub const KB_METAL: f64 = 8.617_333_262e-5;
+
+/// Uniform grid over the rectangle Ω_md (node-centred, boundary nodes on Γ_md).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ThermalGridParams {
+    /// Lower-left corner of Ω_md [length].
+    pub origin: [f64; 2],
+    /// Extent of Ω_md [length]; in 1D `lengths[1]` is the cross-section.
+    pub lengths: [f64; 2],
+    /// Nodes per direction including the boundary nodes (≥ 3; `nodes[1] == 1` makes the grid 1D).
+    pub nodes: [usize; 2],
+    /// Volumetric heat capacity ρc_p [energy/(length^dim · temperature)].
+    pub rho_cp: f64,
+    /// Conductivity κ [energy/(time · length^(dim−2) · temperature)].
+    pub kappa: f64,
+}
+
+/// Result of one particle step of the grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ThermalStep {
+    /// Heat that crossed Γ_md into the interior, Q = Σ_substeps Σ_boundary faces κ A/h (T_b − T_i) δt_s [energy].
+    pub heat_in: f64,
+    /// Sub-steps taken.
+    pub substeps: usize,
+    /// Energy change of each node's control volume over the step (0 on boundary nodes) [energy].
+    pub node_energy_change: Vec<f64>,
+}
+
+/// Explicit heat diffusion ρc_p Ṫ = ∇·κ∇T on the interior nodes, Dirichlet T on the boundary nodes.
+#[derive(Debug, Clone)]
+pub struct ThermalGrid {
+    p: ThermalGridParams,
+    h: [f64; 2],
+    dim: usize,
+    /// Temperature per node, row-major (x fastest) [temperature].
+    pub temperature: Vec<f64>,
+    boundary: Vec<usize>,
+    flux: Vec<f64>,
+}
+
+impl ThermalGrid {
+    /// A grid at uniform temperature `t0`. Errors: fewer than 3 nodes along an active direction, non-positive
+    /// lengths, ρc_p or κ.
+    pub fn new(p: ThermalGridParams, t0: f64) -> Result<Self, BridgeError> {
+        for (name, v) in [
+            ("thermal lengths[0]", p.lengths[0]),
+            ("thermal lengths[1]", p.lengths[1]),
+            ("rho_cp", p.rho_cp),
+            ("kappa", p.kappa),
+        ] {
+            crate::thk::positive_param(name, v)?;
+        }
+        let dim = if p.nodes[1] == 1 { 1 } else { 2 };
+        if p.nodes[0] < 3 || (dim == 2 && p.nodes[1] < 3) {
+            return Err(BridgeError::Invalid {
+                what: "thermal grid",
+                reason: format!(
+                    "{:?} nodes: need ≥ 3 per direction (1 along y for 1D)",
+                    p.nodes
+                ),
+            });
+        }
+        let h = [
+            p.lengths[0] / (p.nodes[0] - 1) as f64,
+            if dim == 2 {
+                p.lengths[1] / (p.nodes[1] - 1) as f64
+            } else {
+                p.lengths[1]
+            },
+        ];
+        let n = p.nodes[0] * p.nodes[1];
+        let boundary = (0..n)
+            .filter(|&k| {
+                let (i, j) = (k % p.nodes[0], k / p.nodes[0]);
+                i == 0 || i == p.nodes[0] - 1 || (dim == 2 && (j == 0 || j == p.nodes[1] - 1))
+            })
+            .collect();
+        Ok(Self {
+            h,
+            dim,
+            temperature: vec![t0; n],
+            boundary,
+            flux: vec![0.0; n],
+            p,
+        })
+    }
+
+    /// Spatial dimension (1 or 2).
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Node spacing [length] (h_y = cross-section in 1D).
+    pub fn spacing(&self) -> [f64; 2] {
+        self.h
+    }
+
+    /// Boundary (Γ_md) node indices in ascending order: the order of [`ThermalGrid::set_boundary`].
+    pub fn boundary_nodes(&self) -> &[usize] {
+        &self.boundary
+    }
+
+    /// Position of node k [length].
+    pub fn node_position(&self, k: usize) -> [f64; 2] {
+        let (i, j) = (k % self.p.nodes[0], k / self.p.nodes[0]);
+        [
+            self.p.origin[0] + i as f64 * self.h[0],
+            self.p.origin[1]
+                + if self.dim == 2 {
+                    j as f64 * self.h[1]
+                } else {
+                    0.5 * self.h[1]
+                },
+        ]
+    }
+
+    /// Control volume of an interior node V = h_x h_y [length^dim] (h_x × cross-section in 1D).
+    pub fn cell_volume(&self) -> f64 {
+        self.h[0] * self.h[1]
+    }
+
+    /// Sets the continuum temperature on Γ_md, one value per [`ThermalGrid::boundary_nodes`] entry.
+    pub fn set_boundary(&mut self, t: &[f64]) -> Result<(), BridgeError> {
+        if t.len() != self.boundary.len() {
+            return Err(BridgeError::LengthMismatch {
+                what: "thermal boundary temperatures",
+                expected: self.boundary.len(),
+                got: t.len(),
+            });
+        }
+        for (&k, &v) in self.boundary.iter().zip(t) {
+            self.temperature[k] = v;
+        }
+        Ok(())
+    }
+
+    /// Stability limit of the explicit (FTCS) scheme: δt_s ≤ ρc_p / (2κ Σ_d 1/h_d²) [time].
+    pub fn stable_substep(&self) -> f64 {
+        let s: f64 = (0..self.dim).map(|d| 1.0 / (self.h[d] * self.h[d])).sum();
+        self.p.rho_cp / (2.0 * self.p.kappa * s)
+    }
+
+    /// Advances the interior over one particle step `dt` in n = ⌈dt / δt_stable⌉ equal sub-steps:
+    /// ρc_p V (T_p' − T_p) = δt_s Σ_faces κ A_f/h_f (T_q − T_p) (5-point stencil; A_x = h_y, A_y = h_x in 2D,
+    /// the cross-section in 1D). The face fluxes between two interior nodes enter both nodes with opposite sign
+    /// (bit-exact antisymmetric), so Σ_p ΔE_p = Q up to the summation round-off, and the grid's energy change
+    /// Σ_p ρc_p V ΔT_p equals Q to round-off.
+    pub fn step(&mut self, dt: f64) -> Result<ThermalStep, BridgeError> {
+        crate::thk::positive_param("thermal dt", dt)?;
+        let n_sub = (dt / self.stable_substep()).ceil().max(1.0) as usize;
+        let ds = dt / n_sub as f64;
+        let (nx, ny) = (self.p.nodes[0], self.p.nodes[1]);
+        let cx = self.p.kappa * if self.dim == 2 { self.h[1] } else { self.h[1] } / self.h[0] * ds;
+        let cy = if self.dim == 2 {
+            self.p.kappa * self.h[0] / self.h[1] * ds
+        } else {
+            0.0
+        };
+        let heat_cap = self.p.rho_cp * self.cell_volume();
+        let mut node_de = vec![0.0; nx * ny];
+        let mut q = 0.0;
+        let (j_lo, j_hi) = if self.dim == 2 { (1, ny - 1) } else { (0, 1) };
+        for _ in 0..n_sub {
+            let t = &self.temperature;
+            for j in j_lo..j_hi {
+                for i in 1..nx - 1 {
+                    let p = j * nx + i;
+                    let mut f = 0.0;
+                    let mut nbrs = [
+                        (p - 1, cx, i == 1),
+                        (p + 1, cx, i == nx - 2),
+                        (0, 0.0, false),
+                        (0, 0.0, false),
+                    ];
+                    if self.dim == 2 {
+                        nbrs[2] = (p - nx, cy, j == 1);
+                        nbrs[3] = (p + nx, cy, j == ny - 2);
+                    }
+                    for &(nb, c, on_boundary) in &nbrs[..2 * self.dim] {
+                        let face = c * (t[nb] - t[p]);
+                        f += face;
+                        if on_boundary {
+                            q += face;
+                        }
+                    }
+                    self.flux[p] = f;
+                }
+            }
+            for j in j_lo..j_hi {
+                for i in 1..nx - 1 {
+                    let p = j * nx + i;
+                    self.temperature[p] += self.flux[p] / heat_cap;
+                    node_de[p] += self.flux[p];
+                }
+            }
+        }
+        Ok(ThermalStep {
+            heat_in: q,
+            substeps: n_sub,
+            node_energy_change: node_de,
+        })
+    }
+
+    /// Thermal energy of the interior, Σ_p ρc_p V T_p [energy] (relative to T = 0).
+    pub fn interior_energy(&self) -> f64 {
+        let cap = self.p.rho_cp * self.cell_volume();
+        let b = &self.boundary;
+        let mut bi = 0;
+        let mut e = 0.0;
+        for (k, t) in self.temperature.iter().enumerate() {
+            if bi < b.len() && b[bi] == k {
+                bi += 1;
+                continue;
+            }
+            e += cap * t;
+        }
+        e
+    }
+}
+
+/// Uniform binning of Ω_md into rescaling cells (x fastest).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CellBinning {
+    /// Lower-left corner [length].
+    pub origin: [f64; 2],
+    /// Extent [length].
+    pub lengths: [f64; 2],
+    /// Cells per direction (`cells[1] == 1` in 1D).
+    pub cells: [usize; 2],
+}
+
+impl CellBinning {
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.cells[0] * self.cells[1]
+    }
+
+    /// Whether there are no cells.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Cell of point x (y ignored when `cells[1] == 1`); points on the upper edges belong to the last cell;
+    /// `None` outside.
+    pub fn cell_of(&self, x: [f64; 2]) -> Option<usize> {
+        let mut idx = [0usize; 2];
+        for d in 0..2 {
+            if d == 1 && self.cells[1] == 1 {
+                continue;
+            }
+            let s = (x[d] - self.origin[d]) / self.lengths[d];
+            if !(0.0..=1.0).contains(&s) {
+                return None;
+            }
+            idx[d] = ((s * self.cells[d] as f64) as usize).min(self.cells[d] - 1);
+        }
+        Some(idx[1] * self.cells[0] + idx[0])
+    }
+
+    /// Target ΔK_c per cell from a grid step: the energy change of the grid nodes in each cell, then the
+    /// round-off residual r = Q − Σ_c ΔE_c spread ∝ |ΔE_c| so that Σ_c ΔK_c = Q (seed Eq. 6) to the last
+    /// bits [energy].
+    pub fn targets(&self, grid: &ThermalGrid, step: &ThermalStep) -> Result<Vec<f64>, BridgeError> {
+        let mut dk = vec![0.0; self.len()];
+        for (k, de) in step.node_energy_change.iter().enumerate() {
+            if *de == 0.0 {
+                continue;
+            }
+            let x = grid.node_position(k);
+            let c = self.cell_of(x).ok_or(BridgeError::OutsideGrid {
+                atom: k,
+                x: x[0],
+                y: x[1],
+            })?;
+            dk[c] += de;
+        }
+        let sum: f64 = dk.iter().sum();
+        let abs: f64 = dk.iter().map(|x| x.abs()).sum();
+        if abs > 0.0 {
+            let r = step.heat_in - sum;
+            for x in dk.iter_mut() {
+                *x += r * x.abs() / abs;
+            }
+        }
+        Ok(dk)
+    }
+}
+
+/// Per-cell outcome of a rescale.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RescaleReport {
+    /// λ_c per cell (1 where skipped) [dimensionless].
+    pub lambda: Vec<f64>,
+    /// Kinetic energy change realised per cell, ½Σm|v'|² − ½Σm|v|² [energy].
+    pub realised: Vec<f64>,
+    /// Largest |Δp_c| over cells divided by the scale Σ_α m_α |v_α| of that cell [dimensionless].
+    pub momentum_change_max: f64,
+}
+
+/// Velocity rescaling about each cell's centre-of-mass velocity (seed Eq. 6, DESIGN §8).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VelocityRescale {
+    /// The cells.
+    pub cells: CellBinning,
+    /// Spatial dimension of positions and velocities (1 or 2; 3 works as well).
+    pub dim: usize,
+}
+
+impl VelocityRescale {
+    fn bin(&self, positions: &[f64], n: usize) -> Result<Vec<usize>, BridgeError> {
+        let d = self.dim;
+        (0..n)
+            .map(|a| {
+                let x = [
+                    positions[a * d],
+                    if d > 1 { positions[a * d + 1] } else { 0.0 },
+                ];
+                self.cells.cell_of(x).ok_or(BridgeError::OutsideGrid {
+                    atom: a,
+                    x: x[0],
+                    y: x[1],
+                })
+            })
+            .collect()
+    }
+
+    fn check(
+        &self,
+        positions: &[f64],
+        masses: &[f64],
+        velocities: &[f64],
+    ) -> Result<usize, BridgeError> {
+        let n = masses.len();
+        for (what, len) in [
+            ("atom positions", positions.len()),
+            ("atom velocities", velocities.len()),
+        ] {
+            if len != n * self.dim {
+                return Err(BridgeError::LengthMismatch {
+                    what,
+                    expected: n * self.dim,
+                    got: len,
+                });
+            }
+        }
+        Ok(n)
+    }
+
+    /// Per cell: atoms, mass [mass], momentum (dim values) [mass·length/time], peculiar kinetic energy
+    /// K_c = ½ Σ m |v − v_cm|² [energy]; summed in atom order.
+    fn cell_sums(
+        &self,
+        cell: &[usize],
+        masses: &[f64],
+        v: &[f64],
+    ) -> (Vec<usize>, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let (d, nc) = (self.dim, self.cells.len());
+        let (mut count, mut mass, mut p, mut k) =
+            (vec![0; nc], vec![0.0; nc], vec![0.0; nc * d], vec![0.0; nc]);
+        for (a, &c) in cell.iter().enumerate() {
+            count[c] += 1;
+            mass[c] += masses[a];
+            for x in 0..d {
+                p[c * d + x] += masses[a] * v[a * d + x];
+            }
+        }
+        for (a, &c) in cell.iter().enumerate() {
+            let mut w2 = 0.0;
+            for x in 0..d {
+                let w = v[a * d + x] - p[c * d + x] / mass[c];
+                w2 += w * w;
+            }
+            k[c] += 0.5 * masses[a] * w2;
+        }
+        (count, mass, p, k)
+    }
+
+    /// Cell temperatures from the peculiar kinetic energy, T_c = 2K_c / (dim (n_c − 1) k_B) (the centre-of-mass
+    /// motion removes dim degrees of freedom) [temperature]; `None` for cells with fewer than 2 atoms.
+    pub fn temperatures(
+        &self,
+        positions: &[f64],
+        masses: &[f64],
+        velocities: &[f64],
+        k_b: f64,
+    ) -> Result<Vec<Option<f64>>, BridgeError> {
+        let n = self.check(positions, masses, velocities)?;
+        let cell = self.bin(positions, n)?;
+        let (count, _, _, k) = self.cell_sums(&cell, masses, velocities);
+        Ok(count
+            .iter()
+            .zip(&k)
+            .map(|(&n, &k)| (n >= 2).then(|| 2.0 * k / ((self.dim * (n - 1)) as f64 * k_b)))
+            .collect())
+    }
+
+    /// Rescales peculiar velocities: v ← v_cm + λ_c (v − v_cm), λ_c = √(1 + ΔK_c / K_c), so the cell's kinetic
+    /// energy changes by ΔK_c (`targets`, one per cell [energy]) and its momentum does not change.
+    ///
+    /// Cells with ΔK_c = 0 are skipped (λ = 1, whatever their content). Errors, naming the cell:
+    /// ΔK_c < −K_c ([`BridgeError::CellEnergyDeficit`]); ΔK_c ≠ 0 in a cell with no peculiar kinetic energy —
+    /// empty, one atom, or all atoms moving together ([`BridgeError::CellCannotAbsorb`]). On error nothing is
+    /// changed.
+    pub fn apply(
+        &self,
+        positions: &[f64],
+        masses: &[f64],
+        velocities: &mut [f64],
+        targets: &[f64],
+    ) -> Result<RescaleReport, BridgeError> {
+        let n = self.check(positions, masses, velocities)?;
+        let nc = self.cells.len();
+        if targets.len() != nc {
+            return Err(BridgeError::LengthMismatch {
+                what: "cell energy targets",
+                expected: nc,
+                got: targets.len(),
+            });
+        }
+        let d = self.dim;
+        let cell = self.bin(positions, n)?;
+        let (count, mass, p, k) = self.cell_sums(&cell, masses, velocities);
+        let mut lambda = vec![1.0; nc];
+        for c in 0..nc {
+            let dk = targets[c];
+            if dk == 0.0 {
+                continue;
+            }
+            if !(k[c] > 0.0) {
+                return Err(BridgeError::CellCannotAbsorb {
+                    cell: c,
+                    atoms: count[c],
+                    dk,
+                });
+            }
+            if dk < -k[c] {
+                return Err(BridgeError::CellEnergyDeficit {
+                    cell: c,
+                    dk,
+                    neg_k: -k[c],
+                });
+            }
+            lambda[c] = (1.0 + dk / k[c]).sqrt();
+        }
+        let mut realised = vec![0.0; nc];
+        let mut p_new = vec![0.0; nc * d];
+        let mut scale = vec![0.0; nc];
+        for (a, &c) in cell.iter().enumerate() {
+            let mut v2 = (0.0, 0.0);
+            let mut speed = 0.0;
+            for x in 0..d {
+                let i = a * d + x;
+                let old = velocities[i];
+                let vcm = p[c * d + x] / mass[c];
+                let new = if lambda[c] == 1.0 {
+                    old
+                } else {
+                    vcm + lambda[c] * (old - vcm)
+                };
+                velocities[i] = new;
+                v2.0 += old * old;
+                v2.1 += new * new;
+                p_new[c * d + x] += masses[a] * new;
+                speed += old * old;
+            }
+            realised[c] += 0.5 * masses[a] * (v2.1 - v2.0);
+            scale[c] += masses[a] * speed.sqrt();
+        }
+        let mut worst = 0.0_f64;
+        for c in 0..nc {
+            if scale[c] > 0.0 {
+                let dp = (0..d)
+                    .map(|x| (p_new[c * d + x] - p[c * d + x]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                worst = worst.max(dp / scale[c]);
+            }
+        }
+        Ok(RescaleReport {
+            lambda,
+            realised,
+            momentum_change_max: worst,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests;

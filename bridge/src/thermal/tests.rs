@@ -1,0 +1,364 @@
+use super::*;
+
+/// SplitMix64 (seeded, deterministic) with Box–Muller normals.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        let (u, v) = (self.next().max(1e-300), self.next());
+        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+    }
+}
+
+fn grid2d(nodes: [usize; 2]) -> ThermalGrid {
+    ThermalGrid::new(
+        ThermalGridParams {
+            origin: [0.0, 0.0],
+            lengths: [8.0, 6.0],
+            nodes,
+            rho_cp: 2.0,
+            kappa: 0.7,
+        },
+        1.0,
+    )
+    .expect("grid")
+}
+
+#[test]
+fn grid_energy_change_equals_boundary_heat() {
+    for nodes in [[9, 7], [17, 1]] {
+        let mut g = grid2d(nodes);
+        let mut rng = Rng(7);
+        for t in g.temperature.iter_mut() {
+            *t = 1.0 + rng.next();
+        }
+        let tb: Vec<f64> = (0..g.boundary_nodes().len())
+            .map(|i| 2.0 + (i as f64 * 0.3).sin())
+            .collect();
+        g.set_boundary(&tb).expect("boundary");
+        let (mut worst, mut worst_state) = (0.0_f64, 0.0_f64);
+        let cap = 2.0 * g.cell_volume();
+        for _ in 0..50 {
+            let t0 = g.temperature.clone();
+            let s = g.step(1.3).expect("step");
+            // The grid's energy change node by node, Σ_p ρc_p V (T_p' − T_p), and the ledger the rescale uses.
+            let de: f64 = (0..t0.len())
+                .filter(|k| !g.boundary_nodes().contains(k))
+                .map(|k| cap * (g.temperature[k] - t0[k]))
+                .sum();
+            let node_sum: f64 = s.node_energy_change.iter().sum();
+            worst = worst.max((node_sum - s.heat_in).abs() / s.heat_in.abs());
+            // T is stored in f64: each sub-step rounds T_p to eps·|T_p|, a floor ~n_sub·eps·E on ΔE.
+            worst_state = worst_state.max((de - s.heat_in).abs() / g.interior_energy());
+            assert!(s.substeps as f64 >= 1.3 / g.stable_substep());
+        }
+        println!(
+            "{nodes:?} (dim {}): max |Σ_p ΔE_p − Q| / |Q| = {worst:.2e}; \
+             max |Σ_p ρc_p V ΔT_p − Q| / E_interior = {worst_state:.2e}",
+            g.dim()
+        );
+        assert!(worst < 1e-12, "{worst}");
+        assert!(worst_state < 1e-14, "{worst_state}");
+    }
+}
+
+#[test]
+fn one_d_steady_state_is_linear() {
+    let mut g = grid2d([11, 1]);
+    let nb = g.boundary_nodes().len();
+    assert_eq!(nb, 2);
+    g.set_boundary(&[1.0, 3.0]).expect("boundary");
+    for _ in 0..2000 {
+        g.step(1.0).expect("step");
+    }
+    let err = (0..11)
+        .map(|i| (g.temperature[i] - (1.0 + 0.2 * i as f64)).abs())
+        .fold(0.0, f64::max);
+    assert!(err < 1e-9, "{err}");
+    // Steady: nothing crosses net, Q ≈ 0 over a step; the flux through each end is κ A ΔT/L.
+    let s = g.step(1.0).expect("step");
+    assert!(s.heat_in.abs() < 1e-9, "{}", s.heat_in);
+}
+
+fn atoms(
+    n_side: usize,
+    extent: [f64; 2],
+    rng: &mut Rng,
+    sigma_v: f64,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut x = Vec::new();
+    let mut v = Vec::new();
+    let mut m = Vec::new();
+    for j in 0..n_side {
+        for i in 0..n_side {
+            x.push((i as f64 + 0.5) / n_side as f64 * extent[0]);
+            x.push((j as f64 + 0.5) / n_side as f64 * extent[1]);
+            let mass = 1.0 + 0.5 * rng.next();
+            m.push(mass);
+            v.push(0.3 + sigma_v * rng.normal() / mass.sqrt());
+            v.push(-0.2 + sigma_v * rng.normal() / mass.sqrt());
+        }
+    }
+    (x, v, m)
+}
+
+#[test]
+fn rescale_ledger_and_momentum_are_exact() {
+    let mut g = grid2d([9, 7]);
+    let tb: Vec<f64> = (0..g.boundary_nodes().len())
+        .map(|i| if i % 3 == 0 { 3.0 } else { 1.5 })
+        .collect();
+    g.set_boundary(&tb).expect("boundary");
+    let cells = CellBinning {
+        origin: [0.0, 0.0],
+        lengths: [8.0, 6.0],
+        cells: [4, 3],
+    };
+    let rescale = VelocityRescale {
+        cells: cells.clone(),
+        dim: 2,
+    };
+    let mut rng = Rng(11);
+    let (x, mut v, m) = atoms(24, [8.0, 6.0], &mut rng, 1.0);
+    let (mut worst_ledger, mut worst_p) = (0.0_f64, 0.0_f64);
+    for _ in 0..20 {
+        let s = g.step(1.0).expect("step");
+        let dk = cells.targets(&g, &s).expect("targets");
+        let target_sum: f64 = dk.iter().sum();
+        let r = rescale.apply(&x, &m, &mut v, &dk).expect("rescale");
+        let realised: f64 = r.realised.iter().sum();
+        let rel = (realised - s.heat_in)
+            .abs()
+            .max((target_sum - s.heat_in).abs())
+            / s.heat_in.abs();
+        worst_ledger = worst_ledger.max(rel);
+        worst_p = worst_p.max(r.momentum_change_max);
+        assert!(r.lambda.iter().all(|l| l.is_finite()));
+    }
+    println!(
+        "ledger |ΣΔK − Q|/|Q| ≤ {worst_ledger:.2e}; cell momentum change / Σm|v| ≤ {worst_p:.2e}"
+    );
+    assert!(worst_ledger <= 1e-12, "{worst_ledger}");
+    assert!(worst_p <= 1e-12, "{worst_p}");
+}
+
+#[test]
+fn degenerate_cells_are_named_errors_or_skipped() {
+    let cells = CellBinning {
+        origin: [0.0, 0.0],
+        lengths: [2.0, 1.0],
+        cells: [2, 1],
+    };
+    let r = VelocityRescale { cells, dim: 2 };
+    // Cell 0: two atoms; cell 1: one atom.
+    let x = vec![0.2, 0.5, 0.7, 0.5, 1.5, 0.5];
+    let m = vec![1.0, 2.0, 1.0];
+    let v0 = vec![1.0, 0.0, -0.5, 0.0, 3.0, 1.0];
+    let mut v = v0.clone();
+    let e = r
+        .apply(&x, &m, &mut v, &[0.1, 0.1])
+        .expect_err("one-atom cell");
+    println!("{e}");
+    assert!(matches!(
+        e,
+        BridgeError::CellCannotAbsorb {
+            cell: 1,
+            atoms: 1,
+            ..
+        }
+    ));
+    assert_eq!(v, v0, "nothing changed on error");
+    // Zero target in the one-atom cell: skipped, no NaN.
+    let rep = r.apply(&x, &m, &mut v, &[0.1, 0.0]).expect("skip");
+    assert_eq!(rep.lambda[1], 1.0);
+    assert!(v.iter().all(|x| x.is_finite()));
+    assert!((rep.realised[0] - 0.1).abs() < 1e-15);
+    // Cooling below zero peculiar energy.
+    let k0 = 0.5 * (1.0 * (1.0f64 - 0.0).powi(2) + 2.0 * (0.5f64).powi(2)); // v_cm = 0 in x
+    let _ = k0;
+    let e = r.apply(&x, &m, &mut v, &[-10.0, 0.0]).expect_err("deficit");
+    println!("{e}");
+    assert!(matches!(e, BridgeError::CellEnergyDeficit { cell: 0, .. }));
+    // All atoms of a cell moving together: no peculiar energy.
+    let mut vt = vec![1.0, 1.0, 1.0, 1.0, 0.0, 0.0];
+    let e = r
+        .apply(&x, &m, &mut vt, &[0.5, 0.0])
+        .expect_err("rigid cell");
+    assert!(matches!(
+        e,
+        BridgeError::CellCannotAbsorb {
+            cell: 0,
+            atoms: 2,
+            ..
+        }
+    ));
+    // Outside the grid.
+    let e = r
+        .apply(&[5.0, 0.5, 0.7, 0.5, 1.5, 0.5], &m, &mut v, &[0.0, 0.0])
+        .expect_err("outside");
+    assert!(matches!(e, BridgeError::OutsideGrid { atom: 0, .. }));
+    assert!(!e.to_string().contains('\n'));
+}
+
+#[test]
+fn cell_temperature_counts_peculiar_dofs() {
+    let cells = CellBinning {
+        origin: [0.0, 0.0],
+        lengths: [1.0, 1.0],
+        cells: [1, 1],
+    };
+    let r = VelocityRescale { cells, dim: 2 };
+    // Two unit masses, v = ±(1, 0) + (5, 5): K_pec = 1, dof = 2·(2 − 1) = 2 → T = 1/k_B.
+    let x = vec![0.2, 0.2, 0.8, 0.8];
+    let v = vec![6.0, 5.0, 4.0, 5.0];
+    let t = r.temperatures(&x, &[1.0, 1.0], &v, KB_LJ).expect("t");
+    assert!((t[0].expect("two atoms") - 1.0).abs() < 1e-15);
+    let t = r.temperatures(&x, &[1.0, 1.0], &v, KB_METAL).expect("t");
+    assert!((t[0].expect("two atoms") - 1.0 / 8.617_333_262e-5).abs() < 1e-9);
+    let one = r.temperatures(&x[..2], &[1.0], &v[..2], KB_LJ).expect("t");
+    assert_eq!(one[0], None);
+}
+
+#[test]
+fn averaged_cell_temperatures_follow_the_grid() {
+    // Einstein atoms (each tethered to its site, ω = 1, no interaction) under a heated boundary: the grid's
+    // heat capacity ρc_p V equals the cell's n·dim·k_B, one interior node per cell, so the time-averaged cell
+    // temperatures must follow the node temperatures. Bookkeeping check, not physics.
+    let (nodes, h) = (9usize, 1.0);
+    let per_side = 10; // atoms per cell side
+    let interior = nodes - 2;
+    let n_cell = per_side * per_side;
+    let rho_cp = (n_cell * 2) as f64 * KB_LJ / (h * h);
+    let mut g = ThermalGrid::new(
+        ThermalGridParams {
+            origin: [0.0, 0.0],
+            lengths: [8.0, 8.0],
+            nodes: [nodes, nodes],
+            rho_cp,
+            kappa: 0.05 * rho_cp,
+        },
+        1.0,
+    )
+    .expect("grid");
+    let tb: Vec<f64> = g
+        .boundary_nodes()
+        .iter()
+        .map(|&k| if k % nodes == 0 { 2.0 } else { 1.0 })
+        .collect();
+    g.set_boundary(&tb).expect("boundary");
+    let cells = CellBinning {
+        origin: [0.5, 0.5],
+        lengths: [7.0, 7.0],
+        cells: [interior, interior],
+    };
+    let rescale = VelocityRescale {
+        cells: cells.clone(),
+        dim: 2,
+    };
+    let mut rng = Rng(2024);
+    let n_side = per_side * interior;
+    let mut x0 = Vec::new();
+    for j in 0..n_side {
+        for i in 0..n_side {
+            x0.push(0.5 + (i as f64 + 0.5) * 7.0 / n_side as f64);
+            x0.push(0.5 + (j as f64 + 0.5) * 7.0 / n_side as f64);
+        }
+    }
+    let n = x0.len() / 2;
+    let m = vec![1.0; n];
+    // Equipartition at T0 = 1: v ~ N(0, kT/m), displacement ~ N(0, kT/(mω²)); tiny so atoms stay in their cells.
+    let amp = 1e-3; // length scale of the oscillation (ω = 1 in time units of the test, k = m ω² scaled)
+    let mut v: Vec<f64> = (0..2 * n).map(|_| rng.normal()).collect();
+    let mut u: Vec<f64> = (0..2 * n).map(|_| rng.normal()).collect(); // displacement in units of `amp`
+    let pos =
+        |u: &[f64]| -> Vec<f64> { x0.iter().zip(u).map(|(x, d)| x + amp * 1e-3 * d).collect() };
+    // Remove the initial cell-to-cell energy scatter (it would persist: atoms do not exchange energy between
+    // cells): peculiar kinetic energy dim(n−1)/2·k_B·T0 and potential energy dim·n/2·k_B·T0 in every cell.
+    {
+        let x = pos(&u);
+        let t = rescale.temperatures(&x, &m, &v, KB_LJ).expect("t");
+        let dk: Vec<f64> = t
+            .iter()
+            .map(|t| (1.0 - t.expect("atoms")) * (2 * (n_cell - 1)) as f64 / 2.0 * KB_LJ)
+            .collect();
+        rescale
+            .apply(&x, &m, &mut v, &dk)
+            .expect("initial temperature");
+        let mut pe = vec![0.0; cells.len()];
+        let cell: Vec<usize> = (0..n)
+            .map(|a| cells.cell_of([x[2 * a], x[2 * a + 1]]).expect("inside"))
+            .collect();
+        for a in 0..n {
+            pe[cell[a]] += 0.5 * (u[2 * a] * u[2 * a] + u[2 * a + 1] * u[2 * a + 1]);
+        }
+        for a in 0..n {
+            let f = (n_cell as f64 * KB_LJ / pe[cell[a]]).sqrt();
+            u[2 * a] *= f;
+            u[2 * a + 1] *= f;
+        }
+    }
+    let (dt_md, n_sub, steps, window) = (0.05, 20, 400, 200);
+    let mut acc_cells = vec![0.0; cells.len()];
+    let mut acc_nodes = vec![0.0; cells.len()];
+    let mut samples = 0usize;
+    let (mut worst_target, mut worst_realised) = (0.0_f64, 0.0_f64);
+    for step in 0..steps {
+        for _ in 0..n_sub {
+            // Velocity Verlet of ü = −u (energy exact to O(δt²), no drift).
+            for (ui, vi) in u.iter_mut().zip(v.iter_mut()) {
+                *vi -= 0.5 * dt_md * *ui;
+                *ui += dt_md * *vi;
+                *vi -= 0.5 * dt_md * *ui;
+            }
+            if step >= steps - window {
+                let t = rescale.temperatures(&pos(&u), &m, &v, KB_LJ).expect("t");
+                for (a, t) in acc_cells.iter_mut().zip(&t) {
+                    *a += t.expect("atoms");
+                }
+                for (c, a) in acc_nodes.iter_mut().enumerate() {
+                    let (ci, cj) = (c % interior, c / interior);
+                    *a += g.temperature[(cj + 1) * nodes + ci + 1];
+                }
+                samples += 1;
+            }
+        }
+        let s = g.step(n_sub as f64 * dt_md).expect("grid step");
+        let dk = cells.targets(&g, &s).expect("targets");
+        let r = rescale.apply(&pos(&u), &m, &mut v, &dk).expect("rescale");
+        let realised: f64 = r.realised.iter().sum();
+        let target: f64 = dk.iter().sum();
+        let k_total: f64 = v.iter().map(|x| 0.5 * x * x).sum();
+        worst_target = worst_target.max((target - s.heat_in).abs() / s.heat_in.abs());
+        worst_realised = worst_realised.max((realised - s.heat_in).abs() / s.heat_in.abs());
+        // The velocities are stored in f64: the realised ΔK has a floor ~eps·K.
+        assert!(
+            (realised - s.heat_in).abs() <= 1e-12 * s.heat_in.abs() + 1e-14 * k_total,
+            "ledger"
+        );
+    }
+    println!(
+        "ledger per particle step: |ΣΔK_c − Q|/|Q| ≤ {worst_target:.2e} (targets), ≤ {worst_realised:.2e} \
+         (realised from the velocities)"
+    );
+    let mut worst = 0.0_f64;
+    for c in 0..cells.len() {
+        let (tc, tn) = (acc_cells[c] / samples as f64, acc_nodes[c] / samples as f64);
+        worst = worst.max((tc - tn).abs() / tn);
+    }
+    let (hot, cold) = (
+        acc_nodes[0] / samples as f64,
+        acc_nodes[interior - 1] / samples as f64,
+    );
+    println!(
+        "averaged over the last {window} particle steps: max |T_cell − T_grid| / T_grid = {worst:.3e} \
+         (grid from {hot:.3} next to the heated edge to {cold:.3})"
+    );
+    assert!(hot > 1.2, "the heat reached the atoms: {hot}");
+    assert!(worst <= 0.05, "{worst}");
+}
