@@ -910,7 +910,7 @@ pub fn bench(target: usize) -> Result<(), RunError> {
     let rows = ((target as f64 / 300.0).sqrt()).round().max(6.0) as usize;
     let h = (30.0 / (target as f64 / rows as f64)).max(1e-3);
     let w = (rows - 1) as f64 * h;
-    let t_end = 2.0;
+    let t_end = 0.25;
     println!("atp bench continuum: plane wave u_x = ½[g(x−ct)+g(x+ct)], g = exp(−x²/2), E = ρ = 1, ν = 0, strip 30 × {w:.3}, h = {h:.4}, t = {t_end}, dt = ½ dt_crit");
     println!(
         "{:<10} {:>7} {:>10} {:>10} {:>7} {:>8} {:>13} {:>15} {:>12} {:>9}",
