@@ -362,14 +362,7 @@ fn lmp_rate(dir: &Path, input: &str, np: usize, steps: u64) -> Result<f64, Fail>
         Command::new("lmp")
     };
     let o = cmd
-        .args([
-            "-in",
-            f.to_str().unwrap_or(""),
-            "-log",
-            "none",
-            "-screen",
-            "stdout",
-        ])
+        .args(["-in", f.to_str().unwrap_or(""), "-log", "none"])
         .current_dir(dir)
         .env("LAMMPS_POTENTIALS", "/usr/share/lammps/potentials")
         .output()
