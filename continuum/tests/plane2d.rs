@@ -262,3 +262,79 @@ fn plane_wave_converges_at_second_order_scni() {
         assert!(rate >= 1.8, "rate {rate} < 1.8: {errs:?}");
     }
 }
+
+/// Elastic energy conservation, 2D plane strain, SCNI, free 1 × 1 plate (h = 0.1, ν = 0.3), no
+/// viscosity, 10 000 central-difference steps at 0.9 Δt_crit from a smooth initial displacement.
+///
+/// For a linear problem, M(v_{n+½} − v_{n−½}) = −Δt K d_n and d_{n+1} − d_n = Δt v_{n+½} conserve
+/// exactly (to round-off) the discrete energy
+///   H_{n+½} = ½ v_{n+½}ᵀ M v_{n+½} + ½ d_nᵀ K d_{n+1},
+/// because H_{n+½} − H_{n−½} = ½(v₊ + v₋)ᵀ M(v₊ − v₋) + ½ d_nᵀ K (d_{n+1} − d_{n−1}) = 0 with K = Kᵀ.
+/// We measure the drift max_n |H_{n+½} − H_{½}| / H_{½} of this discrete conserved energy (not the
+/// oscillating ½vᵀMv + ½dᵀKd, which differs by O(Δt²) and does not drift either).
+#[test]
+fn elastic_energy_is_conserved_over_10000_steps_scni() {
+    let (l, h) = (1.0, 0.1);
+    let r = Region::rectangle([0.0, 0.0], [l, l]).expect("region");
+    let p = ParticleSet::on_region(
+        &r,
+        &Layout {
+            spacing: h,
+            support_factor: 2.0,
+            jitter: 0.0,
+            seed: 1,
+        },
+    )
+    .expect("particles");
+    let int = integration(&p, &r, h, 0);
+    let mat = ElasticPlane::new(E, NU, false).expect("mat");
+    let mut m = PlaneModel::new(
+        p.clone(),
+        int,
+        PlaneMaterial::Elastic(mat),
+        1.0,
+        h,
+        None,
+        0.0,
+    )
+    .expect("model");
+    let n = p.len();
+    let dt = 0.9 * m.stable_dt(&[]);
+    let mut d = vec![0.0; 2 * n];
+    for i in 0..n {
+        let x = p.position(i);
+        d[2 * i] = 1e-3 * (std::f64::consts::PI * x[0]).sin() * (x[1] - 0.3).powi(2);
+        d[2 * i + 1] = -1e-3 * (2.0 * x[0] * x[1]).cos();
+    }
+    let mut s = ContinuumState {
+        d,
+        v_half: vec![0.0; 2 * n],
+        a: vec![0.0; 2 * n],
+    };
+    let mut a0 = vec![0.0; 2 * n];
+    m.internal_force(&s.d, 0.0, 0, &mut a0).expect("f");
+    for k in 0..2 * n {
+        s.v_half[k] = -0.5 * dt * a0[k] / m.lumped_mass()[k / 2];
+    }
+    let mut kd = vec![0.0; 2 * n];
+    let steps = 10_000u64;
+    let (mut h0, mut drift, mut ke_max) = (f64::NAN, 0.0f64, 0.0f64);
+    for k in 0..steps {
+        let d_n = s.d.clone();
+        m.step(&mut s, dt, k as f64 * dt, k, &[]).expect("step");
+        m.stiffness_apply(&s.d, &mut kd);
+        let ke = m.kinetic_energy(&s.v_half);
+        let pe = 0.5 * d_n.iter().zip(&kd).map(|(a, b)| a * b).sum::<f64>();
+        let hn = ke + pe;
+        ke_max = ke_max.max(ke);
+        if k == 0 {
+            h0 = hn;
+        }
+        drift = drift.max((hn - h0).abs() / h0);
+    }
+    println!(
+        "energy conservation (SCNI, {n} particles, {steps} steps, dt = 0.9 dt_crit = {dt:.4e}): H = {h0:.6e}, max KE {ke_max:.3e}, max |H − H₀|/H₀ = {drift:.3e}"
+    );
+    assert!(ke_max > 0.1 * h0, "the plate must actually vibrate");
+    assert!(drift <= 1e-6, "energy drift {drift:.3e} > 1e-6");
+}
