@@ -7,9 +7,9 @@ use continuum::integrate::ContinuumState;
 use continuum::material2d::{adiabatic_jc_peak, simple_shear};
 use continuum::scni::{gauss, scni, Integration};
 use continuum::{
-    BulkViscosity, Constraint, ElasticPlane, GaussQuadrature, JohnsonCook, JohnsonCookPlane,
-    Layout, ParticleSet, PlaneMaterial, PlaneModel, Region, ShapeError, ShapeFunctions,
-    ShapeOptions, ShapeTable,
+    BulkViscosity, Constraint, ElasticPlane, Eos, GaussQuadrature, JohnsonCook, JohnsonCookPlane,
+    Layout, MieGruneisen, ParticleSet, PlaneMaterial, PlaneModel, Region, ShapeError,
+    ShapeFunctions, ShapeOptions, ShapeTable,
 };
 use serde::Deserialize;
 use std::fmt::Write as _;
@@ -131,6 +131,21 @@ pub struct Material {
     pub heat_capacity: f64,
     /// Initial temperature (K). Default 298.
     pub t_initial: f64,
+    /// Johnson–Cook pressure law: `"linear"` (hypoelastic bulk K = λ + 2μ/3, default) or
+    /// `"mie_gruneisen"` (keys `eos_c0`, `eos_s1`, `eos_s2`, `eos_s3`, `eos_gamma0`, `eos_a`; ρ₀ is `density`).
+    pub eos: String,
+    /// Mie–Grüneisen C₀ (m/s). No default (required with `eos = "mie_gruneisen"`).
+    pub eos_c0: f64,
+    /// Mie–Grüneisen S₁. Default 0.
+    pub eos_s1: f64,
+    /// Mie–Grüneisen S₂. Default 0.
+    pub eos_s2: f64,
+    /// Mie–Grüneisen S₃. Default 0.
+    pub eos_s3: f64,
+    /// Mie–Grüneisen Γ₀. Default 0.
+    pub eos_gamma0: f64,
+    /// Mie–Grüneisen a. Default 0.
+    pub eos_a: f64,
 }
 
 /// `[viscosity]`: q = ρ ℓ (c_q ℓ (tr D)² − c_l c tr D) in compression, ℓ = h.
@@ -289,6 +304,13 @@ impl Default for Material {
             taylor_quinney: 0.9,
             heat_capacity: 477.0,
             t_initial: 298.0,
+            eos: "linear".into(),
+            eos_c0: 0.0,
+            eos_s1: 0.0,
+            eos_s2: 0.0,
+            eos_s3: 0.0,
+            eos_gamma0: 0.0,
+            eos_a: 0.0,
         }
     }
 }
@@ -401,6 +423,28 @@ fn plane_material(m: &Material) -> Result<PlaneMaterial, RunError> {
         )));
     }
     let e = |x: continuum::Material2dError| bad(format!("{x}"));
+    let eos = match m.eos.as_str() {
+        "linear" => Eos::Linear,
+        "mie_gruneisen" => Eos::MieGruneisen(MieGruneisen {
+            rho0: m.density,
+            c0: m.eos_c0,
+            s1: m.eos_s1,
+            s2: m.eos_s2,
+            s3: m.eos_s3,
+            gamma0: m.eos_gamma0,
+            a: m.eos_a,
+        }),
+        k => {
+            return Err(bad(format!(
+                "material.eos `{k}`: expected `linear` or `mie_gruneisen`"
+            )))
+        }
+    };
+    if eos != Eos::Linear && m.kind != "johnson_cook" {
+        return Err(bad(
+            "material.eos = \"mie_gruneisen\" needs material.kind = \"johnson_cook\"".to_string(),
+        ));
+    }
     match m.kind.as_str() {
         "elastic" => Ok(PlaneMaterial::Elastic(
             ElasticPlane::new(m.youngs, m.poisson, m.finite_strain).map_err(e)?,
@@ -422,6 +466,7 @@ fn plane_material(m: &Material) -> Result<PlaneMaterial, RunError> {
                 m.density,
                 m.heat_capacity,
             )
+            .and_then(|j| j.with_eos(eos))
             .map_err(e)?,
         )),
         k => Err(bad(format!(

@@ -35,7 +35,8 @@ pub use integrate::{ContinuumState, ExplicitModel};
 pub use kernel::RkKernel;
 pub use material::{LinearElastic1d, Material1d, MaterialError};
 pub use material2d::{
-    ElasticPlane, JohnsonCook, JohnsonCookPlane, Material2dError, PlaneMaterial, PointState,
+    ElasticPlane, Eos, JohnsonCook, JohnsonCookPlane, Material2dError, MieGruneisen, PlaneMaterial,
+    PointState,
 };
 pub use model::{ModelError, PowerIteration, RkpmBar};
 pub use particles::{ParticleError, ParticleSet};

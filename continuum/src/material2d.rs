@@ -255,6 +255,86 @@ impl JohnsonCook {
     }
 }
 
+/// Mie–Grüneisen equation of state (shock-Hugoniot reference, LS-DYNA / Steinberg form).
+///
+/// With μ = ρ/ρ₀ − 1 = 1/J − 1 and e the internal energy per reference volume (energy per volume):
+/// ```text
+///   μ > 0:  p = ρ₀C₀²μ [1 + (1 − Γ₀/2)μ − (a/2)μ²] / [1 − (S₁−1)μ − S₂ μ²/(μ+1) − S₃ μ³/(μ+1)²]² + (Γ₀ + aμ) e
+///   μ ≤ 0:  p = ρ₀C₀²μ + Γ₀ e
+/// ```
+/// At small μ, p → ρ₀C₀² μ: the bulk modulus is K = ρ₀C₀².
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MieGruneisen {
+    /// Reference density ρ₀ (mass per volume).
+    pub rho0: f64,
+    /// Bulk sound speed C₀ (length/time): intercept of the U_s–u_p Hugoniot.
+    pub c0: f64,
+    /// S₁ (dimensionless): linear Hugoniot slope.
+    pub s1: f64,
+    /// S₂ (dimensionless).
+    pub s2: f64,
+    /// S₃ (dimensionless).
+    pub s3: f64,
+    /// Grüneisen Γ₀ (dimensionless).
+    pub gamma0: f64,
+    /// First-order volume correction a to Γ₀ (dimensionless).
+    pub a: f64,
+}
+
+impl MieGruneisen {
+    /// Validates ρ₀ > 0, C₀ > 0, finite S₁, S₂, S₃, Γ₀ ≥ 0, a.
+    pub fn validated(self) -> Result<Self, Material2dError> {
+        positive("density", self.rho0)?;
+        positive("eos_c0", self.c0)?;
+        non_negative("eos_gamma0", self.gamma0)?;
+        for (name, v) in [
+            ("eos_s1", self.s1),
+            ("eos_s2", self.s2),
+            ("eos_s3", self.s3),
+            ("eos_a", self.a),
+        ] {
+            if !v.is_finite() {
+                return Err(Material2dError::Range {
+                    name,
+                    why: "must be finite",
+                    value: v,
+                });
+            }
+        }
+        Ok(self)
+    }
+
+    /// Bulk modulus at the reference state K = ρ₀C₀² (stress).
+    pub fn bulk_modulus(&self) -> f64 {
+        self.rho0 * self.c0 * self.c0
+    }
+
+    /// Pressure (stress, positive in compression) at compression μ = ρ/ρ₀ − 1 and internal energy
+    /// `e` per reference volume.
+    pub fn pressure(&self, mu: f64, e: f64) -> f64 {
+        let k = self.bulk_modulus();
+        if mu > 0.0 {
+            let num = k * mu * (1.0 + (1.0 - 0.5 * self.gamma0) * mu - 0.5 * self.a * mu * mu);
+            let den = 1.0
+                - (self.s1 - 1.0) * mu
+                - self.s2 * mu * mu / (mu + 1.0)
+                - self.s3 * mu * mu * mu / ((mu + 1.0) * (mu + 1.0));
+            num / (den * den) + (self.gamma0 + self.a * mu) * e
+        } else {
+            k * mu + self.gamma0 * e
+        }
+    }
+}
+
+/// Pressure law of [`JohnsonCookPlane`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Eos {
+    /// Hypoelastic: the mean stress follows K tr(Δε), K = λ + 2μ/3 (the default).
+    Linear,
+    /// Mie–Grüneisen: the mean stress is −p(μ, e), e the stress work per reference volume.
+    MieGruneisen(MieGruneisen),
+}
+
 /// J2 plasticity, Johnson–Cook hardening, adiabatic heating, hypoelastic objective update.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JohnsonCookPlane {
@@ -268,6 +348,8 @@ pub struct JohnsonCookPlane {
     pub density: f64,
     /// Specific heat c (energy per mass per K).
     pub heat_capacity: f64,
+    /// Pressure law ([`Eos::Linear`] from [`JohnsonCookPlane::new`]; see [`JohnsonCookPlane::with_eos`]).
+    pub eos: Eos,
 }
 
 impl JohnsonCookPlane {
@@ -295,7 +377,27 @@ impl JohnsonCookPlane {
             beta,
             density,
             heat_capacity,
+            eos: Eos::Linear,
         })
+    }
+
+    /// The same material with pressure law `eos` (validated).
+    pub fn with_eos(mut self, eos: Eos) -> Result<Self, Material2dError> {
+        if let Eos::MieGruneisen(m) = eos {
+            m.validated()?;
+        }
+        self.eos = eos;
+        Ok(self)
+    }
+
+    /// Lamé (λ, μ) of the small-strain tangent: with Mie–Grüneisen, λ = ρ₀C₀² − 2μ/3 so the bulk
+    /// modulus (and the stable step) follow the EOS.
+    pub fn lame(&self) -> (f64, f64) {
+        let mu = self.elastic.mu;
+        match self.eos {
+            Eos::Linear => (self.elastic.lambda, mu),
+            Eos::MieGruneisen(m) => (m.bulk_modulus() - 2.0 * mu / 3.0, mu),
+        }
     }
 
     /// One constitutive step from `s.f` to `f_new` over `dt` (time); updates σ, ε_p, ε̇_p, T in place.
@@ -402,6 +504,15 @@ impl JohnsonCookPlane {
             let sy = q - 3.0 * mu * dep;
             s.temperature += self.beta * sy * dep / (self.density * self.heat_capacity);
         }
+        if let Eos::MieGruneisen(m) = self.eos {
+            // Mean stress from the EOS at the new volume, energy term explicit (e = stress work per
+            // reference volume up to step n, the internal energy of an adiabatic point).
+            let pm = m.pressure(1.0 / det(f_new) - 1.0, s.work);
+            let shift = -pm - (new[0] + new[1] + new[2]) / 3.0;
+            new[0] += shift;
+            new[1] += shift;
+            new[2] += shift;
+        }
         s.eps_p += dep;
         s.eps_p_rate = if dt > 0.0 { dep / dt } else { 0.0 };
         // Stress work, trapezoid in P : ΔF.
@@ -427,7 +538,7 @@ impl PlaneMaterial {
     pub fn lame(&self) -> (f64, f64) {
         match self {
             Self::Elastic(e) => (e.lambda, e.mu),
-            Self::JohnsonCook(j) => (j.elastic.lambda, j.elastic.mu),
+            Self::JohnsonCook(j) => j.lame(),
         }
     }
 
@@ -585,6 +696,61 @@ mod tests {
             "{} {q0}",
             steps.mises()
         );
+    }
+
+    fn copper_mg() -> MieGruneisen {
+        // OFHC copper (Steinberg 1996): ρ₀ 8930, C₀ 3940 m/s, S₁ 1.49, Γ₀ 2.02, a 0.47.
+        MieGruneisen {
+            rho0: 8930.0,
+            c0: 3940.0,
+            s1: 1.49,
+            s2: 0.0,
+            s3: 0.0,
+            gamma0: 2.02,
+            a: 0.47,
+        }
+    }
+
+    #[test]
+    fn mie_gruneisen_matches_a_hand_computed_value_and_the_linear_limit() {
+        let m = copper_mg().validated().expect("valid");
+        // μ = 0.1, e = 1e8 J/m³, by hand:
+        //   K = 8930 · 3940² = 1.38625748e11
+        //   num = K · 0.1 · (1 + (1 − 1.01)·0.1 − 0.235·0.01) = K · 0.1 · 0.99665 = 1.381613517e10
+        //   den = 1 − 0.49·0.1 = 0.951, den² = 0.904401
+        //   p_H = 1.381613517e10 / 0.904401 = 1.527655893e10
+        //   energy term (2.02 + 0.047)·1e8 = 2.067e8;  p = 1.548325893e10 Pa
+        let k = 8930.0 * 3940.0f64 * 3940.0;
+        assert!((m.bulk_modulus() - k).abs() / k < 1e-15);
+        let hand = 1.548325893e10;
+        let p = m.pressure(0.1, 1e8);
+        assert!((p - hand).abs() / hand < 1e-9, "{p} vs {hand}");
+        // Tension: p = Kμ + Γ₀e.
+        let pt = m.pressure(-0.02, 1e7);
+        assert!((pt - (k * -0.02 + 2.02e7)).abs() < 1e-3);
+        // Small μ: p/μ → K (the linear bulk response), error O(μ).
+        for mu in [1e-4, 1e-6, -1e-6] {
+            let rel = (m.pressure(mu, 0.0) / mu - k) / k;
+            assert!(rel.abs() < 3.0 * mu.abs(), "μ {mu}: rel {rel}");
+        }
+        // Through the material: a small uniaxial compression gives mean stress −K·(1/J − 1),
+        // and the tangent bulk modulus seen by the stable step is K.
+        let base = aisi4340();
+        let mg = base.with_eos(Eos::MieGruneisen(m)).expect("eos");
+        let (lam, mu) = mg.lame();
+        assert!((lam + 2.0 * mu / 3.0 - k).abs() / k < 1e-12);
+        let mut s = PointState::reference(298.0);
+        let f = [1.0 - 1e-5, 0.0, 0.0, 1.0];
+        mg.update(&mut s, &f, 1e-9);
+        let mean = (s.sigma[0] + s.sigma[1] + s.sigma[2]) / 3.0;
+        let expect = -m.pressure(1.0 / det(&f) - 1.0, 0.0);
+        assert!(
+            (mean - expect).abs() / expect.abs() < 1e-12,
+            "{mean} {expect}"
+        );
+        let mut bad = m;
+        bad.c0 = -1.0;
+        assert!(base.with_eos(Eos::MieGruneisen(bad)).is_err());
     }
 
     #[test]

@@ -84,6 +84,7 @@ fn bad_input_is_one_line_and_exit_2() {
 fn hard_cases_run_to_the_end_with_finite_fields() {
     for (name, extra) in [
         ("continuum/copper_wall.toml", vec![]),
+        ("continuum/copper_wall_mg.toml", vec![]),
         ("continuum/shear_gamma5.toml", vec![]),
         ("continuum/near_melt.toml", vec![]),
         ("continuum/plate_dt095.toml", vec!["--set", "output.vtu=false"]),
