@@ -451,22 +451,52 @@ impl Eam {
         x: &[f64],
         types: &[u32],
         list: &SlabList,
-        shifts: &[[f64; 3]; 27],
+        shifts: &[[f64; 3]; 32],
         mut out: SlabOut<'_>,
     ) {
         let nt = self.ntypes;
         let cutsq = self.cutoff * self.cutoff;
+        let (xs, _) = x.as_chunks::<D>();
+        if nt == 1 {
+            // one table serves both directions: evaluate it once per pair
+            let rt = &self.rhor[self.type2rhor[0]][..];
+            let offs = &list.offsets[..=list.hi - list.lo];
+            for (a, xi) in xs[list.lo..list.hi].iter().enumerate() {
+                let xi = *xi;
+                let mut rhoi = 0.0;
+                for &pk in &list.neigh[offs[a] as usize..offs[a + 1] as usize] {
+                    let j = (pk >> 5) as usize;
+                    let sh = &shifts[(pk & 31) as usize];
+                    let xj = &xs[j];
+                    let mut rsq = 0.0;
+                    for k in 0..D {
+                        let d = xi[k] - (xj[k] + sh[k]);
+                        rsq += d * d;
+                    }
+                    if rsq < cutsq {
+                        let (m, p) = self.rindex(rsq.sqrt());
+                        let c = &rt[m];
+                        let v = ((c[3] * p + c[4]) * p + c[5]) * p + c[6];
+                        rhoi += v;
+                        out.at::<1>(j)[0] += v;
+                    }
+                }
+                out.at::<1>(list.lo + a)[0] += rhoi;
+            }
+            return;
+        }
         for i in list.lo..list.hi {
             let a = i - list.lo;
-            let xi: [f64; D] = x[i * D..(i + 1) * D].try_into().expect("D");
+            let xi = xs[i];
             let it = types[i] as usize;
             let mut rhoi = 0.0;
             for &pk in &list.neigh[list.offsets[a] as usize..list.offsets[a + 1] as usize] {
                 let j = (pk >> 5) as usize;
                 let sh = &shifts[(pk & 31) as usize];
+                let xj = &xs[j];
                 let mut rsq = 0.0;
                 for k in 0..D {
-                    let d = xi[k] - (x[j * D + k] + sh[k]);
+                    let d = xi[k] - (xj[k] + sh[k]);
                     rsq += d * d;
                 }
                 if rsq < cutsq {
@@ -507,26 +537,35 @@ impl Eam {
         types: &[u32],
         fp: &[f64],
         list: &SlabList,
-        shifts: &[[f64; 3]; 27],
+        shifts: &[[f64; 3]; 32],
         mut out: SlabOut<'_>,
         eflag: bool,
     ) -> (f64, f64) {
         let nt = self.ntypes;
+        if nt == 1 {
+            return if eflag {
+                self.force_slab_1::<D, true>(x, fp, list, shifts, out)
+            } else {
+                self.force_slab_1::<D, false>(x, fp, list, shifts, out)
+            };
+        }
         let cutsq = self.cutoff * self.cutoff;
+        let (xs, _) = x.as_chunks::<D>();
         let (mut e, mut w) = (0.0, 0.0);
         for i in list.lo..list.hi {
             let a = i - list.lo;
-            let xi: [f64; D] = x[i * D..(i + 1) * D].try_into().expect("D");
+            let xi = xs[i];
             let it = types[i] as usize;
             let fpi = fp[i];
             let mut fi = [0.0; D];
             for &pk in &list.neigh[list.offsets[a] as usize..list.offsets[a + 1] as usize] {
                 let j = (pk >> 5) as usize;
                 let sh = &shifts[(pk & 31) as usize];
+                let xj = &xs[j];
                 let mut del = [0.0; D];
                 let mut rsq = 0.0;
                 for k in 0..D {
-                    del[k] = xi[k] - (x[j * D + k] + sh[k]);
+                    del[k] = xi[k] - (xj[k] + sh[k]);
                     rsq += del[k] * del[k];
                 }
                 if rsq < cutsq {
@@ -551,6 +590,69 @@ impl Eam {
                         fj[k] -= del[k] * fpair;
                     }
                     if eflag {
+                        e += phi;
+                        w += rsq * fpair;
+                    }
+                }
+            }
+            let f = out.at::<D>(i);
+            for k in 0..D {
+                f[k] += fi[k];
+            }
+        }
+        (e, w)
+    }
+
+    /// Force pass for one atom type: one ρ' and one φ table lookup per pair (ρ'_i = ρ'_j).
+    #[inline(always)]
+    fn force_slab_1<const D: usize, const E: bool>(
+        &self,
+        x: &[f64],
+        fp: &[f64],
+        list: &SlabList,
+        shifts: &[[f64; 3]; 32],
+        mut out: SlabOut<'_>,
+    ) -> (f64, f64) {
+        let cutsq = self.cutoff * self.cutoff;
+        let (xs, _) = x.as_chunks::<D>();
+        let rt = &self.rhor[self.type2rhor[0]][..];
+        let zt = &self.z2r[self.type2z2r[0]][..];
+        let (mut e, mut w) = (0.0, 0.0);
+        let offs = &list.offsets[..=list.hi - list.lo];
+        for (a, xi) in xs[list.lo..list.hi].iter().enumerate() {
+            let i = list.lo + a;
+            let xi = *xi;
+            let fpi = fp[i];
+            let mut fi = [0.0; D];
+            for &pk in &list.neigh[offs[a] as usize..offs[a + 1] as usize] {
+                let j = (pk >> 5) as usize;
+                let sh = &shifts[(pk & 31) as usize];
+                let xj = &xs[j];
+                let mut del = [0.0; D];
+                let mut rsq = 0.0;
+                for k in 0..D {
+                    del[k] = xi[k] - (xj[k] + sh[k]);
+                    rsq += del[k] * del[k];
+                }
+                if rsq < cutsq {
+                    let r = rsq.sqrt();
+                    let (m, p) = self.rindex(r);
+                    let c = &rt[m];
+                    let rhop = (c[0] * p + c[1]) * p + c[2];
+                    let c = &zt[m];
+                    let z2p = (c[0] * p + c[1]) * p + c[2];
+                    let z2 = ((c[3] * p + c[4]) * p + c[5]) * p + c[6];
+                    let recip = 1.0 / r;
+                    let phi = z2 * recip;
+                    let phip = z2p * recip - phi * recip;
+                    let psip = fpi * rhop + fp[j] * rhop + phip;
+                    let fpair = -psip * recip;
+                    let fj = out.at::<D>(j);
+                    for k in 0..D {
+                        fi[k] += del[k] * fpair;
+                        fj[k] -= del[k] * fpair;
+                    }
+                    if E {
                         e += phi;
                         w += rsq * fpair;
                     }

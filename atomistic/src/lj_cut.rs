@@ -67,51 +67,107 @@ impl LjCut {
         x: &[f64],
         types: &[u32],
         list: &SlabList,
-        shifts: &[[f64; 3]; 27],
+        shifts: &[[f64; 3]; 32],
         mut out: SlabOut<'_>,
         eflag: bool,
     ) -> (f64, f64) {
-        let nt = self.ntypes;
-        let single = nt == 1;
-        let (cutsq0, lj10, lj20) = (self.cutsq[0], self.lj1[0], self.lj2[0]);
+        if self.ntypes == 1 {
+            if eflag {
+                self.slab_1::<D, true>(x, list, shifts, out)
+            } else {
+                self.slab_1::<D, false>(x, list, shifts, out)
+            }
+        } else {
+            let nt = self.ntypes;
+            let (xs, _) = x.as_chunks::<D>();
+            let mut e = 0.0;
+            let mut w = 0.0;
+            for i in list.lo..list.hi {
+                let a = i - list.lo;
+                let xi = xs[i];
+                let ti = types[i] as usize * nt;
+                let mut fi = [0.0; D];
+                let nb = &list.neigh[list.offsets[a] as usize..list.offsets[a + 1] as usize];
+                for &p in nb {
+                    let j = (p >> 5) as usize;
+                    let sh = &shifts[(p & 31) as usize];
+                    let xj = &xs[j];
+                    let mut del = [0.0; D];
+                    let mut rsq = 0.0;
+                    for k in 0..D {
+                        del[k] = xi[k] - (xj[k] + sh[k]);
+                        rsq += del[k] * del[k];
+                    }
+                    let t = ti + types[j] as usize;
+                    if rsq < self.cutsq[t] {
+                        let (ep, fpair) = self.eval(t, rsq);
+                        let fj = out.at::<D>(j);
+                        for k in 0..D {
+                            fi[k] += del[k] * fpair;
+                            fj[k] -= del[k] * fpair;
+                        }
+                        if eflag {
+                            e += ep;
+                            w += rsq * fpair;
+                        }
+                    }
+                }
+                let f = out.at::<D>(i);
+                for k in 0..D {
+                    f[k] += fi[k];
+                }
+            }
+            (e, w)
+        }
+    }
+
+    /// One atom type: constants hoisted, energy code compiled in only when `E`.
+    #[inline(always)]
+    fn slab_1<const D: usize, const E: bool>(
+        &self,
+        x: &[f64],
+        list: &SlabList,
+        shifts: &[[f64; 3]; 32],
+        mut out: SlabOut<'_>,
+    ) -> (f64, f64) {
+        let (cutsq, lj1, lj2, lj3, lj4, off) = (
+            self.cutsq[0],
+            self.lj1[0],
+            self.lj2[0],
+            self.lj3[0],
+            self.lj4[0],
+            self.offset[0],
+        );
+        let (xs, _) = x.as_chunks::<D>();
         let mut e = 0.0;
         let mut w = 0.0;
-        for i in list.lo..list.hi {
-            let a = i - list.lo;
-            let xi: [f64; D] = x[i * D..(i + 1) * D].try_into().expect("D");
-            let ti = types[i] as usize * nt;
+        let offs = &list.offsets[..=list.hi - list.lo];
+        for (a, xi) in xs[list.lo..list.hi].iter().enumerate() {
+            let i = list.lo + a;
+            let xi = *xi;
             let mut fi = [0.0; D];
-            let nb = &list.neigh[list.offsets[a] as usize..list.offsets[a + 1] as usize];
+            let nb = &list.neigh[offs[a] as usize..offs[a + 1] as usize];
             for &p in nb {
                 let j = (p >> 5) as usize;
                 let sh = &shifts[(p & 31) as usize];
+                let xj = &xs[j];
                 let mut del = [0.0; D];
                 let mut rsq = 0.0;
                 for k in 0..D {
-                    del[k] = xi[k] - (x[j * D + k] + sh[k]);
+                    del[k] = xi[k] - (xj[k] + sh[k]);
                     rsq += del[k] * del[k];
                 }
-                let (t, cutsq) = if single {
-                    (0, cutsq0)
-                } else {
-                    let t = ti + types[j] as usize;
-                    (t, self.cutsq[t])
-                };
                 if rsq < cutsq {
-                    let fpair = if single {
-                        let r2inv = 1.0 / rsq;
-                        let r6inv = r2inv * r2inv * r2inv;
-                        r6inv * (lj10 * r6inv - lj20) * r2inv
-                    } else {
-                        self.eval(t, rsq).1
-                    };
+                    let r2inv = 1.0 / rsq;
+                    let r6inv = r2inv * r2inv * r2inv;
+                    let fpair = r6inv * (lj1 * r6inv - lj2) * r2inv;
                     let fj = out.at::<D>(j);
                     for k in 0..D {
                         fi[k] += del[k] * fpair;
                         fj[k] -= del[k] * fpair;
                     }
-                    if eflag {
-                        e += self.eval(t, rsq).0;
+                    if E {
+                        e += r6inv * (lj3 * r6inv - lj4) - off;
                         w += rsq * fpair;
                     }
                 }

@@ -90,9 +90,36 @@ pub struct Md {
     pub virial: f64,
     /// Time spent per phase.
     pub timings: Timings,
+    /// LAMMPS `neigh_modify every N delay D check yes|no` (default `every 1 delay 0 check
+    /// yes`: rebuild as soon as an atom moved more than half the skin).
+    pub neigh: NeighModify,
+    /// Steps since the last list build (LAMMPS `ago`).
+    ago: u64,
     exec: Exec,
     rho: Vec<f64>,
     fp: Vec<f64>,
+}
+
+/// When the list is rebuilt, as LAMMPS `Neighbor::decide`: on steps with `ago ≥ delay` and
+/// `ago % every == 0`, and then (with `check`) only if an atom moved more than half the skin.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NeighModify {
+    /// Consider a rebuild every this many steps (≥ 1).
+    pub every: u64,
+    /// Not before this many steps since the last build.
+    pub delay: u64,
+    /// Rebuild only when some atom moved more than half the skin.
+    pub check: bool,
+}
+
+impl Default for NeighModify {
+    fn default() -> Self {
+        NeighModify {
+            every: 1,
+            delay: 0,
+            check: true,
+        }
+    }
 }
 
 impl Md {
@@ -127,6 +154,8 @@ impl Md {
             pe: f64::NAN,
             virial: f64::NAN,
             timings: Timings::default(),
+            neigh: NeighModify::default(),
+            ago: 0,
             exec: Exec::new(threads)?,
             rho: vec![0.0; n],
             fp: vec![0.0; n],
@@ -249,9 +278,15 @@ impl Md {
         });
         let t1 = Instant::now();
         self.timings.integrate += (t1 - t0).as_secs_f64();
-        if self.list.needs_rebuild(&self.sys.x) {
+        self.ago += 1;
+        let nm = self.neigh;
+        if self.ago >= nm.delay
+            && self.ago % nm.every.max(1) == 0
+            && (!nm.check || self.list.needs_rebuild(&self.sys.x))
+        {
             let n = self.sys.n_atoms();
             self.list.build(&mut self.sys, &self.simbox, &self.exec)?;
+            self.ago = 0;
             debug_assert_eq!(n, self.sys.n_atoms());
         }
         self.timings.neigh += t1.elapsed().as_secs_f64();

@@ -46,8 +46,8 @@ pub struct NeighborList {
     pub slabs: Vec<SlabList>,
     /// Whether the slab dimension is periodic (the last slab writes into slab 0).
     pub wrap: bool,
-    /// Shift vectors (length) per image code.
-    pub shifts: [[f64; 3]; 27],
+    /// Shift vectors (length) per image code (27 used; 32 so that `code & 31` needs no check).
+    pub shifts: [[f64; 3]; 32],
     /// Positions at the last build.
     x_build: Vec<f64>,
     /// Number of builds so far.
@@ -72,7 +72,7 @@ impl NeighborList {
             skin,
             slabs: Vec::new(),
             wrap: false,
-            shifts: [[0.0; 3]; 27],
+            shifts: [[0.0; 3]; 32],
             x_build: Vec::new(),
             builds: 0,
             dim: 3,
@@ -142,7 +142,7 @@ impl NeighborList {
                 &mut sys.image[i * dim..(i + 1) * dim],
             );
         }
-        for (c, sh) in self.shifts.iter_mut().enumerate() {
+        for (c, sh) in self.shifts.iter_mut().enumerate().take(27) {
             let s = [
                 (c % 3) as f64 - 1.0,
                 ((c / 3) % 3) as f64 - 1.0,
@@ -375,14 +375,13 @@ impl SlabOut<'_> {
     /// The entries of atom `j` (`stride` wide), in `own` or `next`.
     #[inline(always)]
     pub fn at<const S: usize>(&mut self, j: usize) -> &mut [f64; S] {
-        let (buf, base) = if j >= self.own_lo && j < self.own_hi {
-            (&mut *self.own, self.own_lo)
+        let o = j.wrapping_sub(self.own_lo);
+        let (buf, o) = if o < self.own_hi - self.own_lo {
+            (&mut *self.own, o)
         } else {
-            (&mut *self.next, self.next_lo)
+            (&mut *self.next, j.wrapping_sub(self.next_lo))
         };
-        let o = (j - base) * S;
-        let s: &mut [f64] = &mut buf[o..o + S];
-        s.try_into().expect("slice of length S")
+        &mut buf.as_chunks_mut::<S>().0[o]
     }
 }
 

@@ -26,6 +26,26 @@ struct Scene {
     md: MdScene,
 }
 
+/// `neigh_modify = { ... }`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NeighScene {
+    #[serde(default = "one_u64")]
+    every: u64,
+    #[serde(default)]
+    delay: u64,
+    #[serde(default = "yes")]
+    check: bool,
+}
+
+fn one_u64() -> u64 {
+    1
+}
+
+fn yes() -> bool {
+    true
+}
+
 /// `[md]`.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -53,6 +73,9 @@ struct MdScene {
     threads: usize,
     /// Neighbour skin (length); default 0.3 (lj) / 1.0 (metal) as LAMMPS.
     skin: Option<f64>,
+    /// LAMMPS `neigh_modify every N delay D check yes|no` as `neigh_modify = { every = N,
+    /// delay = D, check = true }`; default every 1 delay 0 check yes.
+    neigh_modify: Option<NeighScene>,
     /// Write the final state as a LAMMPS data file (relative to --out).
     write_data: Option<String>,
     /// Write the final state as extended XYZ (relative to --out).
@@ -229,7 +252,7 @@ fn build(sc: &Scene, base: &Path, threads: Option<usize>) -> Result<Md, Fail> {
         Units::Lj => 0.3,
         Units::Metal => 1.0,
     });
-    Md::new(
+    let mut m = Md::new(
         sys,
         sb,
         sc.units,
@@ -238,7 +261,18 @@ fn build(sc: &Scene, base: &Path, threads: Option<usize>) -> Result<Md, Fail> {
         md.timestep,
         threads.unwrap_or(md.threads),
     )
-    .map_err(|e| bad(e.to_string()))
+    .map_err(|e| bad(e.to_string()))?;
+    if let Some(n) = &md.neigh_modify {
+        if n.every == 0 {
+            return Err(bad("md.neigh_modify.every must be >= 1"));
+        }
+        m.neigh = atomistic::md::NeighModify {
+            every: n.every,
+            delay: n.delay,
+            check: n.check,
+        };
+    }
+    Ok(m)
 }
 
 fn load(path: &str) -> Result<Scene, Fail> {
@@ -413,13 +447,13 @@ pub fn bench(args: &[String]) -> Result<(), Fail> {
             "lj",
             IN_LJ,
             "lj",
-            "pair = { style = \"lj/cut\", cutoff = 2.5 }\nskin = 0.3\ntimestep = 0.005",
+            "pair = { style = \"lj/cut\", cutoff = 2.5 }\nskin = 0.3\nneigh_modify = { every = 20, delay = 0, check = false }\ntimestep = 0.005",
         ),
         (
             "eam",
             IN_EAM,
             "metal",
-            "pair = { style = \"eam\", file = \"Cu_u3.eam\" }\nskin = 1.0\ntimestep = 0.005",
+            "pair = { style = \"eam\", file = \"Cu_u3.eam\" }\nskin = 1.0\nneigh_modify = { every = 1, delay = 5, check = true }\ntimestep = 0.005",
         ),
     ] {
         // the common initial state
