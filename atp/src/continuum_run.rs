@@ -131,6 +131,9 @@ pub struct Material {
     pub heat_capacity: f64,
     /// Initial temperature (K). Default 298.
     pub t_initial: f64,
+    /// Thermal conductivity κ (W/(m K)) for explicit Fourier heat conduction; 0 = adiabatic (default).
+    /// Johnson–Cook only (uses `heat_capacity`); Δt must not exceed ρ₀ c h²/(4κ).
+    pub conductivity: f64,
     /// Johnson–Cook pressure law: `"linear"` (hypoelastic bulk K = λ + 2μ/3, default) or
     /// `"mie_gruneisen"` (keys `eos_c0`, `eos_s1`, `eos_s2`, `eos_s3`, `eos_gamma0`, `eos_a`; ρ₀ is `density`).
     pub eos: String,
@@ -304,6 +307,7 @@ impl Default for Material {
             taylor_quinney: 0.9,
             heat_capacity: 477.0,
             t_initial: 298.0,
+            conductivity: 0.0,
             eos: "linear".into(),
             eos_c0: 0.0,
             eos_s1: 0.0,
@@ -678,7 +682,7 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         quadratic: sc.viscosity.quadratic,
         linear: sc.viscosity.linear,
     });
-    let model = PlaneModel::new(
+    let mut model = PlaneModel::new(
         p,
         integration,
         material,
@@ -688,6 +692,16 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         sc.material.t_initial,
     )
     .map_err(|e| bad(format!("{e}")))?;
+    if sc.material.conductivity != 0.0 {
+        if sc.material.kind != "johnson_cook" {
+            return Err(bad(
+                "material.conductivity needs material.kind = \"johnson_cook\" (temperature)",
+            ));
+        }
+        model
+            .set_conduction(sc.material.conductivity, sc.material.heat_capacity)
+            .map_err(|e| bad(format!("{e}")))?;
+    }
     Ok(Built {
         model,
         at_particles,
@@ -786,7 +800,8 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     let mut b = build(sc)?;
     let n = b.model.particles().len();
     let fixed: Vec<usize> = b.constraints.iter().map(|c| c.dof).collect();
-    let dt_crit = b.model.stable_dt(&fixed);
+    // Mechanical limit, and the explicit conduction limit ρ₀ c h²/(4κ) when conduction is on.
+    let dt_crit = b.model.stable_dt(&fixed).min(b.model.conduction_dt());
     let dt = match &sc.time.dt {
         toml::Value::String(s) if s == "auto" => {
             if !(sc.time.safety > 0.0 && sc.time.safety <= 1.0) {

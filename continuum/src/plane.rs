@@ -117,6 +117,8 @@ pub struct PlaneModel {
     pub states: Vec<PointState>,
     wp: Vec<[f64; 4]>,
     f_scratch: Vec<[f64; 4]>,
+    /// Heat conduction: (κ thermal conductivity, c specific heat); `None` = adiabatic.
+    conduction: Option<(f64, f64)>,
 }
 
 impl PlaneModel {
@@ -194,7 +196,92 @@ impl PlaneModel {
             wp: vec![[0.0; 4]; nq],
             f_scratch: vec![[1.0, 0.0, 0.0, 1.0]; nq],
             integration,
+            conduction: None,
         })
+    }
+
+    /// Switches on explicit Fourier heat conduction with conductivity `kappa` (power per length per K)
+    /// and specific heat `heat_capacity` (energy per mass per K); `kappa = 0` switches it off.
+    /// Conduction is in the reference configuration (total Lagrangian, small-strain heat flux).
+    pub fn set_conduction(&mut self, kappa: f64, heat_capacity: f64) -> Result<(), PlaneError> {
+        if !(kappa.is_finite() && kappa >= 0.0) {
+            return Err(PlaneError::NonPositive {
+                name: "conductivity",
+                value: kappa,
+            });
+        }
+        if !(heat_capacity.is_finite() && heat_capacity > 0.0) {
+            return Err(PlaneError::NonPositive {
+                name: "heat_capacity",
+                value: heat_capacity,
+            });
+        }
+        self.conduction = (kappa > 0.0).then_some((kappa, heat_capacity));
+        Ok(())
+    }
+
+    /// Stable step of the explicit conduction update, ρ₀ c h² / (4 κ) (time; the 5-point-Laplacian
+    /// bound in 2D with the particle spacing h; ∞ when conduction is off).
+    pub fn conduction_dt(&self) -> f64 {
+        match self.conduction {
+            Some((k, c)) => self.density * c * self.spacing * self.spacing / (4.0 * k),
+            None => f64::INFINITY,
+        }
+    }
+
+    /// Particle temperatures: the points' own for SCNI, the lumped projection for Gauss (K).
+    pub fn particle_temperatures(&self) -> Vec<f64> {
+        self.at_particles(|s| s.temperature)
+    }
+
+    /// One explicit conduction step of `dt` (no-op when off). Lumped heat capacity C_I = m_I c:
+    /// ```text
+    ///   C_I ΔT_I / Δt = −Σ_q w_q κ ∇_X T(X_q) · ∇_X N_I(X_q),  ∇_X T(X_q) = Σ_J ∇_X N_J(X_q) T_J
+    /// ```
+    /// (zero flux on every boundary, the natural condition). SCNI points take ΔT_I; Gauss points
+    /// ΔT(X_q) = Σ_I N_I(X_q) ΔT_I. Fixed reduction order: bytes do not depend on the thread count.
+    pub fn conduct(&mut self, dt: f64) {
+        let Some((kappa, c)) = self.conduction else {
+            return;
+        };
+        let tp = self.particle_temperatures();
+        let table = &self.integration.table;
+        let weights = &self.integration.quadrature.weights;
+        self.wp
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(ch, wp)| {
+                for (k, o) in wp.iter_mut().enumerate() {
+                    let q = ch * CHUNK + k;
+                    let (mut gx, mut gy) = (0.0, 0.0);
+                    for e in table.row(q) {
+                        let ti = tp[table.index[e] as usize];
+                        gx += table.grad[2 * e] * ti;
+                        gy += table.grad[2 * e + 1] * ti;
+                    }
+                    let w = weights[q] * kappa;
+                    *o = [w * gx, w * gy, 0.0, 0.0];
+                }
+            });
+        let mut r = vec![0.0; 2 * self.particles.len()];
+        self.gather(&mut r);
+        // gather gives −Σ (wκ∇T)·∇N in the even slots.
+        let dti: Vec<f64> = (0..self.particles.len())
+            .map(|i| dt * r[2 * i] / (self.mass[i] * c))
+            .collect();
+        if self.integration.nodal {
+            for (s, d) in self.states.iter_mut().zip(&dti) {
+                s.temperature += d;
+            }
+        } else {
+            let t = &self.integration.table;
+            for (q, s) in self.states.iter_mut().enumerate() {
+                s.temperature += t
+                    .row(q)
+                    .map(|e| t.value[e] * dti[t.index[e] as usize])
+                    .sum::<f64>();
+            }
+        }
     }
 
     /// Particles (reference configuration).
@@ -503,6 +590,7 @@ impl PlaneModel {
         }
         s.a = a;
         crate::integrate::advance(s, dt);
+        self.conduct(dt);
         Ok(())
     }
 }

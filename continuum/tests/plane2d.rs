@@ -338,3 +338,94 @@ fn elastic_energy_is_conserved_over_10000_steps_scni() {
     assert!(ke_max > 0.1 * h0, "the plate must actually vibrate");
     assert!(drift <= 1e-6, "energy drift {drift:.3e} > 1e-6");
 }
+
+/// Explicit Fourier conduction against the closed form: on the insulated unit square, the mode
+/// T = T₀ + A cos(k_x x) cos(k_y y) decays as exp(−κ|k|²t/(ρc)). SCNI and Gauss 4×4, two spacings,
+/// ρ = c = κ = 1, Δt = ¼ of `conduction_dt`, to t = 1/rate (amplitude e⁻¹). The decay rate is
+/// measured from the mass-weighted projection of the particle temperatures onto the mode.
+#[test]
+fn heat_conduction_decays_a_cosine_mode_at_kappa_k2_over_rho_c() {
+    use std::f64::consts::PI;
+    println!("heat conduction: decay rate of cos(k·x) modes vs κ|k|²/(ρc)");
+    let mut errs = Vec::new();
+    for order in [0usize, 4] {
+        for (mx, my) in [(1.0, 0.0), (1.0, 1.0)] {
+            for h in [0.1, 0.05, 0.025] {
+                let r = Region::rectangle([0.0, 0.0], [1.0, 1.0]).expect("region");
+                let p = ParticleSet::on_region(
+                    &r,
+                    &Layout {
+                        spacing: h,
+                        support_factor: 2.0,
+                        jitter: 0.0,
+                        seed: 1,
+                    },
+                )
+                .expect("particles");
+                let int = integration(&p, &r, h, order);
+                let mat = ElasticPlane::new(E, NU, false).expect("mat");
+                let mut m = PlaneModel::new(
+                    p.clone(),
+                    int,
+                    PlaneMaterial::Elastic(mat),
+                    1.0,
+                    h,
+                    None,
+                    0.0,
+                )
+                .expect("model");
+                m.set_conduction(1.0, 1.0).expect("conduction");
+                let (kx, ky) = (mx * PI, my * PI);
+                let phi = |x: &[f64]| (kx * x[0]).cos() * (ky * x[1]).cos();
+                let pts = m.integration().quadrature.points.clone();
+                for (q, s) in m.states.iter_mut().enumerate() {
+                    s.temperature = 300.0 + phi(&pts[2 * q..2 * q + 2]);
+                }
+                let amp = |m: &PlaneModel| {
+                    let t = m.particle_temperatures();
+                    let (mut a, mut b) = (0.0, 0.0);
+                    for (i, ti) in t.iter().enumerate() {
+                        let f = phi(m.particles().position(i));
+                        let w = m.lumped_mass()[i];
+                        a += w * (ti - 300.0) * f;
+                        b += w * f * f;
+                    }
+                    a / b
+                };
+                let rate = kx * kx + ky * ky;
+                let dt = 0.25 * m.conduction_dt();
+                let steps = (1.0 / rate / dt).round() as usize;
+                let a0 = amp(&m);
+                for _ in 0..steps {
+                    m.conduct(dt);
+                }
+                let a1 = amp(&m);
+                let measured = (a0 / a1).ln() / (steps as f64 * dt);
+                let rel = (measured - rate) / rate;
+                println!(
+                    "  {:<9} h {h:<5} k = ({mx}π, {my}π): rate {measured:.5} (exact {rate:.5}), rel {rel:+.2e}",
+                    if order == 0 { "SCNI".to_string() } else { format!("Gauss {order}×{order}") }
+                );
+                errs.push(((order, mx as u32, my as u32), h, rel));
+            }
+        }
+    }
+    // Second order in h (the spatial error dominates; forward Euler adds ~ rate·Δt/2 ≈ 1e-4 relative).
+    for w in errs.windows(2) {
+        if w[0].0 == w[1].0 {
+            let p = (w[0].2 / w[1].2).abs().log2();
+            assert!(
+                p >= 1.8,
+                "{:?}: order {p:.2} between h {} and {}",
+                w[0].0,
+                w[0].1,
+                w[1].1
+            );
+        }
+    }
+    for (c, h, rel) in &errs {
+        if *h == 0.025 {
+            assert!(rel.abs() < 1e-2, "{c:?} h {h}: rate error {rel:.2e}");
+        }
+    }
+}
