@@ -31,6 +31,18 @@ pub enum EamStyle {
 
 type Spline = Vec<[f64; 7]>;
 
+/// The pairs of one slab found inside the cutoff by the density pass, with their distance,
+/// for the force pass (one atom type only; empty otherwise). CSR like [`SlabList`].
+#[derive(Debug, Clone, Default)]
+pub struct PairCache {
+    /// `hi − lo + 1` offsets into `pk` / `r`.
+    pub offsets: Vec<u32>,
+    /// Packed neighbours `j << 5 | image`, in list order.
+    pub pk: Vec<u32>,
+    /// `r_ij` (length).
+    pub r: Vec<f64>,
+}
+
 /// Splined EAM tables ready for the force loops.
 #[derive(Debug, Clone)]
 pub struct Eam {
@@ -452,15 +464,34 @@ impl Eam {
         types: &[u32],
         list: &SlabList,
         shifts: &[[f64; 3]; 32],
+        out: SlabOut<'_>,
+    ) {
+        let mut cache = PairCache::default();
+        self.rho_slab_cached::<D>(x, types, list, shifts, out, &mut cache);
+    }
+
+    /// [`Eam::rho_slab`], also recording (one atom type) the in-cutoff pairs and their
+    /// distances in `cache` for [`Eam::force_slab_cached`].
+    pub fn rho_slab_cached<const D: usize>(
+        &self,
+        x: &[f64],
+        types: &[u32],
+        list: &SlabList,
+        shifts: &[[f64; 3]; 32],
         mut out: SlabOut<'_>,
+        cache: &mut PairCache,
     ) {
         let nt = self.ntypes;
+        cache.offsets.clear();
+        cache.pk.clear();
+        cache.r.clear();
         let cutsq = self.cutoff * self.cutoff;
         let (xs, _) = x.as_chunks::<D>();
         if nt == 1 {
             // one table serves both directions: evaluate it once per pair
             let rt = &self.rhor[self.type2rhor[0]][..];
             let offs = &list.offsets[..=list.hi - list.lo];
+            cache.offsets.push(0);
             for (a, xi) in xs[list.lo..list.hi].iter().enumerate() {
                 let xi = *xi;
                 let mut rhoi = 0.0;
@@ -474,14 +505,18 @@ impl Eam {
                         rsq += d * d;
                     }
                     if rsq < cutsq {
-                        let (m, p) = self.rindex(rsq.sqrt());
+                        let r = rsq.sqrt();
+                        let (m, p) = self.rindex(r);
                         let c = &rt[m];
                         let v = ((c[3] * p + c[4]) * p + c[5]) * p + c[6];
                         rhoi += v;
                         out.at::<1>(j)[0] += v;
+                        cache.pk.push(pk);
+                        cache.r.push(r);
                     }
                 }
                 out.at::<1>(list.lo + a)[0] += rhoi;
+                cache.offsets.push(cache.pk.len() as u32);
             }
             return;
         }
@@ -529,6 +564,31 @@ impl Eam {
         (fp, phi)
     }
 
+    /// [`Eam::force_slab`] over the pairs `cache` recorded in the density pass of the same
+    /// positions (one atom type); falls back to the list otherwise.
+    #[allow(clippy::too_many_arguments)]
+    pub fn force_slab_cached<const D: usize>(
+        &self,
+        x: &[f64],
+        types: &[u32],
+        fp: &[f64],
+        list: &SlabList,
+        shifts: &[[f64; 3]; 32],
+        out: SlabOut<'_>,
+        eflag: bool,
+        cache: &PairCache,
+    ) -> (f64, f64) {
+        if self.ntypes == 1 && cache.offsets.len() == list.hi - list.lo + 1 {
+            if eflag {
+                self.force_slab_1::<D, true>(x, fp, list, shifts, out, cache)
+            } else {
+                self.force_slab_1::<D, false>(x, fp, list, shifts, out, cache)
+            }
+        } else {
+            self.force_slab::<D>(x, types, fp, list, shifts, out, eflag)
+        }
+    }
+
     /// Force pass of one slab; returns `(pair energy, virial)` when `eflag`.
     #[allow(clippy::too_many_arguments)]
     pub fn force_slab<const D: usize>(
@@ -542,13 +602,6 @@ impl Eam {
         eflag: bool,
     ) -> (f64, f64) {
         let nt = self.ntypes;
-        if nt == 1 {
-            return if eflag {
-                self.force_slab_1::<D, true>(x, fp, list, shifts, out)
-            } else {
-                self.force_slab_1::<D, false>(x, fp, list, shifts, out)
-            };
-        }
         let cutsq = self.cutoff * self.cutoff;
         let (xs, _) = x.as_chunks::<D>();
         let (mut e, mut w) = (0.0, 0.0);
@@ -603,7 +656,8 @@ impl Eam {
         (e, w)
     }
 
-    /// Force pass for one atom type: one ρ' and one φ table lookup per pair (ρ'_i = ρ'_j).
+    /// Force pass for one atom type over the density pass's in-cutoff pairs and distances: one
+    /// ρ' and one φ table lookup per pair (ρ'_i = ρ'_j).
     #[inline(always)]
     fn force_slab_1<const D: usize, const E: bool>(
         &self,
@@ -612,19 +666,20 @@ impl Eam {
         list: &SlabList,
         shifts: &[[f64; 3]; 32],
         mut out: SlabOut<'_>,
+        cache: &PairCache,
     ) -> (f64, f64) {
-        let cutsq = self.cutoff * self.cutoff;
         let (xs, _) = x.as_chunks::<D>();
         let rt = &self.rhor[self.type2rhor[0]][..];
         let zt = &self.z2r[self.type2z2r[0]][..];
         let (mut e, mut w) = (0.0, 0.0);
-        let offs = &list.offsets[..=list.hi - list.lo];
+        let offs = &cache.offsets[..=list.hi - list.lo];
         for (a, xi) in xs[list.lo..list.hi].iter().enumerate() {
             let i = list.lo + a;
             let xi = *xi;
             let fpi = fp[i];
             let mut fi = [0.0; D];
-            for &pk in &list.neigh[offs[a] as usize..offs[a + 1] as usize] {
+            let (o0, o1) = (offs[a] as usize, offs[a + 1] as usize);
+            for (&pk, &r) in cache.pk[o0..o1].iter().zip(&cache.r[o0..o1]) {
                 let j = (pk >> 5) as usize;
                 let sh = &shifts[(pk & 31) as usize];
                 let xj = &xs[j];
@@ -634,8 +689,7 @@ impl Eam {
                     del[k] = xi[k] - (xj[k] + sh[k]);
                     rsq += del[k] * del[k];
                 }
-                if rsq < cutsq {
-                    let r = rsq.sqrt();
+                {
                     let (m, p) = self.rindex(r);
                     let c = &rt[m];
                     let rhop = (c[0] * p + c[1]) * p + c[2];

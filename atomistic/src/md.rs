@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::eam::Eam;
+use crate::eam::{Eam, PairCache};
 use crate::lj_cut::LjCut;
 use crate::neighbor::{slab_phases, NeighborList};
 use crate::par::Exec;
@@ -98,6 +98,8 @@ pub struct Md {
     exec: Exec,
     rho: Vec<f64>,
     fp: Vec<f64>,
+    /// EAM density-pass pairs per slab, reused by the force pass.
+    pair_cache: Vec<std::sync::Mutex<PairCache>>,
 }
 
 /// When the list is rebuilt, as LAMMPS `Neighbor::decide`: on steps with `ago ≥ delay` and
@@ -159,6 +161,7 @@ impl Md {
             exec: Exec::new(threads)?,
             rho: vec![0.0; n],
             fp: vec![0.0; n],
+            pair_cache: Vec::new(),
         };
         md.list.build(&mut md.sys, &md.simbox, &md.exec)?;
         md.forces(true);
@@ -205,8 +208,12 @@ impl Md {
                 let rho = &mut self.rho;
                 rho.resize(types.len(), 0.0);
                 exec.for_chunks(rho, 4096, |_, c| c.fill(0.0));
+                let cache = &mut self.pair_cache;
+                cache.resize_with(list.slabs.len(), Default::default);
+                let cache = &*cache;
                 slab_phases(exec, &bounds, wrap, 1, rho, |s, out| {
-                    eam.rho_slab::<D>(x, types, &list.slabs[s], &list.shifts, out)
+                    let mut c = cache[s].lock().unwrap_or_else(|e| e.into_inner());
+                    eam.rho_slab_cached::<D>(x, types, &list.slabs[s], &list.shifts, out, &mut c)
                 });
                 let fp = &mut self.fp;
                 fp.resize(types.len(), 0.0);
@@ -224,7 +231,17 @@ impl Md {
                 }
                 let fp = &*fp;
                 let r = slab_phases(exec, &bounds, wrap, D, &mut sys.f, |s, out| {
-                    eam.force_slab::<D>(x, types, fp, &list.slabs[s], &list.shifts, out, eflag)
+                    let c = cache[s].lock().unwrap_or_else(|e| e.into_inner());
+                    eam.force_slab_cached::<D>(
+                        x,
+                        types,
+                        fp,
+                        &list.slabs[s],
+                        &list.shifts,
+                        out,
+                        eflag,
+                        &c,
+                    )
                 });
                 for (e, v) in r {
                     pe += e;

@@ -254,77 +254,21 @@ impl NeighborList {
                 }
                 cs
             };
+            let g = Grid {
+                nc,
+                start: &start,
+                cells: &cells_sorted,
+                stencil: &stencil,
+                periodic: sb.periodic,
+                l,
+                rc2,
+            };
             let slabs = exec.map((0..nslab).collect(), |s| {
                 let (lo, hi) = (bounds[s], bounds[s + 1]);
-                let mut sl = SlabList {
-                    lo,
-                    hi,
-                    offsets: Vec::with_capacity(hi - lo + 1),
-                    neigh: Vec::with_capacity((hi - lo) * 40),
-                };
-                sl.offsets.push(0);
-                for i in lo..hi {
-                    let c = cells_sorted[i];
-                    let ci = [c % nc[0], (c / nc[0]) % nc[1], c / (nc[0] * nc[1])];
-                    let xi = &x[i * dim..(i + 1) * dim];
-                    // own cell, j > i
-                    for j in i + 1..start[c + 1] {
-                        let mut r2 = 0.0;
-                        for k in 0..dim {
-                            let d = xi[k] - x[j * dim + k];
-                            r2 += d * d;
-                        }
-                        if r2 < rc2 {
-                            sl.neigh.push(((j as u32) << 5) | image_code([0, 0, 0]));
-                        }
-                    }
-                    for o in &stencil {
-                        let mut cj = [0usize; 3];
-                        let mut sh = [0i32; 3];
-                        let mut skip = false;
-                        for k in 0..3 {
-                            let t = ci[k] as i64 + o[k] as i64;
-                            if t < 0 {
-                                if sb.periodic[k] && k < dim {
-                                    cj[k] = nc[k] - 1;
-                                    sh[k] = -1;
-                                } else {
-                                    skip = true;
-                                }
-                            } else if t >= nc[k] as i64 {
-                                if sb.periodic[k] && k < dim {
-                                    cj[k] = 0;
-                                    sh[k] = 1;
-                                } else {
-                                    skip = true;
-                                }
-                            } else {
-                                cj[k] = t as usize;
-                            }
-                        }
-                        if skip {
-                            continue;
-                        }
-                        let c2 = cj[0] + nc[0] * (cj[1] + nc[1] * cj[2]);
-                        let mut shv = [0.0; 3];
-                        for k in 0..dim {
-                            shv[k] = sh[k] as f64 * l[k];
-                        }
-                        let code = image_code(sh);
-                        for j in start[c2]..start[c2 + 1] {
-                            let mut r2 = 0.0;
-                            for k in 0..dim {
-                                let d = xi[k] - (x[j * dim + k] + shv[k]);
-                                r2 += d * d;
-                            }
-                            if r2 < rc2 {
-                                sl.neigh.push(((j as u32) << 5) | code);
-                            }
-                        }
-                    }
-                    sl.offsets.push(sl.neigh.len() as u32);
+                match dim {
+                    2 => g.slab::<2>(x, lo, hi),
+                    _ => g.slab::<3>(x, lo, hi),
                 }
-                sl
             });
             self.slabs = slabs;
         }
@@ -332,6 +276,113 @@ impl NeighborList {
         self.x_build.extend_from_slice(&sys.x);
         self.builds += 1;
         Ok(())
+    }
+}
+
+/// The sorted cell grid of one build, shared by the slab workers.
+struct Grid<'a> {
+    nc: [usize; 3],
+    start: &'a [usize],
+    cells: &'a [usize],
+    stencil: &'a [[i32; 3]],
+    periodic: [bool; 3],
+    l: [f64; 3],
+    rc2: f64,
+}
+
+impl Grid<'_> {
+    /// The list of atoms `lo..hi`: candidates of a cell are a contiguous range of `x`; the
+    /// distance test appends branch-free into a scratch row, then the row is copied.
+    fn slab<const D: usize>(&self, x: &[f64], lo: usize, hi: usize) -> SlabList {
+        let (xs, _) = x.as_chunks::<D>();
+        let nc = self.nc;
+        let rc2 = self.rc2;
+        let maxcell = self
+            .start
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .max()
+            .unwrap_or(0);
+        let mut row = vec![0u32; maxcell + 1];
+        let mut sl = SlabList {
+            lo,
+            hi,
+            offsets: Vec::with_capacity(hi - lo + 1),
+            neigh: Vec::with_capacity((hi - lo) * 40),
+        };
+        sl.offsets.push(0);
+        // per stencil entry: neighbour cell of the current cell, shift vector, image code
+        let mut cand: Vec<(usize, [f64; D], u32)> = Vec::with_capacity(self.stencil.len());
+        let mut cur_cell = usize::MAX;
+        for i in lo..hi {
+            let c = self.cells[i];
+            let xi = xs[i];
+            if c != cur_cell {
+                cur_cell = c;
+                cand.clear();
+                let ci = [c % nc[0], (c / nc[0]) % nc[1], c / (nc[0] * nc[1])];
+                'st: for o in self.stencil {
+                    let mut cj = [0usize; 3];
+                    let mut sh = [0i32; 3];
+                    for k in 0..3 {
+                        let t = ci[k] as i64 + o[k] as i64;
+                        if t < 0 {
+                            if self.periodic[k] && k < D {
+                                cj[k] = nc[k] - 1;
+                                sh[k] = -1;
+                            } else {
+                                continue 'st;
+                            }
+                        } else if t >= nc[k] as i64 {
+                            if self.periodic[k] && k < D {
+                                cj[k] = 0;
+                                sh[k] = 1;
+                            } else {
+                                continue 'st;
+                            }
+                        } else {
+                            cj[k] = t as usize;
+                        }
+                    }
+                    let c2 = cj[0] + nc[0] * (cj[1] + nc[1] * cj[2]);
+                    let mut shv = [0.0; D];
+                    for k in 0..D {
+                        shv[k] = sh[k] as f64 * self.l[k];
+                    }
+                    cand.push((c2, shv, image_code(sh)));
+                }
+            }
+            // own cell, j > i
+            let own = image_code([0, 0, 0]);
+            let mut n = 0;
+            let j0 = i + 1;
+            for (q, xj) in xs[j0..self.start[c + 1]].iter().enumerate() {
+                let mut r2 = 0.0;
+                for k in 0..D {
+                    let d = xi[k] - xj[k];
+                    r2 += d * d;
+                }
+                row[n] = (((j0 + q) as u32) << 5) | own;
+                n += (r2 < rc2) as usize;
+            }
+            sl.neigh.extend_from_slice(&row[..n]);
+            for &(c2, shv, code) in &cand {
+                let j0 = self.start[c2];
+                let mut n = 0;
+                for (q, xj) in xs[j0..self.start[c2 + 1]].iter().enumerate() {
+                    let mut r2 = 0.0;
+                    for k in 0..D {
+                        let d = xi[k] - (xj[k] + shv[k]);
+                        r2 += d * d;
+                    }
+                    row[n] = (((j0 + q) as u32) << 5) | code;
+                    n += (r2 < rc2) as usize;
+                }
+                sl.neigh.extend_from_slice(&row[..n]);
+            }
+            sl.offsets.push(sl.neigh.len() as u32);
+        }
+        sl
     }
 }
 
