@@ -43,6 +43,7 @@ pub mod neighbor;
 pub mod par;
 pub mod potential;
 pub mod simbox;
+pub mod stress;
 pub mod system;
 pub mod units;
 

@@ -7,7 +7,8 @@
 # Writes OUTDIR/CASE.data (state after 50 steps of the bench case: positions, images,
 # velocities, written by LAMMPS write_data), OUTDIR/CASE.forces (id fx fy fz at step 0 of a
 # run started from CASE.data, %.17g) and OUTDIR/CASE.thermo (step temp pe ke etotal press at
-# steps 0 and 100 of that run, %.17g). Needs `lmp` (Debian package lammps) and lammps-data.
+# steps 0 and 100 of that run, %.17g) and OUTDIR/CASE.stress (id and the per-atom virial
+# `compute stress/atom NULL virial`, c_1[1..6] = xx yy zz xy xz yz, at step 0, %.17g). Needs `lmp` (Debian package lammps) and lammps-data.
 set -euo pipefail
 out=$1; case=$2; n=$3
 mkdir -p "$out"; cd "$out"
@@ -75,10 +76,14 @@ thermo_modify format float %.17g
 thermo 100
 dump f all custom 1000 $case.dump id fx fy fz
 dump_modify f sort id format float %.17g
+compute 1 all stress/atom NULL virial
+dump s all custom 1000 $case.sdump id c_1[1] c_1[2] c_1[3] c_1[4] c_1[5] c_1[6]
+dump_modify s sort id format float %.17g
 run 100
 IN
 lmp -in in.ref_$case -log log.ref_$case -screen none
 # forces at step 0 (the first frame of the dump)
 awk '/^ITEM: ATOMS/{on=1; next} /^ITEM: TIMESTEP/{if (on) exit} on' $case.dump > $case.forces
+awk '/^ITEM: ATOMS/{on=1; next} /^ITEM: TIMESTEP/{if (on) exit} on' $case.sdump > $case.stress
 awk '/^ *Step /{on=1; next} /^Loop time/{on=0} on && NF==6' log.ref_$case > $case.thermo
-rm -f $case.dump in.make_$case in.ref_$case log.ref_$case
+rm -f $case.dump $case.sdump in.make_$case in.ref_$case log.ref_$case
