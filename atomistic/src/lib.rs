@@ -45,6 +45,7 @@ pub mod potential;
 pub mod simbox;
 pub mod stress;
 pub mod system;
+pub mod thermo_cells;
 pub mod units;
 
 pub use bonds::{BondKind, BondList, Evaluate, Forces};
