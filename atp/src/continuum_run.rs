@@ -1033,6 +1033,7 @@ fn bench_one(
         let q = GaussQuadrature::cells_2d(&region, h, order).map_err(|e| bad(e.to_string()))?;
         gauss(&p, q, &opts).map_err(|e| bad(e.to_string()))?
     };
+    let t_shape = t0.elapsed().as_secs_f64();
     let mat = ElasticPlane::new(1.0, 0.0, false).map_err(|e| bad(e.to_string()))?;
     let mut m = PlaneModel::new(
         p.clone(),
@@ -1045,7 +1046,10 @@ fn bench_one(
     )
     .map_err(|e| bad(e.to_string()))?;
     let n = p.len();
+    let t_dt0 = t0.elapsed().as_secs_f64();
     let dt_crit = m.stable_dt(&[]);
+    let t_dt = t0.elapsed().as_secs_f64() - t_dt0;
+    eprintln!("  setup phases: particles + shape table {t_shape:.2} s, model {:.2} s, stable dt {t_dt:.2} s", t_dt0 - t_shape);
     let steps = (t_end / (0.5 * dt_crit)).ceil() as usize;
     let dt = t_end / steps as f64;
     let g = |x: f64| (-x * x / 2.0).exp();

@@ -466,9 +466,13 @@ impl PlaneModel {
         }
     }
 
-    /// Critical central-difference step 2/ω_max (time), ω²_max of M⁻¹K by power iteration on
-    /// M^{-½}KM^{-½} (deterministic sawtooth start, Rayleigh quotient, relative tolerance 1e-6, at most
-    /// 20 000 iterations). `constrained` dofs are held at zero.
+    /// Critical central-difference step 2/ω_max (time), ω²_max of M⁻¹K: the largest eigenvalue of
+    /// M^{-½}KM^{-½} by the Lanczos process (deterministic sawtooth start, no reorthogonalisation:
+    /// the extreme Ritz value is unaffected by ghost copies), the largest eigenvalue of the tridiagonal
+    /// by Sturm bisection every 10 steps, stopped when it changes by ≤ 1e-7 relative over 10 steps (at
+    /// most 3 000 steps). Like power iteration the Ritz value approaches ω²_max from below, but the
+    /// clustered top of the spectrum costs ~√ the iterations (the power iteration this replaces needed
+    /// ~10⁴ operator applications at 20 000 particles). `constrained` dofs are held at zero.
     pub fn stable_dt(&mut self, constrained: &[usize]) -> f64 {
         let n = 2 * self.particles.len();
         let sqm: Vec<f64> = (0..n).map(|k| self.mass[k / 2].sqrt()).collect();
@@ -478,7 +482,7 @@ impl PlaneModel {
                 fixed[c] = true;
             }
         }
-        let mut y: Vec<f64> = (0..n)
+        let mut q: Vec<f64> = (0..n)
             .map(|k| {
                 let i = k / 2;
                 let x = self.particles.position(i);
@@ -492,32 +496,45 @@ impl PlaneModel {
             })
             .collect();
         let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        let ny = norm(&y);
-        y.iter_mut().for_each(|v| *v /= ny);
+        let nq = norm(&q);
+        if nq == 0.0 {
+            return f64::INFINITY;
+        }
+        q.iter_mut().for_each(|v| *v /= nq);
+        let mut q_prev = vec![0.0; n];
         let mut v = vec![0.0; n];
-        let mut kv = vec![0.0; n];
+        let mut w = vec![0.0; n];
+        let (mut alpha, mut beta): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
         let mut theta_old = f64::NAN;
         let mut theta = 0.0;
-        for _ in 0..20_000 {
+        for j in 0..3000 {
             for k in 0..n {
-                v[k] = y[k] / sqm[k];
+                v[k] = q[k] / sqm[k];
             }
-            self.stiffness_apply(&v, &mut kv);
+            self.stiffness_apply(&v, &mut w);
             for k in 0..n {
-                kv[k] = if fixed[k] { 0.0 } else { kv[k] / sqm[k] };
+                w[k] = if fixed[k] { 0.0 } else { w[k] / sqm[k] };
             }
-            theta = y.iter().zip(&kv).map(|(a, b)| a * b).sum();
-            let nz = norm(&kv);
-            if nz == 0.0 {
-                break;
-            }
+            let a: f64 = q.iter().zip(&w).map(|(x, y)| x * y).sum();
+            let b_prev = beta.last().copied().unwrap_or(0.0);
             for k in 0..n {
-                y[k] = kv[k] / nz;
+                w[k] -= a * q[k] + b_prev * q_prev[k];
             }
-            if (theta - theta_old).abs() <= 1e-6 * theta.abs() {
-                break;
+            alpha.push(a);
+            let b = norm(&w);
+            let done = b <= 1e-14 * a.abs().max(f64::MIN_POSITIVE);
+            if (j + 1) % 10 == 0 || done {
+                theta = tridiagonal_max_eigenvalue(&alpha, &beta);
+                if done || (theta - theta_old).abs() <= 1e-7 * theta.abs() {
+                    break;
+                }
+                theta_old = theta;
             }
-            theta_old = theta;
+            beta.push(b);
+            std::mem::swap(&mut q_prev, &mut q);
+            for k in 0..n {
+                q[k] = w[k] / b;
+            }
         }
         if theta > 0.0 {
             2.0 / theta.sqrt()
@@ -593,4 +610,45 @@ impl PlaneModel {
         self.conduct(dt);
         Ok(())
     }
+}
+
+/// Largest eigenvalue of the symmetric tridiagonal with diagonal `a` and off-diagonal `b` (b[i] joins
+/// rows i and i+1; extra entries ignored), by Sturm-count bisection on the Gershgorin interval.
+fn tridiagonal_max_eigenvalue(a: &[f64], b: &[f64]) -> f64 {
+    let m = a.len();
+    let off = |i: usize| if i < m - 1 { b[i].abs() } else { 0.0 };
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for i in 0..m {
+        let r = off(i) + if i > 0 { off(i - 1) } else { 0.0 };
+        lo = lo.min(a[i] - r);
+        hi = hi.max(a[i] + r);
+    }
+    // Number of eigenvalues below x.
+    let below = |x: f64| {
+        let mut c = 0usize;
+        let mut d = 1.0;
+        for i in 0..m {
+            let bb = if i > 0 { off(i - 1) } else { 0.0 };
+            d = a[i] - x - if i > 0 { bb * bb / d } else { 0.0 };
+            if d == 0.0 {
+                d = -f64::EPSILON * (x.abs() + f64::MIN_POSITIVE);
+            }
+            if d < 0.0 {
+                c += 1;
+            }
+        }
+        c
+    };
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if below(mid) >= m {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
 }
