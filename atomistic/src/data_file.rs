@@ -273,14 +273,18 @@ pub fn check_overlaps(x: &[f64], dim: usize, ids: &[i64], sb: &SimBox, min: f64)
     use std::collections::HashMap;
     let n = ids.len();
     let l = sb.lengths();
+    let nb: Vec<i64> = (0..dim).map(|d| (l[d] / min).ceil() as i64).collect();
+    // Bucket keys wrap on periodic dimensions (an atom exactly at `hi` shares bucket 0's neighbours).
     let key = |p: &[f64]| -> [i64; 3] {
         let mut k = [0i64; 3];
         for d in 0..dim {
             k[d] = ((p[d] - sb.lo[d]) / min).floor() as i64;
+            if sb.periodic[d] {
+                k[d] = k[d].rem_euclid(nb[d].max(1));
+            }
         }
         k
     };
-    let nb: Vec<i64> = (0..dim).map(|d| (l[d] / min).ceil() as i64).collect();
     let mut map: HashMap<[i64; 3], Vec<usize>> = HashMap::with_capacity(n);
     for a in 0..n {
         map.entry(key(&x[a * dim..(a + 1) * dim]))
