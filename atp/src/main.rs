@@ -515,7 +515,9 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
     );
     out!(
         "{:<28} {:>22} {:>16}",
-        "transport", "bus µs/round (median)", "run wall s"
+        "transport",
+        "bus µs/round (median)",
+        "run wall s"
     );
     for (name, memory) in [
         ("zenoh peer, loopback tcp", false),
@@ -563,8 +565,9 @@ fn main() -> ExitCode {
         "replay" => cmd_replay(&a),
         "summary" => cmd_summary(&a),
         "bench" => cmd_bench(&a),
-        "continuum-run" => continuum_run::cli(&a.positional, a.out.as_deref(), &a.sets)
-            .map_err(|e| Fail(e.0, e.1)),
+        "continuum-run" => {
+            continuum_run::cli(&a.positional, a.out.as_deref(), &a.sets).map_err(|e| Fail(e.0, e.1))
+        }
         "md-run" => md_run::run(&a.positional, a.out.as_deref()).map_err(|(m, c)| Fail(m, c)),
         "-h" | "--help" | "help" => {
             out!("{USAGE}");

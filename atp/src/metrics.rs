@@ -134,7 +134,12 @@ pub fn summary(
         }
     }
     // Round n: the continuum's wait for correction(n+1) minus what bridge and md computed for step n.
-    let rounds = cont_wait.keys().next_back().copied().unwrap_or(0).min(steps);
+    let rounds = cont_wait
+        .keys()
+        .next_back()
+        .copied()
+        .unwrap_or(0)
+        .min(steps);
     let mut bus_rounds: Vec<f64> = (0..rounds)
         .filter_map(|n| {
             let w = cont_wait.get(&(n + 1))?;

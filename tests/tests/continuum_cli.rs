@@ -76,7 +76,11 @@ fn bad_input_is_one_line_and_exit_2() {
         println!("{}: {}", toml.display(), err.trim());
         assert_eq!(o.status.code(), Some(2), "{}: {err}", toml.display());
         assert_eq!(err.trim().lines().count(), 1, "{}: {err}", toml.display());
-        assert!(err.contains(&expected), "{}: `{err}` lacks `{expected}`", toml.display());
+        assert!(
+            err.contains(&expected),
+            "{}: `{err}` lacks `{expected}`",
+            toml.display()
+        );
     }
 }
 
@@ -87,8 +91,14 @@ fn hard_cases_run_to_the_end_with_finite_fields() {
         ("continuum/copper_wall_mg.toml", vec![]),
         ("continuum/shear_gamma5.toml", vec![]),
         ("continuum/near_melt.toml", vec![]),
-        ("continuum/plate_dt095.toml", vec!["--set", "output.vtu=false"]),
-        ("continuum/plate_jitter.toml", vec!["--set", "output.vtu=false"]),
+        (
+            "continuum/plate_dt095.toml",
+            vec!["--set", "output.vtu=false"],
+        ),
+        (
+            "continuum/plate_jitter.toml",
+            vec!["--set", "output.vtu=false"],
+        ),
     ] {
         let d = TempDir::new("cont-hard");
         let s = run(&scene(name), d.path(), 2, &extra);
@@ -132,9 +142,20 @@ fn one_and_two_threads_give_identical_bytes() {
         assert!(x == y, "{f} differs between 1 and 2 threads");
     }
     let text = std::fs::read_to_string(a.join(files[0].as_str().unwrap_or(""))).expect("vtu");
-    for name in ["\"u\"", "\"v\"", "\"eps_p\"", "\"T\"", "\"sigma\"", "\"flagged\""] {
+    for name in [
+        "\"u\"",
+        "\"v\"",
+        "\"eps_p\"",
+        "\"T\"",
+        "\"sigma\"",
+        "\"flagged\"",
+    ] {
         assert!(text.contains(name), "VTU lacks {name}");
     }
     assert!(text.starts_with("<?xml") && text.contains("UnstructuredGrid"));
-    println!("1 vs 2 threads: {} VTU files identical, state hash {}", files.len(), s1["state_hash"]);
+    println!(
+        "1 vs 2 threads: {} VTU files identical, state hash {}",
+        files.len(),
+        s1["state_hash"]
+    );
 }
