@@ -520,7 +520,7 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
         "run wall s"
     );
     for (name, memory) in [
-        ("zenoh peer, loopback tcp", false),
+        ("zenoh peers, loopback", false),
         ("in-memory channels", true),
     ] {
         let mut per_round = Vec::new();
