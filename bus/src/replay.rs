@@ -87,35 +87,31 @@ pub fn replay(
             None => break,
         }
     }
+    // The first difference, located at message `m` (topic and envelope step) and byte `offset`.
+    let differs = |m: (Topic, &[u8]), offset: usize, detail: String| ReplayOutcome::Differs {
+        topic: m.0,
+        step: peek_envelope(m.0, m.1).map(|e| e.step).unwrap_or(0),
+        offset,
+        detail,
+    };
+    let count = || {
+        format!(
+            "replay produced {} messages, the recording has {}",
+            produced.len(),
+            expected.len()
+        )
+    };
     for (i, exp) in expected.iter().enumerate() {
+        let at = (exp.topic, exp.bytes.as_slice());
         let Some(got) = produced.get(i) else {
-            let step = peek_envelope(exp.topic, &exp.bytes)
-                .map(|e| e.step)
-                .unwrap_or(0);
-            return Ok(ReplayOutcome::Differs {
-                topic: exp.topic,
-                step,
-                offset: 0,
-                detail: format!(
-                    "replay produced {} messages, the recording has {}",
-                    produced.len(),
-                    expected.len()
-                ),
-            });
+            return Ok(differs(at, 0, count()));
         };
-        let step = peek_envelope(exp.topic, &exp.bytes)
-            .map(|e| e.step)
-            .unwrap_or(0);
         if got.topic != exp.topic {
-            return Ok(ReplayOutcome::Differs {
-                topic: exp.topic,
-                step,
-                offset: 0,
-                detail: format!(
-                    "message {i}: replay published on {}, the recording on {}",
-                    got.topic, exp.topic
-                ),
-            });
+            let detail = format!(
+                "message {i}: replay published on {}, the recording on {}",
+                got.topic, exp.topic
+            );
+            return Ok(differs(at, 0, detail));
         }
         if got.bytes != exp.bytes {
             let offset = got
@@ -124,33 +120,17 @@ pub fn replay(
                 .zip(exp.bytes.iter())
                 .position(|(a, b)| a != b)
                 .unwrap_or(got.bytes.len().min(exp.bytes.len()));
-            return Ok(ReplayOutcome::Differs {
-                topic: exp.topic,
-                step,
-                offset,
-                detail: format!(
-                    "message {i}: {} bytes replayed vs {} recorded",
-                    got.bytes.len(),
-                    exp.bytes.len()
-                ),
-            });
+            let detail = format!(
+                "message {i}: {} bytes replayed vs {} recorded",
+                got.bytes.len(),
+                exp.bytes.len()
+            );
+            return Ok(differs(at, offset, detail));
         }
     }
     if produced.len() > expected.len() && !truncated {
         let extra = &produced[expected.len()];
-        let step = peek_envelope(extra.topic, &extra.bytes)
-            .map(|e| e.step)
-            .unwrap_or(0);
-        return Ok(ReplayOutcome::Differs {
-            topic: extra.topic,
-            step,
-            offset: 0,
-            detail: format!(
-                "replay produced {} messages, the recording has {}",
-                produced.len(),
-                expected.len()
-            ),
-        });
+        return Ok(differs((extra.topic, extra.bytes.as_slice()), 0, count()));
     }
     Ok(ReplayOutcome::Identical {
         compared: expected.len(),

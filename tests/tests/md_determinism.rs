@@ -3,16 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn atp() -> PathBuf {
-    if let Ok(p) = std::env::var("ATP_BIN") {
-        return p.into();
-    }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let t = std::env::var("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| root.join("target"));
-    t.join("release").join("atp")
-}
+use atp_tests::atp_bin as atp;
 
 fn final_state(dir: &Path, pair: &str, units: &str, lattice: &str, threads: usize) -> Vec<u8> {
     let scene = dir.join(format!("s{threads}.toml"));

@@ -12,20 +12,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn atp() -> PathBuf {
-    if let Ok(p) = std::env::var("ATP_BIN") {
-        return p.into();
-    }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let t = std::env::var("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| root.join("target"));
-    t.join("release").join("atp")
-}
+use atp_tests::atp_bin as atp;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+use atp_tests::workspace_root as root;
 
 struct Case {
     units: &'static str,
