@@ -1,6 +1,6 @@
 //! Issue 3: 1 thread vs 2 threads give identical bytes of the final state (DESIGN §9).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use atp_tests::atp_bin as atp;
