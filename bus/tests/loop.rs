@@ -195,6 +195,11 @@ fn memory_a_failing_participant_is_reported_as_lost_to_the_others() {
         .map(|p| Box::new(bus.endpoint(p.role(), p.inputs())) as _)
         .collect();
     let r = run_all(parts, ts, "m2");
+    assert_bridge_failed_and_lost(&r, &[0, 2]);
+}
+
+/// The bridge toy failed in its own code, and the participants at `lost_by` saw it as a lost peer.
+fn assert_bridge_failed_and_lost(r: &[Result<u64, BusError>], lost_by: &[usize]) {
     assert!(
         matches!(
             &r[1],
@@ -206,28 +211,19 @@ fn memory_a_failing_participant_is_reported_as_lost_to_the_others() {
         "{:?}",
         r[1]
     );
-    assert!(
-        matches!(
-            &r[0],
-            Err(BusError::PeerLost {
-                peer: Role::Bridge,
-                ..
-            })
-        ),
-        "{:?}",
-        r[0]
-    );
-    assert!(
-        matches!(
-            &r[2],
-            Err(BusError::PeerLost {
-                peer: Role::Bridge,
-                ..
-            })
-        ),
-        "{:?}",
-        r[2]
-    );
+    for &i in lost_by {
+        assert!(
+            matches!(
+                &r[i],
+                Err(BusError::PeerLost {
+                    peer: Role::Bridge,
+                    ..
+                })
+            ),
+            "{:?}",
+            r[i]
+        );
+    }
 }
 
 fn free_port() -> u16 {
@@ -282,26 +278,5 @@ fn zenoh_losing_a_peer_aborts_the_others_naming_it() {
     let parts = toys("z2", Some(7));
     let ts = zenoh_transports("z2", &parts);
     let r = run_all(parts, ts, "z2");
-    assert!(
-        matches!(
-            &r[1],
-            Err(BusError::Participant {
-                role: Role::Bridge,
-                ..
-            })
-        ),
-        "{:?}",
-        r[1]
-    );
-    assert!(
-        matches!(
-            &r[0],
-            Err(BusError::PeerLost {
-                peer: Role::Bridge,
-                ..
-            })
-        ),
-        "{:?}",
-        r[0]
-    );
+    assert_bridge_failed_and_lost(&r, &[0]);
 }
