@@ -9,9 +9,9 @@ use crate::Result;
 /// Class of a bond, from the groups of its two atoms.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum BondKind {
-    /// Both atoms Real: inside Ω_md.
+    /// Both atoms integrated (Real or Boundary): inside Ω_md.
     Interior,
-    /// One Real, one Ghost: crosses the MD boundary.
+    /// One integrated atom, one Ghost: crosses the MD boundary.
     Boundary,
     /// Both atoms Ghost: moves ghosts only; contributes to `Forces::all` of the ghosts and to no
     /// energy.
@@ -21,9 +21,9 @@ pub enum BondKind {
 impl BondKind {
     /// The class of a bond between atoms of groups `a` and `b`.
     pub fn of(a: Group, b: Group) -> Self {
-        match (a, b) {
-            (Group::Real, Group::Real) => BondKind::Interior,
-            (Group::Ghost, Group::Ghost) => BondKind::Ghost,
+        match (a.is_integrated(), b.is_integrated()) {
+            (true, true) => BondKind::Interior,
+            (false, false) => BondKind::Ghost,
             _ => BondKind::Boundary,
         }
     }

@@ -3,7 +3,7 @@
 use crate::bonds::{BondList, Evaluate, Forces};
 use crate::error::positive;
 use crate::potential::PairPotential;
-use crate::system::{Group, System};
+use crate::system::System;
 use crate::units::Units;
 use crate::Result;
 
@@ -64,7 +64,7 @@ impl VelocityVerlet {
         let half = 0.5 * self.dt * self.units.force_to_accel();
         kick(sys, half);
         for i in 0..sys.n_atoms() {
-            if sys.group[i] == Group::Real {
+            if sys.group[i].is_integrated() {
                 for k in i * dim..(i + 1) * dim {
                     sys.x[k] += self.dt * sys.v[k];
                 }
@@ -100,11 +100,11 @@ impl VelocityVerlet {
     }
 }
 
-/// `v += (half / m) f` on Real atoms, where `half = ½ dt · force_to_accel`.
+/// `v += (half / m) f` on integrated (Real and Boundary) atoms, where `half = ½ dt · force_to_accel`.
 fn kick(sys: &mut System, half: f64) {
     let dim = sys.dim;
     for i in 0..sys.n_atoms() {
-        if sys.group[i] == Group::Real {
+        if sys.group[i].is_integrated() {
             let c = half / sys.mass[i];
             for k in i * dim..(i + 1) * dim {
                 sys.v[k] += c * sys.f[k];
@@ -120,12 +120,12 @@ fn total_force(sys: &mut System, forces: &Forces) {
     }
 }
 
-/// Kinetic energy of the Real atoms, `½ Σ m |v|²` (energy), summed in atom order.
+/// Kinetic energy of the integrated (Real and Boundary) atoms, `½ Σ m |v|²` (energy), summed in atom order.
 pub fn kinetic_energy(sys: &System, units: Units) -> f64 {
     let dim = sys.dim;
     let mut ke = 0.0;
     for i in 0..sys.n_atoms() {
-        if sys.group[i] == Group::Real {
+        if sys.group[i].is_integrated() {
             let v2: f64 = sys.v[i * dim..(i + 1) * dim].iter().map(|v| v * v).sum();
             ke += 0.5 * sys.mass[i] * v2;
         }

@@ -159,43 +159,83 @@ impl Lattice {
         }
     }
 
-    /// `region box block lo hi ...` (in lattice units) + `create_box` + `create_atoms 1 box`:
-    /// the box (periodic everywhere) and the sites, in LAMMPS's order (k, j, i, basis) and with
-    /// its inclusion rule (inside the closed region and in `[lo − ε, hi − 2ε)` with
-    /// `ε = 1e-6·L` along periodic dimensions).
+    /// `region box block lo hi ...` (in lattice units) + `create_box` + `create_atoms 1 box`,
+    /// periodic everywhere: [`Lattice::fill_region`] with the atom region = the box.
     ///
     /// `region` is `[xlo, xhi, ylo, yhi, zlo, zhi]` in lattice units (z ignored in 2D).
     pub fn fill_block(&self, region: [f64; 6]) -> Result<(crate::SimBox, Vec<f64>)> {
+        self.fill_region(region, None, [true; 3])
+    }
+
+    /// LAMMPS `boundary` + `region box block ...` + `create_box 1 box` + `create_atoms 1 box`
+    /// (`atoms = None`) or `create_atoms 1 region R` with `R` a block (`atoms = Some(..)`), all
+    /// in lattice units `[xlo, xhi, ylo, yhi, zlo, zhi]` (x, y, z lattice spacings = [`Lattice::cell`]).
+    ///
+    /// Returns the box and the sites (`dim` components each, flat), in LAMMPS's creation order
+    /// (k, j, i, basis; serial LAMMPS gives them ids 1, 2, … in this order). A site is kept when
+    /// it lies in the closed atom region and in `[lo', hi')` with, along periodic dimensions,
+    /// `lo' = lo − ε`, `hi' = hi − 2ε`, `ε = 1e-6·L` (LAMMPS `CreateAtoms`; so an atom on a
+    /// periodic upper face is not created twice) and `lo' = lo`, `hi' = hi` along the others.
+    ///
+    /// In 2D (`hex`) the z extent is ±½ z-lattice spacing (LAMMPS's `-0.5 0.5` convention),
+    /// z entries of the regions and `periodic[2]` are ignored.
+    ///
+    /// Errors: a 1D lattice; an empty or non-finite box.
+    pub fn fill_region(
+        &self,
+        box_region: [f64; 6],
+        atoms: Option<[f64; 6]>,
+        periodic: [bool; 3],
+    ) -> Result<(crate::SimBox, Vec<f64>)> {
         let dim = self.dim();
         if dim < 2 {
             return Err(AtomisticError::Unsupported(
-                "fill_block is for 2D/3D lattices".into(),
+                "fill_block / fill_region are for 2D/3D lattices".into(),
             ));
         }
         let c = self.cell();
         let mut lo = [0.0; 3];
         let mut hi = [0.0; 3];
         for k in 0..dim {
-            lo[k] = region[2 * k] * c[k];
-            hi[k] = region[2 * k + 1] * c[k];
+            lo[k] = box_region[2 * k] * c[k];
+            hi[k] = box_region[2 * k + 1] * c[k];
         }
+        let mut per = periodic;
         if dim == 2 {
-            lo[2] = -0.5;
-            hi[2] = 0.5;
+            lo[2] = -0.5 * c[2];
+            hi[2] = 0.5 * c[2];
+            per[2] = true;
         }
-        let sb = crate::SimBox::new(dim, lo, hi, [true, true, dim == 3])?;
+        let sb = crate::SimBox::new(dim, lo, hi, per)?;
+        let ar = atoms.unwrap_or(box_region);
+        let mut rlo = [0.0; 3];
+        let mut rhi = [0.0; 3];
+        for k in 0..dim {
+            rlo[k] = ar[2 * k] * c[k];
+            rhi[k] = ar[2 * k + 1] * c[k];
+            if !(rlo[k].is_finite() && rhi[k].is_finite()) {
+                return Err(AtomisticError::InvalidParameter {
+                    name: "region",
+                    value: rhi[k] - rlo[k],
+                    reason: "every region bound must be finite",
+                });
+            }
+        }
         let l = sb.lengths();
         let mut sublo = lo;
         let mut subhi = hi;
         for k in 0..dim {
-            let eps = l[k] * 1e-6;
-            sublo[k] -= eps;
-            subhi[k] -= 2.0 * eps;
+            if per[k] {
+                let eps = l[k] * 1e-6;
+                sublo[k] -= eps;
+                subhi[k] -= 2.0 * eps;
+            }
         }
+        // lattice-index bounds: the box's, one cell wider on each side
         let bound = |k: usize| -> (i64, i64) {
             (
-                (region[2 * k]).floor() as i64 - 1,
-                (region[2 * k + 1]).ceil() as i64 + 1,
+                (box_region[2 * k]).floor() as i64 - 1,
+                (box_region[2 * k + 1]).ceil() as i64 + 1,
             )
         };
         let (ilo, ihi) = bound(0);
@@ -219,7 +259,7 @@ impl Lattice {
                             },
                         ];
                         let inside = (0..dim).all(|k| {
-                            p[k] >= lo[k] && p[k] <= hi[k] && p[k] >= sublo[k] && p[k] < subhi[k]
+                            p[k] >= rlo[k] && p[k] <= rhi[k] && p[k] >= sublo[k] && p[k] < subhi[k]
                         });
                         if inside {
                             x.extend_from_slice(&p[..dim]);

@@ -4,6 +4,25 @@
 //!
 //! One step (LAMMPS `fix nve` + `Verlet::run`): `v += ½dt·f/m·ftm2v`, `x += dt·v`; rebuild the
 //! list if an atom moved more than half the skin; forces; `v += ½dt·f/m·ftm2v`.
+//!
+//! # Groups, ghosts, external forces (coupling)
+//!
+//! Every atom has a [`Group`] (`sys.group`). `Real` and `Boundary` atoms are integrated;
+//! `Ghost` atoms are not: their positions (and velocities) are prescribed by the caller in
+//! [`Md::step_with`]'s hook, after the drift and before the neighbour check, so a ghost that
+//! moved more than half the skin since the last build triggers a rebuild like any atom. Forces
+//! on ghosts are computed (`sys.f`) but never applied. Per-atom external forces
+//! ([`Md::set_external_forces`], force units: ε/σ in `lj`, eV/Å in `metal`) are added to the
+//! interatomic force before each kick.
+//!
+//! Atoms are reordered (sorted by cell) at every list build, so every per-atom array the
+//! caller passes in or gets out is in **ascending-id order** ([`Md::index_by_id`]); the ghost
+//! arrays are in ascending-id order of the ghosts ([`Md::ghost_ids`]). Positions passed in or
+//! out are unwrapped (`x + image·L`, the frame of the initial positions).
+//!
+//! With all atoms `Real` and no external force the step is the LAMMPS path unchanged: the
+//! group tests live in the integrator only (never in the pair loops) and are skipped when there
+//! is no ghost.
 
 use std::time::Instant;
 
@@ -14,7 +33,7 @@ use crate::lj_cut::LjCut;
 use crate::neighbor::{slab_phases, NeighborList};
 use crate::par::Exec;
 use crate::simbox::SimBox;
-use crate::system::System;
+use crate::system::{Group, System};
 use crate::units::Units;
 use crate::Result;
 
@@ -95,6 +114,10 @@ pub struct Md {
     pub neigh: NeighModify,
     /// Steps since the last list build (LAMMPS `ago`).
     ago: u64,
+    /// Atom index of every atom in ascending-id order (refreshed at every list build).
+    by_id: Vec<usize>,
+    /// Atom indices of the Ghost atoms in ascending-id order (refreshed at every list build).
+    ghosts: Vec<usize>,
     exec: Exec,
     rho: Vec<f64>,
     fp: Vec<f64>,
@@ -158,14 +181,194 @@ impl Md {
             timings: Timings::default(),
             neigh: NeighModify::default(),
             ago: 0,
+            by_id: Vec::new(),
+            ghosts: Vec::new(),
             exec: Exec::new(threads)?,
             rho: vec![0.0; n],
             fp: vec![0.0; n],
             pair_cache: Vec::new(),
         };
-        md.list.build(&mut md.sys, &md.simbox, &md.exec)?;
+        md.build_list()?;
         md.forces(true);
         Ok(md)
+    }
+
+    /// Build the neighbour list (reorders the atoms) and refresh the id order.
+    fn build_list(&mut self) -> Result<()> {
+        self.list.build(&mut self.sys, &self.simbox, &self.exec)?;
+        self.refresh_order();
+        Ok(())
+    }
+
+    /// `by_id` and `ghosts` for the current atom order: a direct scatter when the ids are a
+    /// dense range (the usual `1..=N`), else a sort.
+    fn refresh_order(&mut self) {
+        let id = &self.sys.id;
+        let n = id.len();
+        self.by_id.clear();
+        let (lo, hi) = id
+            .iter()
+            .fold((i64::MAX, i64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        let dense = n > 0 && (hi - lo) as u128 + 1 == n as u128 && {
+            self.by_id.resize(n, usize::MAX);
+            let mut ok = true;
+            for (i, &v) in id.iter().enumerate() {
+                let slot = &mut self.by_id[(v - lo) as usize];
+                ok &= *slot == usize::MAX;
+                *slot = i;
+            }
+            ok
+        };
+        if !dense {
+            self.by_id.clear();
+            self.by_id.extend(0..n);
+            self.by_id.sort_by_key(|&i| id[i]);
+        }
+        self.ghosts.clear();
+        let g = &self.sys.group;
+        self.ghosts
+            .extend(self.by_id.iter().copied().filter(|&i| g[i] == Group::Ghost));
+    }
+
+    /// Atom index (into `sys` arrays, valid until the next list build) of every atom, in
+    /// ascending-id order.
+    pub fn index_by_id(&self) -> &[usize] {
+        &self.by_id
+    }
+
+    /// Number of Ghost atoms.
+    pub fn n_ghost(&self) -> usize {
+        self.ghosts.len()
+    }
+
+    /// Ids of the Ghost atoms, ascending: the order of [`Md::set_ghost_positions`].
+    pub fn ghost_ids(&self) -> Vec<i64> {
+        self.ghosts.iter().map(|&i| self.sys.id[i]).collect()
+    }
+
+    /// Set the group of every atom; `groups` in ascending-id order (`n_atoms` entries).
+    /// Errors: wrong length.
+    pub fn set_groups(&mut self, groups: &[Group]) -> Result<()> {
+        let n = self.sys.n_atoms();
+        if groups.len() != n {
+            return Err(crate::AtomisticError::LengthMismatch {
+                name: "groups",
+                got: groups.len(),
+                expected: n,
+            });
+        }
+        for (k, &i) in self.by_id.iter().enumerate() {
+            self.sys.group[i] = groups[k];
+        }
+        self.refresh_order();
+        Ok(())
+    }
+
+    /// Prescribe the Ghost atoms: unwrapped positions `x` (length) and, if given, velocities `v`
+    /// (length/time), `n_ghost × dim` each, interleaved, in the order of [`Md::ghost_ids`].
+    /// Call it from the hook of [`Md::step_with`] for the positions at the end of the step, or
+    /// before the first step (then call [`Md::forces`] to refresh the forces). Errors: wrong
+    /// length, non-finite entry; nothing is changed then.
+    pub fn set_ghost_positions(&mut self, x: &[f64], v: Option<&[f64]>) -> Result<()> {
+        let d = self.sys.dim;
+        let ng = self.ghosts.len();
+        for (name, a) in [("ghost x", Some(x)), ("ghost v", v)] {
+            let Some(a) = a else { continue };
+            if a.len() != ng * d {
+                return Err(crate::AtomisticError::LengthMismatch {
+                    name,
+                    got: a.len(),
+                    expected: ng * d,
+                });
+            }
+            if let Some(index) = a.iter().position(|t| !t.is_finite()) {
+                return Err(crate::AtomisticError::NonFinite { name, index });
+            }
+        }
+        let l = self.simbox.lengths();
+        let per = self.simbox.periodic;
+        for (g, &i) in self.ghosts.iter().enumerate() {
+            for k in 0..d {
+                let shift = if per[k] {
+                    self.sys.image[i * d + k] as f64 * l[k]
+                } else {
+                    0.0
+                };
+                self.sys.x[i * d + k] = x[g * d + k] - shift;
+                if let Some(v) = v {
+                    self.sys.v[i * d + k] = v[g * d + k];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Set the external force on every atom (force: ε/σ in `lj`, eV/Å in `metal`),
+    /// `n_atoms × dim` interleaved in ascending-id order; added to the interatomic force from
+    /// the next force evaluation on (call [`Md::forces`] to apply it to the current step's
+    /// forces). Errors: wrong length, non-finite entry; nothing is changed then.
+    pub fn set_external_forces(&mut self, f: &[f64]) -> Result<()> {
+        let d = self.sys.dim;
+        let n = self.sys.n_atoms();
+        if f.len() != n * d {
+            return Err(crate::AtomisticError::LengthMismatch {
+                name: "external forces",
+                got: f.len(),
+                expected: n * d,
+            });
+        }
+        if let Some(index) = f.iter().position(|t| !t.is_finite()) {
+            return Err(crate::AtomisticError::NonFinite {
+                name: "external forces",
+                index,
+            });
+        }
+        for (k, &i) in self.by_id.iter().enumerate() {
+            self.sys.f_ext[i * d..(i + 1) * d].copy_from_slice(&f[k * d..(k + 1) * d]);
+        }
+        Ok(())
+    }
+
+    /// `values` (`w` per atom, atom order) gathered into ascending-id order.
+    fn gather<T: Copy>(&self, values: &[T], w: usize) -> Vec<T> {
+        let mut out = Vec::with_capacity(values.len());
+        for &i in &self.by_id {
+            out.extend_from_slice(&values[i * w..(i + 1) * w]);
+        }
+        out
+    }
+
+    /// Unwrapped positions `x + image·L` (length), `n_atoms × dim`, ascending-id order.
+    pub fn positions_by_id(&self) -> Vec<f64> {
+        let d = self.sys.dim;
+        let l = self.simbox.lengths();
+        let mut out = Vec::with_capacity(self.sys.x.len());
+        for &i in &self.by_id {
+            for k in 0..d {
+                let mut p = self.sys.x[i * d + k];
+                if self.simbox.periodic[k] {
+                    p += self.sys.image[i * d + k] as f64 * l[k];
+                }
+                out.push(p);
+            }
+        }
+        out
+    }
+
+    /// Velocities (length/time), `n_atoms × dim`, ascending-id order.
+    pub fn velocities_by_id(&self) -> Vec<f64> {
+        self.gather(&self.sys.v, self.sys.dim)
+    }
+
+    /// Total forces of the last evaluation, interatomic + external (force), `n_atoms × dim`,
+    /// ascending-id order (on ghosts: computed, not applied).
+    pub fn forces_by_id(&self) -> Vec<f64> {
+        self.gather(&self.sys.f, self.sys.dim)
+    }
+
+    /// Groups, ascending-id order.
+    pub fn groups_by_id(&self) -> Vec<Group> {
+        self.gather(&self.sys.group, 1)
     }
 
     /// Number of threads.
@@ -264,37 +467,92 @@ impl Md {
         self.timings.pair += t0.elapsed().as_secs_f64();
     }
 
+    /// `v += ½dt·f/m·ftm2v` on the integrated atoms (all atoms when there is no ghost).
     fn kick(&mut self) {
         let dtf = 0.5 * self.dt * self.units.force_to_accel();
         let d = self.sys.dim;
         let mass = &self.sys.mass;
         let f = &self.sys.f;
+        let group = (!self.ghosts.is_empty()).then_some(&self.sys.group);
         let chunk = 4096;
-        self.exec.for_chunks(&mut self.sys.v, chunk * d, |c, v| {
-            for (a, va) in v.chunks_exact_mut(d).enumerate() {
-                let i = c * chunk + a;
-                let dtfm = dtf / mass[i];
-                for k in 0..d {
-                    va[k] += dtfm * f[i * d + k];
+        self.exec
+            .for_chunks(&mut self.sys.v, chunk * d, |c, v| match group {
+                None => {
+                    for (a, va) in v.chunks_exact_mut(d).enumerate() {
+                        let i = c * chunk + a;
+                        let dtfm = dtf / mass[i];
+                        for k in 0..d {
+                            va[k] += dtfm * f[i * d + k];
+                        }
+                    }
                 }
-            }
-        });
+                Some(g) => {
+                    for (a, va) in v.chunks_exact_mut(d).enumerate() {
+                        let i = c * chunk + a;
+                        if g[i] == Group::Ghost {
+                            continue;
+                        }
+                        let dtfm = dtf / mass[i];
+                        for k in 0..d {
+                            va[k] += dtfm * f[i * d + k];
+                        }
+                    }
+                }
+            });
     }
 
-    /// One velocity-Verlet step; energies and virial evaluated at the end when `eflag`.
-    pub fn step(&mut self, eflag: bool) -> Result<()> {
-        let t0 = Instant::now();
-        self.kick();
+    /// `x += dt·v` on the integrated atoms (all atoms when there is no ghost).
+    fn drift(&mut self) {
         let dt = self.dt;
         let v = &self.sys.v;
-        self.exec.for_chunks(&mut self.sys.x, 4096 * 3, |c, x| {
-            let o = c * 4096 * 3;
-            for (a, xa) in x.iter_mut().enumerate() {
-                *xa += dt * v[o + a];
-            }
-        });
+        if self.ghosts.is_empty() {
+            self.exec.for_chunks(&mut self.sys.x, 4096 * 3, |c, x| {
+                let o = c * 4096 * 3;
+                for (a, xa) in x.iter_mut().enumerate() {
+                    *xa += dt * v[o + a];
+                }
+            });
+        } else {
+            let d = self.sys.dim;
+            let g = &self.sys.group;
+            let chunk = 4096;
+            self.exec.for_chunks(&mut self.sys.x, chunk * d, |c, x| {
+                for (a, xa) in x.chunks_exact_mut(d).enumerate() {
+                    let i = c * chunk + a;
+                    if g[i] == Group::Ghost {
+                        continue;
+                    }
+                    for k in 0..d {
+                        xa[k] += dt * v[i * d + k];
+                    }
+                }
+            });
+        }
+    }
+
+    /// One velocity-Verlet step; energies and virial evaluated at the end when `eflag`. Ghost
+    /// atoms stay where they are (use [`Md::step_with`] to move them).
+    pub fn step(&mut self, eflag: bool) -> Result<()> {
+        self.step_with(eflag, |_| Ok(()))
+    }
+
+    /// One velocity-Verlet step with a hook that prescribes the ghosts: `kick`, `drift` (the
+    /// integrated atoms now at `t + dt`), then `prescribe(self)` — which sets the ghost
+    /// positions for `t + dt` with [`Md::set_ghost_positions`] and may read the new positions of
+    /// the other atoms ([`Md::positions_by_id`]) — then the neighbour check (ghosts included),
+    /// forces at `t + dt`, `kick`. An error from the hook aborts the step (the state is then
+    /// mid-step: positions advanced, velocities half-kicked).
+    pub fn step_with(
+        &mut self,
+        eflag: bool,
+        mut prescribe: impl FnMut(&mut Md) -> Result<()>,
+    ) -> Result<()> {
+        let t0 = Instant::now();
+        self.kick();
+        self.drift();
+        self.timings.integrate += t0.elapsed().as_secs_f64();
+        prescribe(self)?;
         let t1 = Instant::now();
-        self.timings.integrate += (t1 - t0).as_secs_f64();
         self.ago += 1;
         let nm = self.neigh;
         if self.ago >= nm.delay
@@ -302,7 +560,7 @@ impl Md {
             && (!nm.check || self.list.needs_rebuild(&self.sys.x))
         {
             let n = self.sys.n_atoms();
-            self.list.build(&mut self.sys, &self.simbox, &self.exec)?;
+            self.build_list()?;
             self.ago = 0;
             debug_assert_eq!(n, self.sys.n_atoms());
         }
@@ -316,11 +574,19 @@ impl Md {
     }
 
     /// Thermo of the current state (needs the energies of the last evaluation).
+    ///
+    /// With ghosts, temp and ke are over the integrated atoms only (N = their number, dof =
+    /// dim·N − dim) and pe, press include every pair (ghost pairs too); the normalisation in
+    /// `lj` divides by that N.
     pub fn thermo(&self) -> Thermo {
         let d = self.sys.dim;
-        let n = self.sys.n_atoms();
+        let ghost = !self.ghosts.is_empty();
+        let n = self.sys.n_atoms() - self.ghosts.len();
         let mut t = 0.0;
-        for i in 0..n {
+        for i in 0..self.sys.n_atoms() {
+            if ghost && self.sys.group[i] == Group::Ghost {
+                continue;
+            }
             let v = &self.sys.v[i * d..(i + 1) * d];
             let v2: f64 = match d {
                 3 => v[0] * v[0] + v[1] * v[1] + v[2] * v[2],
@@ -328,14 +594,18 @@ impl Md {
             };
             t += v2 * self.sys.mass[i];
         }
-        let dof = (d * n - d) as f64;
+        let dof = (d * n).saturating_sub(d) as f64;
         let boltz = self.units.boltz();
-        let temp = t * (self.units.mvv_to_energy() / (dof * boltz));
+        let temp = if dof > 0.0 {
+            t * (self.units.mvv_to_energy() / (dof * boltz))
+        } else {
+            0.0
+        };
         let mut ke = temp * 0.5 * dof * boltz;
         let mut pe = self.pe;
         let press = (dof * boltz * temp + self.virial) / d as f64 / self.simbox.volume()
             * self.units.nktv2p();
-        if self.units.thermo_norm() {
+        if self.units.thermo_norm() && n > 0 {
             ke /= n as f64;
             pe /= n as f64;
         }

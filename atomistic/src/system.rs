@@ -7,6 +7,12 @@ use crate::lattice::Lattice;
 use crate::Result;
 
 /// Role of an atom in the coupled simulation.
+///
+/// `Real` and `Boundary` atoms are integrated (velocity Verlet) and counted in the kinetic
+/// energy and temperature; they differ only in role: `Boundary` marks the atoms next to the
+/// ghosts whose fine-scale history the bridge's THK boundary reads. `Ghost` atoms are never
+/// integrated: their positions (and velocities) are prescribed by the caller; forces on them
+/// are computed but not applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Group {
     /// Integrated by the MD engine.
@@ -15,6 +21,16 @@ pub enum Group {
     /// never integrated. Its velocity entry is whatever the caller stores (unused by the
     /// integrator).
     Ghost,
+    /// Integrated like `Real`; the atoms of Ω_md next to the ghosts (the THK boundary layer).
+    Boundary,
+}
+
+impl Group {
+    /// Whether the integrator moves atoms of this group (`Real` and `Boundary`).
+    #[inline]
+    pub fn is_integrated(self) -> bool {
+        !matches!(self, Group::Ghost)
+    }
 }
 
 /// The MD state. Vectors are flat and interleaved: component `k` of atom `i` is `[i * dim + k]`.
@@ -35,9 +51,10 @@ pub struct System {
     /// Total force used by the integrator (energy/length), `n_atoms × dim`: interatomic force
     /// plus `f_ext`. Written by [`crate::VelocityVerlet`].
     pub f: Vec<f64>,
-    /// External force (energy/length), `n_atoms × dim`, added to the interatomic force on Real
-    /// atoms each force evaluation (coupling hook: e.g. a boundary or thermostat force). Zero by
-    /// default.
+    /// External force (force = energy/length: ε/σ in `lj`, eV/Å in `metal`), `n_atoms × dim`,
+    /// added to the interatomic force at each force evaluation, before the kick (coupling hook:
+    /// e.g. a boundary or thermostat force). On Ghost atoms it is stored but has no effect (they
+    /// are not integrated). Zero by default.
     pub f_ext: Vec<f64>,
     /// Masses (mass), `n_atoms`.
     pub mass: Vec<f64>,
@@ -176,19 +193,24 @@ impl System {
         Ok(())
     }
 
-    /// Number of atoms (Real and Ghost).
+    /// Number of atoms (all groups).
     pub fn n_atoms(&self) -> usize {
         self.mass.len()
     }
 
-    /// Number of Real atoms.
+    /// Number of integrated atoms (Real and Boundary).
     pub fn n_real(&self) -> usize {
-        self.group.iter().filter(|&&g| g == Group::Real).count()
+        self.group.iter().filter(|g| g.is_integrated()).count()
     }
 
-    /// Whether atom `i` is Real.
+    /// Number of Ghost atoms.
+    pub fn n_ghost(&self) -> usize {
+        self.group.iter().filter(|&&g| g == Group::Ghost).count()
+    }
+
+    /// Whether atom `i` is integrated (Real or Boundary; not Ghost).
     pub fn is_real(&self, i: usize) -> bool {
-        self.group[i] == Group::Real
+        self.group[i].is_integrated()
     }
 
     /// Current position of atom `i` (length), `dim` components.

@@ -10,7 +10,9 @@
 //! becomes `T*`.
 
 use crate::simbox::SimBox;
-use crate::system::{Group, System};
+#[cfg(doc)]
+use crate::system::Group;
+use crate::system::System;
 use crate::units::Units;
 
 /// Marks an atom that belongs to no cell (not counted, never rescaled).
@@ -35,7 +37,7 @@ pub struct CellThermo {
 
 /// Cell index per atom on a regular `n[0] × n[1] × n[2]` grid over the box (`ix + n0 (iy + n1
 /// iz)`, positions wrapped into periodic dimensions and clamped into the others); only
-/// [`Group::Real`] atoms are assigned, the others get [`NO_CELL`]. Components ≥ dim of `n` are
+/// integrated ([`Group::Real`] and [`Group::Boundary`]) atoms are assigned, the others get [`NO_CELL`]. Components ≥ dim of `n` are
 /// ignored. Returns `(cells, number of cells)`.
 pub fn assign_grid(sys: &System, sb: &SimBox, n: [usize; 3]) -> (Vec<usize>, usize) {
     let d = sys.dim;
@@ -47,7 +49,7 @@ pub fn assign_grid(sys: &System, sb: &SimBox, n: [usize; 3]) -> (Vec<usize>, usi
     }
     let cells = (0..sys.n_atoms())
         .map(|i| {
-            if sys.group[i] != Group::Real {
+            if !sys.group[i].is_integrated() {
                 return NO_CELL;
             }
             let mut c = 0;
