@@ -20,6 +20,7 @@ mod hex;
 mod history;
 mod kernel;
 mod kernel2d;
+mod statics;
 
 pub use cache::{CacheProblem, CacheStatus, KernelCache, KernelKey};
 pub use half_lattice::{HalfLattice, LayerCoupling};
@@ -28,3 +29,4 @@ pub use history::{NearField, ThkHistory};
 pub(crate) use kernel::positive as positive_param;
 pub use kernel::{KernelForm, ThkKernel, GAIN_TOLERANCE};
 pub use kernel2d::{ThkHistory2d, ThkKernel2d};
+pub use statics::static_response;

@@ -355,6 +355,7 @@ impl ThkKernel2d {
             },
         )?;
         let kernel = Self {
+            static_map: None,
             form,
             dt,
             side,

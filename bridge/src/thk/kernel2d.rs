@@ -5,10 +5,20 @@
 //! block θ_j(t) per offset. Conventions are those of [`crate::thk`] with u_b, u_g the boundary and ghost rows
 //! (`[atom][x, y]`, 2M numbers each):
 //!
-//! - velocity form:     u_g^m[g] = u_b^m[g] − Σ_{k=0}^{K} Σ_{j∈𝒥} B_{k,j} (u_b^{m−k}[g−j] − u_b^{m−k−1}[g−j])
+//! - velocity form:     u_g^m[g] = Σ_{j∈𝒥} G_j u_b^m[g−j] − Σ_{k=0}^{K} Σ_{j∈𝒥} B_{k,j} (u_b^{m−k}[g−j] − u_b^{m−k−1}[g−j])
 //! - displacement form: u_g^m[g] = Σ_{k=0}^{K} Σ_{j∈𝒥} Θ_{k,j} u_b^{m−k}[g−j]
 //!
-//! (the identity map of the velocity form pairs ghost atom g with boundary atom g, offset 0). 𝒥 is the set of
+//! G_j is the static map of the velocity form ([`ThkKernel2d::static_map`]): the ghost response to a boundary
+//! displacement held for ever. Two choices:
+//!
+//! - plain ([`ThkKernel2d::numeric`]): G_j = δ_{j0}I (ghost atom g follows boundary atom g) and
+//!   B_{k,j} = δ_{j0}I − S_{k,j}, S the step response. For j ≠ 0, B_{k,j} → −S_{∞,j} ≠ 0: the coefficients
+//!   settle at minus the static response instead of decaying, so truncation in t_c throws the static
+//!   coupling of neighbouring atoms away (measured: spurious energy ≥ 0.16 at t_c = 40 for M = 32).
+//! - static-split ([`ThkKernel2d::numeric_split`]): G_j = S_{∞,j}, the exact static response of the
+//!   half-lattice ([`super::static_response`]), and B_{k,j} = D_{k,j} = S_{∞,j} − S_{k,j}, the dynamic part
+//!   alone, which decays in time; truncation in t_c then drops only the decaying tail, and the static gain
+//!   of every offset stays exact. 𝒥 is the set of
 //! offsets kept: J neighbours means |dx_j| ≤ (J + ½)a with dx_j = (j + s/2)a the position of the ghost atom
 //! along the row relative to the boundary atom (s = +1 top, −1 bottom), i.e. 2J + 2 offsets; J = 0 keeps the
 //! two atoms a ghost is bonded to. Without truncation 𝒥 holds all M residues and the kernel is the exact
@@ -23,11 +33,17 @@ use serde::{Deserialize, Serialize};
 use super::half_lattice::response_column;
 use super::hex::{HexLattice, Side};
 use super::kernel::{truncation, KernelForm, ThkKernel, GAIN_TOLERANCE};
+use super::statics::static_response;
 use crate::BridgeError;
 
 /// A discrete THK kernel of the hexagonal lattice, per in-plane neighbour offset (module docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ThkKernel2d {
+    /// Static map G_j of the velocity form per kept offset (same order as `offsets`, 2×2 row-major blocks)
+    /// [dimensionless]; `None` = the plain velocity form G_j = δ_{j0}I; always `None` for the displacement
+    /// form.
+    #[serde(default)]
+    pub static_map: Option<Vec<f64>>,
     /// Which convolution the coefficients feed.
     pub form: KernelForm,
     /// MD time step δt [time].
@@ -88,11 +104,60 @@ impl ThkKernel2d {
             }
         }
         Ok(Self {
+            static_map: None,
             form,
             dt,
             side,
             atoms_per_row: m,
             offsets,
+            coeffs,
+        })
+    }
+
+    /// The static-split velocity kernel (module docs): G_j = S_{∞,j} from [`super::static_response`] and
+    /// B_{k,j} = S_{∞,j} − S_{k,j} with the step response S of [`ThkKernel2d::numeric`], all M offsets,
+    /// K = round(t_c/δt). Untruncated it is the same convolution as the plain kernel up to lag K; beyond K
+    /// it holds the static response instead of the identity map. Errors as [`ThkKernel2d::numeric`] and
+    /// [`super::static_response`].
+    pub fn numeric_split(
+        lattice: &HexLattice,
+        side: Side,
+        dt: f64,
+        t_c: f64,
+    ) -> Result<Self, BridgeError> {
+        let plain = Self::numeric(lattice, side, dt, t_c, KernelForm::Velocity)?;
+        let s_inf = static_response(&lattice.half_lattice(side)?)?;
+        let m = lattice.atoms_per_row as i64;
+        let no = plain.n_offsets();
+        let stat: Vec<f64> = plain
+            .offsets
+            .iter()
+            .flat_map(|j| {
+                let g = j.rem_euclid(m) as usize;
+                s_inf[4 * g..4 * g + 4].to_vec()
+            })
+            .collect();
+        let mut coeffs = plain.coeffs;
+        for k in 0..coeffs.len() / (4 * no) {
+            for (oi, &j) in plain.offsets.iter().enumerate() {
+                for q in 0..4 {
+                    let id = if j == 0 && (q == 0 || q == 3) {
+                        1.0
+                    } else {
+                        0.0
+                    };
+                    // B_plain = δI − S_k  →  D = S_∞ − S_k = B_plain − δI + S_∞.
+                    coeffs[(k * no + oi) * 4 + q] += stat[oi * 4 + q] - id;
+                }
+            }
+        }
+        Ok(Self {
+            static_map: Some(stat),
+            form: KernelForm::Velocity,
+            dt,
+            side,
+            atoms_per_row: lattice.atoms_per_row,
+            offsets: plain.offsets,
             coeffs,
         })
     }
@@ -150,12 +215,29 @@ impl ThkKernel2d {
     }
 
     /// The same kernel truncated in time (`t_c`: K' = round(t_c/δt) ≤ K, `None` = keep all lags) and in the
-    /// number of in-plane neighbours (`neighbours` = J, `None` = keep all offsets). Truncation drops
-    /// coefficients; the velocity form keeps its exact static gain I for any truncation.
+    /// number of in-plane neighbours (`neighbours` = J, `None` = keep all offsets). Truncation in time drops
+    /// the lags after K'. In J, the plain and displacement forms drop the far offsets (the plain velocity
+    /// form keeps its exact uniform gain I for any truncation); a static-split kernel lumps them into the
+    /// nearest pair ([`ThkKernel2d::truncated_with`] with `lump`), which keeps its uniform gain Σ_j G_j = I
+    /// (dropping would lose static gain: 0.46 at J = 0 for the test lattice, refused by
+    /// [`ThkKernel2d::validate`]).
     pub fn truncated(
         &self,
         t_c: Option<f64>,
         neighbours: Option<usize>,
+    ) -> Result<Self, BridgeError> {
+        self.truncated_with(t_c, neighbours, self.static_map.is_some())
+    }
+
+    /// [`ThkKernel2d::truncated`], and with `lump` the blocks of the dropped offsets (every lag, and the
+    /// static map) are added, half each, to the two offsets nearest the ghost atom (|dx_j| = a/2), so that
+    /// Σ_j over the kept offsets equals Σ_j over all of them: the response to a uniform boundary motion (the
+    /// q = 0 mode, long waves) stays exact, and the mirror symmetry is kept.
+    pub fn truncated_with(
+        &self,
+        t_c: Option<f64>,
+        neighbours: Option<usize>,
+        lump: bool,
     ) -> Result<Self, BridgeError> {
         let lags = match t_c {
             None => self.lags(),
@@ -185,7 +267,50 @@ impl ThkKernel2d {
                 coeffs.extend_from_slice(self.block(k, oi));
             }
         }
+        let mut static_map = self.static_map.as_ref().map(|g| {
+            keep.iter()
+                .flat_map(|&oi| g[4 * oi..4 * oi + 4].to_vec())
+                .collect::<Vec<f64>>()
+        });
+        if lump && keep.len() < self.n_offsets() {
+            // The two offsets nearest the ghost atom (|dx_j| = a/2) take half the dropped blocks each.
+            let near: Vec<usize> = (0..keep.len())
+                .filter(|&ki| HexLattice::ghost_dx(self.side, self.offsets[keep[ki]]).abs() <= 0.5)
+                .collect();
+            let dropped: Vec<usize> = (0..self.n_offsets())
+                .filter(|oi| !keep.contains(oi))
+                .collect();
+            let w = 1.0 / near.len().max(1) as f64;
+            let nk = keep.len();
+            for k in 0..lags {
+                let mut r = [0.0; 4];
+                for &oi in &dropped {
+                    for (x, c) in r.iter_mut().zip(self.block(k, oi)) {
+                        *x += c;
+                    }
+                }
+                for &ki in &near {
+                    for q in 0..4 {
+                        coeffs[(k * nk + ki) * 4 + q] += w * r[q];
+                    }
+                }
+            }
+            if let (Some(g), Some(full)) = (static_map.as_mut(), self.static_map.as_ref()) {
+                let mut r = [0.0; 4];
+                for &oi in &dropped {
+                    for q in 0..4 {
+                        r[q] += full[4 * oi + q];
+                    }
+                }
+                for &ki in &near {
+                    for q in 0..4 {
+                        g[4 * ki + q] += w * r[q];
+                    }
+                }
+            }
+        }
         Ok(Self {
+            static_map,
             form: self.form,
             dt: self.dt,
             side: self.side,
@@ -195,12 +320,22 @@ impl ThkKernel2d {
         })
     }
 
-    /// Static gain for a uniform boundary translation (2×2): Σ_k Σ_j Θ_{k,j} (displacement form), I exactly
-    /// (velocity form: every difference vanishes).
+    /// Static gain for a uniform boundary translation (2×2): Σ_k Σ_j Θ_{k,j} (displacement form), Σ_j G_j
+    /// (velocity form: every difference vanishes; I exactly for the plain form, I to round-off for the
+    /// static split, truncated with lumping or untruncated in J).
     pub fn uniform_gain(&self) -> [f64; 4] {
-        match self.form {
-            KernelForm::Velocity => [1.0, 0.0, 0.0, 1.0],
-            KernelForm::Displacement => {
+        match (self.form, &self.static_map) {
+            (KernelForm::Velocity, None) => [1.0, 0.0, 0.0, 1.0],
+            (KernelForm::Velocity, Some(gm)) => {
+                let mut g = [0.0; 4];
+                for b in gm.chunks_exact(4) {
+                    for (gi, c) in g.iter_mut().zip(b) {
+                        *gi += c;
+                    }
+                }
+                g
+            }
+            (KernelForm::Displacement, _) => {
                 let mut g = [0.0; 4];
                 for k in 0..self.lags() {
                     for oi in 0..self.n_offsets() {
@@ -214,8 +349,10 @@ impl ThkKernel2d {
         }
     }
 
-    /// Shapes, finiteness, offset 0 present and distinct residues; a displacement-form kernel whose uniform
-    /// gain differs from I by more than [`GAIN_TOLERANCE`] is refused ([`BridgeError::UnstableKernel`]).
+    /// Shapes, finiteness, offset 0 present and distinct residues, a static map only with the velocity form
+    /// and with one block per offset; a kernel whose uniform gain ([`ThkKernel2d::uniform_gain`]) differs
+    /// from I by more than [`GAIN_TOLERANCE`] is refused ([`BridgeError::UnstableKernel`]): the boundary
+    /// would drift under a uniform translation.
     pub fn validate(&self) -> Result<(), BridgeError> {
         let bad = |reason: String| {
             Err(BridgeError::Invalid {
@@ -245,7 +382,22 @@ impl ThkKernel2d {
         if let Some(i) = self.coeffs.iter().position(|c| !c.is_finite()) {
             return bad(format!("coefficient {i} is not finite"));
         }
-        if self.form == KernelForm::Displacement {
+        if let Some(g) = &self.static_map {
+            if self.form != KernelForm::Velocity {
+                return bad("a static map belongs to the velocity form only".into());
+            }
+            if g.len() != 4 * self.n_offsets() {
+                return bad(format!(
+                    "static map has {} entries, want {} (one 2×2 block per offset)",
+                    g.len(),
+                    4 * self.n_offsets()
+                ));
+            }
+            if let Some(i) = g.iter().position(|c| !c.is_finite()) {
+                return bad(format!("static map entry {i} is not finite"));
+            }
+        }
+        if self.form == KernelForm::Displacement || self.static_map.is_some() {
             let g = self.uniform_gain();
             let dev = [g[0] - 1.0, g[1], g[2], g[3] - 1.0];
             let worst = dev
@@ -263,14 +415,22 @@ impl ThkKernel2d {
 
     /// The same convolution as a dense [`ThkKernel`] over the 2M dofs of the row (`[atom][x, y]`), for
     /// [`super::ThkHistory`] and [`super::NearField`]: block (2g+c, 2b+c') = θ_j[c][c'] with j ≡ g − b.
+    /// A static-split kernel has no dense velocity form (its static map is not the identity): it is given
+    /// as the displacement form of its effective kernel E ([`ThkKernel2d::effective_displacement`]).
     pub fn to_dense(&self) -> ThkKernel {
         let m = self.atoms_per_row;
         let n = 2 * m;
-        let mut coeffs = vec![0.0; self.lags() * n * n];
-        for k in 0..self.lags() {
+        let (form, src) = match self.static_map {
+            Some(_) => (KernelForm::Displacement, self.effective_displacement()),
+            None => (self.form, self.coeffs.clone()),
+        };
+        let no = self.n_offsets();
+        let lags = src.len() / (4 * no);
+        let mut coeffs = vec![0.0; lags * n * n];
+        for k in 0..lags {
             let blk = &mut coeffs[k * n * n..(k + 1) * n * n];
             for (oi, &j) in self.offsets.iter().enumerate() {
-                let theta = self.block(k, oi);
+                let theta = &src[(k * no + oi) * 4..(k * no + oi) * 4 + 4];
                 for g in 0..m {
                     let b = (g as i64 - j).rem_euclid(m as i64) as usize;
                     for c in 0..2 {
@@ -282,7 +442,7 @@ impl ThkKernel2d {
             }
         }
         ThkKernel {
-            form: self.form,
+            form,
             dt: self.dt,
             coeffs,
             n_ghost: n,
@@ -293,8 +453,8 @@ impl ThkKernel2d {
 
     /// Effective displacement kernel E_{k,j}, k = 0..L−1, same layout as `coeffs`:
     /// u_g^m[g] = Σ_k Σ_j E_{k,j} u_b^{m−k}[g−j]. Displacement form: E = Θ (L = K + 1). Velocity form
-    /// (summation by parts, L = K + 2): E_{0,j} = δ_{j0}I − B_{0,j}, E_{k,j} = B_{k−1,j} − B_{k,j},
-    /// E_{K+1,j} = B_{K,j}; Σ_k Σ_j E_{k,j} = I.
+    /// (summation by parts, L = K + 2): E_{0,j} = G_j − B_{0,j}, E_{k,j} = B_{k−1,j} − B_{k,j},
+    /// E_{K+1,j} = B_{K,j}; Σ_k E_{k,j} = G_j, the static map (δ_{j0}I for the plain form).
     pub fn effective_displacement(&self) -> Vec<f64> {
         if self.form == KernelForm::Displacement {
             return self.coeffs.clone();
@@ -311,8 +471,10 @@ impl ThkKernel2d {
                         x -= self.block(k, oi)[q];
                     }
                     if k == 0 {
-                        if Some(oi) == zero && (q == 0 || q == 3) {
-                            x += 1.0;
+                        match &self.static_map {
+                            Some(g) => x += g[4 * oi + q],
+                            None if Some(oi) == zero && (q == 0 || q == 3) => x += 1.0,
+                            None => {}
                         }
                     } else {
                         x += self.block(k - 1, oi)[q];
@@ -508,6 +670,152 @@ mod tests {
         assert!(scale > 1e-3);
         assert!(mirror <= 1e-14 * scale.max(1.0), "{mirror}");
         assert!(inversion <= 1e-14 * scale.max(1.0), "{inversion}");
+    }
+
+    #[test]
+    fn plain_coefficients_settle_at_the_static_response_and_the_split_ones_decay() {
+        // M = 4: the smallest gap of the q ≠ 0 modes is wide, so the step response settles by t = 120.
+        let lat = lattice(4);
+        let (dt, t_c) = (0.2, 120.0);
+        let plain =
+            ThkKernel2d::numeric(&lat, Side::Top, dt, t_c, KernelForm::Velocity).expect("plain");
+        let split = ThkKernel2d::numeric_split(&lat, Side::Top, dt, t_c).expect("split");
+        let s_inf = static_response(&lat.half_lattice(Side::Top).expect("half")).expect("static");
+        let last = plain.lags() - 1;
+        let (mut plain_tail, mut split_tail, mut split_head, mut s_scale) =
+            (0.0_f64, 0.0_f64, 0.0_f64, 0.0_f64);
+        for (oi, &j) in plain.offsets.iter().enumerate() {
+            let g = j.rem_euclid(4) as usize;
+            for q in 0..4 {
+                s_scale = s_scale.max(s_inf[4 * g + q].abs());
+                if j != 0 {
+                    // Plain B_{K,j} ≈ −S_∞,j: does not decay.
+                    plain_tail = plain_tail.max(plain.block(last, oi)[q].abs());
+                }
+                for k in last - 50..=last {
+                    split_tail = split_tail.max(split.block(k, oi)[q].abs());
+                }
+                for k in 0..50 {
+                    split_head = split_head.max(split.block(k, oi)[q].abs());
+                }
+                // And the split kernel's dynamic part is the plain one minus its static limit.
+                let d = split.block(last, oi)[q];
+                let b = plain.block(last, oi)[q];
+                let id = if j == 0 && (q == 0 || q == 3) {
+                    1.0
+                } else {
+                    0.0
+                };
+                assert!((d - (b - id + s_inf[4 * g + q])).abs() < 1e-14);
+            }
+        }
+        println!(
+            "M = 4, t = {t_c}: max |S_∞| = {s_scale:.3e}; plain |B_K,j≠0| = {plain_tail:.3e}; split |D| over the \
+             first 10 and last 10 time units: {split_head:.3e}, {split_tail:.3e}"
+        );
+        assert!(plain_tail > 0.5 * s_scale.min(0.1), "{plain_tail}");
+        assert!(
+            split_tail < 5e-2 * split_head,
+            "{split_tail} vs {split_head}"
+        );
+        assert!(split_tail < 0.1 * plain_tail);
+        // Same convolution as the plain kernel up to lag K (the effective kernels differ only at K + 1).
+        let (ep, es) = (
+            plain.effective_displacement(),
+            split.effective_displacement(),
+        );
+        let no = plain.n_offsets();
+        let mut err = 0.0_f64;
+        for i in 0..(last + 1) * no * 4 {
+            err = err.max((ep[i] - es[i]).abs());
+        }
+        assert!(err < 1e-13, "{err}");
+        let g = split.uniform_gain();
+        assert!((g[0] - 1.0).abs() < 1e-12 && (g[3] - 1.0).abs() < 1e-12);
+        assert!(g[1].abs() < 1e-12 && g[2].abs() < 1e-12);
+    }
+
+    #[test]
+    fn split_truncation_lumps_far_offsets_and_keeps_gain_and_symmetry() {
+        let m = 12;
+        let lat = lattice(m);
+        let full = ThkKernel2d::numeric_split(&lat, Side::Top, 0.1, 6.0).expect("split");
+        full.validate().expect("valid");
+        for jn in [0, 1, 3] {
+            // Dropping the far offsets of a static-split kernel loses static gain: refused.
+            let dropped = full.truncated_with(None, Some(jn), false).expect("drop");
+            let e = dropped.validate().expect_err("gain lost");
+            assert!(matches!(e, BridgeError::UnstableKernel { .. }), "{e}");
+            let k = full.truncated(Some(3.0), Some(jn)).expect("lumped");
+            k.validate().expect("lumped kernel keeps its gain");
+            assert_eq!(k.n_offsets(), 2 * jn + 2);
+            // Per lag, Σ_j over the kept offsets = Σ_j over all (the q = 0 response is exact).
+            for lag in 0..k.lags() {
+                for q in 0..4 {
+                    let a: f64 = (0..k.n_offsets()).map(|oi| k.block(lag, oi)[q]).sum();
+                    let b: f64 = (0..full.n_offsets()).map(|oi| full.block(lag, oi)[q]).sum();
+                    assert!((a - b).abs() < 1e-14, "J = {jn}, lag {lag}: {a} vs {b}");
+                }
+            }
+            // Mirror symmetry survives: offset j ↔ −1−j, θ → PθP.
+            let g = k.static_map.as_ref().expect("static map");
+            for (oi, &j) in k.offsets.iter().enumerate() {
+                let mi = k
+                    .offsets
+                    .iter()
+                    .position(|&o| o == -1 - j)
+                    .expect("mirror offset");
+                let (a, b) = (&g[4 * oi..4 * oi + 4], &g[4 * mi..4 * mi + 4]);
+                assert!((a[0] - b[0]).abs() < 1e-14 && (a[3] - b[3]).abs() < 1e-14);
+                assert!((a[1] + b[1]).abs() < 1e-14 && (a[2] + b[2]).abs() < 1e-14);
+            }
+            // A uniform translation leaves the ghosts translated once the history is constant.
+            let mut h = ThkHistory2d::new(&k).expect("history");
+            let row: Vec<f64> = (0..2 * m)
+                .map(|i| if i % 2 == 0 { 0.4 } else { -0.9 })
+                .collect();
+            let mut out = vec![0.0; 2 * m];
+            for _ in 0..k.lags() + 2 {
+                h.push(&row).expect("push");
+            }
+            h.ghost_into(&mut out).expect("ghost");
+            let worst = out
+                .iter()
+                .zip(&row)
+                .fold(0.0_f64, |w, (a, b)| w.max((a - b).abs()));
+            assert!(worst < 1e-13, "J = {jn}: {worst}");
+        }
+        // A static map on a displacement kernel, or of the wrong length, is refused.
+        let mut bad = full.clone();
+        bad.static_map.as_mut().expect("map").pop();
+        assert!(matches!(bad.validate(), Err(BridgeError::Invalid { .. })));
+        let mut bad = full.clone();
+        bad.form = KernelForm::Displacement;
+        assert!(matches!(bad.validate(), Err(BridgeError::Invalid { .. })));
+        // Its dense form is the displacement form of the effective kernel: same ghost rows.
+        let k = full.truncated(Some(2.0), Some(1)).expect("trunc");
+        let dense = k.to_dense();
+        assert_eq!(dense.form, KernelForm::Displacement);
+        dense.validate().expect("dense valid");
+        let n = 2 * m;
+        let hist: Vec<f64> = (0..30 * n)
+            .map(|i| ((i * 37 % 101) as f64 - 50.0) * 1e-3)
+            .collect();
+        let mut h = ThkHistory2d::new(&k).expect("h");
+        let mut g = vec![0.0; n];
+        let mut worst = 0.0_f64;
+        for step in 0..30 {
+            h.push(&hist[step * n..(step + 1) * n]).expect("push");
+            h.ghost_into(&mut g).expect("ghost");
+            let d = dense
+                .convolve_direct(&hist[..(step + 1) * n])
+                .expect("direct");
+            worst = g
+                .iter()
+                .zip(&d)
+                .fold(worst, |w, (a, b)| w.max((a - b).abs()));
+        }
+        assert!(worst < 1e-15, "{worst}");
     }
 
     #[test]
