@@ -7,9 +7,9 @@ use continuum::integrate::ContinuumState;
 use continuum::material2d::{adiabatic_jc_peak, simple_shear};
 use continuum::scni::{gauss, scni, Integration};
 use continuum::{
-    BulkViscosity, Constraint, ElasticPlane, Eos, GaussQuadrature, JohnsonCook, JohnsonCookPlane,
-    Layout, MieGruneisen, ParticleSet, PlaneMaterial, PlaneModel, Region, ShapeError,
-    ShapeFunctions, ShapeOptions, ShapeTable,
+    BulkViscosity, Constraint, ElasticPlane, Eos, Essential, EssentialMethod, GaussQuadrature,
+    JohnsonCook, JohnsonCookPlane, Layout, MieGruneisen, ParticleSet, PlaneMaterial, PlaneModel,
+    Region, ShapeError, ShapeFunctions, ShapeOptions, ShapeTable,
 };
 use serde::Deserialize;
 use std::fmt::Write as _;
@@ -49,6 +49,12 @@ pub struct Scene {
     pub initial: Initial,
     /// Boundary sets and their conditions.
     pub boundary: Vec<Boundary>,
+    /// How `fixed`, `symmetry_*` and `velocity` boundaries are imposed with the non-interpolating RK
+    /// basis: `"transformation"` (mixed transformation method, Chen & Wang 2000: the prescribed
+    /// velocity holds at the boundary particles' positions, Σ_J N_J(x_I) v_J = v̄_I, for any data) or
+    /// `"coefficient"` (on the particles' coefficients, v_I = v̄_I: exact for constant/linear data only).
+    /// Default `transformation`.
+    pub boundary_method: String,
     /// ASB mixture criterion.
     pub asb: Asb,
     /// Output.
@@ -248,6 +254,7 @@ impl Default for Scene {
             time: Time::default(),
             initial: Initial::default(),
             boundary: Vec::new(),
+            boundary_method: "transformation".into(),
             asb: Asb::default(),
             output: Output::default(),
             simple_shear: SimpleShear::default(),
@@ -588,8 +595,8 @@ pub struct Built {
     pub model: PlaneModel,
     /// Shape values at the particles (for u, v at particles).
     pub at_particles: ShapeTable,
-    /// Constraints.
-    pub constraints: Vec<Constraint>,
+    /// Essential conditions, ready to apply.
+    pub bc: Essential,
     /// Region.
     pub region: Region,
 }
@@ -702,10 +709,20 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
             .set_conduction(sc.material.conductivity, sc.material.heat_capacity)
             .map_err(|e| bad(format!("{e}")))?;
     }
+    let method = match sc.boundary_method.as_str() {
+        "transformation" => EssentialMethod::Transformation,
+        "coefficient" => EssentialMethod::Coefficient,
+        k => {
+            return Err(bad(format!(
+                "boundary_method `{k}`: expected `transformation` or `coefficient`"
+            )))
+        }
+    };
+    let bc = Essential::new(&model, &constraints, method).map_err(|e| bad(format!("{e}")))?;
     Ok(Built {
         model,
         at_particles,
-        constraints,
+        bc,
         region,
     })
 }
@@ -799,9 +816,9 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     let t_wall = Instant::now();
     let mut b = build(sc)?;
     let n = b.model.particles().len();
-    let fixed: Vec<usize> = b.constraints.iter().map(|c| c.dof).collect();
-    // Mechanical limit, and the explicit conduction limit ρ₀ c h²/(4κ) when conduction is on.
-    let dt_crit = b.model.stable_dt(&fixed).min(b.model.conduction_dt());
+    // Mechanical limit (on the constrained subspace), and the explicit conduction limit ρ₀ c h²/(4κ)
+    // when conduction is on.
+    let dt_crit = b.model.stable_dt(&b.bc).min(b.model.conduction_dt());
     let dt = match &sc.time.dt {
         toml::Value::String(s) if s == "auto" => {
             if !(sc.time.safety > 0.0 && sc.time.safety <= 1.0) {
@@ -837,9 +854,7 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
         s.v_half[2 * i] = sc.initial.velocity[0];
         s.v_half[2 * i + 1] = sc.initial.velocity[1];
     }
-    for c in &b.constraints {
-        s.v_half[c.dof] = c.velocity_at(0.0);
-    }
+    b.bc.impose_velocity(&mut s.v_half, 0.0);
     let ke0 = b.model.kinetic_energy(&s.v_half);
     eprintln!(
         "continuum-run: {n} particles, {} integration points ({}), dt {dt:.4e} s (stable {dt_crit:.4e}), {steps} steps",
@@ -854,7 +869,7 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     let progress = (steps / 10).max(1);
     for k in 0..steps {
         b.model
-            .step(&mut s, dt, t, k, &b.constraints)
+            .step(&mut s, dt, t, k, &b.bc)
             .map_err(|e| failed(format!("{e}")))?;
         t = (k + 1) as f64 * dt;
         // ASB: first flagged integration point.
@@ -1047,7 +1062,7 @@ fn bench_one(
     .map_err(|e| bad(e.to_string()))?;
     let n = p.len();
     let t_dt0 = t0.elapsed().as_secs_f64();
-    let dt_crit = m.stable_dt(&[]);
+    let dt_crit = m.stable_dt(&Essential::none());
     let t_dt = t0.elapsed().as_secs_f64() - t_dt0;
     eprintln!("  setup phases: particles + shape table {t_shape:.2} s, model {:.2} s, stable dt {t_dt:.2} s", t_dt0 - t_shape);
     let steps = (t_end / (0.5 * dt_crit)).ceil() as usize;
@@ -1066,7 +1081,7 @@ fn bench_one(
     let setup = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     for k in 0..steps {
-        m.step(&mut s, dt, k as f64 * dt, k as u64, &[])
+        m.step(&mut s, dt, k as f64 * dt, k as u64, &Essential::none())
             .map_err(|e| failed(e.to_string()))?;
     }
     let stepping = t1.elapsed().as_secs_f64();

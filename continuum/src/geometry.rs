@@ -36,6 +36,20 @@ pub enum GeometryError {
         /// Distance tolerance (length).
         tol: f64,
     },
+    /// A refined zone is invalid.
+    #[error("refine zone {zone} (min {min:?}, max {max:?}, spacing {spacing}): {why}")]
+    Refine {
+        /// Zone index (0-based, in the order given).
+        zone: usize,
+        /// Lower corner (length).
+        min: [f64; 2],
+        /// Upper corner (length).
+        max: [f64; 2],
+        /// Its spacing (length).
+        spacing: f64,
+        /// What is wrong.
+        why: String,
+    },
     /// A layout parameter is out of range.
     #[error("particle layout: `{name}` {why}, got {value}")]
     Layout {
@@ -190,6 +204,27 @@ pub struct Layout {
     pub seed: u64,
 }
 
+/// A refined zone of a graded layout: the axis-aligned rectangle [min, max] filled with its own grid of
+/// spacing `spacing` (length), anchored at `min`; particles there get support = support_factor ×
+/// `spacing`. Zones listed later take precedence where they overlap earlier ones (nest a finer zone
+/// after the zone it sits in).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RefineZone {
+    /// Lower corner (length).
+    pub min: [f64; 2],
+    /// Upper corner (length).
+    pub max: [f64; 2],
+    /// Particle spacing inside the zone (length).
+    pub spacing: f64,
+}
+
+/// Distance from `p` to the closed rectangle [min, max] (0 inside).
+fn rect_distance(p: [f64; 2], min: [f64; 2], max: [f64; 2]) -> f64 {
+    let dx = (min[0] - p[0]).max(0.0).max(p[0] - max[0]);
+    let dy = (min[1] - p[1]).max(0.0).max(p[1] - max[1]);
+    (dx * dx + dy * dy).sqrt()
+}
+
 /// SplitMix64 uniform in [0, 1).
 fn splitmix(state: &mut u64) -> f64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -204,8 +239,23 @@ impl ParticleSet {
     /// Particles on a square grid of spacing h anchored at the region's bounding-box minimum, kept when
     /// inside or within 1e-9 h of the boundary. Particles within 1e-9 h of the boundary stay put; the
     /// others move by ±jitter·h per axis (a move that would leave the region, or come closer than
-    /// 0.05 h to the boundary, is not made).
+    /// 0.05 h to the boundary, is not made). Uniform: [`ParticleSet::on_region_refined`] with no zone.
     pub fn on_region(region: &Region, layout: &Layout) -> Result<Self, GeometryError> {
+        Self::on_region_refined(region, layout, &[])
+    }
+
+    /// A graded layout: the uniform grid of `layout.spacing` outside the refined `zones`, and inside
+    /// each zone its own grid of the zone's spacing h_z, anchored at the zone's `min` (the zone's extent
+    /// must be a whole number of h_z on both axes, so its edges carry particles). Support =
+    /// support_factor × the particle's own (local) spacing. A grid point of one level (the base grid,
+    /// or zone k) is dropped when it lies within ½ h_j of a later zone j (later zones take
+    /// precedence), so particles of different levels stay ≥ ½ h_j apart. Jitter is ±jitter × the local
+    /// spacing. Each zone must lie inside the region's bounding box and contain at least one particle.
+    pub fn on_region_refined(
+        region: &Region,
+        layout: &Layout,
+        zones: &[RefineZone],
+    ) -> Result<Self, GeometryError> {
         let h = layout.spacing;
         if !(h.is_finite() && h > 0.0) {
             return Err(GeometryError::Layout {
@@ -229,32 +279,109 @@ impl ParticleSet {
             });
         }
         let (lo, hi) = region.bbox();
-        let nx = ((hi[0] - lo[0]) / h + 1e-9).floor() as usize;
-        let ny = ((hi[1] - lo[1]) / h + 1e-9).floor() as usize;
-        let tol = 1e-9 * h;
+        let zerr = |k: usize, z: &RefineZone, why: String| GeometryError::Refine {
+            zone: k,
+            min: z.min,
+            max: z.max,
+            spacing: z.spacing,
+            why,
+        };
+        // Levels: (lower corner, upper corner, spacing, counts per axis); level 0 = base grid.
+        let mut levels: Vec<([f64; 2], [f64; 2], f64, [usize; 2])> = vec![(
+            lo,
+            hi,
+            h,
+            [
+                ((hi[0] - lo[0]) / h + 1e-9).floor() as usize,
+                ((hi[1] - lo[1]) / h + 1e-9).floor() as usize,
+            ],
+        )];
+        for (k, z) in zones.iter().enumerate() {
+            let hz = z.spacing;
+            if !(hz.is_finite() && hz > 0.0) {
+                return Err(zerr(k, z, "spacing must be positive and finite".into()));
+            }
+            if z.min.iter().chain(&z.max).any(|v| !v.is_finite())
+                || !(z.min[0] < z.max[0] && z.min[1] < z.max[1])
+            {
+                return Err(zerr(
+                    k,
+                    z,
+                    "needs finite corners with min < max on both axes".into(),
+                ));
+            }
+            let tol = 1e-9 * h.max(hz);
+            if z.min[0] < lo[0] - tol
+                || z.min[1] < lo[1] - tol
+                || z.max[0] > hi[0] + tol
+                || z.max[1] > hi[1] + tol
+            {
+                return Err(zerr(
+                    k,
+                    z,
+                    format!("lies outside the region (bounding box {lo:?} to {hi:?})"),
+                ));
+            }
+            let mut n = [0usize; 2];
+            for a in 0..2 {
+                let r = (z.max[a] - z.min[a]) / hz;
+                if (r - r.round()).abs() > 1e-9 * r.max(1.0) {
+                    return Err(zerr(
+                        k,
+                        z,
+                        format!(
+                            "extent {} along axis {a} is not a whole number of spacings ({r})",
+                            z.max[a] - z.min[a]
+                        ),
+                    ));
+                }
+                n[a] = r.round() as usize;
+            }
+            levels.push((z.min, z.max, hz, n));
+        }
         let mut rng = layout.seed ^ 0x5DEE_CE66_D1CE_4E5B;
         let mut x = Vec::new();
-        for j in 0..=ny {
-            for i in 0..=nx {
-                let p = [lo[0] + i as f64 * h, lo[1] + j as f64 * h];
-                if !region.contains(p, tol) {
-                    continue;
-                }
-                let (u, v) = (splitmix(&mut rng), splitmix(&mut rng));
-                let mut q = p;
-                if layout.jitter > 0.0 && region.boundary_distance(p) > tol {
-                    let cand = [
-                        p[0] + layout.jitter * h * (2.0 * u - 1.0),
-                        p[1] + layout.jitter * h * (2.0 * v - 1.0),
-                    ];
-                    if region.contains_strict(cand) && region.boundary_distance(cand) > 0.05 * h {
-                        q = cand;
+        let mut support = Vec::new();
+        for (l, &(min, _, s, n)) in levels.iter().enumerate() {
+            let tol = 1e-9 * s;
+            let before = x.len();
+            for j in 0..=n[1] {
+                for i in 0..=n[0] {
+                    let p = [min[0] + i as f64 * s, min[1] + j as f64 * s];
+                    if !region.contains(p, tol) {
+                        continue;
                     }
+                    if levels[l + 1..]
+                        .iter()
+                        .any(|&(zmin, zmax, hz, _)| rect_distance(p, zmin, zmax) < 0.5 * hz)
+                    {
+                        continue;
+                    }
+                    let (u, v) = (splitmix(&mut rng), splitmix(&mut rng));
+                    let mut q = p;
+                    if layout.jitter > 0.0 && region.boundary_distance(p) > tol {
+                        let cand = [
+                            p[0] + layout.jitter * s * (2.0 * u - 1.0),
+                            p[1] + layout.jitter * s * (2.0 * v - 1.0),
+                        ];
+                        if region.contains_strict(cand) && region.boundary_distance(cand) > 0.05 * s
+                        {
+                            q = cand;
+                        }
+                    }
+                    x.extend_from_slice(&q);
+                    support.extend_from_slice(&[layout.support_factor * s; 2]);
                 }
-                x.extend_from_slice(&q);
+            }
+            if l > 0 && x.len() == before {
+                let z = &zones[l - 1];
+                return Err(zerr(
+                    l - 1,
+                    z,
+                    "holds no particle (outside the region, or covered by later zones)".into(),
+                ));
             }
         }
-        let support = vec![layout.support_factor * h; x.len()];
         ParticleSet::new(2, x, support).map_err(|_| GeometryError::Layout {
             name: "spacing",
             why: "gives no particle inside the region",
@@ -314,6 +441,102 @@ mod tests {
         )
         .expect("valid");
         assert_eq!(p.len(), 81 - 1); // the hole's centre (1.5, 1.5) is the only grid point dropped
+    }
+
+    #[test]
+    fn graded_layout_has_local_supports_and_bad_zones_are_errors() {
+        let r = Region::rectangle([0.0, 0.0], [1.0, 1.0]).expect("valid");
+        let lay = Layout {
+            spacing: 0.25,
+            support_factor: 2.0,
+            jitter: 0.0,
+            seed: 1,
+        };
+        let zone = RefineZone {
+            min: [0.5, 0.5],
+            max: [1.0, 1.0],
+            spacing: 0.125,
+        };
+        let p = ParticleSet::on_region_refined(&r, &lay, &[zone]).expect("graded");
+        // Base 5×5 minus the 9 points within ½·0.125 of the zone, plus the zone's 5×5.
+        assert_eq!(p.len(), 25 - 9 + 25);
+        for i in 0..p.len() {
+            let x = p.position(i);
+            let inside = x[0] >= 0.5 - 1e-12 && x[1] >= 0.5 - 1e-12;
+            let want = if inside { 0.25 } else { 0.5 };
+            assert_eq!(p.support_of(i), &[want, want], "particle {i} at {x:?}");
+        }
+        for (bad, what) in [
+            (
+                RefineZone {
+                    spacing: 0.0,
+                    ..zone
+                },
+                "spacing must be positive",
+            ),
+            (
+                RefineZone {
+                    spacing: -0.1,
+                    ..zone
+                },
+                "spacing must be positive",
+            ),
+            (
+                RefineZone {
+                    min: [1.5, 0.0],
+                    max: [2.0, 0.5],
+                    ..zone
+                },
+                "outside the region",
+            ),
+            (
+                RefineZone {
+                    min: [0.5, 0.5],
+                    max: [1.0, 1.0],
+                    spacing: 0.3,
+                },
+                "whole number of spacings",
+            ),
+            (
+                RefineZone {
+                    min: [0.5, 0.5],
+                    max: [0.5, 1.0],
+                    ..zone
+                },
+                "min < max",
+            ),
+        ] {
+            let e = ParticleSet::on_region_refined(&r, &lay, &[zone, bad]).expect_err("bad zone");
+            let msg = e.to_string();
+            assert!(
+                matches!(e, GeometryError::Refine { zone: 1, .. }) && msg.contains(what),
+                "{msg}"
+            );
+            assert!(!msg.contains('\n'));
+        }
+        // A zone in a hole of the region holds no particle.
+        let holed = Region::new(
+            r.outer.clone(),
+            vec![vec![
+                [0.2, 0.2],
+                [0.8, 0.2],
+                [0.8, 0.8],
+                [0.2, 0.8],
+                [0.2, 0.2],
+            ]],
+        )
+        .expect("valid");
+        let e = ParticleSet::on_region_refined(
+            &holed,
+            &lay,
+            &[RefineZone {
+                min: [0.3, 0.3],
+                max: [0.7, 0.7],
+                spacing: 0.1,
+            }],
+        )
+        .expect_err("zone in the hole");
+        assert!(e.to_string().contains("holds no particle"), "{e}");
     }
 
     #[test]

@@ -15,6 +15,7 @@
 //! No I/O, no global state; every floating-point reduction runs in a fixed order (DESIGN §9).
 #![deny(missing_docs)]
 
+pub mod essential;
 pub mod geometry;
 pub mod integrate;
 pub mod kernel;
@@ -30,7 +31,8 @@ mod table;
 #[cfg(test)]
 mod testutil;
 
-pub use geometry::{GeometryError, Layout, Region};
+pub use essential::{Essential, EssentialError, EssentialMethod};
+pub use geometry::{GeometryError, Layout, RefineZone, Region};
 pub use integrate::{ContinuumState, ExplicitModel};
 pub use kernel::RkKernel;
 pub use material::{LinearElastic1d, Material1d, MaterialError};

@@ -1,5 +1,6 @@
 //! The 2D plane-strain RKPM solid, total Lagrangian, explicit central difference.
 
+use crate::essential::Essential;
 use crate::integrate::ContinuumState;
 use crate::material2d::{det, piola_from_cauchy, PlaneMaterial, PointState};
 use crate::particles::ParticleSet;
@@ -98,9 +99,11 @@ const CHUNK: usize = 1024;
 ///
 /// The stress update runs in parallel over fixed chunks of integration points (each point independent);
 /// the force gather runs in parallel over particles, each particle summing its entries in ascending
-/// point order: bytes do not depend on the thread count. Essential conditions are imposed on the
-/// coefficients of the constrained particles (exact for constant and linear boundary data, which RK
-/// reproduces; not the full transformation method).
+/// point order: bytes do not depend on the thread count. Essential conditions are imposed by an
+/// [`Essential`]: by default the mixed transformation method (Chen & Wang 2000), which makes the
+/// prescribed velocity hold at the constrained particles' positions for any boundary data (see
+/// [`crate::essential`]); the coefficient method (exact for constant/linear data only) is kept for
+/// comparison.
 #[derive(Debug, Clone)]
 pub struct PlaneModel {
     particles: ParticleSet,
@@ -472,16 +475,32 @@ impl PlaneModel {
     /// by Sturm bisection every 10 steps, stopped when it changes by ≤ 1e-7 relative over 10 steps (at
     /// most 3 000 steps). Like power iteration the Ritz value approaches ω²_max from below, but the
     /// clustered top of the spectrum costs ~√ the iterations (the power iteration this replaces needed
-    /// ~10⁴ operator applications at 20 000 particles). `constrained` dofs are held at zero.
-    pub fn stable_dt(&mut self, constrained: &[usize]) -> f64 {
+    /// ~10⁴ operator applications at 20 000 particles). The operator is restricted to the homogeneous
+    /// constraints of `bc` (coefficient method: constrained dofs held at zero; transformation: the
+    /// M-orthogonal projection onto C v = 0, Q M^{-½}KM^{-½} Q with Q = I − M^{-½}CᵀS⁻¹CM^{-½}).
+    pub fn stable_dt(&mut self, bc: &Essential) -> f64 {
         let n = 2 * self.particles.len();
         let sqm: Vec<f64> = (0..n).map(|k| self.mass[k / 2].sqrt()).collect();
         let mut fixed = vec![false; n];
-        for &c in constrained {
-            if c < n {
-                fixed[c] = true;
+        let coefficient = bc.method() == crate::essential::EssentialMethod::Coefficient;
+        if coefficient {
+            for c in bc.dofs() {
+                if c < n {
+                    fixed[c] = true;
+                }
             }
         }
+        let transform = !coefficient && !bc.constraints().is_empty();
+        // q ↦ Q q through v = M^{-½} q.
+        let project = |q: &mut [f64]| {
+            if transform {
+                let mut v: Vec<f64> = q.iter().zip(&sqm).map(|(a, m)| a / m).collect();
+                bc.project_homogeneous(&mut v);
+                for k in 0..q.len() {
+                    q[k] = v[k] * sqm[k];
+                }
+            }
+        };
         let mut q: Vec<f64> = (0..n)
             .map(|k| {
                 let i = k / 2;
@@ -495,6 +514,7 @@ impl PlaneModel {
                 }
             })
             .collect();
+        project(&mut q);
         let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
         let nq = norm(&q);
         if nq == 0.0 {
@@ -515,6 +535,7 @@ impl PlaneModel {
             for k in 0..n {
                 w[k] = if fixed[k] { 0.0 } else { w[k] / sqm[k] };
             }
+            project(&mut w);
             let a: f64 = q.iter().zip(&w).map(|(x, y)| x * y).sum();
             let b_prev = beta.last().copied().unwrap_or(0.0);
             for k in 0..n {
@@ -583,15 +604,16 @@ impl PlaneModel {
             .sum()
     }
 
-    /// One central-difference step from t_n = `t`: a_n = M⁻¹(f_int(d_n) + f_ext), constrained dofs get
-    /// a_n = (v̄(t_n + ½Δt) − v_{n−½})/Δt, then v_{n+½}, d_{n+1}.
+    /// One central-difference step from t_n = `t`: a_n = M⁻¹(f_int(d_n) + f_ext), corrected by `bc`
+    /// ([`Essential::apply`]) so that v_{n+½} meets the prescribed velocity at t_n + ½Δt, then
+    /// v_{n+½}, d_{n+1}.
     pub fn step(
         &mut self,
         s: &mut ContinuumState,
         dt: f64,
         t: f64,
         step: u64,
-        constraints: &[Constraint],
+        bc: &Essential,
     ) -> Result<(), PlaneError> {
         let mut a = std::mem::take(&mut s.a);
         let r = self.internal_force(&s.d, dt, step, &mut a);
@@ -602,9 +624,7 @@ impl PlaneModel {
         for (k, ak) in a.iter_mut().enumerate() {
             *ak /= self.mass[k / 2];
         }
-        for c in constraints {
-            a[c.dof] = (c.velocity_at(t + 0.5 * dt) - s.v_half[c.dof]) / dt;
-        }
+        bc.apply(&mut a, &s.v_half, t + 0.5 * dt, dt);
         s.a = a;
         crate::integrate::advance(s, dt);
         self.conduct(dt);

@@ -48,7 +48,8 @@ pub struct Integration {
 
 /// Builds SCNI (Chen, Wu, Yoon & You 2001) with nodal smoothing cells made of background sub-cells.
 ///
-/// The bounding box is cut into square sub-cells of side h_s = spacing / `subcells`; a sub-cell whose
+/// The bounding box is cut into square sub-cells of side h_s = spacing / `subcells` (for a graded layout
+/// pass the finest spacing); a sub-cell whose
 /// centre is inside the region belongs to the nearest particle (ties: the lower index). The smoothing cell
 /// Ω_L of particle L is the union of its sub-cells — the cells partition the (staircase) domain and are
 /// conforming — and the smoothed gradient is the boundary integral
@@ -114,18 +115,34 @@ pub fn scni(
                         return NONE;
                     }
                     let (a, b) = bucket_of(&c);
+                    let (a, b) = (a as isize, b as isize);
                     let mut best = (f64::INFINITY, NONE);
-                    for bj in b.saturating_sub(2)..=(b + 2).min(by - 1) {
-                        for bi in a.saturating_sub(2)..=(a + 2).min(bx - 1) {
-                            let k = bi + bx * bj;
-                            for &p in &bitems[bstart[k]..bstart[k + 1]] {
-                                let x = particles.position(p as usize);
-                                let d2 = (x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2);
-                                if d2 < best.0 || (d2 == best.0 && p < best.1) {
-                                    best = (d2, p);
+                    // Rings of buckets around the centre's bucket, outwards (graded layouts can have
+                    // their nearest particle several buckets away); ring r + 1 is at least r buckets
+                    // away, so stop once the best distance is below that.
+                    let rmax = bx.max(by) as isize;
+                    let mut r = 0isize;
+                    loop {
+                        for bj in (b - r).max(0)..=(b + r).min(by as isize - 1) {
+                            for bi in (a - r).max(0)..=(a + r).min(bx as isize - 1) {
+                                if (bi - a).abs().max((bj - b).abs()) != r {
+                                    continue;
+                                }
+                                let k = bi as usize + bx * bj as usize;
+                                for &p in &bitems[bstart[k]..bstart[k + 1]] {
+                                    let x = particles.position(p as usize);
+                                    let d2 = (x[0] - c[0]).powi(2) + (x[1] - c[1]).powi(2);
+                                    if d2 < best.0 || (d2 == best.0 && p < best.1) {
+                                        best = (d2, p);
+                                    }
                                 }
                             }
                         }
+                        let reach = r as f64 * spacing;
+                        if (best.1 != NONE && best.0 < reach * reach) || r >= rmax {
+                            break;
+                        }
+                        r += 1;
                     }
                     best.1
                 })

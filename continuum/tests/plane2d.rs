@@ -5,8 +5,8 @@
 use continuum::integrate::ContinuumState;
 use continuum::scni::{gauss, scni, Integration};
 use continuum::{
-    ElasticPlane, GaussQuadrature, Layout, ParticleSet, PlaneMaterial, PlaneModel, Region,
-    ShapeFunctions, ShapeOptions,
+    ElasticPlane, Essential, GaussQuadrature, Layout, ParticleSet, PlaneMaterial, PlaneModel,
+    RefineZone, Region, ShapeFunctions, ShapeOptions,
 };
 use nalgebra::{DMatrix, DVector};
 
@@ -66,6 +66,11 @@ fn patch(jitter: f64, order: usize) -> Patch {
     .expect("particles");
     let int = integration(&p, &r, h, order);
     let bnd = boundary_rule(&int, l, h, order);
+    patch_on(p, &r, int, &bnd, h)
+}
+
+/// The patch test on given particles, integration and boundary rule (boundary particles = those on ∂Ω).
+fn patch_on(p: ParticleSet, r: &Region, int: Integration, bnd: &[[f64; 4]], h: f64) -> Patch {
     let mat = ElasticPlane::new(E, NU, false).expect("mat");
     let mut m = PlaneModel::new(
         p.clone(),
@@ -148,6 +153,64 @@ fn patch(jitter: f64, order: usize) -> Patch {
     Patch { disp, stress }
 }
 
+/// Graded layout: base h = 0.1 on [0,1]², a zone of h = 0.05 inside, a zone of h = 0.025 nested in
+/// it, and a zone of h = 1/30 on the right edge; SCNI sub-cells from the finest spacing.
+#[test]
+fn linear_patch_test_scni_on_a_graded_layout() {
+    let r = Region::rectangle([0.0, 0.0], [1.0, 1.0]).expect("region");
+    let zones = [
+        RefineZone {
+            min: [0.2, 0.2],
+            max: [0.6, 0.7],
+            spacing: 0.05,
+        },
+        RefineZone {
+            min: [0.3, 0.3],
+            max: [0.45, 0.5],
+            spacing: 0.025,
+        },
+        RefineZone {
+            min: [0.8, 0.0],
+            max: [1.0, 0.4],
+            spacing: 0.1 / 3.0,
+        },
+    ];
+    println!("linear patch test on a graded layout, [0,1]², base h 0.1, zones {zones:?}");
+    for jitter in [0.0, 0.2] {
+        let p = ParticleSet::on_region_refined(
+            &r,
+            &Layout {
+                spacing: 0.1,
+                support_factor: 2.0,
+                jitter,
+                seed: 5,
+            },
+            &zones,
+        )
+        .expect("graded particles");
+        let n = p.len();
+        let (smin, smax) = p
+            .support
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &s| (a.min(s), b.max(s)));
+        let int = scni(&p, &r, 0.025, 4, &ShapeOptions::default()).expect("scni");
+        let bnd = int.boundary.clone();
+        let res = patch_on(p, &r, int, &bnd, 0.025);
+        println!(
+            "  SCNI jitter {jitter}: {n} particles, supports {smin:.4}–{smax:.4}, max rel coefficient error {:.3e}, max rel stress error {:.3e}",
+            res.disp, res.stress
+        );
+        assert!(n > 121 + 100, "zones must add particles: {n}");
+        assert!((smin - 0.05).abs() < 1e-12 && (smax - 0.2).abs() < 1e-12);
+        assert!(
+            res.disp <= 1e-10 && res.stress <= 1e-10,
+            "graded jitter {jitter}: {} {}",
+            res.disp,
+            res.stress
+        );
+    }
+}
+
 #[test]
 fn linear_patch_test_scni_regular_and_jittered_and_gauss_orders() {
     println!("linear patch test, [0,1]², h = 0.1, support 2h, boundary particles prescribed + consistent traction");
@@ -204,7 +267,7 @@ fn plane_wave_error(h: f64, order: usize) -> (usize, f64) {
     .expect("model");
     let g = |x: f64| (-x * x / 2.0).exp();
     let n = p.len();
-    let dt_crit = m.stable_dt(&[]);
+    let dt_crit = m.stable_dt(&Essential::none());
     let steps = (t_end / (0.5 * dt_crit)).ceil() as usize;
     let dt = t_end / steps as f64;
     let mut d = vec![0.0; 2 * n];
@@ -223,7 +286,7 @@ fn plane_wave_error(h: f64, order: usize) -> (usize, f64) {
         s.v_half[k] = -0.5 * dt * a0[k] / m.lumped_mass()[k / 2];
     }
     for k in 0..steps {
-        m.step(&mut s, dt, k as f64 * dt, k as u64, &[])
+        m.step(&mut s, dt, k as f64 * dt, k as u64, &Essential::none())
             .expect("step");
     }
     // L2 error of u_x on a fixed evaluation rule (Gauss 4×4 on cells of 0.1), relative.
@@ -299,7 +362,7 @@ fn elastic_energy_is_conserved_over_10000_steps_scni() {
     )
     .expect("model");
     let n = p.len();
-    let dt = 0.9 * m.stable_dt(&[]);
+    let dt = 0.9 * m.stable_dt(&Essential::none());
     let mut d = vec![0.0; 2 * n];
     for i in 0..n {
         let x = p.position(i);
@@ -321,7 +384,8 @@ fn elastic_energy_is_conserved_over_10000_steps_scni() {
     let (mut h0, mut drift, mut ke_max) = (f64::NAN, 0.0f64, 0.0f64);
     for k in 0..steps {
         let d_n = s.d.clone();
-        m.step(&mut s, dt, k as f64 * dt, k, &[]).expect("step");
+        m.step(&mut s, dt, k as f64 * dt, k, &Essential::none())
+            .expect("step");
         m.stiffness_apply(&s.d, &mut kd);
         let ke = m.kinetic_energy(&s.v_half);
         let pe = 0.5 * d_n.iter().zip(&kd).map(|(a, b)| a * b).sum::<f64>();
