@@ -7,5 +7,5 @@
 mod hex_strip;
 
 fn main() {
-    print!("{}", hex_strip::table());
+    print!("{}", hex_strip::table().0);
 }

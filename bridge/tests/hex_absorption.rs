@@ -47,8 +47,30 @@ fn full_kernels_reproduce_the_all_atom_reference() {
 
 #[test]
 fn spurious_energy_table() {
-    let t = table();
+    let (t, split, plain) = table();
     print!("{t}");
-    // Every truncated velocity-form boundary stays bounded (no row above the fixed-ghost value × 2).
-    assert!(t.lines().count() >= 8);
+    let at = |cells: &[Cell], j: Option<usize>, tc: Option<f64>| {
+        cells
+            .iter()
+            .find(|c| c.j == j && c.t_c == tc)
+            .map(|c| c.spurious)
+            .expect("cell")
+    };
+    // Every static-split truncation stays bounded: no cell holds more energy than the initial state (the
+    // plain form at t_c = 5 does: 1.27 E0).
+    for c in &split {
+        assert!(
+            c.energy_left < 1.0,
+            "J {:?} t_c {:?}: {}",
+            c.j,
+            c.t_c,
+            c.energy_left
+        );
+    }
+    // Moderate truncations reach 1e-2 with the static-split kernel; the plain one stays far above.
+    assert!(at(&split, None, Some(40.0)) <= 1e-2);
+    assert!(at(&split, Some(8), Some(40.0)) <= 1e-2);
+    assert!(at(&split, None, Some(40.0)) * 10.0 < at(&plain, None, Some(40.0)));
+    // Untruncated, both are exact.
+    assert!(at(&split, None, None) <= 1e-8);
 }

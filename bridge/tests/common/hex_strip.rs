@@ -315,21 +315,45 @@ pub fn spurious(strip: &Strip, run: &Run, reference: &(Vec<f64>, Vec<f64>), e0: 
     strip.energy(&du, &dv, 0, strip.rows) / e0
 }
 
-/// The spurious-energy table: rows J ∈ {0, 1, 2, 4, full}, columns t_c ∈ {5, 10, 20, 40, full}; returns the
-/// printed table.
-pub fn table() -> String {
+/// One cell of the spurious-energy table.
+pub struct Cell {
+    /// In-plane neighbours kept (`None` = all M offsets).
+    pub j: Option<usize>,
+    /// Truncation time (`None` = the whole run).
+    pub t_c: Option<f64>,
+    /// Spurious-energy fraction E(u − u_ref)/E0.
+    pub spurious: f64,
+    /// Energy left in the MD rows at T over E0 (reference: about 0.2; growth past 1 would flag instability).
+    pub energy_left: f64,
+    /// THK flops per MD step over force flops.
+    pub flops_ratio: f64,
+    /// THK wall time per MD step over force wall time (medians).
+    pub wall_ratio: f64,
+}
+
+/// The spurious-energy table of the static-split velocity kernels ([`ThkKernel2d::numeric_split`], J
+/// truncation lumped into the nearest pair): rows J ∈ {0, 2, 4, 8, full}, columns
+/// t_c ∈ {5, 10, 20, 40, 80, full}; below it the plain velocity form (G_j = δ_{j0}I) at full J,
+/// t_c = 10 and 40, for comparison. Returns the printed table and the cells (split, then plain).
+pub fn table() -> (String, Vec<Cell>, Vec<Cell>) {
     use std::fmt::Write;
     let steps = (T_END / DT).round() as usize;
     let strip = Strip::new(lattice(), 0, ROWS);
     let u0 = packet(&strip);
     let e0 = strip.energy(&u0, &vec![0.0; u0.len()], 0, ROWS);
     let reference = reference(steps);
-    let (kb, kt) = full_kernels(steps, KernelForm::Velocity);
+    let t_full = steps as f64 * DT;
+    let lat = lattice();
+    let split = (
+        ThkKernel2d::numeric_split(&lat, Side::Bottom, DT, t_full).expect("bottom"),
+        ThkKernel2d::numeric_split(&lat, Side::Top, DT, t_full).expect("top"),
+    );
+    let plain = full_kernels(steps, KernelForm::Velocity);
     let fixed = run(&strip, &u0, steps, None);
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "2D hex strip M = {M}, {ROWS} rows, δt = {DT}, T = {T_END}, velocity form, spurious energy = E(u − u_ref)/E0 \
+        "2D hex strip M = {M}, {ROWS} rows, δt = {DT}, T = {T_END}; spurious energy = E(u − u_ref)/E0 \
          [THK cost per MD step / force cost: flops (wall-time median)]"
     );
     let _ = writeln!(
@@ -339,33 +363,81 @@ pub fn table() -> String {
         spurious(&strip, &fixed, &reference, e0),
         strip.energy(&fixed.u, &fixed.v, 0, ROWS) / e0
     );
-    let tcs: [Option<f64>; 5] = [Some(5.0), Some(10.0), Some(20.0), Some(40.0), None];
-    let js: [Option<usize>; 5] = [Some(0), Some(1), Some(2), Some(4), None];
-    let _ = write!(out, "{:>8}", "J \\ t_c");
-    for tc in tcs {
-        let _ = write!(
-            out,
-            " | {:>26}",
-            tc.map_or("full".into(), |t| format!("{t}"))
-        );
-    }
-    let _ = writeln!(out);
-    for j in js {
-        let _ = write!(out, "{:>8}", j.map_or("full".into(), |j| format!("{j}")));
+    let cell = |k: &(ThkKernel2d, ThkKernel2d), j: Option<usize>, tc: Option<f64>| -> Cell {
+        let b = k.0.truncated(tc, j).expect("trunc");
+        let t = k.1.truncated(tc, j).expect("trunc");
+        let r = run(&strip, &u0, steps, Some((&b, &t)));
+        Cell {
+            j,
+            t_c: tc,
+            spurious: spurious(&strip, &r, &reference, e0),
+            energy_left: strip.energy(&r.u, &r.v, 0, ROWS) / e0,
+            flops_ratio: r.thk_flops as f64 / r.force_flops as f64,
+            wall_ratio: r.thk_seconds / r.force_seconds,
+        }
+    };
+    let tcs: [Option<f64>; 6] = [
+        Some(5.0),
+        Some(10.0),
+        Some(20.0),
+        Some(40.0),
+        Some(80.0),
+        None,
+    ];
+    let js: [Option<usize>; 5] = [Some(0), Some(2), Some(4), Some(8), None];
+    let header = |out: &mut String, title: &str| {
+        let _ = writeln!(out, "{title}");
+        let _ = write!(out, "{:>8}", "J \\ t_c");
         for tc in tcs {
-            let b = kb.truncated(tc, j).expect("trunc");
-            let t = kt.truncated(tc, j).expect("trunc");
-            let r = run(&strip, &u0, steps, Some((&b, &t)));
-            let s = spurious(&strip, &r, &reference, e0);
             let _ = write!(
                 out,
-                " | {:>9.2e} [{:>6.2} ({:>6.2})]",
-                s,
-                r.thk_flops as f64 / r.force_flops as f64,
-                r.thk_seconds / r.force_seconds
+                " | {:>26}",
+                tc.map_or("full".into(), |t| format!("{t}"))
             );
         }
         let _ = writeln!(out);
+    };
+    let row = |out: &mut String, cells: &[Cell]| {
+        let _ = write!(
+            out,
+            "{:>8}",
+            cells[0].j.map_or("full".into(), |j| format!("{j}"))
+        );
+        for c in cells {
+            let _ = write!(
+                out,
+                " | {:>9.2e} [{:>6.2} ({:>6.2})]",
+                c.spurious, c.flops_ratio, c.wall_ratio
+            );
+        }
+        let _ = writeln!(out);
+    };
+    header(
+        &mut out,
+        "static-split velocity form (G_j = S_∞,j; far offsets lumped into the nearest pair):",
+    );
+    let mut split_cells = Vec::new();
+    for j in js {
+        let cells: Vec<Cell> = tcs.iter().map(|&tc| cell(&split, j, tc)).collect();
+        row(&mut out, &cells);
+        split_cells.extend(cells);
     }
-    out
+    let plain_cells: Vec<Cell> = [Some(10.0), Some(40.0)]
+        .iter()
+        .map(|&tc| cell(&plain, None, tc))
+        .collect();
+    let _ = writeln!(
+        out,
+        "plain velocity form (G_j = δ_j0 I), full J, for comparison: t_c = 10: {:.2e}, t_c = 40: {:.2e}",
+        plain_cells[0].spurious, plain_cells[1].spurious
+    );
+    let left = |cells: &[Cell]| cells.iter().fold(0.0_f64, |w, c| w.max(c.energy_left));
+    let _ = writeln!(
+        out,
+        "largest energy left in the MD rows at T (of E0; > 1 means the boundary pumped energy in): \
+         static-split {:.3e}, plain {:.3e}",
+        left(&split_cells),
+        left(&plain_cells)
+    );
+    (out, split_cells, plain_cells)
 }
