@@ -160,30 +160,130 @@ impl NeighborList {
         let rc2 = rc * rc;
         let sd = dim - 1; // slab dimension
         if brute {
+            // Small box: some periodic edge holds fewer than 3 cells, so the forward stencil
+            // would meet one cell under two shifts. Bin the atoms (unsorted) per dimension —
+            // one bin along such edges, `nc` bins along the others — and test every pair of
+            // atoms in the same or adjacent bins (each adjacent bin once), j > i, with the
+            // minimum-image shift `round(Δ/L)` (unique within cutoff + skin since L ≥ 2 rc).
+            // Rows run in fixed blocks in parallel and are concatenated in row order: the same
+            // list for any thread count.
             self.wrap = false;
+            let x = &sys.x;
+            let per = sb.periodic;
+            let mut nb = [1usize; 3];
+            for k in 0..dim {
+                nb[k] = if per[k] && nc[k] < 3 { 1 } else { nc[k] };
+            }
+            let nbin = nb[0] * nb[1] * nb[2];
+            let bin3 = |i: usize| -> [usize; 3] {
+                let mut c = [0usize; 3];
+                for k in 0..dim {
+                    let t = ((x[i * dim + k] - sb.lo[k]) / l[k] * nb[k] as f64).floor();
+                    c[k] = (t.max(0.0) as usize).min(nb[k] - 1);
+                }
+                c
+            };
+            let flat = |c: [usize; 3]| c[0] + nb[0] * (c[1] + nb[1] * c[2]);
+            let mut start = vec![0usize; nbin + 1];
+            let bins: Vec<usize> = (0..n).map(|i| flat(bin3(i))).collect();
+            for &c in &bins {
+                start[c + 1] += 1;
+            }
+            for c in 0..nbin {
+                start[c + 1] += start[c];
+            }
+            let mut members = vec![0usize; n]; // atoms by bin, ascending within a bin
+            let mut fill = start.clone();
+            for (i, &c) in bins.iter().enumerate() {
+                members[fill[c]] = i;
+                fill[c] += 1;
+            }
+            // the distinct bins adjacent to each bin (itself included), ascending
+            let near: Vec<Vec<usize>> = (0..nbin)
+                .map(|c| {
+                    let ci = [c % nb[0], (c / nb[0]) % nb[1], c / (nb[0] * nb[1])];
+                    let mut v = Vec::with_capacity(27);
+                    let r = |k: usize| if k < dim { -1i64..=1 } else { 0..=0 };
+                    for dz in r(2) {
+                        for dy in r(1) {
+                            for dx in r(0) {
+                                let o = [dx, dy, dz];
+                                let mut cj = [0usize; 3];
+                                let mut ok = true;
+                                for k in 0..3 {
+                                    let t = ci[k] as i64 + o[k];
+                                    let m = nb[k] as i64;
+                                    if t < 0 || t >= m {
+                                        if per[k] && k < dim {
+                                            cj[k] = t.rem_euclid(m) as usize;
+                                        } else {
+                                            ok = false;
+                                        }
+                                    } else {
+                                        cj[k] = t as usize;
+                                    }
+                                }
+                                if ok {
+                                    v.push(flat(cj));
+                                }
+                            }
+                        }
+                    }
+                    v.sort_unstable();
+                    v.dedup();
+                    v
+                })
+                .collect();
+            let row = |i: usize, out: &mut Vec<u32>| {
+                for &c in &near[bins[i]] {
+                    for &j in &members[start[c]..start[c + 1]] {
+                        if j <= i {
+                            continue;
+                        }
+                        let mut s = [0i32; 3];
+                        let mut r2 = 0.0;
+                        for k in 0..dim {
+                            let d = x[i * dim + k] - x[j * dim + k];
+                            if per[k] {
+                                s[k] = (d / l[k]).round() as i32;
+                            }
+                            let d = x[i * dim + k] - (x[j * dim + k] + s[k] as f64 * l[k]);
+                            r2 += d * d;
+                        }
+                        if r2 < rc2 {
+                            out.push(((j as u32) << 5) | image_code(s));
+                        }
+                    }
+                }
+            };
+            let nblock = if exec.threads() > 1 {
+                (16 * exec.threads()).min(n.max(1))
+            } else {
+                1
+            };
+            let blocks: Vec<(usize, usize)> = (0..nblock)
+                .map(|b| (b * n / nblock, (b + 1) * n / nblock))
+                .collect();
+            let parts = exec.map(blocks, |(lo, hi)| {
+                let mut neigh = Vec::new();
+                let mut ends = Vec::with_capacity(hi - lo);
+                for i in lo..hi {
+                    row(i, &mut neigh);
+                    ends.push(neigh.len());
+                }
+                (neigh, ends)
+            });
             let mut sl = SlabList {
                 lo: 0,
                 hi: n,
-                offsets: vec![0],
-                neigh: Vec::new(),
+                offsets: Vec::with_capacity(n + 1),
+                neigh: Vec::with_capacity(parts.iter().map(|p| p.0.len()).sum()),
             };
-            for i in 0..n {
-                for j in i + 1..n {
-                    let mut s = [0i32; 3];
-                    let mut r2 = 0.0;
-                    for k in 0..dim {
-                        let d = sys.x[i * dim + k] - sys.x[j * dim + k];
-                        if sb.periodic[k] {
-                            s[k] = (d / l[k]).round() as i32;
-                        }
-                        let d = sys.x[i * dim + k] - (sys.x[j * dim + k] + s[k] as f64 * l[k]);
-                        r2 += d * d;
-                    }
-                    if r2 < rc2 {
-                        sl.neigh.push(((j as u32) << 5) | image_code(s));
-                    }
-                }
-                sl.offsets.push(sl.neigh.len() as u32);
+            sl.offsets.push(0);
+            for (neigh, ends) in parts {
+                let base = sl.neigh.len();
+                sl.offsets.extend(ends.iter().map(|&e| (base + e) as u32));
+                sl.neigh.extend_from_slice(&neigh);
             }
             self.slabs = vec![sl];
         } else {
