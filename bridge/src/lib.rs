@@ -6,7 +6,8 @@
 //!   kernels and the numeric impulse response of a generic half-lattice under velocity Verlet — plus the
 //!   lock-step convolution split ([`thk::ThkHistory`], [`thk::NearField`]).
 //! - [`bessel`]: Bessel functions of the first kind, integer order, for the chain kernels.
-//! - [`ghost`]: coarse (particle) displacement at ghost and boundary atom sites over the MD sub-steps.
+//! - [`ghost`]: coarse (particle) displacement at ghost and boundary atom sites over the MD sub-steps, and the
+//!   2D ghost row (coarse part + THK fine part, [`ghost::GhostRow2d`]).
 //! - [`projection`]: mass-weighted least-squares projection of atomic displacements onto particle coefficients.
 //! - [`overlap`]: atomistic internal force lumped onto the particles whose support touches an atom.
 //! - [`thermal`]: finite-difference heat diffusion over Ω_md and energy-exact velocity rescaling per cell

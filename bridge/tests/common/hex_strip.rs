@@ -48,6 +48,10 @@ pub struct Strip {
     kom: [[f64; 4]; 3],
     /// Stiffness of the same bonds (energy).
     k: [[f64; 4]; 3],
+    /// Displacement of the periodic image one period along +x relative to the atom itself [length]: 0 for
+    /// a periodic displacement field, ε·(M a, 0) for a uniform displacement gradient ε (an affine
+    /// periodic strip).
+    pub wrap: [f64; 2],
 }
 
 /// Bond pattern: (Δi, Δr) of the three bonds each atom owns.
@@ -66,6 +70,7 @@ impl Strip {
             rows,
             kom,
             k,
+            wrap: [0.0; 2],
         }
     }
 
@@ -119,8 +124,12 @@ impl Strip {
                         continue;
                     }
                     let ip = (i as i64 + di).rem_euclid(m as i64) as usize;
+                    let w = (i as i64 + di).div_euclid(m as i64) as f64;
                     let up = ui(rp, ip);
-                    let d = [up[0] - own[0], up[1] - own[1]];
+                    let d = [
+                        up[0] + w * self.wrap[0] - own[0],
+                        up[1] + w * self.wrap[1] - own[1],
+                    ];
                     let kk = &self.kom[b];
                     let f = [kk[0] * d[0] + kk[1] * d[1], kk[2] * d[0] + kk[3] * d[1]];
                     if r >= 0 {
@@ -139,7 +148,7 @@ impl Strip {
     }
 
     /// Energy of the strip: ½ m |v|² + ½ Δuᵀ K Δu over bonds with both atoms in rows `rows_from..rows_to`
-    /// (local) [energy].
+    /// (local) [energy]. Periodic fields only (ignores `wrap`).
     pub fn energy(&self, u: &[f64], v: &[f64], rows_from: usize, rows_to: usize) -> f64 {
         let m = self.lat.atoms_per_row;
         let mut e = 0.0;
