@@ -15,6 +15,7 @@
 use std::path::Path;
 
 use crate::error::AtomisticError;
+use crate::lj_cut::BLOCK;
 use crate::neighbor::{SlabList, SlabOut};
 use crate::Result;
 
@@ -488,32 +489,51 @@ impl Eam {
         let cutsq = self.cutoff * self.cutoff;
         let (xs, _) = x.as_chunks::<D>();
         if nt == 1 {
-            // one table serves both directions: evaluate it once per pair
+            // One table serves both directions: evaluate it once per pair. Per block of
+            // neighbours: distances gathered, the in-cutoff ones compacted into the cache
+            // without a branch, then the table evaluated over them in list order (the same
+            // sums, in the same order, as a pair-by-pair loop).
             let rt = &self.rhor[self.type2rhor[0]][..];
             let offs = &list.offsets[..=list.hi - list.lo];
             cache.offsets.push(0);
+            let mut rsq = [0.0f64; BLOCK];
             for (a, xi) in xs[list.lo..list.hi].iter().enumerate() {
                 let xi = *xi;
                 let mut rhoi = 0.0;
-                for &pk in &list.neigh[offs[a] as usize..offs[a + 1] as usize] {
-                    let j = (pk >> 5) as usize;
-                    let sh = &shifts[(pk & 31) as usize];
-                    let xj = &xs[j];
-                    let mut rsq = 0.0;
-                    for k in 0..D {
-                        let d = xi[k] - (xj[k] + sh[k]);
-                        rsq += d * d;
+                for blk in list.neigh[offs[a] as usize..offs[a + 1] as usize].chunks(BLOCK) {
+                    for (q, &pk) in blk.iter().enumerate() {
+                        let j = (pk >> 5) as usize;
+                        let sh = &shifts[(pk & 31) as usize];
+                        let xj = &xs[j];
+                        let mut r2 = 0.0;
+                        for k in 0..D {
+                            let d = xi[k] - (xj[k] + sh[k]);
+                            r2 += d * d;
+                        }
+                        rsq[q] = r2;
                     }
-                    if rsq < cutsq {
-                        let r = rsq.sqrt();
+                    let base = cache.pk.len();
+                    cache.pk.resize(base + blk.len(), 0);
+                    cache.r.resize(base + blk.len(), 0.0);
+                    let (cpk, cr) = (&mut cache.pk[base..], &mut cache.r[base..]);
+                    let mut n = 0;
+                    for (q, &pk) in blk.iter().enumerate() {
+                        cpk[n] = pk;
+                        cr[n] = rsq[q];
+                        n += (rsq[q] < cutsq) as usize;
+                    }
+                    for r in &mut cr[..n] {
+                        *r = r.sqrt();
+                    }
+                    for (&pk, &r) in cpk[..n].iter().zip(&cr[..n]) {
                         let (m, p) = self.rindex(r);
                         let c = &rt[m];
                         let v = ((c[3] * p + c[4]) * p + c[5]) * p + c[6];
                         rhoi += v;
-                        out.at::<1>(j)[0] += v;
-                        cache.pk.push(pk);
-                        cache.r.push(r);
+                        out.at::<1>((pk >> 5) as usize)[0] += v;
                     }
+                    cache.pk.truncate(base + n);
+                    cache.r.truncate(base + n);
                 }
                 out.at::<1>(list.lo + a)[0] += rhoi;
                 cache.offsets.push(cache.pk.len() as u32);

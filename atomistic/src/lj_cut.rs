@@ -122,6 +122,12 @@ impl LjCut {
     }
 
     /// One atom type: constants hoisted, energy code compiled in only when `E`.
+    ///
+    /// Each atom's neighbours go in blocks of [`BLOCK`]: the separations are gathered into
+    /// small per-component arrays, `fpair` is computed for the whole block with no branch
+    /// (out-of-cutoff pairs get exactly 0; the compiler vectorises this loop), then the forces
+    /// are scattered in list order. Every sum is formed in the same order as a plain
+    /// pair-by-pair loop, so the results are the same bytes.
     #[inline(always)]
     fn slab_1<const D: usize, const E: bool>(
         &self,
@@ -142,33 +148,56 @@ impl LjCut {
         let mut e = 0.0;
         let mut w = 0.0;
         let offs = &list.offsets[..=list.hi - list.lo];
+        let mut del = [[0.0f64; BLOCK]; D];
+        let mut fp = [0.0f64; BLOCK];
+        let mut js = [0usize; BLOCK];
         for (a, xi) in xs[list.lo..list.hi].iter().enumerate() {
             let i = list.lo + a;
             let xi = *xi;
             let mut fi = [0.0; D];
             let nb = &list.neigh[offs[a] as usize..offs[a + 1] as usize];
-            for &p in nb {
-                let j = (p >> 5) as usize;
-                let sh = &shifts[(p & 31) as usize];
-                let xj = &xs[j];
-                let mut del = [0.0; D];
-                let mut rsq = 0.0;
-                for k in 0..D {
-                    del[k] = xi[k] - (xj[k] + sh[k]);
-                    rsq += del[k] * del[k];
+            for blk in nb.chunks(BLOCK) {
+                let m = blk.len();
+                for (q, &p) in blk.iter().enumerate() {
+                    let j = (p >> 5) as usize;
+                    let sh = &shifts[(p & 31) as usize];
+                    let xj = &xs[j];
+                    for k in 0..D {
+                        del[k][q] = xi[k] - (xj[k] + sh[k]);
+                    }
+                    js[q] = j;
                 }
-                if rsq < cutsq {
+                for q in 0..m {
+                    let mut rsq = 0.0;
+                    for k in 0..D {
+                        rsq += del[k][q] * del[k][q];
+                    }
                     let r2inv = 1.0 / rsq;
                     let r6inv = r2inv * r2inv * r2inv;
-                    let fpair = r6inv * (lj1 * r6inv - lj2) * r2inv;
-                    let fj = out.at::<D>(j);
-                    for k in 0..D {
-                        fi[k] += del[k] * fpair;
-                        fj[k] -= del[k] * fpair;
+                    let f = r6inv * (lj1 * r6inv - lj2) * r2inv;
+                    fp[q] = if rsq < cutsq { f } else { 0.0 };
+                }
+                if E {
+                    for q in 0..m {
+                        let mut rsq = 0.0;
+                        for k in 0..D {
+                            rsq += del[k][q] * del[k][q];
+                        }
+                        if rsq < cutsq {
+                            let r2inv = 1.0 / rsq;
+                            let r6inv = r2inv * r2inv * r2inv;
+                            e += r6inv * (lj3 * r6inv - lj4) - off;
+                            w += rsq * fp[q];
+                        }
                     }
-                    if E {
-                        e += r6inv * (lj3 * r6inv - lj4) - off;
-                        w += rsq * fpair;
+                }
+                for q in 0..m {
+                    let f = fp[q];
+                    let fj = out.at::<D>(js[q]);
+                    for k in 0..D {
+                        let t = del[k][q] * f;
+                        fi[k] += t;
+                        fj[k] -= t;
                     }
                 }
             }
@@ -180,3 +209,6 @@ impl LjCut {
         (e, w)
     }
 }
+
+/// Neighbours per block of the branch-free force loops.
+pub const BLOCK: usize = 64;

@@ -429,11 +429,13 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// `atp bench md [--repeat N]`: LAMMPS serial / `mpirun -np 2` and ours (1 and 2 threads) back
+/// `atp bench md [REPEAT] [ours]`: LAMMPS serial / `mpirun -np 2` and ours (1 and 2 threads) back
 /// to back on in.lj and in.eam (32 000 atoms, 100 steps), same initial state (LAMMPS's
 /// `write_data` after `velocity create`), median of `repeat` (default 3) runs each.
 pub fn bench(args: &[String]) -> Result<(), Fail> {
-    let repeat: usize = args.first().and_then(|s| s.parse().ok()).unwrap_or(3);
+    let repeat: usize = args.iter().find_map(|s| s.parse().ok()).unwrap_or(3).max(1);
+    // `ours`: skip the LAMMPS runs (quick iteration on our engine; ratios print as NaN)
+    let ours_only = args.iter().any(|a| a == "ours");
     let dir = std::env::temp_dir().join(format!("atp-bench-md-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| (e.to_string(), 1))?;
     let steps = 100u64;
@@ -479,8 +481,13 @@ pub fn bench(args: &[String]) -> Result<(), Fail> {
         let mut r = [vec![], vec![], vec![], vec![]];
         let mut timings = Vec::new();
         for _ in 0..repeat {
-            r[0].push(lmp_rate(&dir, input, 1, steps)?);
-            r[1].push(lmp_rate(&dir, input, 2, steps)?);
+            if ours_only {
+                r[0].push(f64::NAN);
+                r[1].push(f64::NAN);
+            } else {
+                r[0].push(lmp_rate(&dir, input, 1, steps)?);
+                r[1].push(lmp_rate(&dir, input, 2, steps)?);
+            }
             for (k, th) in [(2usize, 1usize), (3, 2)] {
                 let mut md = build(&sc, &dir, Some(th))?;
                 let t0 = Instant::now();
@@ -501,11 +508,16 @@ pub fn bench(args: &[String]) -> Result<(), Fail> {
             m[2] / m[0],
             m[3] / m[1]
         );
-        if let Some((th, wall, t, b)) = timings.iter().find(|t| t.0 == 1) {
-            println!(
-                "       ours {th} thr, last run: wall {wall:.3} s = pair {:.3} + neigh {:.3} + integrate {:.3} s, {b} list builds",
-                t.pair, t.neigh, t.integrate
-            );
+        for th in [1, 2] {
+            // the run of median wall time for this thread count
+            let mut runs: Vec<_> = timings.iter().filter(|t| t.0 == th).collect();
+            runs.sort_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((th, wall, t, b)) = runs.get(runs.len() / 2) {
+                println!(
+                    "       ours {th} thr, median run: wall {wall:.3} s = pair {:.3} + neigh {:.3} + integrate {:.3} s, {b} list builds",
+                    t.pair, t.neigh, t.integrate
+                );
+            }
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
