@@ -22,7 +22,7 @@ mod kernel;
 mod kernel2d;
 mod statics;
 
-pub use cache::{CacheProblem, CacheStatus, KernelCache, KernelKey};
+pub use cache::{CacheProblem, CacheStatus, CachedKernel2d, KernelCache, KernelKey};
 pub use half_lattice::{HalfLattice, LayerCoupling};
 pub use hex::{HexLattice, Side};
 pub use history::{NearField, ThkHistory};

@@ -328,9 +328,62 @@ fn store(dir: &Path, path: &Path, key_bytes: &[u8], data: &[f64]) -> Result<(), 
     })
 }
 
+impl std::fmt::Display for CacheStatus {
+    /// One line: `hit`, `missing: computed and stored`, or `rejected (<why>): recomputed, not trusted`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CacheStatus::Hit => write!(f, "hit"),
+            CacheStatus::Missing => write!(f, "missing: computed and stored"),
+            CacheStatus::Rejected(p) => write!(f, "rejected ({p}): recomputed, not trusted"),
+        }
+    }
+}
+
+/// A 2D kernel obtained through the cache, with what happened.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CachedKernel2d {
+    /// The kernel (validated).
+    pub kernel: ThkKernel2d,
+    /// Hit, missing, or rejected (why).
+    pub status: CacheStatus,
+    /// Path of the cache file.
+    pub path: PathBuf,
+    /// Set when the recomputed kernel could not be written (the kernel is still valid); one line.
+    pub store_warning: Option<String>,
+}
+
+impl std::fmt::Display for CachedKernel2d {
+    /// One line: `kernel cache <path>: <status>[; <store warning>]`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "kernel cache {}: {}", self.path.display(), self.status)?;
+        if let Some(w) = &self.store_warning {
+            write!(f, "; {w}")?;
+        }
+        Ok(())
+    }
+}
+
+impl KernelKey {
+    /// The key of [`ThkKernel2d::cached_split`]: as [`KernelKey::hex`] (velocity form) with the lattice name
+    /// suffixed `/static-split`, so a plain and a split kernel never share a file.
+    pub fn hex_split(
+        lattice: &HexLattice,
+        side: Side,
+        dt: f64,
+        t_c: f64,
+        neighbours: Option<usize>,
+    ) -> Self {
+        let mut k = Self::hex(lattice, side, dt, t_c, neighbours, KernelForm::Velocity);
+        k.lattice.push_str("/static-split");
+        k
+    }
+}
+
 impl ThkKernel2d {
     /// [`ThkKernel2d::numeric`] truncated to `neighbours`, through the disk cache in `dir`
-    /// ([`KernelCache::load_or_compute`] with [`KernelKey::hex`]).
+    /// ([`KernelCache::load_or_compute`] with [`KernelKey::hex`]). A file that is corrupt, from another
+    /// lattice, potential, δt or truncation, or of the wrong shape is reported in
+    /// [`CachedKernel2d::status`] and recomputed, never used.
     pub fn cached(
         dir: &Path,
         lattice: &HexLattice,
@@ -339,7 +392,7 @@ impl ThkKernel2d {
         t_c: f64,
         neighbours: Option<usize>,
         form: KernelForm,
-    ) -> Result<(Self, CacheStatus, Option<String>), BridgeError> {
+    ) -> Result<CachedKernel2d, BridgeError> {
         let key = KernelKey::hex(lattice, side, dt, t_c, neighbours, form);
         let offsets = Self::kept_offsets(lattice, side, neighbours);
         let lags = super::kernel::truncation(dt, t_c)? + 1;
@@ -364,7 +417,59 @@ impl ThkKernel2d {
             coeffs: got.data,
         };
         kernel.validate()?;
-        Ok((kernel, got.status, got.store_warning))
+        Ok(CachedKernel2d {
+            kernel,
+            status: got.status,
+            path: got.path,
+            store_warning: got.store_warning,
+        })
+    }
+
+    /// [`ThkKernel2d::numeric_split`] truncated to `neighbours` (lumped, [`ThkKernel2d::truncated`]) through
+    /// the disk cache in `dir` ([`KernelKey::hex_split`]); the file holds the static map (4 per offset)
+    /// followed by the coefficients. Rejections as [`ThkKernel2d::cached`].
+    pub fn cached_split(
+        dir: &Path,
+        lattice: &HexLattice,
+        side: Side,
+        dt: f64,
+        t_c: f64,
+        neighbours: Option<usize>,
+    ) -> Result<CachedKernel2d, BridgeError> {
+        let key = KernelKey::hex_split(lattice, side, dt, t_c, neighbours);
+        let offsets = Self::kept_offsets(lattice, side, neighbours);
+        let lags = super::kernel::truncation(dt, t_c)? + 1;
+        let n_static = offsets.len() * 4;
+        let want = n_static + lags * n_static;
+        let got = KernelCache::load_or_compute(
+            dir,
+            &key,
+            |n| (n != want).then_some(want),
+            || {
+                let k = Self::numeric_split(lattice, side, dt, t_c)?.truncated(None, neighbours)?;
+                let mut data = k.static_map.unwrap_or_default();
+                data.extend_from_slice(&k.coeffs);
+                Ok(data)
+            },
+        )?;
+        let mut data = got.data;
+        let coeffs = data.split_off(n_static.min(data.len()));
+        let kernel = Self {
+            static_map: Some(data),
+            form: KernelForm::Velocity,
+            dt,
+            side,
+            atoms_per_row: lattice.atoms_per_row,
+            offsets,
+            coeffs,
+        };
+        kernel.validate()?;
+        Ok(CachedKernel2d {
+            kernel,
+            status: got.status,
+            path: got.path,
+            store_warning: got.store_warning,
+        })
     }
 }
 
@@ -385,7 +490,7 @@ mod tests {
     #[test]
     fn miss_then_hit_gives_identical_kernel() {
         let dir = tmpdir("hit");
-        let (k1, s1, w1) = ThkKernel2d::cached(
+        let c1 = ThkKernel2d::cached(
             &dir,
             &lat(),
             Side::Top,
@@ -395,9 +500,9 @@ mod tests {
             KernelForm::Velocity,
         )
         .expect("first");
-        assert_eq!(s1, CacheStatus::Missing);
-        assert!(w1.is_none());
-        let (k2, s2, _) = ThkKernel2d::cached(
+        assert_eq!(c1.status, CacheStatus::Missing);
+        assert!(c1.store_warning.is_none());
+        let c2 = ThkKernel2d::cached(
             &dir,
             &lat(),
             Side::Top,
@@ -407,13 +512,13 @@ mod tests {
             KernelForm::Velocity,
         )
         .expect("second");
-        assert_eq!(s2, CacheStatus::Hit);
-        assert_eq!(k1, k2);
+        assert_eq!(c2.status, CacheStatus::Hit);
+        assert_eq!(c1.kernel, c2.kernel);
         let direct = ThkKernel2d::numeric(&lat(), Side::Top, 0.1, 3.0, KernelForm::Velocity)
             .expect("direct")
             .truncated(None, Some(1))
             .expect("trunc");
-        assert_eq!(k1, direct);
+        assert_eq!(c1.kernel, direct);
         // No temporary files left behind.
         let names: Vec<String> = fs::read_dir(&dir)
             .expect("dir")
@@ -562,7 +667,7 @@ mod tests {
             encode(&key.canonical_bytes(), &[1.0, 2.0]),
         )
         .expect("w");
-        let (k, status, _) = ThkKernel2d::cached(
+        let c = ThkKernel2d::cached(
             &dir,
             &lat(),
             Side::Top,
@@ -574,12 +679,83 @@ mod tests {
         .expect("cached");
         assert!(
             matches!(
-                status,
+                c.status,
                 CacheStatus::Rejected(CacheProblem::WrongShape { got: 2, .. })
             ),
-            "{status:?}"
+            "{:?}",
+            c.status
         );
-        assert_eq!(k.coeffs.len(), 21 * 2 * 4);
+        assert_eq!(c.kernel.coeffs.len(), 21 * 2 * 4);
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn corrupt_or_foreign_files_through_the_kernel_api_are_reported_in_one_line_and_recomputed() {
+        // Both the plain and the static-split kernel: first lookup stores, a bit flip is caught by the
+        // checksum, another lattice's file under this name by the key; each time the kernel is recomputed
+        // (equal to a fresh computation), rewritten (next lookup hits) and reported in one line.
+        let dir = tmpdir("api");
+        let lattice = lat();
+        let (dt, t_c, jn) = (0.1, 2.0, Some(1));
+        let plain = |l: &HexLattice| {
+            ThkKernel2d::cached(&dir, l, Side::Bottom, dt, t_c, jn, KernelForm::Velocity)
+        };
+        let split = |l: &HexLattice| ThkKernel2d::cached_split(&dir, l, Side::Bottom, dt, t_c, jn);
+        let fresh_plain =
+            ThkKernel2d::numeric(&lattice, Side::Bottom, dt, t_c, KernelForm::Velocity)
+                .expect("fresh")
+                .truncated(None, jn)
+                .expect("trunc");
+        let fresh_split = ThkKernel2d::numeric_split(&lattice, Side::Bottom, dt, t_c)
+            .expect("fresh")
+            .truncated(None, jn)
+            .expect("trunc");
+        let other = HexLattice::harmonic(1.0, 1.0, 1.3, 6);
+        type Get<'a> = &'a dyn Fn(&HexLattice) -> Result<CachedKernel2d, BridgeError>;
+        let cases: [(Get, &ThkKernel2d); 2] = [(&plain, &fresh_plain), (&split, &fresh_split)];
+        for (get, fresh) in cases {
+            let first = get(&lattice).expect("first");
+            assert_eq!(first.status, CacheStatus::Missing);
+            assert_eq!(&first.kernel, fresh);
+            assert_eq!(get(&lattice).expect("hit").status, CacheStatus::Hit);
+            // Corrupt: flip one bit of the last coefficient.
+            let mut bytes = fs::read(&first.path).expect("read");
+            let n = bytes.len();
+            bytes[n - 2] ^= 0x01;
+            fs::write(&first.path, &bytes).expect("write");
+            let got = get(&lattice).expect("corrupt");
+            let line = got.to_string();
+            println!("{line}");
+            assert!(matches!(
+                got.status,
+                CacheStatus::Rejected(CacheProblem::ChecksumMismatch { .. })
+            ));
+            assert!(
+                !line.contains('\n') && line.contains("recomputed"),
+                "{line}"
+            );
+            assert_eq!(&got.kernel, fresh);
+            assert_eq!(get(&lattice).expect("rewritten").status, CacheStatus::Hit);
+            // Another lattice's file copied over this key's file.
+            let foreign = get(&other).expect("other lattice");
+            assert_ne!(foreign.path, first.path);
+            fs::copy(&foreign.path, &first.path).expect("copy");
+            let got = get(&lattice).expect("foreign");
+            let line = got.to_string();
+            println!("{line}");
+            assert_eq!(got.status, CacheStatus::Rejected(CacheProblem::KeyMismatch));
+            assert!(
+                !line.contains('\n') && line.contains("another lattice"),
+                "{line}"
+            );
+            assert_eq!(&got.kernel, fresh);
+            assert_eq!(get(&lattice).expect("rewritten").status, CacheStatus::Hit);
+        }
+        // Plain and split kernels of the same lattice never share a file.
+        assert_ne!(
+            plain(&lattice).expect("p").path,
+            split(&lattice).expect("s").path
+        );
         let _ = fs::remove_dir_all(&dir);
     }
 }
