@@ -20,6 +20,7 @@ mod hex;
 mod history;
 mod kernel;
 mod kernel2d;
+mod report;
 mod statics;
 
 pub use cache::{CacheProblem, CacheStatus, CachedKernel2d, KernelCache, KernelKey};
@@ -29,4 +30,5 @@ pub use history::{NearField, ThkHistory};
 pub(crate) use kernel::positive as positive_param;
 pub use kernel::{KernelForm, ThkKernel, GAIN_TOLERANCE};
 pub use kernel2d::{ThkHistory2d, ThkKernel2d};
+pub use report::{kernel_report, KernelKind, KernelReport, KernelSpec, SideReport};
 pub use statics::static_response;
