@@ -354,8 +354,18 @@ impl NeighborList {
                 }
                 cs
             };
+            // positions by component (x of all atoms, then y, ...) for the vectorised
+            // candidate distances
+            let mut soa = vec![0.0; dim * n];
+            for (a, p) in x.chunks_exact(dim).enumerate() {
+                for k in 0..dim {
+                    soa[k * n + a] = p[k];
+                }
+            }
             let g = Grid {
                 nc,
+                soa: &soa,
+                n,
                 start: &start,
                 cells: &cells_sorted,
                 stencil: &stencil,
@@ -382,6 +392,9 @@ impl NeighborList {
 /// The sorted cell grid of one build, shared by the slab workers.
 struct Grid<'a> {
     nc: [usize; 3],
+    /// Positions component-major: `soa[k * n + a]`.
+    soa: &'a [f64],
+    n: usize,
     start: &'a [usize],
     cells: &'a [usize],
     stencil: &'a [[i32; 3]],
@@ -404,6 +417,7 @@ impl Grid<'_> {
             .max()
             .unwrap_or(0);
         let mut row = vec![0u32; maxcell + 1];
+        let mut r2 = vec![0.0f64; maxcell + 1];
         let mut sl = SlabList {
             lo,
             hi,
@@ -452,31 +466,34 @@ impl Grid<'_> {
                     cand.push((c2, shv, image_code(sh)));
                 }
             }
-            // own cell, j > i
+            // own cell (j > i), then the stencil cells: r² of the whole candidate range into
+            // `r2` (vectorised over the component arrays), then a branch-free append
             let own = image_code([0, 0, 0]);
-            let mut n = 0;
-            let j0 = i + 1;
-            for (q, xj) in xs[j0..self.start[c + 1]].iter().enumerate() {
-                let mut r2 = 0.0;
+            let ranges = std::iter::once((i + 1, self.start[c + 1], [0.0; D], own)).chain(
+                cand.iter()
+                    .map(|&(c2, shv, code)| (self.start[c2], self.start[c2 + 1], shv, code)),
+            );
+            for (j0, j1, shv, code) in ranges {
+                let len = j1 - j0;
+                let r2 = &mut r2[..len];
+                r2.fill(0.0);
                 for k in 0..D {
-                    let d = xi[k] - xj[k];
-                    r2 += d * d;
-                }
-                row[n] = (((j0 + q) as u32) << 5) | own;
-                n += (r2 < rc2) as usize;
-            }
-            sl.neigh.extend_from_slice(&row[..n]);
-            for &(c2, shv, code) in &cand {
-                let j0 = self.start[c2];
-                let mut n = 0;
-                for (q, xj) in xs[j0..self.start[c2 + 1]].iter().enumerate() {
-                    let mut r2 = 0.0;
-                    for k in 0..D {
-                        let d = xi[k] - (xj[k] + shv[k]);
-                        r2 += d * d;
+                    let xk = &self.soa[k * self.n + j0..k * self.n + j1];
+                    let (xik, sk) = (xi[k], shv[k]);
+                    for (r, &xj) in r2.iter_mut().zip(xk) {
+                        let d = xik - (xj + sk);
+                        *r += d * d;
                     }
-                    row[n] = (((j0 + q) as u32) << 5) | code;
-                    n += (r2 < rc2) as usize;
+                }
+                let row = &mut row[..len];
+                let mut n = 0;
+                let mut tag = ((j0 as u32) << 5) | code;
+                for &r in r2.iter() {
+                    if let Some(e) = row.get_mut(n) {
+                        *e = tag;
+                    }
+                    n += (r < rc2) as usize;
+                    tag = tag.wrapping_add(32);
                 }
                 sl.neigh.extend_from_slice(&row[..n]);
             }
