@@ -12,9 +12,11 @@
 //!
 //! 2D hexagonal lattice: [`HexLattice`] builds the layered half-lattice, [`ThkKernel2d`] holds one 2×2 kernel
 //! per in-plane neighbour offset (truncated in time and in neighbours), [`ThkHistory2d`] evaluates the
-//! circulant convolution per MD step.
+//! circulant convolution per MD step; [`ThkFourier2d`] evaluates the same convolution per Fourier mode along a
+//! periodic interface (all offsets at the cost of a few).
 
 pub mod cache;
+mod fourier;
 mod half_lattice;
 mod hex;
 mod history;
@@ -24,6 +26,7 @@ mod report;
 mod statics;
 
 pub use cache::{CacheProblem, CacheStatus, CachedKernel2d, KernelCache, KernelKey};
+pub use fourier::ThkFourier2d;
 pub use half_lattice::{HalfLattice, LayerCoupling};
 pub use hex::{HexLattice, Side};
 pub use history::{NearField, ThkHistory};

@@ -52,7 +52,7 @@ fn spurious_energy_table() {
     let at = |cells: &[Cell], j: Option<usize>, tc: Option<f64>| {
         cells
             .iter()
-            .find(|c| c.j == j && c.t_c == tc)
+            .find(|c| c.j == j && c.t_c == tc && !c.fourier)
             .map(|c| c.spurious)
             .expect("cell")
     };
@@ -71,6 +71,21 @@ fn spurious_energy_table() {
     assert!(at(&split, None, Some(40.0)) <= 1e-2);
     assert!(at(&split, Some(8), Some(40.0)) <= 1e-2);
     assert!(at(&split, None, Some(40.0)) * 10.0 < at(&plain, None, Some(40.0)));
+    // The Fourier evaluation is the same convolution (all offsets), at a fraction of the cost.
+    for f in split.iter().filter(|c| c.fourier) {
+        let real = at(&split, None, f.t_c);
+        assert!(
+            (f.spurious - real).abs() <= 1e-6 * real.max(1e-12),
+            "{} vs {real}",
+            f.spurious
+        );
+        let cost = split
+            .iter()
+            .find(|c| !c.fourier && c.j.is_none() && c.t_c == f.t_c)
+            .map(|c| c.flops_ratio)
+            .expect("cell");
+        assert!(f.flops_ratio < 0.25 * cost, "{} vs {cost}", f.flops_ratio);
+    }
     // Untruncated, both are exact.
     assert!(at(&split, None, None) <= 1e-8);
 }

@@ -8,7 +8,7 @@
 
 use std::time::Instant;
 
-use bridge::thk::{HexLattice, KernelForm, Side, ThkHistory2d, ThkKernel2d};
+use bridge::thk::{HexLattice, KernelForm, Side, ThkFourier2d, ThkHistory2d, ThkKernel2d};
 
 /// Wagner–Liu-type radial packet parameters: u = A(1 + b cos(2πr/H)) e^{−(r/σ)²} r̂.
 pub const AMPLITUDE: f64 = 1e-3;
@@ -230,6 +230,40 @@ fn median(mut x: Vec<f64>) -> f64 {
     x[x.len() / 2]
 }
 
+/// The THK evaluation of both boundary rows.
+enum Histories {
+    /// Real space, kept offsets only ([`ThkHistory2d`]).
+    Real(ThkHistory2d, ThkHistory2d),
+    /// Per Fourier mode along the row, all offsets ([`ThkFourier2d`]).
+    Fourier(ThkFourier2d, ThkFourier2d),
+}
+
+impl Histories {
+    fn step(&mut self, bottom: &[f64], top: &[f64], gb: &mut [f64], gt: &mut [f64]) {
+        match self {
+            Histories::Real(hb, ht) => {
+                hb.push(bottom).expect("push");
+                ht.push(top).expect("push");
+                hb.ghost_into(gb).expect("ghost");
+                ht.ghost_into(gt).expect("ghost");
+            }
+            Histories::Fourier(hb, ht) => {
+                hb.push(bottom).expect("push");
+                ht.push(top).expect("push");
+                hb.ghost_into(gb).expect("ghost");
+                ht.ghost_into(gt).expect("ghost");
+            }
+        }
+    }
+
+    fn flops(&self) -> u64 {
+        match self {
+            Histories::Real(b, t) => b.flops_per_step() + t.flops_per_step(),
+            Histories::Fourier(b, t) => b.flops_per_step() + t.flops_per_step(),
+        }
+    }
+}
+
 /// Runs `strip` from `u0` at rest for `steps` MD steps (velocity Verlet, the kernels' convention: ghosts at
 /// step m from the boundary rows at steps ≤ m, then forces). `kernels` = (bottom, top) THK, or fixed ghosts.
 pub fn run(
@@ -238,16 +272,35 @@ pub fn run(
     steps: usize,
     kernels: Option<(&ThkKernel2d, &ThkKernel2d)>,
 ) -> Run {
+    run_with(strip, u0, steps, kernels, false)
+}
+
+/// [`run`], with the THK evaluated per Fourier mode along the row when `fourier` (kernels with all offsets).
+pub fn run_with(
+    strip: &Strip,
+    u0: &[f64],
+    steps: usize,
+    kernels: Option<(&ThkKernel2d, &ThkKernel2d)>,
+    fourier: bool,
+) -> Run {
     let m = strip.lat.atoms_per_row;
     let n = 2 * m;
     let nd = strip.dofs();
     let top_row = (strip.rows - 1) * n;
     let mut hist = kernels.map(|(b, t)| {
-        (
-            ThkHistory2d::new(b).expect("bottom kernel"),
-            ThkHistory2d::new(t).expect("top kernel"),
-        )
+        if fourier {
+            Histories::Fourier(
+                ThkFourier2d::new(b).expect("bottom kernel"),
+                ThkFourier2d::new(t).expect("top kernel"),
+            )
+        } else {
+            Histories::Real(
+                ThkHistory2d::new(b).expect("bottom kernel"),
+                ThkHistory2d::new(t).expect("top kernel"),
+            )
+        }
     });
+    let thk_flops = hist.as_ref().map_or(0, Histories::flops);
     let (mut gb, mut gt) = (vec![0.0; n], vec![0.0; n]);
     let mut u = u0.to_vec();
     let mut v = vec![0.0; nd];
@@ -256,11 +309,8 @@ pub fn run(
     let (mut t_force, mut t_thk) = (Vec::new(), Vec::new());
     let mut thk = |u: &[f64], gb: &mut [f64], gt: &mut [f64]| -> f64 {
         let t0 = Instant::now();
-        if let Some((hb, ht)) = hist.as_mut() {
-            hb.push(&u[..n]).expect("push");
-            ht.push(&u[top_row..top_row + n]).expect("push");
-            hb.ghost_into(gb).expect("ghost");
-            ht.ghost_into(gt).expect("ghost");
+        if let Some(h) = hist.as_mut() {
+            h.step(&u[..n], &u[top_row..top_row + n], gb, gt);
         }
         t0.elapsed().as_secs_f64()
     };
@@ -280,10 +330,6 @@ pub fn run(
         }
         std::mem::swap(&mut a, &mut a_new);
     }
-    let thk_flops = kernels.map_or(0, |(b, t)| {
-        ThkHistory2d::new(b).map_or(0, |x| x.flops_per_step())
-            + ThkHistory2d::new(t).map_or(0, |x| x.flops_per_step())
-    });
     Run {
         u,
         v,
@@ -330,6 +376,8 @@ pub struct Cell {
     pub j: Option<usize>,
     /// Truncation time (`None` = the whole run).
     pub t_c: Option<f64>,
+    /// Evaluated per Fourier mode along the row ([`ThkFourier2d`]) instead of in real space.
+    pub fourier: bool,
     /// Spurious-energy fraction E(u − u_ref)/E0.
     pub spurious: f64,
     /// Energy left in the MD rows at T over E0 (reference: about 0.2; growth past 1 would flag instability).
@@ -372,18 +420,26 @@ pub fn table() -> (String, Vec<Cell>, Vec<Cell>) {
         spurious(&strip, &fixed, &reference, e0),
         strip.energy(&fixed.u, &fixed.v, 0, ROWS) / e0
     );
-    let cell = |k: &(ThkKernel2d, ThkKernel2d), j: Option<usize>, tc: Option<f64>| -> Cell {
+    let cell_with = |k: &(ThkKernel2d, ThkKernel2d),
+                     j: Option<usize>,
+                     tc: Option<f64>,
+                     fourier: bool|
+     -> Cell {
         let b = k.0.truncated(tc, j).expect("trunc");
         let t = k.1.truncated(tc, j).expect("trunc");
-        let r = run(&strip, &u0, steps, Some((&b, &t)));
+        let r = run_with(&strip, &u0, steps, Some((&b, &t)), fourier);
         Cell {
             j,
             t_c: tc,
+            fourier,
             spurious: spurious(&strip, &r, &reference, e0),
             energy_left: strip.energy(&r.u, &r.v, 0, ROWS) / e0,
             flops_ratio: r.thk_flops as f64 / r.force_flops as f64,
             wall_ratio: r.thk_seconds / r.force_seconds,
         }
+    };
+    let cell = |k: &(ThkKernel2d, ThkKernel2d), j: Option<usize>, tc: Option<f64>| {
+        cell_with(k, j, tc, false)
     };
     let tcs: [Option<f64>; 6] = [
         Some(5.0),
@@ -407,11 +463,12 @@ pub fn table() -> (String, Vec<Cell>, Vec<Cell>) {
         let _ = writeln!(out);
     };
     let row = |out: &mut String, cells: &[Cell]| {
-        let _ = write!(
-            out,
-            "{:>8}",
-            cells[0].j.map_or("full".into(), |j| format!("{j}"))
-        );
+        let label = match (cells[0].fourier, cells[0].j) {
+            (true, _) => "Fourier".to_string(),
+            (false, None) => "full".to_string(),
+            (false, Some(j)) => format!("{j}"),
+        };
+        let _ = write!(out, "{label:>8}");
         for c in cells {
             let _ = write!(
                 out,
@@ -431,6 +488,16 @@ pub fn table() -> (String, Vec<Cell>, Vec<Cell>) {
         row(&mut out, &cells);
         split_cells.extend(cells);
     }
+    let fourier_cells: Vec<Cell> = tcs
+        .iter()
+        .map(|&tc| cell_with(&split, None, tc, true))
+        .collect();
+    let _ = write!(
+        out,
+        "all M offsets, evaluated per Fourier mode along the row (ThkFourier2d):\n"
+    );
+    row(&mut out, &fourier_cells);
+    split_cells.extend(fourier_cells);
     let plain_cells: Vec<Cell> = [Some(10.0), Some(40.0)]
         .iter()
         .map(|&tc| cell(&plain, None, tc))
