@@ -128,35 +128,59 @@ impl ThkFourier2d {
         self.acc.iter_mut().for_each(|x| *x = 0.0);
         for k in 0..self.lags.min(self.pushed) {
             let slot = (self.pushed - 1 - k) % self.lags;
-            let u = &self.ring[slot * nq * 4..(slot + 1) * nq * 4];
-            let e = &self.eff[k * nq * 8..(k + 1) * nq * 8];
-            for n in 0..nq {
-                let b = &e[8 * n..8 * n + 8];
-                let (xr, xi, yr, yi) = (u[4 * n], u[4 * n + 1], u[4 * n + 2], u[4 * n + 3]);
-                let a = &mut self.acc[4 * n..4 * n + 4];
-                // [g_x; g_y] += [[b00, b01]; [b10, b11]] [x; y], complex.
-                a[0] += b[0] * xr - b[1] * xi + b[2] * yr - b[3] * yi;
-                a[1] += b[0] * xi + b[1] * xr + b[2] * yi + b[3] * yr;
-                a[2] += b[4] * xr - b[5] * xi + b[6] * yr - b[7] * yi;
-                a[3] += b[4] * xi + b[5] * xr + b[6] * yi + b[7] * yr;
-            }
+            self.accumulate(k, slot);
         }
-        // Inverse real DFT: u[g] = (1/M) Σ_{n=0}^{M−1} û(n) e^{2πi ng/M}, with û(M−n) = conj û(n).
-        let inv = 1.0 / m as f64;
-        for g in 0..m {
-            let (mut x, mut y) = (0.0, 0.0);
-            for n in 0..nq {
-                let t = (n * g) % m;
-                let (c, s) = (self.cos[t], self.sin[t]);
-                let a = &self.acc[4 * n..4 * n + 4];
-                let w = if n == 0 || 2 * n == m { 1.0 } else { 2.0 };
-                x += w * (a[0] * c - a[1] * s);
-                y += w * (a[2] * c - a[3] * s);
+        inverse_dft(m, nq, &self.acc, &self.cos, &self.sin, out);
+        Ok(())
+    }
+
+    /// History terms of the lock-step split ([`super::ThkHistory`] module docs) for the particle step that
+    /// follows the newest row pushed (MD step m0 = rows pushed − 1): h_s = Σ_{k=s}^{L−1} E_k u_b^{m0+s−k},
+    /// s = 1..=n_sub, written to `out` flat [s−1][atom][x, y] (n_sub·2M values [length]); rows before step
+    /// 0 are zero. The MD adds the near field Σ_{k<s} E_k u_b^{m0+s−k} of the current step (e.g. the
+    /// [`super::NearField`] of [`ThkKernel2d::to_dense`]). Cost per particle step n_sub·(32·L·(⌊M/2⌋+1) +
+    /// 8·M·(⌊M/2⌋+1)) flops. Allocation-free.
+    pub fn history_terms_into(&mut self, n_sub: usize, out: &mut [f64]) -> Result<(), BridgeError> {
+        let (m, nq) = (self.m, self.nq);
+        if out.len() != n_sub * 2 * m {
+            return Err(BridgeError::LengthMismatch {
+                what: "Fourier THK history terms",
+                expected: n_sub * 2 * m,
+                got: out.len(),
+            });
+        }
+        for s in 1..=n_sub {
+            self.acc.iter_mut().for_each(|x| *x = 0.0);
+            for k in s..self.lags {
+                // u_b^{m0+s−k}: j = k − s steps before the newest.
+                let j = k - s;
+                if j >= self.pushed {
+                    break;
+                }
+                let slot = (self.pushed - 1 - j) % self.lags;
+                self.accumulate(k, slot);
             }
-            out[2 * g] = x * inv;
-            out[2 * g + 1] = y * inv;
+            let (acc, cos, sin) = (&self.acc, &self.cos, &self.sin);
+            inverse_dft(m, nq, acc, cos, sin, &mut out[(s - 1) * 2 * m..s * 2 * m]);
         }
         Ok(())
+    }
+
+    /// acc += Ê_k û(slot), per mode.
+    fn accumulate(&mut self, k: usize, slot: usize) {
+        let nq = self.nq;
+        let u = &self.ring[slot * nq * 4..(slot + 1) * nq * 4];
+        let e = &self.eff[k * nq * 8..(k + 1) * nq * 8];
+        for n in 0..nq {
+            let b = &e[8 * n..8 * n + 8];
+            let (xr, xi, yr, yi) = (u[4 * n], u[4 * n + 1], u[4 * n + 2], u[4 * n + 3]);
+            let a = &mut self.acc[4 * n..4 * n + 4];
+            // [g_x; g_y] += [[b00, b01]; [b10, b11]] [x; y], complex.
+            a[0] += b[0] * xr - b[1] * xi + b[2] * yr - b[3] * yi;
+            a[1] += b[0] * xi + b[1] * xr + b[2] * yi + b[3] * yr;
+            a[2] += b[4] * xr - b[5] * xi + b[6] * yr - b[7] * yi;
+            a[3] += b[4] * xi + b[5] * xr + b[6] * yi + b[7] * yr;
+        }
     }
 
     /// Floating-point operations of one push + ghost_into once the history is full: 32 per lag and mode
@@ -164,6 +188,25 @@ impl ThkFourier2d {
     /// forward and inverse DFTs.
     pub fn flops_per_step(&self) -> u64 {
         (32 * self.lags * self.nq + 16 * self.nq * self.m) as u64
+    }
+}
+
+/// Inverse real DFT of the modes n = 0..=⌊M/2⌋ of a 2-component row: u[g] = (1/M) Σ_{n=0}^{M−1} û(n)
+/// e^{2πi ng/M} with û(M−n) = conj û(n); ascending n for each atom.
+fn inverse_dft(m: usize, nq: usize, acc: &[f64], cos: &[f64], sin: &[f64], out: &mut [f64]) {
+    let inv = 1.0 / m as f64;
+    for g in 0..m {
+        let (mut x, mut y) = (0.0, 0.0);
+        for n in 0..nq {
+            let t = (n * g) % m;
+            let (c, s) = (cos[t], sin[t]);
+            let a = &acc[4 * n..4 * n + 4];
+            let w = if n == 0 || 2 * n == m { 1.0 } else { 2.0 };
+            x += w * (a[0] * c - a[1] * s);
+            y += w * (a[2] * c - a[3] * s);
+        }
+        out[2 * g] = x * inv;
+        out[2 * g + 1] = y * inv;
     }
 }
 
@@ -216,6 +259,60 @@ mod tests {
                 assert!(worst <= 1e-13 * scale, "{worst} vs {scale}");
             }
         }
+    }
+
+    #[test]
+    fn lock_step_split_with_fourier_history_equals_direct_convolution() {
+        // Bridge: Fourier history terms h_s; MD: the dense near field E_0..E_{n_sub−1}. Their sum must be
+        // the per-step convolution, for n_sub shorter and longer than the kernel.
+        let m = 6;
+        let lat = HexLattice {
+            k_transverse: 0.1,
+            ..HexLattice::harmonic(1.0, 1.0, 1.0, m)
+        };
+        let k = ThkKernel2d::numeric_split(&lat, Side::Top, 0.1, 2.0).expect("split");
+        let n = 2 * m;
+        let row = |step: usize| -> Vec<f64> {
+            (0..n)
+                .map(|i| ((0.17 * step as f64 + 0.9 * i as f64).cos()) * 1e-2)
+                .collect()
+        };
+        for n_sub in [1, 4, 25] {
+            let dense = k.to_dense();
+            let near = crate::thk::ThkHistory::new(&dense, &row(0))
+                .expect("dense")
+                .near_field(n_sub);
+            let mut four = ThkFourier2d::new(&k).expect("fourier");
+            let mut direct = ThkHistory2d::new(&k).expect("direct");
+            four.push(&row(0)).expect("push");
+            direct.push(&row(0)).expect("push");
+            let mut h = vec![0.0; n_sub * n];
+            let (mut g, mut want) = (vec![0.0; n], vec![0.0; n]);
+            let mut worst = 0.0_f64;
+            for step in 0..6 {
+                four.history_terms_into(n_sub, &mut h).expect("terms");
+                let mut current = Vec::new();
+                for s in 1..=n_sub {
+                    let r = row(step * n_sub + s);
+                    current.extend_from_slice(&r);
+                    direct.push(&r).expect("push");
+                    direct.ghost_into(&mut want).expect("ghost");
+                    near.ghost_into(s, &current, &h[(s - 1) * n..s * n], &mut g)
+                        .expect("near");
+                    worst = g
+                        .iter()
+                        .zip(&want)
+                        .fold(worst, |w, (a, b)| w.max((a - b).abs()));
+                }
+                for r in current.chunks_exact(n) {
+                    four.push(r).expect("push");
+                }
+            }
+            println!("n_sub = {n_sub}: |h + near − direct| = {worst:.2e}");
+            assert!(worst < 1e-15, "n_sub = {n_sub}: {worst}");
+        }
+        let mut four = ThkFourier2d::new(&k).expect("fourier");
+        assert!(four.history_terms_into(3, &mut [0.0; 5]).is_err());
     }
 
     #[test]

@@ -60,8 +60,11 @@ pub struct SideReport {
     /// Envelope decay exponent p ≈ ln(env(t_c/2)/env(t_c)) / ln 2 (envelope = largest |coefficient| over
     /// the surrounding 10 % of the lags); t^{−3/2} gives 1.5, a non-decaying kernel 0.
     pub decay_exponent: f64,
-    /// THK flops per MD step per boundary atom (8 · lags of the effective kernel · offsets).
+    /// THK flops per MD step per boundary atom in real space ([`super::ThkHistory2d`]: 8 · lags of the
+    /// effective kernel · offsets).
     pub flops_per_atom: u64,
+    /// The same per Fourier mode along the row ([`super::ThkFourier2d`], all offsets only; else `None`).
+    pub fourier_flops_per_atom: Option<u64>,
     /// Whether [`ThkKernel2d::validate`] accepts the kernel (else the one-line reason).
     pub accepted: Result<(), String>,
     /// Cache outcome and file, one line (`None` without a cache directory).
@@ -187,6 +190,9 @@ fn side_report(
     };
     let eff_lags = kernel.effective_displacement().len() / (4 * kernel.n_offsets().max(1));
     let accepted = kernel.validate().map_err(|e| e.to_string());
+    let fourier_flops_per_atom = super::ThkFourier2d::new(&kernel)
+        .ok()
+        .map(|f| f.flops_per_step() / kernel.atoms_per_row.max(1) as u64);
     Ok(SideReport {
         side,
         static_gain: g,
@@ -198,6 +204,7 @@ fn side_report(
         tail,
         decay_exponent,
         flops_per_atom: 8 * (eff_lags * kernel.n_offsets()) as u64,
+        fourier_flops_per_atom,
         accepted,
         cache,
         seconds,
@@ -258,7 +265,7 @@ impl fmt::Display for KernelReport {
                 f,
                 "  {:?}: {} offsets × {} lags; static gain [{:.6}, {:.2e}; {:.2e}, {:.6}] (|gain − I| = {:.1e}), \
                  G_0 = [{:.4}, {:.4}; {:.4}, {:.4}]; decay max|coef| {:.2e} (first 10 %) → {:.2e} (last 10 %), \
-                 envelope ~ t^-{:.2}; {} flops/atom/step; {}; {:.3} s",
+                 envelope ~ t^-{:.2}; {} flops/atom/step{}; {}; {:.3} s",
                 r.side,
                 r.offsets,
                 r.lags,
@@ -275,6 +282,8 @@ impl fmt::Display for KernelReport {
                 r.tail,
                 r.decay_exponent,
                 r.flops_per_atom,
+                r.fourier_flops_per_atom
+                    .map_or(String::new(), |f| format!(" ({f} per Fourier mode along the row)")),
                 match &r.accepted {
                     Ok(()) => "accepted".to_string(),
                     Err(e) => format!("REFUSED: {e}"),
@@ -327,6 +336,13 @@ mod tests {
             None,
         )
         .expect("plain");
+        // All offsets: the Fourier evaluation is offered and cheaper.
+        let all = kernel_report(&spec(KernelKind::StaticSplit, 40.0, None), None).expect("all");
+        for s in &all.sides {
+            let f = s.fourier_flops_per_atom.expect("fourier cost");
+            assert!(f < s.flops_per_atom, "{f} vs {}", s.flops_per_atom);
+        }
+        assert!(r.sides.iter().all(|s| s.fourier_flops_per_atom.is_none()));
         for (p, s) in plain.sides.iter().zip(&r.sides) {
             assert!(p.tail > 3.0 * s.tail, "{} vs {}", p.tail, s.tail);
             assert!(p.decay_exponent < s.decay_exponent);
