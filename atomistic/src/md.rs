@@ -371,6 +371,43 @@ impl Md {
         self.gather(&self.sys.group, 1)
     }
 
+    /// All atom ids, ascending: the order of every `*_by_id` array.
+    pub fn ids(&self) -> Vec<i64> {
+        self.by_id.iter().map(|&i| self.sys.id[i]).collect()
+    }
+
+    /// Ids of the atoms of group `g`, ascending (e.g. the Boundary atoms whose history the
+    /// THK boundary reads).
+    pub fn ids_in_group(&self, g: Group) -> Vec<i64> {
+        self.by_id
+            .iter()
+            .filter(|&&i| self.sys.group[i] == g)
+            .map(|&i| self.sys.id[i])
+            .collect()
+    }
+
+    /// Unwrapped positions (length) and velocities (length/time) of the atoms of group `g`,
+    /// `dim` per atom, in the order of [`Md::ids_in_group`]. O(N) per call, no full-size copy.
+    pub fn state_in_group(&self, g: Group) -> (Vec<f64>, Vec<f64>) {
+        let d = self.sys.dim;
+        let l = self.simbox.lengths();
+        let (mut x, mut v) = (Vec::new(), Vec::new());
+        for &i in &self.by_id {
+            if self.sys.group[i] != g {
+                continue;
+            }
+            for k in 0..d {
+                let mut p = self.sys.x[i * d + k];
+                if self.simbox.periodic[k] {
+                    p += self.sys.image[i * d + k] as f64 * l[k];
+                }
+                x.push(p);
+                v.push(self.sys.v[i * d + k]);
+            }
+        }
+        (x, v)
+    }
+
     /// Number of threads.
     pub fn threads(&self) -> usize {
         self.exec.threads()

@@ -166,6 +166,19 @@ fn ghosts_following_a_larger_run_reproduce_its_interior() {
     );
     assert!(count(Group::Boundary) > 0 && count(Group::Real) > 0);
     assert!(md.list.builds > 1, "the run rebuilt its list");
+    // the per-group accessors: the ghosts sit where they were prescribed, in ghost-id order
+    let gids = md.ids_in_group(Group::Ghost);
+    assert_eq!(gids, md.ghost_ids());
+    let (gx, gv) = md.state_in_group(Group::Ghost);
+    let close = |a: &[f64], b: &[f64]| {
+        a.len() == b.len() && a.iter().zip(b).all(|(p, q)| (p - q).abs() <= 1e-12)
+    };
+    assert!(close(&gx, &pick(&traj[steps].0, &gids)));
+    assert!(close(&gv, &pick(&traj[steps].1, &gids)));
+    let bids = md.ids_in_group(Group::Boundary);
+    let (bx, _) = md.state_in_group(Group::Boundary);
+    assert_eq!(bx.len(), 2 * bids.len());
+    assert_eq!(md.ids().len(), md.sys.n_atoms());
     assert!(
         wx <= 1e-10 && wv <= 1e-9,
         "interior differs: |Δx| {wx:e}, |Δv| {wv:e}"
