@@ -3,7 +3,8 @@
 //! (`boundary p p p`) and with one non-periodic dimension (`boundary p f p`, free surfaces).
 //!
 //! * The lattice: our [`Lattice::fill_region`] against the atoms LAMMPS's `create_atoms` made
-//!   (same count, same order = same ids, positions to round-off).
+//!   (same count, same order = same ids, positions to round-off), and pe, press of that
+//!   perfect lattice at rest (LAMMPS `run 0`, relative ≤ 1e-12; with free surfaces in `p f p`).
 //! * The dynamics: both engines start from the state LAMMPS wrote after 50 steps
 //!   (`write_data`, with velocities); per-atom forces at step 0 (max over atoms of
 //!   |Δf_i| / |f_i| ≤ 1e-10) and temp, pe, ke, etotal, press at step 100 (relative, ≤ 1e-8).
@@ -15,7 +16,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use atomistic::{read_data, Lattice, LjCut, ManyBody, Md, Units};
+use atomistic::{read_data, Group, Lattice, LjCut, ManyBody, Md, System, Units};
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -74,6 +75,25 @@ fn compare_lattice(case: &str, n: f64, dir: &Path) {
         worst <= 1e-15 * l[0].max(l[1]),
         "{case}: site error {worst:e}"
     );
+    // the perfect lattice at rest (`run 0` before `velocity`): pe and press
+    let n = x.len() / 2;
+    let sys = System::new(
+        2,
+        x,
+        vec![1.0; n],
+        vec![Group::Real; n],
+        (1..=n as i64).collect(),
+    )
+    .unwrap();
+    let pot = ManyBody::LjCut(LjCut::new(1, 1.0, 1.0, 2.5, false).unwrap());
+    let md = Md::new(sys, sb, Units::Lj, pot, 0.3, 0.005, 1).unwrap();
+    let t = md.thermo();
+    let r = &rows(&dir.join(format!("{case}.lattice_thermo")))[0];
+    for (key, a, b) in [("pe", t.pe, r[2]), ("press", t.press, r[5])] {
+        let rel = ((a - b) / b).abs();
+        eprintln!("{case}: lattice at rest {key}: ours {a:.15e} lammps {b:.15e} rel {rel:.2e}");
+        assert!(rel <= 1e-12, "{case}: lattice {key} {a} vs {b}");
+    }
 }
 
 fn compare_dynamics(case: &str, n: f64, dir: &Path) {

@@ -11,6 +11,7 @@
 # Both: units lj, mass 1, lj/cut 2.5, T = 0.5, dt 0.005, neighbor 0.3 bin, every 1 delay 0 check yes,
 # fix nve + fix enforce2d.
 # Writes OUTDIR/CASE.lattice (id x y of the atoms as create_atoms made them, %.17g),
+# OUTDIR/CASE.lattice_thermo (step temp pe ke etotal press of that perfect lattice at rest, `run 0`),
 # OUTDIR/CASE.data (state after 50 steps: positions, images, velocities, LAMMPS write_data),
 # OUTDIR/CASE.forces (id fx fy at step 0 of a run started from CASE.data, %.17g) and
 # OUTDIR/CASE.thermo (step temp pe ke etotal press at steps 0 and 100 of that run, %.17g).
@@ -39,8 +40,12 @@ create_box 1 box
 $create
 mass 1 1.0
 write_dump all custom $case.ldump id x y modify sort id format float %.17g
-velocity all create 0.5 87287 loop geom
 $pair
+neighbor 0.3 bin
+thermo_style custom step temp pe ke etotal press
+thermo_modify format float %.17g
+run 0
+velocity all create 0.5 87287 loop geom
 neighbor 0.3 bin
 neigh_modify every 1 delay 0 check yes
 fix 1 all nve
@@ -49,7 +54,7 @@ timestep 0.005
 run 50
 write_data $case.data nocoeff
 IN
-lmp -in in.make_$case -log none -screen none
+lmp -in in.make_$case -log log.make_$case -screen none
 cat > in.ref_$case <<IN
 $head
 read_data $case.data
@@ -68,7 +73,8 @@ run 100
 IN
 lmp -in in.ref_$case -log log.ref_$case -screen none
 awk '/^ITEM: ATOMS/{on=1; next} on' $case.ldump > $case.lattice
+awk '/^ *Step /{on=1; next} /^Loop time/{exit} on && NF==6' log.make_$case > $case.lattice_thermo
 # forces at step 0 (the first frame of the dump)
 awk '/^ITEM: ATOMS/{on=1; next} /^ITEM: TIMESTEP/{if (on) exit} on' $case.dump > $case.forces
 awk '/^ *Step /{on=1; next} /^Loop time/{on=0} on && NF==6' log.ref_$case > $case.thermo
-rm -f $case.dump $case.ldump in.make_$case in.ref_$case log.ref_$case
+rm -f $case.dump $case.ldump in.make_$case in.ref_$case log.make_$case log.ref_$case
