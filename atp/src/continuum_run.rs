@@ -9,7 +9,7 @@ use continuum::scni::{gauss, scni, Integration};
 use continuum::{
     BulkViscosity, Constraint, ElasticPlane, Eos, Essential, EssentialMethod, GaussQuadrature,
     JohnsonCook, JohnsonCookPlane, Layout, MieGruneisen, ParticleSet, PlaneMaterial, PlaneModel,
-    Region, ShapeError, ShapeFunctions, ShapeOptions, ShapeTable,
+    RefineZone, Region, ShapeError, ShapeFunctions, ShapeOptions, ShapeTable,
 };
 use serde::Deserialize;
 use std::fmt::Write as _;
@@ -85,6 +85,34 @@ pub struct Particles {
     pub jitter: f64,
     /// Jitter seed. Default 1.
     pub seed: u64,
+    /// Refined zones (`[[particles.refine]]`), graded spacing. Default none.
+    pub refine: Vec<Refine>,
+}
+
+/// `[[particles.refine]]`: the rectangle [`min`, `max`] filled with its own grid of `spacing`, anchored at
+/// `min` (extent a whole number of spacings); support = `support_factor` × this spacing. Later zones take
+/// precedence where zones overlap. With zones, SCNI sub-cells and Gauss cells are sized from the finest
+/// spacing h_min (`subcells`, `cell_factor` apply to h_min), and so are the bulk-viscosity length and the
+/// conduction step bound. Each zone must lie inside the region's bounding box and hold a particle.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Refine {
+    /// Lower corner (m). Required (default [0, 0]).
+    pub min: [f64; 2],
+    /// Upper corner (m). Required (default [0, 0]).
+    pub max: [f64; 2],
+    /// Particle spacing in the zone (m). Required (default 0, an error).
+    pub spacing: f64,
+}
+
+impl Default for Refine {
+    fn default() -> Self {
+        Self {
+            min: [0.0, 0.0],
+            max: [0.0, 0.0],
+            spacing: 0.0,
+        }
+    }
 }
 
 /// `[quadrature]`.
@@ -206,7 +234,7 @@ pub struct Boundary {
     pub velocity: [f64; 2],
     /// Ramp time (s); 0 = at once. Default 0.
     pub ramp: f64,
-    /// Selection distance / h. Default 0.01.
+    /// Selection distance / `particles.spacing` (the base h). Default 0.01.
     pub tol: f64,
 }
 
@@ -282,6 +310,7 @@ impl Default for Particles {
             support_factor: 2.0,
             jitter: 0.0,
             seed: 1,
+            refine: Vec::new(),
         }
     }
 }
@@ -601,12 +630,22 @@ pub struct Built {
     pub region: Region,
 }
 
+/// The finest particle spacing: `particles.spacing` or the smallest `particles.refine[].spacing` (m).
+fn finest_spacing(sc: &Scene) -> f64 {
+    sc.particles
+        .refine
+        .iter()
+        .map(|z| z.spacing)
+        .filter(|s| s.is_finite() && *s > 0.0)
+        .fold(sc.particles.spacing, f64::min)
+}
+
 fn build_integration(
     sc: &Scene,
     p: &ParticleSet,
     region: &Region,
 ) -> Result<Integration, RunError> {
-    let h = sc.particles.spacing;
+    let h = finest_spacing(sc);
     let opts = ShapeOptions::default();
     let shape_err = |e: ShapeError| bad(format!("{e}"));
     match sc.quadrature.kind.as_str() {
@@ -634,7 +673,17 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         .map_err(|e| bad(format!("geometry: {e}")))?;
     let material = plane_material(&sc.material)?;
     let h = sc.particles.spacing;
-    let p = ParticleSet::on_region(
+    let zones: Vec<RefineZone> = sc
+        .particles
+        .refine
+        .iter()
+        .map(|z| RefineZone {
+            min: z.min,
+            max: z.max,
+            spacing: z.spacing,
+        })
+        .collect();
+    let p = ParticleSet::on_region_refined(
         &region,
         &Layout {
             spacing: h,
@@ -642,8 +691,12 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
             jitter: sc.particles.jitter,
             seed: sc.particles.seed,
         },
+        &zones,
     )
-    .map_err(|e| bad(format!("{e}")))?;
+    .map_err(|e| match e {
+        e @ continuum::GeometryError::Refine { .. } => bad(format!("particles.refine: {e}")),
+        e => bad(format!("{e}")),
+    })?;
     // Moment matrices at the particles first: a support too small is named by its particle.
     let at_particles = ShapeFunctions::evaluate(&p, &p.x, false).map_err(|e| match e {
         ShapeError::IllConditioned {
@@ -694,7 +747,7 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         integration,
         material,
         sc.material.density,
-        h,
+        finest_spacing(sc),
         viscosity,
         sc.material.t_initial,
     )
@@ -978,124 +1031,264 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     Ok(())
 }
 
-/// `atp bench continuum [PARTICLES]`: 2D plane wave (ν = 0) on ~`target` particles; particle-steps/s and
-/// quadrature-point-steps/s for Gauss 2×2, 4×4 and SCNI on 1 and 2 threads, beside the L2 error.
-pub fn bench(target: usize) -> Result<(), RunError> {
-    // Strip [−15, 15] × [0, W], W = 5h rows … choose h so that (30/h + 1)·rows ≈ target.
-    let rows = ((target as f64 / 300.0).sqrt()).round().max(6.0) as usize;
-    let h = (30.0 / (target as f64 / rows as f64)).max(1e-3);
-    let w = (rows - 1) as f64 * h;
-    let t_end = 0.25;
-    println!("atp bench continuum: plane wave u_x = ½[g(x−ct)+g(x+ct)], g = exp(−x²/2), E = ρ = 1, ν = 0, strip 30 × {w:.3}, h = {h:.4}, t = {t_end}, dt = ½ dt_crit");
+/// Repeats of the stepping phase per (scheme, threads); the table quotes their median.
+const BENCH_REPEATS: usize = 3;
+
+/// One benchmark configuration after setup: the model, its initial state and the exact solution.
+struct BenchCase {
+    model: PlaneModel,
+    states0: Vec<continuum::PointState>,
+    s0: ContinuumState,
+    dt: f64,
+    steps: usize,
+    /// Setup phases (s): particles + shape table + integration, model, stable dt, initial fit.
+    phases: [f64; 4],
+    /// Residual max |Σ_J N_J(x_I) d_J − g(x_I)| of the initial fit.
+    fit_residual: f64,
+}
+
+/// The bench problem: a standing plane wave u_x = cos(kx) cos(ckt) in the strip [0, L] × [0, W] with
+/// free edges (exact for ν = 0: σ_xx = 0 at x = 0, L since k = mπ/L), E = ρ = 1 (c = 1), h = 1.
+struct BenchWave {
+    l: f64,
+    w: f64,
+    k: f64,
+    t_end: f64,
+    jitter: f64,
+}
+
+impl BenchWave {
+    fn new(target: usize, jitter: f64) -> Self {
+        // rows ≈ √(target/10), columns = target/rows; wavelength ≈ 48 h (dispersion of the RK basis
+        // small enough that the quadrature error shows on the jittered layout: at 12 h every scheme
+        // errs by ~25 %); t = 2⅛ periods (cos ckt = 1/√2, where the error is first order in the phase
+        // error).
+        let rows = ((target as f64 / 10.0).sqrt()).round().max(6.0);
+        let cols = (target as f64 / rows).round().max(24.0);
+        let l = cols - 1.0;
+        let m = (2.0 * l / 48.0).round().max(1.0);
+        let k = m * std::f64::consts::PI / l;
+        let period = 2.0 * std::f64::consts::PI / k;
+        Self {
+            l,
+            w: rows - 1.0,
+            k,
+            t_end: 2.125 * period,
+            jitter,
+        }
+    }
+
+    fn g(&self, x: f64) -> f64 {
+        (self.k * x).cos()
+    }
+
+    fn setup(&self, order: usize) -> Result<BenchCase, RunError> {
+        let t0 = Instant::now();
+        let h = 1.0;
+        let region =
+            Region::rectangle([0.0, 0.0], [self.l, self.w]).map_err(|e| bad(e.to_string()))?;
+        let p = ParticleSet::on_region(
+            &region,
+            &Layout {
+                spacing: h,
+                support_factor: 2.0,
+                jitter: self.jitter,
+                seed: 7,
+            },
+        )
+        .map_err(|e| bad(e.to_string()))?;
+        let opts = ShapeOptions::default();
+        let int = if order == 0 {
+            scni(&p, &region, h, 4, &opts).map_err(|e| bad(e.to_string()))?
+        } else {
+            let q = GaussQuadrature::cells_2d(&region, h, order).map_err(|e| bad(e.to_string()))?;
+            gauss(&p, q, &opts).map_err(|e| bad(e.to_string()))?
+        };
+        let t_shape = t0.elapsed().as_secs_f64();
+        let mat = ElasticPlane::new(1.0, 0.0, false).map_err(|e| bad(e.to_string()))?;
+        let mut m = PlaneModel::new(
+            p.clone(),
+            int,
+            PlaneMaterial::Elastic(mat),
+            1.0,
+            h,
+            None,
+            0.0,
+        )
+        .map_err(|e| bad(e.to_string()))?;
+        let t_model = t0.elapsed().as_secs_f64();
+        let dt_crit = m.stable_dt(&Essential::none());
+        let t_dt = t0.elapsed().as_secs_f64();
+        let steps = (self.t_end / (0.5 * dt_crit)).ceil() as usize;
+        let dt = self.t_end / steps as f64;
+        // Initial coefficients fitted so that u_h(X_I) = g(X_I) at every particle (Richardson on
+        // Λ_IJ = N_J(X_I); the RK basis does not interpolate, and d_I = g(X_I) alone would leave an
+        // O(h²) error the same for every quadrature).
+        let n = p.len();
+        let lam = ShapeFunctions::evaluate(&p, &p.x, false).map_err(|e| bad(e.to_string()))?;
+        let gx: Vec<f64> = (0..n).map(|i| self.g(p.position(i)[0])).collect();
+        let mut dx = gx.clone();
+        let mut res = f64::INFINITY;
+        for _ in 0..400 {
+            let mut r = vec![0.0; n];
+            for (i, ri) in r.iter_mut().enumerate() {
+                let u: f64 = lam
+                    .row(i)
+                    .map(|e| lam.value[e] * dx[lam.index[e] as usize])
+                    .sum();
+                *ri = gx[i] - u;
+            }
+            res = r.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            if res < 1e-13 {
+                break;
+            }
+            for i in 0..n {
+                dx[i] += r[i];
+            }
+        }
+        let mut s = ContinuumState::at_rest(2 * n);
+        for i in 0..n {
+            s.d[2 * i] = dx[i];
+        }
+        let mut a0 = vec![0.0; 2 * n];
+        m.internal_force(&s.d, 0.0, 0, &mut a0)
+            .map_err(|e| failed(e.to_string()))?;
+        for k in 0..2 * n {
+            s.v_half[k] = -0.5 * dt * a0[k] / m.lumped_mass()[k / 2];
+        }
+        let states0 = m.states.clone();
+        let t_fit = t0.elapsed().as_secs_f64();
+        Ok(BenchCase {
+            model: m,
+            states0,
+            s0: s,
+            dt,
+            steps,
+            phases: [t_shape, t_model - t_shape, t_dt - t_model, t_fit - t_dt],
+            fit_residual: res,
+        })
+    }
+
+    /// Steps `c` from its initial state; (stepping wall s, u error, σ_xx error):
+    /// ‖u_h − u‖ / ‖u(0)‖ at the particles (lumped-mass weights, u_h(X_I) = Σ N_J(X_I) d_J) and
+    /// ‖σ_xx,h − σ_xx‖ / ‖E k sin kx‖ at the integration points (quadrature weights).
+    fn run(&self, c: &mut BenchCase, lam: &ShapeTable) -> Result<(f64, f64, f64), RunError> {
+        let m = &mut c.model;
+        m.states.clone_from(&c.states0);
+        let mut s = c.s0.clone();
+        let bc = Essential::none();
+        let t1 = Instant::now();
+        for k in 0..c.steps {
+            m.step(&mut s, c.dt, k as f64 * c.dt, k as u64, &bc)
+                .map_err(|e| failed(e.to_string()))?;
+        }
+        let wall = t1.elapsed().as_secs_f64();
+        // σ at t_end: one more stress evaluation at d_N (no step taken).
+        let mut f = vec![0.0; s.d.len()];
+        m.internal_force(&s.d, 0.0, c.steps as u64, &mut f)
+            .map_err(|e| failed(e.to_string()))?;
+        let p = m.particles();
+        let ct = (self.k * self.t_end).cos();
+        let u = interp(lam, &s.d);
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..p.len() {
+            let x = p.position(i)[0];
+            let w = m.lumped_mass()[i];
+            num += w * (u[2 * i] - self.g(x) * ct).powi(2);
+            den += w * self.g(x).powi(2);
+        }
+        let eu = (num / den).sqrt();
+        let q = &m.integration().quadrature;
+        let (mut num, mut den) = (0.0, 0.0);
+        for (qi, st) in m.states.iter().enumerate() {
+            let x = q.points[2 * qi];
+            let amp = -self.k * (self.k * x).sin();
+            num += q.weights[qi] * (st.sigma[0] - amp * ct).powi(2);
+            den += q.weights[qi] * amp * amp;
+        }
+        Ok((wall, eu, (num / den).sqrt()))
+    }
+}
+
+/// `atp bench continuum [PARTICLES] [JITTER]`: speed against error on a 2D plane-strain standing plane
+/// wave (ν = 0) on ~`target` particles: particle-steps/s and quadrature-point-steps/s for Gauss 2×2,
+/// Gauss 4×4 and SCNI on 1 and 2 threads (median of [`BENCH_REPEATS`] runs of the stepping phase),
+/// beside the displacement and stress errors each gives. Setup runs once per scheme (on 2 threads);
+/// its phases are printed, the stable-dt Lanczos among them.
+pub fn bench(target: usize, jitter: f64) -> Result<(), RunError> {
+    let wv = BenchWave::new(target, jitter);
     println!(
-        "{:<10} {:>7} {:>10} {:>10} {:>7} {:>8} {:>13} {:>15} {:>12} {:>9}",
+        "atp bench continuum: standing wave u_x = cos(kx)cos(kt), E = ρ = 1, ν = 0, strip {} × {} (h = 1, jitter ±{jitter}h), k = {:.5} (λ = {:.3} h), t = {:.3} (2⅛ periods), dt = ½ dt_crit, median of {BENCH_REPEATS} stepping runs",
+        wv.l, wv.w, wv.k, 2.0 * std::f64::consts::PI / wv.k, wv.t_end
+    );
+    let mut rows = Vec::new();
+    for (name, order) in [("gauss 2x2", 2usize), ("gauss 4x4", 4), ("scni", 0)] {
+        let mut c = continuum::with_threads(2, || wv.setup(order)).map_err(failed)??;
+        let [a, b, d, f] = c.phases;
+        println!(
+            "  {name}: setup {:.2} s = particles + shape table/integration {a:.2} s, model {b:.2} s, stable dt (Lanczos) {d:.2} s{}, initial fit {f:.2} s (residual {:.1e})",
+            a + b + d + f,
+            if d > 0.5 * (a + b + d + f) { " ← dominates setup" } else { "" },
+            c.fit_residual
+        );
+        let lam = ShapeFunctions::evaluate(c.model.particles(), &c.model.particles().x, false)
+            .map_err(|e| bad(e.to_string()))?;
+        for threads in [1usize, 2] {
+            let mut walls = Vec::new();
+            let mut errs = Vec::new();
+            for _ in 0..BENCH_REPEATS {
+                let r =
+                    continuum::with_threads(threads, || wv.run(&mut c, &lam)).map_err(failed)??;
+                walls.push(r.0);
+                errs.push((r.1, r.2));
+            }
+            if errs.windows(2).any(|w| w[0] != w[1]) {
+                return Err(failed(format!(
+                    "bench continuum: {name} on {threads} threads is not reproducible: {errs:?}"
+                )));
+            }
+            walls.sort_by(f64::total_cmp);
+            let wall = walls[walls.len() / 2];
+            rows.push((
+                name,
+                threads,
+                c.model.particles().len(),
+                c.model.n_points(),
+                c.steps,
+                wall,
+                errs[0],
+            ));
+        }
+    }
+    println!(
+        "{:<10} {:>7} {:>10} {:>10} {:>6} {:>14} {:>15} {:>11} {:>11} {:>9}",
         "scheme",
         "threads",
         "particles",
         "int. pts",
         "steps",
-        "setup s",
         "particle-st/s",
         "qpoint-steps/s",
-        "L2 rel err",
+        "u L2 err",
+        "σxx L2 err",
         "step s"
     );
-    for (name, order) in [("gauss 2x2", 2usize), ("gauss 4x4", 4), ("scni", 0)] {
-        for threads in [1usize, 2] {
-            let r = continuum::with_threads(threads, || bench_one(h, w, t_end, order))
-                .map_err(failed)??;
-            println!(
-                "{:<10} {:>7} {:>10} {:>10} {:>7} {:>8.2} {:>13.3e} {:>15.3e} {:>12.4e} {:>9.3}",
-                name,
-                threads,
-                r.0,
-                r.1,
-                r.2,
-                r.3,
-                (r.0 * r.2) as f64 / r.4,
-                (r.1 * r.2) as f64 / r.4,
-                r.5,
-                r.4
-            );
-        }
+    for (name, threads, n, nq, steps, wall, (eu, es)) in rows {
+        println!(
+            "{:<10} {:>7} {:>10} {:>10} {:>6} {:>14.3e} {:>15.3e} {:>11.3e} {:>11.3e} {:>9.3}",
+            name,
+            threads,
+            n,
+            nq,
+            steps,
+            (n * steps) as f64 / wall,
+            (nq * steps) as f64 / wall,
+            eu,
+            es,
+            wall
+        );
     }
     Ok(())
-}
-
-/// (particles, points, steps, setup s, stepping s, L2 error)
-fn bench_one(
-    h: f64,
-    w: f64,
-    t_end: f64,
-    order: usize,
-) -> Result<(usize, usize, usize, f64, f64, f64), RunError> {
-    let t0 = Instant::now();
-    let region = Region::rectangle([-15.0, 0.0], [15.0, w]).map_err(|e| bad(e.to_string()))?;
-    let p = ParticleSet::on_region(
-        &region,
-        &Layout {
-            spacing: h,
-            support_factor: 2.0,
-            jitter: 0.0,
-            seed: 1,
-        },
-    )
-    .map_err(|e| bad(e.to_string()))?;
-    let opts = ShapeOptions::default();
-    let int = if order == 0 {
-        scni(&p, &region, h, 2, &opts).map_err(|e| bad(e.to_string()))?
-    } else {
-        let q = GaussQuadrature::cells_2d(&region, h, order).map_err(|e| bad(e.to_string()))?;
-        gauss(&p, q, &opts).map_err(|e| bad(e.to_string()))?
-    };
-    let t_shape = t0.elapsed().as_secs_f64();
-    let mat = ElasticPlane::new(1.0, 0.0, false).map_err(|e| bad(e.to_string()))?;
-    let mut m = PlaneModel::new(
-        p.clone(),
-        int,
-        PlaneMaterial::Elastic(mat),
-        1.0,
-        h,
-        None,
-        0.0,
-    )
-    .map_err(|e| bad(e.to_string()))?;
-    let n = p.len();
-    let t_dt0 = t0.elapsed().as_secs_f64();
-    let dt_crit = m.stable_dt(&Essential::none());
-    let t_dt = t0.elapsed().as_secs_f64() - t_dt0;
-    eprintln!("  setup phases: particles + shape table {t_shape:.2} s, model {:.2} s, stable dt {t_dt:.2} s", t_dt0 - t_shape);
-    let steps = (t_end / (0.5 * dt_crit)).ceil() as usize;
-    let dt = t_end / steps as f64;
-    let g = |x: f64| (-x * x / 2.0).exp();
-    let mut s = ContinuumState::at_rest(2 * n);
-    for i in 0..n {
-        s.d[2 * i] = g(p.position(i)[0]);
-    }
-    let mut a0 = vec![0.0; 2 * n];
-    m.internal_force(&s.d, 0.0, 0, &mut a0)
-        .map_err(|e| failed(e.to_string()))?;
-    for k in 0..2 * n {
-        s.v_half[k] = -0.5 * dt * a0[k] / m.lumped_mass()[k / 2];
-    }
-    let setup = t0.elapsed().as_secs_f64();
-    let t1 = Instant::now();
-    for k in 0..steps {
-        m.step(&mut s, dt, k as f64 * dt, k as u64, &Essential::none())
-            .map_err(|e| failed(e.to_string()))?;
-    }
-    let stepping = t1.elapsed().as_secs_f64();
-    // Error at the particles' positions, u_h = Σ N_J(X_I) d_J, weighted equally (uniform grid).
-    let t = ShapeFunctions::evaluate(&p, &p.x, false).map_err(|e| bad(e.to_string()))?;
-    let u = interp(&t, &s.d);
-    let (mut num, mut den) = (0.0, 0.0);
-    for i in 0..n {
-        let x = p.position(i)[0];
-        let ue = 0.5 * (g(x - t_end) + g(x + t_end));
-        num += (u[2 * i] - ue).powi(2);
-        den += ue * ue;
-    }
-    Ok((n, m.n_points(), steps, setup, stepping, (num / den).sqrt()))
 }
 
 /// `atp continuum-run SCENE.toml [--out DIR] [--set k=v ...]` (default out dir `out/continuum`).
@@ -1108,8 +1301,21 @@ pub fn cli(positional: &[String], out: Option<&str>, sets: &[String]) -> Result<
     run(scene, sets, Path::new(out.unwrap_or("out/continuum")))
 }
 
-/// `atp bench continuum [PARTICLES]` (default 100 000).
+/// `atp bench continuum [PARTICLES] [JITTER]` (defaults 100 000 and 0.2: interior particles moved by
+/// up to ±0.2 h per axis).
 pub fn bench_cli(args: &[String]) -> Result<(), RunError> {
+    let jitter = match args.get(1) {
+        None => 0.2,
+        Some(s) => s
+            .parse::<f64>()
+            .ok()
+            .filter(|j| (0.0..0.5).contains(j))
+            .ok_or_else(|| {
+                bad(format!(
+                    "atp bench continuum: JITTER `{s}` must be a number in [0, 0.5)"
+                ))
+            })?,
+    };
     let target = match args.first() {
         None => 100_000,
         Some(s) => s
@@ -1122,5 +1328,5 @@ pub fn bench_cli(args: &[String]) -> Result<(), RunError> {
                 ))
             })?,
     };
-    bench(target)
+    bench(target, jitter)
 }
