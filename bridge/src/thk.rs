@@ -22,6 +22,7 @@ mod hex;
 mod history;
 mod kernel;
 mod kernel2d;
+mod probe;
 mod report;
 mod statics;
 
@@ -33,5 +34,6 @@ pub use history::{NearField, ThkHistory};
 pub(crate) use kernel::positive as positive_param;
 pub use kernel::{KernelForm, ThkKernel, GAIN_TOLERANCE};
 pub use kernel2d::{ThkHistory2d, ThkKernel2d};
+pub use probe::{stability_probe, ProbeResult};
 pub use report::{kernel_report, KernelKind, KernelReport, KernelSpec, SideReport};
 pub use statics::static_response;
