@@ -8,6 +8,7 @@ use std::time::Instant;
 use super::hex::{HexLattice, Side};
 use super::kernel::KernelForm;
 use super::kernel2d::ThkKernel2d;
+use super::probe::{stability_probe, ProbeResult};
 use crate::BridgeError;
 
 /// Which 2D kernel to build.
@@ -35,6 +36,9 @@ pub struct KernelSpec {
     pub kind: KernelKind,
     /// Sides to build (a strip has both).
     pub sides: Vec<Side>,
+    /// MD steps of the [`stability_probe`] (12-row strip between the bottom and top kernels); 0 = no probe.
+    /// A few thousand steps catch the growth of the unstable truncations seen so far.
+    pub probe_steps: usize,
 }
 
 /// Report of one side's kernel.
@@ -80,6 +84,8 @@ pub struct KernelReport {
     pub spec: KernelSpec,
     /// Per side, in the order of `spec.sides`.
     pub sides: Vec<SideReport>,
+    /// Outcome of the stability probe (`spec.probe_steps` > 0) and its wall time [s].
+    pub probe: Option<(ProbeResult, f64)>,
 }
 
 /// Largest |x| of the lag window [lo, hi) over all offsets and components.
@@ -112,7 +118,7 @@ fn side_report(
     spec: &KernelSpec,
     side: Side,
     cache_dir: Option<&Path>,
-) -> Result<SideReport, BridgeError> {
+) -> Result<(SideReport, ThkKernel2d), BridgeError> {
     let t0 = Instant::now();
     let (kernel, cache) = match cache_dir {
         None => (compute(spec, side)?, None),
@@ -193,7 +199,7 @@ fn side_report(
     let fourier_flops_per_atom = super::ThkFourier2d::new(&kernel)
         .ok()
         .map(|f| f.flops_per_step() / kernel.atoms_per_row.max(1) as u64);
-    Ok(SideReport {
+    let report = SideReport {
         side,
         static_gain: g,
         gain_error,
@@ -208,13 +214,16 @@ fn side_report(
         accepted,
         cache,
         seconds,
-    })
+    };
+    Ok((report, kernel))
 }
 
 /// Computes (or reads from the cache in `cache_dir`) the kernels of `spec` for each side and reports them:
 /// static gain and its error, the static map at the nearest offset, decay (head/tail magnitudes and the
 /// envelope exponent), offsets, lags, THK flops per boundary atom and MD step, acceptance by the gain check,
-/// cache outcome and time taken. Errors: invalid lattice or parameters (typed, one line).
+/// cache outcome and time taken; with `spec.probe_steps` > 0 also the [`stability_probe`] of the bottom and
+/// top kernels (computed for the probe if a side was not requested). Errors: invalid lattice or parameters
+/// (typed, one line).
 pub fn kernel_report(
     spec: &KernelSpec,
     cache_dir: Option<&Path>,
@@ -226,14 +235,33 @@ pub fn kernel_report(
             reason: "no side requested".into(),
         });
     }
-    let sides = spec
+    let built = spec
         .sides
         .iter()
         .map(|&s| side_report(spec, s, cache_dir))
         .collect::<Result<Vec<_>, _>>()?;
+    let probe = if spec.probe_steps > 0 {
+        let kernel_of = |side: Side| -> Result<ThkKernel2d, BridgeError> {
+            match built.iter().find(|(r, _)| r.side == side) {
+                Some((_, k)) => Ok(k.clone()),
+                None => compute(spec, side),
+            }
+        };
+        let (b, t) = (kernel_of(Side::Bottom)?, kernel_of(Side::Top)?);
+        let t0 = Instant::now();
+        match stability_probe(&spec.lattice, &b, &t, 12, spec.probe_steps) {
+            Ok(r) => Some((r, t0.elapsed().as_secs_f64())),
+            // A kernel the gain check refuses cannot be probed; its side line says why.
+            Err(BridgeError::UnstableKernel { .. }) => None,
+            Err(e) => return Err(e),
+        }
+    } else {
+        None
+    };
     Ok(KernelReport {
         spec: spec.clone(),
-        sides,
+        sides: built.into_iter().map(|(r, _)| r).collect(),
+        probe,
     })
 }
 
@@ -295,6 +323,21 @@ impl fmt::Display for KernelReport {
             }
             writeln!(f)?;
         }
+        if let Some((p, secs)) = &self.probe {
+            writeln!(
+                f,
+                "  stability probe ({} MD steps, 12-row strip, packet at rest): energy at the end {:.3e} E0, \
+                 largest {:.3e} E0 — {}; {secs:.3} s",
+                p.steps,
+                p.energy_end,
+                p.energy_max,
+                if p.grew() {
+                    "WARNING: the boundary pumped energy in (unstable truncation)"
+                } else {
+                    "no growth"
+                }
+            )?;
+        }
         Ok(())
     }
 }
@@ -314,6 +357,7 @@ mod tests {
             neighbours,
             kind,
             sides: vec![Side::Bottom, Side::Top],
+            probe_steps: 0,
         }
     }
 
@@ -365,6 +409,17 @@ mod tests {
             kernel_report(&bad, None),
             Err(BridgeError::InvalidParameter { name: "dt", .. })
         ));
+        // With the probe: the plain form truncated at t_c = 20 grows, the static split does not.
+        let mut ps = spec(KernelKind::StaticSplit, 20.0, None);
+        ps.probe_steps = 1500;
+        ps.sides = vec![Side::Top];
+        let good = kernel_report(&ps, None).expect("probe split");
+        ps.kind = KernelKind::Plain(KernelForm::Velocity);
+        let bad = kernel_report(&ps, None).expect("probe plain");
+        print!("{good}{bad}");
+        assert!(good.probe.is_some_and(|(p, _)| !p.grew()));
+        assert!(bad.probe.is_some_and(|(p, _)| p.grew()));
+        assert!(bad.to_string().contains("WARNING"));
         let mut none = spec(KernelKind::StaticSplit, 4.0, None);
         none.sides.clear();
         assert!(kernel_report(&none, None).is_err());
