@@ -355,6 +355,17 @@ impl Md {
         out
     }
 
+    /// Displacements `x + image·L − x0` from the reference positions `sys.x0` (length),
+    /// `n_atoms × dim`, ascending-id order (what the bridge projects onto the particles).
+    pub fn displacements_by_id(&self) -> Vec<f64> {
+        let x0 = self.gather(&self.sys.x0, self.sys.dim);
+        let mut u = self.positions_by_id();
+        for (a, b) in u.iter_mut().zip(&x0) {
+            *a -= b;
+        }
+        u
+    }
+
     /// Velocities (length/time), `n_atoms × dim`, ascending-id order.
     pub fn velocities_by_id(&self) -> Vec<f64> {
         self.gather(&self.sys.v, self.sys.dim)

@@ -179,6 +179,19 @@ fn ghosts_following_a_larger_run_reproduce_its_interior() {
     let (bx, _) = md.state_in_group(Group::Boundary);
     assert_eq!(bx.len(), 2 * bids.len());
     assert_eq!(md.ids().len(), md.sys.n_atoms());
+    // displacements from the step-0 positions (the strip's x0), across periodic wraps
+    let x0 = pick(&traj[0].0, &md.ids());
+    let xs = pick(&traj[steps].0, &md.ids());
+    let u = md.displacements_by_id();
+    let g = md.groups_by_id();
+    for a in 0..u.len() / 2 {
+        if g[a] != Group::Ghost {
+            for k in 0..2 {
+                let e = (u[2 * a + k] - (xs[2 * a + k] - x0[2 * a + k])).abs();
+                assert!(e <= 1e-10, "displacement of atom {a}: {e:e}");
+            }
+        }
+    }
     assert!(
         wx <= 1e-10 && wv <= 1e-9,
         "interior differs: |Δx| {wx:e}, |Δv| {wv:e}"
