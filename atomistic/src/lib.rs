@@ -14,7 +14,9 @@
 //! * [`linear`] — linearisation helpers: spring constants, dispersion, stable time step.
 //! * [`simbox`], [`neighbor`], [`lj_cut`], [`eam`], [`md`] — the periodic many-body engine:
 //!   cell + Verlet lists, `lj/cut` and EAM as LAMMPS computes them, velocity Verlet NVE and
-//!   LAMMPS thermo ([`Md`]); [`data_file`] reads/writes LAMMPS data files, XYZ and dumps.
+//!   LAMMPS thermo ([`Md`]), atom groups (Real, Boundary, Ghost: ghosts prescribed per step
+//!   through [`Md::step_with`]) and per-atom external forces; [`data_file`] reads/writes
+//!   LAMMPS data files, XYZ and dumps.
 //!
 //! # Units
 //!
