@@ -9,7 +9,7 @@ mod common {
     pub mod hex_strip;
 }
 
-use bridge::thk::KernelForm;
+use bridge::thk::{stability_probe, KernelForm, Side, ThkKernel2d};
 use common::hex_strip::*;
 
 #[test]
@@ -47,7 +47,7 @@ fn full_kernels_reproduce_the_all_atom_reference() {
 
 #[test]
 fn spurious_energy_table() {
-    let (t, split, plain) = table();
+    let (t, split, plain) = table(0);
     print!("{t}");
     let at = |cells: &[Cell], j: Option<usize>, tc: Option<f64>| {
         cells
@@ -85,6 +85,24 @@ fn spurious_energy_table() {
             .map(|c| c.flops_ratio)
             .expect("cell");
         assert!(f.flops_ratio < 0.25 * cost, "{} vs {cost}", f.flops_ratio);
+    }
+    // The cells that reach 1e-2 are stable: 2000 MD steps (10 t_c past the kernel) end below E0, while the
+    // plain form at the same truncation grows.
+    let lat = lattice();
+    let k = |side, form: Option<KernelForm>| match form {
+        None => ThkKernel2d::numeric_split(&lat, side, DT, 40.0).expect("split"),
+        Some(f) => ThkKernel2d::numeric(&lat, side, DT, 40.0, f).expect("plain"),
+    };
+    for (form, j) in [
+        (None, None),
+        (None, Some(8)),
+        (Some(KernelForm::Velocity), None),
+    ] {
+        let b = k(Side::Bottom, form).truncated(None, j).expect("trunc");
+        let t = k(Side::Top, form).truncated(None, j).expect("trunc");
+        let p = stability_probe(&lat, &b, &t, 12, 2000).expect("probe");
+        println!("probe t_c = 40, J = {j:?}, {form:?}: {p:?}");
+        assert_eq!(p.grew(), form.is_some(), "{p:?}");
     }
     // Untruncated, both are exact.
     assert!(at(&split, None, None) <= 1e-8);

@@ -392,7 +392,11 @@ pub struct Cell {
 /// truncation lumped into the nearest pair): rows J ∈ {0, 2, 4, 8, full}, columns
 /// t_c ∈ {5, 10, 20, 40, 80, full}; below it the plain velocity form (G_j = δ_{j0}I) at full J,
 /// t_c = 10 and 40, for comparison. Returns the printed table and the cells (split, then plain).
-pub fn table() -> (String, Vec<Cell>, Vec<Cell>) {
+///
+/// With `probe_steps` > 0 a second table gives, per static-split cell, the energy left after
+/// `probe_steps` MD steps of [`bridge::thk::stability_probe`] (12-row strip; > 1 = the truncation pumps
+/// energy in), and the plain form's for comparison.
+pub fn table(probe_steps: usize) -> (String, Vec<Cell>, Vec<Cell>) {
     use std::fmt::Write;
     let steps = (T_END / DT).round() as usize;
     let strip = Strip::new(lattice(), 0, ROWS);
@@ -507,6 +511,42 @@ pub fn table() -> (String, Vec<Cell>, Vec<Cell>) {
         "plain velocity form (G_j = δ_j0 I), full J, for comparison: t_c = 10: {:.2e}, t_c = 40: {:.2e}",
         plain_cells[0].spurious, plain_cells[1].spurious
     );
+    if probe_steps > 0 {
+        let probe = |k: &(ThkKernel2d, ThkKernel2d), j: Option<usize>, tc: Option<f64>| {
+            let b = k.0.truncated(tc, j).expect("trunc");
+            let t = k.1.truncated(tc, j).expect("trunc");
+            bridge::thk::stability_probe(&lat, &b, &t, 12, probe_steps)
+                .expect("probe")
+                .energy_end
+        };
+        let _ = writeln!(
+            out,
+            "stability probe: energy left / E0 after {probe_steps} MD steps (12-row strip, packet at rest; \
+             > 1 = the truncated boundary pumps energy in):"
+        );
+        let _ = write!(out, "{:>8}", "J \\ t_c");
+        for tc in tcs {
+            let _ = write!(
+                out,
+                " | {:>9}",
+                tc.map_or("full".into(), |t| format!("{t}"))
+            );
+        }
+        let _ = writeln!(out);
+        for (name, k, jj) in [
+            ("split", &split, js.to_vec()),
+            ("plain", &plain, vec![None]),
+        ] {
+            for j in jj {
+                let label = format!("{name} {}", j.map_or("full".into(), |j| format!("{j}")));
+                let _ = write!(out, "{label:>8}");
+                for tc in tcs {
+                    let _ = write!(out, " | {:>9.2e}", probe(k, j, tc));
+                }
+                let _ = writeln!(out);
+            }
+        }
+    }
     let left = |cells: &[Cell]| cells.iter().fold(0.0_f64, |w, c| w.max(c.energy_left));
     let _ = writeln!(
         out,
