@@ -1,12 +1,14 @@
 //! Cell list + Verlet list with skin (half list, Newton's third law on), and the slab
 //! decomposition that makes the force loops parallel *and* independent of the thread count.
 //!
-//! At every build the atoms are wrapped into the box and sorted by cell (cell index
-//! `ix + nx·(iy + ny·iz)`), so a cell is a contiguous atom range. The list of atom `i` holds
-//! the `j` within `cutoff + skin` in its own cell (`j > i`) and in the 13 (3D) / 4 (2D)
-//! "forward" neighbour cells, whose offset along the last dimension (the *slab* dimension) is
-//! 0 or +1. Cell planes along that dimension are grouped into slabs; a pair stored with `i` in
-//! slab `s` therefore has `j` in slab `s` or `s + 1` (mod the slab count when periodic). The
+//! At every build the atoms are wrapped into the box and sorted by bin (bin index
+//! `ix + nx·(iy + ny·iz)`, bins at least half of `cutoff + skin` wide, as LAMMPS's default
+//! binsize), so a bin — and a run of bins along x — is a contiguous atom range. The list of
+//! atom `i` holds the `j` within `cutoff + skin` in its own bin (`j > i`) and in the "forward"
+//! bins of the 5×5(×5) stencil (offsets −2..=2), whose offset along the last dimension (the
+//! *slab* dimension) is 0, +1 or +2. Bin planes along that dimension are grouped into slabs
+//! of at least 2 planes; a pair stored with `i` in slab `s` therefore has `j` in slab `s` or
+//! `s + 1` (mod the slab count when periodic). The
 //! force loops run the even slabs in parallel, then the odd ones ([`slab_phases`]): no two
 //! concurrent slabs write the same atom, and every atom's force is summed in an order fixed by
 //! the geometry alone — 1 and N threads give the same bytes (DESIGN §9).
@@ -287,7 +289,17 @@ impl NeighborList {
             }
             self.slabs = vec![sl];
         } else {
-            // cell of every atom, then a stable counting sort
+            // Bins at least (cutoff + skin) / 2 wide (LAMMPS's default binsize): the forward
+            // stencil reaches ±2 bins. Bins along dimension 0 are contiguous in the sorted
+            // order, so each stencil row of 5 bins is one range of atoms (two across a
+            // periodic edge), and the candidates scanned are about half of those of
+            // cutoff-wide cells. A periodic edge holds ≥ 6 bins here (≥ 3 cells), so no bin
+            // is met under two shifts.
+            let mut nc = [1usize; 3];
+            for k in 0..dim {
+                nc[k] = ((l[k] / (0.5 * rc)).floor() as usize).max(1);
+            }
+            // bin of every atom, then a stable counting sort
             let ncell = nc[0] * nc[1] * nc[2];
             let cell_of = |p: &[f64]| -> usize {
                 let mut c = [0usize; 3];
@@ -316,10 +328,11 @@ impl NeighborList {
             if perm.iter().enumerate().any(|(a, &b)| a != b) {
                 permute(sys, &perm);
             }
-            // slabs: groups of cell planes along the slab dimension
+            // slabs: groups of ≥ 2 bin planes along the slab dimension (the stencil reaches
+            // +2 planes, so a pair's j is in the slab of i or the next)
             let np = nc[sd];
             let periodic = sb.periodic[sd];
-            let mut nslab = np.min(32);
+            let mut nslab = (np / 2).min(32);
             if periodic {
                 nslab -= nslab % 2;
             }
@@ -329,18 +342,20 @@ impl NeighborList {
             let bounds: Vec<usize> = (0..=nslab)
                 .map(|s| start[(s * np / nslab) * plane])
                 .collect();
-            // forward stencil
+            // forward stencil rows: offsets (o1, o2) of dimensions 1 and 2 after (0, 0) in
+            // lexicographic order with the slab dimension most significant, each with bins
+            // o0 ∈ −2..=2 along dimension 0; row (0, 0) has o0 ∈ 1..=2 (the own bin, j > i,
+            // is added per atom)
             let mut stencil: Vec<[i32; 3]> = Vec::new();
-            let r = |k: usize| if k < dim { -1..=1 } else { 0..=0 };
+            let r = |k: usize| if k < dim { -2..=2 } else { 0..=0 };
             for dz in r(2) {
                 for dy in r(1) {
-                    for dx in r(0) {
-                        let o = [dx, dy, dz];
-                        // lexicographic, most significant = slab dimension
-                        let key = (0..dim).rev().map(|k| o[k]).find(|&v| v != 0);
-                        if key.is_some_and(|v| v > 0) {
-                            stencil.push(o);
-                        }
+                    let o = [0, dy, dz];
+                    let key = (1..dim).rev().map(|k| o[k]).find(|&v| v != 0);
+                    match key {
+                        None => stencil.push([1, 0, 0]),
+                        Some(v) if v > 0 => stencil.push([-2, dy, dz]),
+                        _ => {}
                     }
                 }
             }
@@ -416,8 +431,10 @@ impl Grid<'_> {
             .map(|w| w[1] - w[0])
             .max()
             .unwrap_or(0);
-        let mut row = vec![0u32; maxcell + 1];
-        let mut r2 = vec![0.0f64; maxcell + 1];
+        // a range spans at most 5 bins (a row) or the own bin and 2 more; an atom's
+        // candidates at most 2 + 5 · (stencil rows) bins
+        let mut row = vec![0u32; (2 + 5 * self.stencil.len()) * maxcell + 1];
+        let mut r2 = vec![0.0f64; 5 * maxcell + 1];
         let mut sl = SlabList {
             lo,
             hi,
@@ -425,8 +442,9 @@ impl Grid<'_> {
             neigh: Vec::with_capacity((hi - lo) * 40),
         };
         sl.offsets.push(0);
-        // per stencil entry: neighbour cell of the current cell, shift vector, image code
-        let mut cand: Vec<(usize, [f64; D], u32)> = Vec::with_capacity(self.stencil.len());
+        // per stencil row run: candidate atom range, shift vector, image code
+        let mut cand: Vec<(usize, usize, [f64; D], u32)> =
+            Vec::with_capacity(2 * self.stencil.len());
         let mut cur_cell = usize::MAX;
         for i in lo..hi {
             let c = self.cells[i];
@@ -436,48 +454,83 @@ impl Grid<'_> {
                 cand.clear();
                 let ci = [c % nc[0], (c / nc[0]) % nc[1], c / (nc[0] * nc[1])];
                 'st: for o in self.stencil {
+                    // dimensions 1, 2: one bin and shift per row
                     let mut cj = [0usize; 3];
                     let mut sh = [0i32; 3];
-                    for k in 0..3 {
+                    for k in 1..3 {
                         let t = ci[k] as i64 + o[k] as i64;
-                        if t < 0 {
-                            if self.periodic[k] && k < D {
-                                cj[k] = nc[k] - 1;
-                                sh[k] = -1;
-                            } else {
-                                continue 'st;
-                            }
-                        } else if t >= nc[k] as i64 {
-                            if self.periodic[k] && k < D {
-                                cj[k] = 0;
-                                sh[k] = 1;
-                            } else {
-                                continue 'st;
-                            }
-                        } else {
+                        let m = nc[k] as i64;
+                        if (0..m).contains(&t) {
                             cj[k] = t as usize;
+                        } else if self.periodic[k] && k < D {
+                            cj[k] = t.rem_euclid(m) as usize;
+                            sh[k] = if t < 0 { -1 } else { 1 };
+                        } else {
+                            continue 'st;
                         }
                     }
-                    let c2 = cj[0] + nc[0] * (cj[1] + nc[1] * cj[2]);
-                    let mut shv = [0.0; D];
-                    for k in 0..D {
-                        shv[k] = sh[k] as f64 * self.l[k];
+                    // dimension 0: bins o0..=2 around ci[0], runs of equal shift
+                    let m0 = nc[0] as i64;
+                    let mut run: Option<(usize, usize, i32)> = None; // first bin, last bin, shift
+                    let mut flush = |run: Option<(usize, usize, i32)>| {
+                        if let Some((b0, b1, s0)) = run {
+                            let s = [s0, sh[1], sh[2]];
+                            let base = nc[0] * (cj[1] + nc[1] * cj[2]);
+                            let mut shv = [0.0; D];
+                            for k in 0..D {
+                                shv[k] = s[k] as f64 * self.l[k];
+                            }
+                            cand.push((
+                                self.start[base + b0],
+                                self.start[base + b1 + 1],
+                                shv,
+                                image_code(s),
+                            ));
+                        }
+                    };
+                    for d0 in o[0]..=2 {
+                        let t = ci[0] as i64 + d0 as i64;
+                        let (b, s0) = if (0..m0).contains(&t) {
+                            (t as usize, 0)
+                        } else if self.periodic[0] {
+                            (t.rem_euclid(m0) as usize, if t < 0 { -1 } else { 1 })
+                        } else {
+                            continue;
+                        };
+                        run = match run {
+                            Some((b0, b1, rs)) if rs == s0 && b == b1 + 1 => Some((b0, b, rs)),
+                            other => {
+                                flush(other);
+                                Some((b, b, s0))
+                            }
+                        };
                     }
-                    cand.push((c2, shv, image_code(sh)));
+                    flush(run);
                 }
             }
             // own cell (j > i), then the stencil cells: r² of the whole candidate range into
             // `r2` (vectorised over the component arrays), then a branch-free append
+            // (the own bin joins the first row run when that starts right after it, unshifted)
             let own = image_code([0, 0, 0]);
-            let ranges = std::iter::once((i + 1, self.start[c + 1], [0.0; D], own)).chain(
-                cand.iter()
-                    .map(|&(c2, shv, code)| (self.start[c2], self.start[c2 + 1], shv, code)),
-            );
+            let (first, rest) = match cand.first() {
+                Some(&(j0, j1, _, code)) if code == own && j0 == self.start[c + 1] => {
+                    ((i + 1, j1, [0.0; D], own), &cand[1..])
+                }
+                _ => ((i + 1, self.start[c + 1], [0.0; D], own), &cand[..]),
+            };
+            let ranges = std::iter::once(first).chain(rest.iter().copied());
+            // the whole row of atom i is gathered in `row`, then appended once
+            let mut n = 0;
             for (j0, j1, shv, code) in ranges {
                 let len = j1 - j0;
                 let r2 = &mut r2[..len];
-                r2.fill(0.0);
-                for k in 0..D {
+                let xk = &self.soa[j0..j1];
+                let (xik, sk) = (xi[0], shv[0]);
+                for (r, &xj) in r2.iter_mut().zip(xk) {
+                    let d = xik - (xj + sk);
+                    *r = d * d;
+                }
+                for k in 1..D {
                     let xk = &self.soa[k * self.n + j0..k * self.n + j1];
                     let (xik, sk) = (xi[k], shv[k]);
                     for (r, &xj) in r2.iter_mut().zip(xk) {
@@ -485,8 +538,6 @@ impl Grid<'_> {
                         *r += d * d;
                     }
                 }
-                let row = &mut row[..len];
-                let mut n = 0;
                 let mut tag = ((j0 as u32) << 5) | code;
                 for &r in r2.iter() {
                     if let Some(e) = row.get_mut(n) {
@@ -495,8 +546,8 @@ impl Grid<'_> {
                     n += (r < rc2) as usize;
                     tag = tag.wrapping_add(32);
                 }
-                sl.neigh.extend_from_slice(&row[..n]);
             }
+            sl.neigh.extend_from_slice(&row[..n]);
             sl.offsets.push(sl.neigh.len() as u32);
         }
         sl
