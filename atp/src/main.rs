@@ -24,7 +24,8 @@ macro_rules! out {
 
 const USAGE: &str = "usage:
   atp run SCENE [--out DIR] [--set key=value ...] [--reference DIR] [--memory]
-  atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--out FILE]
+  atp run --resume DIR [--reference DIR] [--memory]
+  atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--out FILE] [--resume RECORDING]
   atp replay RECORDING --role continuum|md|bridge [--set key=value ...]
   atp summary RECORDING [--reference DIR]
   atp continuum-run SCENE.toml [--out DIR] [--set key=value ...]
@@ -52,6 +53,7 @@ struct Args {
     run_id: Option<String>,
     connect: Option<String>,
     role: Option<String>,
+    resume: Option<String>,
     memory: bool,
 }
 
@@ -71,6 +73,7 @@ fn parse_args(args: &[String]) -> Result<Args, Fail> {
             "--run-id" => a.run_id = Some(val("--run-id")?),
             "--connect" => a.connect = Some(val("--connect")?),
             "--role" => a.role = Some(val("--role")?),
+            "--resume" => a.resume = Some(val("--resume")?),
             "--memory" => a.memory = true,
             s if s.starts_with("--") => return Err(bad(format!("unknown option {s}\n{USAGE}"))),
             s => a.positional.push(s.to_string()),
@@ -137,6 +140,7 @@ fn spawn_child(
     ep: &str,
     scene_path: &Path,
     out: &Path,
+    resume: Option<&Path>,
 ) -> Result<ChildProc, Fail> {
     let exe = std::env::current_exe().map_err(|e| failed(e.to_string()))?;
     let mut cmd = Command::new(exe);
@@ -145,6 +149,9 @@ fn spawn_child(
         .arg(scene_path);
     if role == Role::Record {
         cmd.arg("--out").arg(out.join("run.mcap"));
+    }
+    if let Some(r) = resume {
+        cmd.arg("--resume").arg(r);
     }
     let mut child = cmd
         .stdin(Stdio::null())
@@ -237,7 +244,13 @@ impl Progress {
     }
 }
 
-fn supervise(sc: &scene::Scene, out: &Path, scene_path: &Path, run_id: &str) -> Result<(), Fail> {
+fn supervise(
+    sc: &scene::Scene,
+    out: &Path,
+    scene_path: &Path,
+    run_id: &str,
+    resume: Option<&Path>,
+) -> Result<(), Fail> {
     // The recorder listens on a Unix socket inside the output directory: unique per run, no port race
     // between concurrent runs. TCP on a free loopback port when the path is too long for a socket.
     let sock = std::fs::canonicalize(out)
@@ -252,7 +265,7 @@ fn supervise(sc: &scene::Scene, out: &Path, scene_path: &Path, run_id: &str) -> 
     roles.extend(sc.roles());
     let mut children = Vec::new();
     for r in roles {
-        match spawn_child(r, run_id, &ep, scene_path, out) {
+        match spawn_child(r, run_id, &ep, scene_path, out, resume) {
             Ok(c) => children.push(c),
             Err(e) => {
                 for c in children.iter_mut() {
@@ -376,8 +389,6 @@ fn supervise(sc: &scene::Scene, out: &Path, scene_path: &Path, run_id: &str) -> 
 }
 
 fn cmd_run(a: &Args) -> Result<(), Fail> {
-    let path = one_positional(a, "SCENE")?;
-    let (sc, text) = load_scene(&path, &a.sets)?;
     if let Some(r) = &a.reference {
         if !Path::new(r).join("run.mcap").is_file() {
             return Err(bad(format!(
@@ -385,18 +396,27 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
             )));
         }
     }
-    let out = PathBuf::from(a.out.clone().unwrap_or_else(|| "out".into()));
-    std::fs::create_dir_all(&out).map_err(|e| bad(format!("--out {}: {e}", out.display())))?;
-    let _ = std::fs::remove_file(out.join("summary.json"));
-    let scene_path = out.join("scene.toml");
-    std::fs::write(&scene_path, &text).map_err(|e| failed(e.to_string()))?;
-    let run_id = new_run_id();
     let t0 = Instant::now();
-    if a.memory {
-        runner::run_in_memory(&sc, &text, &run_id, &out.join("run.mcap")).map_err(failed)?;
+    let (sc, out) = if let Some(dir) = &a.resume {
+        resume_run(a, Path::new(dir))?
     } else {
-        supervise(&sc, &out, &scene_path, &run_id)?;
-    }
+        let path = one_positional(a, "SCENE")?;
+        let (sc, text) = load_scene(&path, &a.sets)?;
+        let out = PathBuf::from(a.out.clone().unwrap_or_else(|| "out".into()));
+        std::fs::create_dir_all(&out)
+            .map_err(|e| bad(format!("--out {}: {e}", out.display())))?;
+        let _ = std::fs::remove_file(out.join("summary.json"));
+        let scene_path = out.join("scene.toml");
+        std::fs::write(&scene_path, &text).map_err(|e| failed(e.to_string()))?;
+        let run_id = new_run_id();
+        if a.memory {
+            runner::run_in_memory(&sc, &text, &run_id, &out.join("run.mcap"), None)
+                .map_err(failed)?;
+        } else {
+            supervise(&sc, &out, &scene_path, &run_id, None)?;
+        }
+        (sc, out)
+    };
     let s = write_summary(&out, a.reference.as_deref(), sc.time.steps)?;
     let m = &s["metrics"];
     let mut line = format!(
@@ -413,6 +433,89 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
     Ok(())
 }
 
+/// The interrupted recording of `dir` to resume from: `run.mcap`, or `run.interrupted.mcap` left by an
+/// earlier resume that was itself interrupted, whichever reaches further. Returns it with its path.
+fn interrupted_recording(
+    dir: &Path,
+) -> Result<(PathBuf, bus::recorder::Recording, scene::Scene, runner::Resume), Fail> {
+    let mut best: Option<(PathBuf, bus::recorder::Recording, scene::Scene, runner::Resume)> = None;
+    let mut first_err = None;
+    for name in ["run.mcap", "run.interrupted.mcap"] {
+        let p = dir.join(name);
+        if !p.is_file() {
+            continue;
+        }
+        let got = (|| {
+            let rec = bus::recorder::read_recording(&p)?;
+            let text = rec
+                .scene()
+                .ok_or_else(|| format!("{}: the recording has no scene attachment", p.display()))?;
+            let run_id = rec
+                .run_id()
+                .ok_or_else(|| format!("{}: the recording has no run id", p.display()))?
+                .to_string();
+            let sc = scene::load_str(&text, &format!("{} (scene attachment)", p.display()), &[])
+                .map_err(|e| e.0)?;
+            let r = runner::Resume::new(&sc, &run_id, rec.messages.clone())
+                .map_err(|e| format!("{}: {e}", p.display()))?;
+            Ok::<_, String>((rec, sc, r))
+        })();
+        match got {
+            Ok((rec, sc, r)) => {
+                if best.as_ref().is_none_or(|b| r.at.step > b.3.at.step) {
+                    best = Some((p, rec, sc, r));
+                }
+            }
+            // A finished run.mcap is never overwritten, whatever an older interrupted file says.
+            Err(e) if name == "run.mcap" && e.contains("finished run") => return Err(bad(e)),
+            Err(e) => first_err = first_err.or(Some(e)),
+        }
+    }
+    best.ok_or_else(|| {
+        bad(first_err.unwrap_or_else(|| {
+            format!(
+                "--resume {}: no run.mcap there (nothing to resume)",
+                dir.display()
+            )
+        }))
+    })
+}
+
+/// `atp run --resume DIR`: continues the run recorded in DIR (same scene, same run id) from the last
+/// step its recording holds completely. The interrupted recording is kept as `run.interrupted.mcap`;
+/// the new `run.mcap` holds the whole run, byte for byte the messages of an uninterrupted one.
+fn resume_run(a: &Args, dir: &Path) -> Result<(scene::Scene, PathBuf), Fail> {
+    if !a.positional.is_empty() || !a.sets.is_empty() || a.out.is_some() {
+        return Err(bad(
+            "--resume DIR continues the scene recorded in DIR: give no SCENE, --set or --out",
+        ));
+    }
+    let (src, rec, sc, resume) = interrupted_recording(dir)?;
+    let run_id = rec.run_id().unwrap_or_default().to_string();
+    let text = rec.scene().unwrap_or_default();
+    let kept = dir.join("run.interrupted.mcap");
+    if src != kept {
+        std::fs::rename(&src, &kept).map_err(|e| failed(format!("{}: {e}", src.display())))?;
+    }
+    let _ = std::fs::remove_file(dir.join("summary.json"));
+    let scene_path = dir.join("scene.toml");
+    std::fs::write(&scene_path, &text).map_err(|e| failed(e.to_string()))?;
+    eprintln!(
+        "atp run: resuming run {run_id} after step {} of {} (from {})",
+        resume.at.step,
+        sc.time.steps,
+        kept.display()
+    );
+    if a.memory {
+        runner::run_in_memory(&sc, &text, &run_id, &dir.join("run.mcap"), Some(&resume))
+            .map_err(failed)?;
+    } else {
+        drop(resume);
+        supervise(&sc, dir, &scene_path, &run_id, Some(&kept))?;
+    }
+    Ok((sc, dir.to_path_buf()))
+}
+
 fn cmd_role(role: Role, a: &Args) -> Result<(), Fail> {
     let path = one_positional(a, "SCENE")?;
     let run_id = a
@@ -425,7 +528,20 @@ fn cmd_role(role: Role, a: &Args) -> Result<(), Fail> {
         .ok_or_else(|| bad(format!("atp {role}: --connect is required")))?;
     let (sc, text) = load_scene(&path, &a.sets)?;
     let out = PathBuf::from(a.out.clone().unwrap_or_else(|| "run.mcap".into()));
-    runner::run_role(&sc, &text, role, &run_id, &ep, &out).map_err(failed)?;
+    let resume = match &a.resume {
+        None => None,
+        Some(f) => {
+            let rec = bus::recorder::read_recording(Path::new(f)).map_err(bad)?;
+            if rec.run_id() != Some(run_id.as_str()) {
+                return Err(bad(format!(
+                    "--resume {f}: that recording is of run {}, not {run_id}",
+                    rec.run_id().unwrap_or("(none)")
+                )));
+            }
+            Some(runner::Resume::new(&sc, &run_id, rec.messages).map_err(bad)?)
+        }
+    };
+    runner::run_role(&sc, &text, role, &run_id, &ep, &out, resume.as_ref()).map_err(failed)?;
     Ok(())
 }
 
@@ -533,9 +649,10 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
             let t0 = Instant::now();
             let id = new_run_id();
             if memory {
-                runner::run_in_memory(&sc, &text, &id, &out.join("run.mcap")).map_err(failed)?;
+                runner::run_in_memory(&sc, &text, &id, &out.join("run.mcap"), None)
+                    .map_err(failed)?;
             } else {
-                supervise(&sc, &out, &sp, &id)?;
+                supervise(&sc, &out, &sp, &id, None)?;
             }
             walls.push(t0.elapsed().as_secs_f64());
             let s = write_summary(&out, None, sc.time.steps)?;

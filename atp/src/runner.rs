@@ -4,7 +4,8 @@
 use crate::physics::participant;
 use crate::scene::Scene;
 use bus::memory::MemoryBus;
-use bus::recorder::{Recorder, RecorderConfig};
+use bus::recorder::{RecordedMessage, Recorder, RecorderConfig};
+use bus::resume::{catch_up, prefix, resume_step, ResumePoint, Resumed};
 use bus::zenoh_transport::{ZenohOptions, ZenohTransport};
 use bus::{run_participant, LoopConfig, LoopStats, Participant};
 use schemas::{Role, Topic};
@@ -52,6 +53,64 @@ pub fn recorder(
     .map_err(|e| e.to_string())
 }
 
+/// An interrupted run to continue: its recorded messages and the step to continue after.
+pub struct Resume {
+    /// Messages of the interrupted recording, in file order.
+    pub messages: Vec<RecordedMessage>,
+    /// Last step the recording holds completely.
+    pub at: ResumePoint,
+}
+
+impl Resume {
+    /// The resume point of `messages` for the scene's roles (one line on error).
+    pub fn new(
+        scene: &Scene,
+        run_id: &str,
+        messages: Vec<RecordedMessage>,
+    ) -> Result<Resume, String> {
+        let mut topics = Vec::new();
+        for r in scene.roles() {
+            let p = participant(scene, r, run_id).map_err(|e| e.to_string())?;
+            topics.extend(p.outputs().into_iter().filter(|t| Topic::DATA.contains(t)));
+        }
+        let at = resume_step(&messages, &topics, &scene.roles())?;
+        Ok(Resume { messages, at })
+    }
+}
+
+/// The solver of `role`, caught up to the resume point when resuming.
+fn solver(
+    scene: &Scene,
+    role: Role,
+    run_id: &str,
+    resume: Option<&Resume>,
+) -> Result<Box<dyn Participant + Send>, String> {
+    let mut p = participant(scene, role, run_id).map_err(|e| e.to_string())?;
+    Ok(match resume {
+        None => p,
+        Some(r) => {
+            let held = catch_up(p.as_mut(), &r.messages, r.at)?;
+            Box::new(Resumed::new(p, held))
+        }
+    })
+}
+
+/// The recorder, holding the interrupted run's messages up to the resume point when resuming.
+fn resumed_recorder(
+    scene: &Scene,
+    scene_text: &str,
+    run_id: &str,
+    path: &Path,
+    resume: Option<&Resume>,
+) -> Result<Recorder, String> {
+    let mut rec = recorder(scene, scene_text, run_id, path)?;
+    if let Some(r) = resume {
+        rec.prefill(&prefix(&r.messages, r.at))
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(rec)
+}
+
 /// FNV-1a 64-bit hash of the scene text, hex (identifies the scene in summaries and recordings).
 pub fn scene_hash(text: &str) -> String {
     let mut h: u64 = 0xcbf29ce484222325;
@@ -62,20 +121,24 @@ pub fn scene_hash(text: &str) -> String {
     format!("{h:016x}")
 }
 
-/// Runs every role of the scene and the recorder in this process over the in-memory transport.
+/// Runs every role of the scene and the recorder in this process over the in-memory transport
+/// (continuing an interrupted run with `resume`).
 pub fn run_in_memory(
     scene: &Scene,
     scene_text: &str,
     run_id: &str,
     mcap: &Path,
+    resume: Option<&Resume>,
 ) -> Result<(), String> {
     let bus = MemoryBus::new();
     let cfg = loop_config(scene, run_id);
     let mut parts: Vec<Box<dyn Participant + Send>> = Vec::new();
     for r in scene.roles() {
-        parts.push(participant(scene, r, run_id).map_err(|e| e.to_string())?);
+        parts.push(solver(scene, r, run_id, resume)?);
     }
-    parts.push(Box::new(recorder(scene, scene_text, run_id, mcap)?));
+    parts.push(Box::new(resumed_recorder(
+        scene, scene_text, run_id, mcap, resume,
+    )?));
     let endpoints: Vec<_> = parts
         .iter()
         .map(|p| bus.endpoint(p.role(), p.inputs()))
@@ -106,7 +169,8 @@ pub fn run_in_memory(
 }
 
 /// Runs one role as this process over Zenoh. The recorder listens on `endpoint`; the others connect to
-/// it and listen on an ephemeral loopback port.
+/// it and listen on an ephemeral loopback port. With `resume`, the role first catches up to the resume
+/// point from the interrupted recording.
 pub fn run_role(
     scene: &Scene,
     scene_text: &str,
@@ -114,10 +178,11 @@ pub fn run_role(
     run_id: &str,
     endpoint: &str,
     out: &Path,
+    resume: Option<&Resume>,
 ) -> Result<LoopStats, String> {
     let mut p: Box<dyn Participant> = match role {
-        Role::Record => Box::new(recorder(scene, scene_text, run_id, out)?),
-        r => participant(scene, r, run_id).map_err(|e| e.to_string())?,
+        Role::Record => Box::new(resumed_recorder(scene, scene_text, run_id, out, resume)?),
+        r => solver(scene, r, run_id, resume)?,
     };
     let (listen, connect) = if role == Role::Record {
         (vec![endpoint.to_string()], vec![])

@@ -10,6 +10,7 @@ pub mod memory;
 pub mod participant;
 pub mod recorder;
 pub mod replay;
+pub mod resume;
 pub mod zenoh_transport;
 
 pub use participant::{

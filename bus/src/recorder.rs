@@ -143,6 +143,19 @@ impl Recorder {
         Ok(())
     }
 
+    /// Writes the messages of an interrupted run's recording before the live ones (resume, see
+    /// [`crate::resume`]) and flushes them to disk, so the resumed file holds the whole run.
+    pub fn prefill(&mut self, messages: &[RecordedMessage]) -> Result<(), ParticipantError> {
+        for m in messages {
+            self.handle(m.topic, &m.bytes)?;
+        }
+        self.writer
+            .as_mut()
+            .ok_or("recording already finished")?
+            .flush()?;
+        Ok(())
+    }
+
     /// Finishes the file (summary, footer). Called at the end of a run and when the run is aborted, so
     /// an aborted run's recording is complete up to the abort.
     pub fn finish(&mut self) -> Result<(), ParticipantError> {

@@ -1,8 +1,9 @@
 //! A crashed participant fails the run fast and leaves a readable recording: SIGKILL the md child of a
 //! Zenoh run midway, the supervisor exits non-zero naming `md`, writes no summary, and the recording is
-//! read alike by the Rust reader and by the official (Python) MCAP reader.
+//! read alike by the Rust reader and by the official (Python) MCAP reader. `atp run --resume` then
+//! finishes the run, with the bytes of an uninterrupted run.
 
-use atp_tests::{atp_cmd, fixture, recording, scene, TempDir};
+use atp_tests::{atp, atp_cmd, data_bodies, fixture, recording, run_ok, scene, summary, TempDir};
 use schemas::Topic;
 use std::io::Read;
 use std::process::{Child, Command, Stdio};
@@ -96,6 +97,17 @@ fn mcap_count_python(path: &std::path::Path) -> Option<serde_json::Value> {
     }))
 }
 
+// t_c = 100 bounds the THK history: with t_c = 0 (whole run) building the 4000-step kernel alone takes
+// tens of seconds in each process before the first step.
+const SETS: [&str; 6] = [
+    "--set",
+    "time.steps=4000",
+    "--set",
+    "bus.flush_every=5",
+    "--set",
+    "boundary.t_c=100",
+];
+
 #[test]
 fn sigkill_of_md_fails_the_run_naming_md_and_leaves_a_readable_recording() {
     let dir = TempDir::new("kill-md");
@@ -106,19 +118,10 @@ fn sigkill_of_md_fails_the_run_naming_md_and_leaves_a_readable_recording() {
         "--out".as_ref(),
         dir.path().as_os_str(),
     ]);
-    // t_c = 100 bounds the THK history: with t_c = 0 (whole run) building the 4000-step kernel alone takes
-    // tens of seconds in each process before the first step.
-    cmd.args([
-        "--set",
-        "time.steps=4000",
-        "--set",
-        "bus.flush_every=5",
-        "--set",
-        "boundary.t_c=100",
-    ])
-    .stdin(Stdio::null())
-    .stdout(Stdio::null())
-    .stderr(Stdio::piped());
+    cmd.args(SETS)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
     let mut sup = Guard(cmd.spawn().expect("start atp run"));
     let pid = sup.0.id();
     let mut stderr_pipe = sup.0.stderr.take().expect("stderr");
@@ -231,4 +234,21 @@ fn sigkill_of_md_fails_the_run_naming_md_and_leaves_a_readable_recording() {
             "message counts disagree: {py}"
         );
     }
+
+    // Resume the killed run over Zenoh processes: same bytes and metrics as an uninterrupted run.
+    let o = atp(["run", "--resume", &dir.path().display().to_string()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success(),
+        "atp run --resume after the kill failed: {err}"
+    );
+    let whole = dir.join("uninterrupted");
+    let mut extra = SETS.to_vec();
+    extra.push("--memory");
+    let s_whole = run_ok(&scene("chain1d.toml"), &whole, &extra);
+    assert!(
+        data_bodies(&mcap) == data_bodies(&whole.join("run.mcap")),
+        "the resumed run's messages differ from an uninterrupted run's"
+    );
+    assert_eq!(summary(dir.path())["metrics"], s_whole["metrics"]);
 }
