@@ -56,6 +56,13 @@ struct MdScene {
     lattice: Option<LatticeScene>,
     /// Block region in lattice units `[xlo, xhi, ylo, yhi, zlo, zhi]` (z ignored in 2D).
     region: Option<[f64; 6]>,
+    /// Spatial dimension, 2 or 3 (LAMMPS `dimension`); default 2 for a `hex` lattice, else 3.
+    /// A 2D data file needs `dimension = 2`.
+    dimension: Option<usize>,
+    /// LAMMPS `boundary`, one letter per dimension: `p` periodic, `f` non-periodic (fixed
+    /// walls are not applied: atoms may leave the box); default `"p p p"`. In 2D the z
+    /// letter must be `p`.
+    boundary: Option<String>,
     /// Mass of type 1 for lattice-built systems (mass); EAM takes masses from the file.
     mass: Option<f64>,
     /// `velocity = { temperature = T, seed = S }`.
@@ -147,14 +154,43 @@ fn build(sc: &Scene, base: &Path, threads: Option<usize>) -> Result<Md, Fail> {
     if !(md.timestep.is_finite() && md.timestep > 0.0) {
         return Err(bad(format!("md.timestep = {}: must be > 0", md.timestep)));
     }
-    let dim = match &md.lattice {
-        Some(l) if l.style == "hex" => 2,
-        _ => 3,
+    let hex = md.lattice.as_ref().is_some_and(|l| l.style == "hex");
+    let dim = match (md.dimension, hex, md.data_file.is_some()) {
+        (None | Some(2), true, _) => 2,
+        (None | Some(3), false, _) => 3,
+        (Some(2), false, true) => 2,
+        (Some(d), _, _) => {
+            return Err(bad(format!(
+                "md.dimension = {d}: expected 2 (hex lattice or a 2D data file) or 3 (sc, bcc, fcc)"
+            )))
+        }
+    };
+    let periodic = match &md.boundary {
+        None => [true; 3],
+        Some(b) => {
+            let w: Vec<&str> = b.split_whitespace().collect();
+            let mut p = [true; 3];
+            if w.len() != 3 || w.iter().any(|c| *c != "p" && *c != "f") {
+                return Err(bad(format!(
+                    "md.boundary = \"{b}\": expected three letters p|f, e.g. \"p f p\""
+                )));
+            }
+            for k in 0..3 {
+                p[k] = w[k] == "p";
+            }
+            if dim == 2 && !p[2] {
+                return Err(bad(format!(
+                    "md.boundary = \"{b}\": the z boundary must be p in 2D"
+                )));
+            }
+            p
+        }
     };
     let (mut sys, sb, masses): (System, SimBox, Vec<Option<f64>>) =
         match (&md.data_file, &md.lattice) {
             (Some(f), None) => {
-                let d = read_data(&base.join(f), dim).map_err(|e| bad(e.to_string()))?;
+                let mut d = read_data(&base.join(f), dim).map_err(|e| bad(e.to_string()))?;
+                d.simbox.periodic = periodic;
                 (d.system, d.simbox, d.masses)
             }
             (None, Some(l)) => {
@@ -164,7 +200,7 @@ fn build(sc: &Scene, base: &Path, threads: Option<usize>) -> Result<Md, Fail> {
                 let lat = Lattice::from_lammps(&l.style, l.scale, sc.units)
                     .map_err(|e| bad(format!("md.lattice: {e}")))?;
                 let (sb, x) = lat
-                    .fill_block(region)
+                    .fill_region(region, None, periodic)
                     .map_err(|e| bad(format!("md.region: {e}")))?;
                 let n = x.len() / dim;
                 if n == 0 {

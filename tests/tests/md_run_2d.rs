@@ -2,8 +2,11 @@
 //! lj, region 12 × 12 cells, periodic) gives LAMMPS's atoms (`dimension 2`, `lattice hex 0.9`,
 //! `region box block 0 12 0 12 -0.5 0.5`, `create_atoms 1 box`: same ids, same positions) and
 //! the same pe and press of the lattice at rest (LAMMPS `run 0`, relative ≤ 1e-12). Reference:
-//! tests/md/ref2d/lj2d.{lattice,lattice_thermo}, made by tests/md/make_reference_2d.sh. And
-//! 1 vs 2 threads give identical bytes of the final state of a 2D run.
+//! tests/md/ref2d/lj2d.{lattice,lattice_thermo}, made by tests/md/make_reference_2d.sh. From
+//! LAMMPS's 2D state (`data_file`, `dimension = 2`, `boundary = "p p p"` and `"p f p"`): forces
+//! at step 0 (≤ 1e-10) and thermo at step 100 (≤ 1e-8) as tests/tests/md_parity.rs does in
+//! 3D. 1 vs 2 threads give identical bytes of the final state of a 2D run. Bad `dimension` /
+//! `boundary`: exit 2, one line.
 
 use std::path::Path;
 use std::process::Command;
@@ -90,7 +93,7 @@ fn md_run_hex_one_vs_two_threads_identical_bytes() {
             &name,
             &format!("{SCENE}velocity = {{ temperature = 0.5, seed = 7 }}\nsteps = 300\nthermo_every = 100\nthreads = {threads}\nwrite_data = \"final.data\"\n"),
         );
-        std::fs::read(d.join(format!("{name}/final.data"))).unwrap()
+        std::fs::read(d.join(&format!("{name}/final.data"))).unwrap()
     };
     let (a, b) = (run(1), run(2));
     eprintln!(
@@ -99,4 +102,93 @@ fn md_run_hex_one_vs_two_threads_identical_bytes() {
         a == b
     );
     assert!(a == b, "1 and 2 threads differ");
+}
+
+/// `atp md-run` from LAMMPS's 2D state (`dimension = 2`, `boundary`): forces at step 0 and
+/// thermo at step 100 against the committed references (as tests/tests/md_parity.rs in 3D).
+fn parity_via_cli(case: &str, boundary: &str) {
+    let d = TempDir::new(&format!("md-run-2d-{case}"));
+    let refdir = workspace_root().join("tests/md/ref2d");
+    let scene = |steps: u64| {
+        format!(
+            "units = \"lj\"\n[md]\ndata_file = \"{}\"\ndimension = 2\nboundary = \"{boundary}\"\npair = {{ style = \"lj/cut\", cutoff = 2.5 }}\ntimestep = 0.005\nsteps = {steps}\nthermo_every = 100\nthreads = 2\nwrite_dump = \"final.dump\"\n",
+            refdir.join(format!("{case}.data")).display()
+        )
+    };
+    md_run(d.path(), "f0", &scene(0));
+    let dump = std::fs::read_to_string(d.join("f0/final.dump")).unwrap();
+    let ours: std::collections::HashMap<i64, [f64; 2]> = dump
+        .lines()
+        .skip_while(|l| !l.starts_with("ITEM: ATOMS"))
+        .skip(1)
+        .map(|l| {
+            let w: Vec<f64> = l.split_whitespace().map(|s| s.parse().unwrap()).collect();
+            (w[0] as i64, [w[8], w[9]])
+        })
+        .collect();
+    let reference = rows(&refdir.join(format!("{case}.forces")));
+    assert_eq!(reference.len(), ours.len(), "{case}: atom count");
+    let mut worst: f64 = 0.0;
+    for r in &reference {
+        let f = ours[&(r[0] as i64)];
+        let e = ((f[0] - r[1]).powi(2) + (f[1] - r[2]).powi(2)).sqrt();
+        worst = worst.max(e / (r[1] * r[1] + r[2] * r[2]).sqrt());
+    }
+    eprintln!(
+        "md-run {case} (boundary {boundary}): forces at step 0: max_i |Δf_i|/|f_i| = {worst:.3e}"
+    );
+    assert!(worst <= 1e-10, "{case}: force error {worst:e}");
+    let s = md_run(d.path(), "t100", &scene(100));
+    let last = s["thermo"].as_array().unwrap().last().unwrap().clone();
+    let th = rows(&refdir.join(format!("{case}.thermo")));
+    let row = th.iter().find(|r| r[0] == 100.0).expect("step 100");
+    for (k, key) in ["temp", "pe", "ke", "etotal", "press"].iter().enumerate() {
+        let a = last[key].as_f64().unwrap();
+        let rel = ((a - row[k + 1]) / row[k + 1]).abs();
+        eprintln!("md-run {case}: step 100 {key}: rel {rel:.2e}");
+        assert!(
+            rel <= 1e-8,
+            "{case}: {key} {a} vs {} (rel {rel:e})",
+            row[k + 1]
+        );
+    }
+}
+
+#[test]
+fn md_run_2d_data_file_parity_periodic() {
+    parity_via_cli("lj2d", "p p p");
+}
+
+#[test]
+fn md_run_2d_data_file_parity_free_surfaces() {
+    parity_via_cli("lj2d_pfp", "p f p");
+}
+
+#[test]
+fn md_run_2d_bad_dimension_or_boundary_is_one_line() {
+    let d = TempDir::new("md-run-2d-bad");
+    for (name, extra, needle) in [
+        ("letters", "boundary = \"p x p\"\n", "md.boundary"),
+        ("z", "boundary = \"p p f\"\n", "z boundary must be p in 2D"),
+        ("dim", "dimension = 3\n", "md.dimension = 3"),
+    ] {
+        let scene = d.join(&format!("{name}.toml"));
+        std::fs::write(
+            &scene,
+            SCENE.replacen("[md]\n", &format!("[md]\n{extra}"), 1) + "steps = 1\n",
+        )
+        .unwrap();
+        let o = Command::new(atp_bin())
+            .arg("md-run")
+            .arg(&scene)
+            .arg("--out")
+            .arg(d.join(name))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        eprintln!("{name}: exit {:?}: {}", o.status.code(), err.trim());
+        assert_eq!(o.status.code(), Some(2), "{name}: exit code");
+        assert_eq!(err.trim().lines().count(), 1, "{name}: one line");
+        assert!(err.contains(needle), "{name}: {err}");
+    }
 }
