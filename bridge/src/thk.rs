@@ -33,7 +33,7 @@ pub use hex::{HexLattice, Side};
 pub use history::{NearField, ThkHistory};
 pub(crate) use kernel::positive as positive_param;
 pub use kernel::{KernelForm, ThkKernel, GAIN_TOLERANCE};
-pub use kernel2d::{ThkHistory2d, ThkKernel2d};
+pub use kernel2d::{Taper, ThkHistory2d, ThkKernel2d};
 pub use probe::{stability_probe, ProbeResult};
 pub use report::{kernel_report, KernelKind, KernelReport, KernelSpec, SideReport};
 pub use statics::static_response;

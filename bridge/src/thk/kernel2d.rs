@@ -36,6 +36,35 @@ use super::kernel::{truncation, KernelForm, ThkKernel, GAIN_TOLERANCE};
 use super::statics::static_response;
 use crate::BridgeError;
 
+/// How the dynamic part of a static-split kernel is brought to zero at the truncation time
+/// ([`ThkKernel2d::tapered`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Taper {
+    /// Abrupt cut after lag K (the box window): most accurate where it is stable, but its transform has
+    /// negative lobes, so it can make the boundary non-passive — measured: t_c = 10 with J ≥ 4 and t_c = 5
+    /// with J = 2 pump energy in (M = 32).
+    Abrupt,
+    /// D_k ← (1 − k/(K+1)) D_k. The triangle's transform (the Fejér kernel) is non-negative, so a passive
+    /// dynamic part stays passive (its damping stays positive); stable in every case measured, at the price of
+    /// about twice the t_c for the same spurious energy.
+    Bartlett,
+    /// D_k ← Parzen(k/(K+1)) D_k (1 − 6x² + 6x³ for x ≤ ½, 2(1 − x)³ beyond; transform ∝ sinc⁴ ≥ 0): flatter
+    /// near 0 than Bartlett, same guarantee.
+    Parzen,
+}
+
+impl Taper {
+    /// Window weight at x = k/(K+1) ∈ [0, 1).
+    pub fn weight(self, x: f64) -> f64 {
+        match self {
+            Taper::Abrupt => 1.0,
+            Taper::Bartlett => 1.0 - x,
+            Taper::Parzen if x <= 0.5 => 1.0 - 6.0 * x * x + 6.0 * x * x * x,
+            Taper::Parzen => 2.0 * (1.0 - x).powi(3),
+        }
+    }
+}
+
 /// A discrete THK kernel of the hexagonal lattice, per in-plane neighbour offset (module docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ThkKernel2d {
@@ -176,6 +205,30 @@ impl ThkKernel2d {
             Some(jn) => HexLattice::ghost_dx(side, j).abs() <= jn as f64 + 0.5,
         });
         offsets
+    }
+
+    /// The kernel with its dynamic part B_{k,j} = D_{k,j} multiplied by the window `taper` over its lags
+    /// (k = 0..=K, x = k/(K+1)); the static map is unchanged, so the static gain stays exact. Apply after
+    /// [`ThkKernel2d::truncated`] (the window spans the truncated length). Only for static-split kernels:
+    /// tapering the plain form's coefficients would taper its static part, tapering a displacement kernel
+    /// its static gain ([`BridgeError::Invalid`]).
+    pub fn tapered(&self, taper: Taper) -> Result<Self, BridgeError> {
+        if self.static_map.is_none() {
+            return Err(BridgeError::Invalid {
+                what: "THK taper",
+                reason: "only a static-split kernel (ThkKernel2d::numeric_split) can be tapered"
+                    .into(),
+            });
+        }
+        let mut k = self.clone();
+        let (lags, no) = (self.lags(), self.n_offsets());
+        for lag in 0..lags {
+            let w = taper.weight(lag as f64 / lags as f64);
+            for c in &mut k.coeffs[lag * no * 4..(lag + 1) * no * 4] {
+                *c *= w;
+            }
+        }
+        Ok(k)
     }
 
     /// Number of offsets kept |𝒥|.

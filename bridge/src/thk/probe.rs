@@ -269,3 +269,47 @@ mod tests {
         assert!(stability_probe(&other, &sb, &st, 12, 10).is_err());
     }
 }
+
+#[cfg(test)]
+mod taper_tests {
+    use super::*;
+    use crate::thk::{KernelForm, Taper};
+
+    #[test]
+    fn bartlett_taper_keeps_a_short_wide_truncation_stable() {
+        // t_c = 10 with all offsets: the abrupt cut pumps energy in over 3000 steps, the tapered ones do not.
+        let lat = HexLattice {
+            k_transverse: 0.1,
+            ..HexLattice::harmonic(1.0, 1.0, 1.0, 16)
+        };
+        let k = |side| ThkKernel2d::numeric_split(&lat, side, 0.2, 10.0).expect("split");
+        let (b, t) = (k(Side::Bottom), k(Side::Top));
+        let mut ends = Vec::new();
+        for taper in [Taper::Abrupt, Taper::Bartlett, Taper::Parzen] {
+            let (tb, tt) = (b.tapered(taper).expect("b"), t.tapered(taper).expect("t"));
+            tb.validate().expect("gain kept");
+            assert_eq!(tb.static_map, b.static_map);
+            assert_eq!(tb.block(0, 0), b.block(0, 0));
+            let p = stability_probe(&lat, &tb, &tt, 12, 3000).expect("probe");
+            println!("t_c = 10, all offsets, {taper:?}: {p:?}");
+            ends.push(p);
+        }
+        assert!(ends[0].grew(), "{:?}", ends[0]);
+        assert!(!ends[1].grew() && ends[1].energy_end < 0.1, "{:?}", ends[1]);
+        assert!(!ends[2].grew() && ends[2].energy_end < 0.1, "{:?}", ends[2]);
+        // Bartlett weights: 1 at lag 0, 1/(K+1) at lag K.
+        let bt = b.tapered(Taper::Bartlett).expect("bartlett");
+        let last = b.lags() - 1;
+        for q in 0..4 {
+            let (x, y) = (bt.block(last, 0)[q], b.block(last, 0)[q]);
+            assert!((x - y / b.lags() as f64).abs() <= 1e-16 * y.abs().max(1.0));
+        }
+        // Plain and displacement kernels cannot be tapered.
+        let plain =
+            ThkKernel2d::numeric(&lat, Side::Top, 0.2, 10.0, KernelForm::Velocity).expect("p");
+        assert!(matches!(
+            plain.tapered(Taper::Bartlett),
+            Err(BridgeError::Invalid { .. })
+        ));
+    }
+}
