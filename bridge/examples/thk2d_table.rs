@@ -13,5 +13,5 @@ fn main() {
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(3000);
-    print!("{}", hex_strip::table(probe).0);
+    print!("{}", hex_strip::table(probe, false).0);
 }

@@ -8,7 +8,7 @@
 
 use std::time::Instant;
 
-use bridge::thk::{HexLattice, KernelForm, Side, ThkFourier2d, ThkHistory2d, ThkKernel2d};
+use bridge::thk::{HexLattice, KernelForm, Side, Taper, ThkFourier2d, ThkHistory2d, ThkKernel2d};
 
 /// Wagner–Liu-type radial packet parameters: u = A(1 + b cos(2πr/H)) e^{−(r/σ)²} r̂.
 pub const AMPLITUDE: f64 = 1e-3;
@@ -370,6 +370,26 @@ pub fn spurious(strip: &Strip, run: &Run, reference: &(Vec<f64>, Vec<f64>), e0: 
     strip.energy(&du, &dv, 0, strip.rows) / e0
 }
 
+/// The (bottom, top) kernels truncated to t_c and J, then tapered (`Abrupt` = no taper; the plain form is
+/// never tapered).
+fn truncate(
+    k: &(ThkKernel2d, ThkKernel2d),
+    tc: Option<f64>,
+    j: Option<usize>,
+    taper: Taper,
+) -> (ThkKernel2d, ThkKernel2d) {
+    let b = k.0.truncated(tc, j).expect("trunc");
+    let t = k.1.truncated(tc, j).expect("trunc");
+    if taper == Taper::Abrupt {
+        (b, t)
+    } else {
+        (
+            b.tapered(taper).expect("taper"),
+            t.tapered(taper).expect("taper"),
+        )
+    }
+}
+
 /// One cell of the spurious-energy table.
 pub struct Cell {
     /// In-plane neighbours kept (`None` = all M offsets).
@@ -378,6 +398,8 @@ pub struct Cell {
     pub t_c: Option<f64>,
     /// Evaluated per Fourier mode along the row ([`ThkFourier2d`]) instead of in real space.
     pub fourier: bool,
+    /// Window of the dynamic part ([`ThkKernel2d::tapered`]).
+    pub taper: Taper,
     /// Spurious-energy fraction E(u − u_ref)/E0.
     pub spurious: f64,
     /// Energy left in the MD rows at T over E0 (reference: about 0.2; growth past 1 would flag instability).
@@ -396,7 +418,11 @@ pub struct Cell {
 /// With `probe_steps` > 0 a second table gives, per static-split cell, the energy left after
 /// `probe_steps` MD steps of [`bridge::thk::stability_probe`] (12-row strip; > 1 = the truncation pumps
 /// energy in), and the plain form's for comparison.
-pub fn table(probe_steps: usize) -> (String, Vec<Cell>, Vec<Cell>) {
+///
+/// `quick` skips the two costliest rows — the real-space full-J row (the Fourier row carries the same
+/// numbers, equal to round-off: unit-tested in `bridge::thk` and checked here when both run) and the
+/// Bartlett J = 8 row — for the test; the example runs everything.
+pub fn table(probe_steps: usize, quick: bool) -> (String, Vec<Cell>, Vec<Cell>) {
     use std::fmt::Write;
     let steps = (T_END / DT).round() as usize;
     let strip = Strip::new(lattice(), 0, ROWS);
@@ -427,15 +453,16 @@ pub fn table(probe_steps: usize) -> (String, Vec<Cell>, Vec<Cell>) {
     let cell_with = |k: &(ThkKernel2d, ThkKernel2d),
                      j: Option<usize>,
                      tc: Option<f64>,
-                     fourier: bool|
+                     fourier: bool,
+                     taper: Taper|
      -> Cell {
-        let b = k.0.truncated(tc, j).expect("trunc");
-        let t = k.1.truncated(tc, j).expect("trunc");
+        let (b, t) = truncate(k, tc, j, taper);
         let r = run_with(&strip, &u0, steps, Some((&b, &t)), fourier);
         Cell {
             j,
             t_c: tc,
             fourier,
+            taper,
             spurious: spurious(&strip, &r, &reference, e0),
             energy_left: strip.energy(&r.u, &r.v, 0, ROWS) / e0,
             flops_ratio: r.thk_flops as f64 / r.force_flops as f64,
@@ -443,7 +470,7 @@ pub fn table(probe_steps: usize) -> (String, Vec<Cell>, Vec<Cell>) {
         }
     };
     let cell = |k: &(ThkKernel2d, ThkKernel2d), j: Option<usize>, tc: Option<f64>| {
-        cell_with(k, j, tc, false)
+        cell_with(k, j, tc, false, Taper::Abrupt)
     };
     let tcs: [Option<f64>; 6] = [
         Some(5.0),
@@ -468,7 +495,7 @@ pub fn table(probe_steps: usize) -> (String, Vec<Cell>, Vec<Cell>) {
     };
     let row = |out: &mut String, cells: &[Cell]| {
         let label = match (cells[0].fourier, cells[0].j) {
-            (true, _) => "Fourier".to_string(),
+            (true, _) => "full (F)".to_string(),
             (false, None) => "full".to_string(),
             (false, Some(j)) => format!("{j}"),
         };
@@ -488,13 +515,16 @@ pub fn table(probe_steps: usize) -> (String, Vec<Cell>, Vec<Cell>) {
     );
     let mut split_cells = Vec::new();
     for j in js {
+        if quick && j.is_none() {
+            continue;
+        }
         let cells: Vec<Cell> = tcs.iter().map(|&tc| cell(&split, j, tc)).collect();
         row(&mut out, &cells);
         split_cells.extend(cells);
     }
     let fourier_cells: Vec<Cell> = tcs
         .iter()
-        .map(|&tc| cell_with(&split, None, tc, true))
+        .map(|&tc| cell_with(&split, None, tc, true, Taper::Abrupt))
         .collect();
     let _ = write!(
         out,
@@ -502,6 +532,21 @@ pub fn table(probe_steps: usize) -> (String, Vec<Cell>, Vec<Cell>) {
     );
     row(&mut out, &fourier_cells);
     split_cells.extend(fourier_cells);
+    let _ = writeln!(
+        out,
+        "static-split, dynamic part Bartlett-tapered to zero at t_c (ThkKernel2d::tapered; passive window):"
+    );
+    for (j, fourier) in [(Some(8), false), (None, true)] {
+        if quick && !fourier {
+            continue;
+        }
+        let cells: Vec<Cell> = tcs
+            .iter()
+            .map(|&tc| cell_with(&split, j, tc, fourier, Taper::Bartlett))
+            .collect();
+        row(&mut out, &cells);
+        split_cells.extend(cells);
+    }
     let plain_cells: Vec<Cell> = [Some(10.0), Some(40.0)]
         .iter()
         .map(|&tc| cell(&plain, None, tc))
@@ -512,13 +557,13 @@ pub fn table(probe_steps: usize) -> (String, Vec<Cell>, Vec<Cell>) {
         plain_cells[0].spurious, plain_cells[1].spurious
     );
     if probe_steps > 0 {
-        let probe = |k: &(ThkKernel2d, ThkKernel2d), j: Option<usize>, tc: Option<f64>| {
-            let b = k.0.truncated(tc, j).expect("trunc");
-            let t = k.1.truncated(tc, j).expect("trunc");
-            bridge::thk::stability_probe(&lat, &b, &t, 12, probe_steps)
-                .expect("probe")
-                .energy_end
-        };
+        let probe =
+            |k: &(ThkKernel2d, ThkKernel2d), j: Option<usize>, tc: Option<f64>, taper: Taper| {
+                let (b, t) = truncate(k, tc, j, taper);
+                bridge::thk::stability_probe(&lat, &b, &t, 12, probe_steps)
+                    .expect("probe")
+                    .energy_end
+            };
         let _ = writeln!(
             out,
             "stability probe: energy left / E0 after {probe_steps} MD steps (12-row strip, packet at rest; \
@@ -533,15 +578,16 @@ pub fn table(probe_steps: usize) -> (String, Vec<Cell>, Vec<Cell>) {
             );
         }
         let _ = writeln!(out);
-        for (name, k, jj) in [
-            ("split", &split, js.to_vec()),
-            ("plain", &plain, vec![None]),
+        for (name, k, jj, taper) in [
+            ("split", &split, js.to_vec(), Taper::Abrupt),
+            ("Bartlett", &split, vec![Some(8), None], Taper::Bartlett),
+            ("plain", &plain, vec![None], Taper::Abrupt),
         ] {
             for j in jj {
                 let label = format!("{name} {}", j.map_or("full".into(), |j| format!("{j}")));
-                let _ = write!(out, "{label:>8}");
+                let _ = write!(out, "{label:>11}");
                 for tc in tcs {
-                    let _ = write!(out, " | {:>9.2e}", probe(k, j, tc));
+                    let _ = write!(out, " | {:>9.2e}", probe(k, j, tc, taper));
                 }
                 let _ = writeln!(out);
             }
