@@ -4,7 +4,8 @@
 use continuum::ShapeTable;
 
 use crate::table::{check_len, check_table};
-use crate::thk::{ThkHistory2d, ThkKernel2d};
+use crate::thk::fourier::RowThk;
+use crate::thk::ThkKernel2d;
 use crate::BridgeError;
 
 /// Coarse-field interpolation at fixed atom sites (ghosts and boundary atoms), from a shape table built once
@@ -147,8 +148,8 @@ impl CoarseField {
 
 /// One 2D ghost row of the bridging-scale boundary (seed §2.2): ghost displacement = coarse part ū(x_g) from
 /// the particle field (RK shape functions at the ghost sites, constant-acceleration predictor over the MD
-/// sub-steps) + fine part from the THK convolution ([`ThkHistory2d`]) of the boundary row's fine-scale
-/// history u_b − ū(x_b).
+/// sub-steps) + fine part from the THK convolution of the boundary row's fine-scale history u_b − ū(x_b)
+/// ([`crate::thk::ThkHistory2d`], or [`crate::thk::ThkFourier2d`] when the kernel keeps all offsets).
 ///
 /// Sites: M ghost atoms and the M boundary atoms they are paired with, in the kernel's order (atom i of the
 /// row, `[atom][x, y]`). Call sequence: [`GhostRow2d::start_step`] at the start of every particle step,
@@ -157,7 +158,7 @@ impl CoarseField {
 /// s = 0 is never called again).
 #[derive(Debug, Clone)]
 pub struct GhostRow2d {
-    history: ThkHistory2d,
+    history: RowThk,
     ghost: CoarseField,
     boundary: CoarseField,
     m: usize,
@@ -180,7 +181,7 @@ impl GhostRow2d {
         boundary_table: ShapeTable,
         n_particles: usize,
     ) -> Result<Self, BridgeError> {
-        let history = ThkHistory2d::new(kernel)?;
+        let history = RowThk::new(kernel)?;
         let m = kernel.atoms_per_row;
         let ghost = CoarseField::new(ghost_table, n_particles)?;
         let boundary = CoarseField::new(boundary_table, n_particles)?;

@@ -16,7 +16,7 @@
 //! periodic interface (all offsets at the cost of a few).
 
 pub mod cache;
-mod fourier;
+pub(crate) mod fourier;
 mod half_lattice;
 mod hex;
 mod history;

@@ -57,7 +57,7 @@ enum Ghosts {
 
 /// Runs `steps` particle steps from the strained state; returns max |a| over all MD steps and atoms, max |a|
 /// at the last MD step, and max |u − εX| at the end.
-fn run(mode: Ghosts, steps: usize) -> (f64, f64, f64) {
+fn run(mode: Ghosts, steps: usize, neighbours: Option<usize>) -> (f64, f64, f64) {
     let lat = lattice();
     let mut strip = Strip::new(lat.clone(), 0, ROWS);
     strip.wrap = [
@@ -84,7 +84,7 @@ fn run(mode: Ghosts, steps: usize) -> (f64, f64, f64) {
     let kernel = |side: Side| {
         ThkKernel2d::numeric_split(&lat, side, DT, 10.0)
             .expect("kernel")
-            .truncated(None, Some(4))
+            .truncated(None, neighbours)
             .expect("truncated")
     };
     let (kb, kt) = (kernel(Side::Bottom), kernel(Side::Top));
@@ -172,7 +172,7 @@ fn uniform_strain_leaves_the_coupled_strip_at_rest() {
     let eps = EPS.iter().fold(0.0_f64, |m, e| m.max(e.abs()));
     // A single bond's force scale, as an acceleration: k_r a |ε| / m.
     let scale = lat.k_radial * lat.spacing * eps / lat.mass;
-    let (acc, last, moved) = run(Ghosts::Bridged, 1);
+    let (acc, last, moved) = run(Ghosts::Bridged, 1, Some(4));
     println!(
         "bridged ghosts, 1 particle step ({N_SUB} MD steps): max |a| / (k_r a |ε| / m) after it {:.3e}, \
          over it {:.3e}; max |u − εX| / (a |ε|) = {:.3e}",
@@ -183,14 +183,14 @@ fn uniform_strain_leaves_the_coupled_strip_at_rest() {
     assert!(acc / scale <= 1e-8, "{}", acc / scale);
     assert!(moved / (lat.spacing * eps) <= 1e-8);
     // Several particle steps: still at rest (the fine history stays at round-off).
-    let (acc3, _, _) = run(Ghosts::Bridged, 3);
+    let (acc3, _, _) = run(Ghosts::Bridged, 3, Some(4));
     println!(
         "bridged ghosts, 3 particle steps: over them {:.3e}",
         acc3 / scale
     );
     assert!(acc3 / scale <= 1e-8);
     for mode in [Ghosts::ThkOfTotal, Ghosts::Fixed] {
-        let (acc, last, _) = run(mode, 1);
+        let (acc, last, _) = run(mode, 1, Some(4));
         println!(
             "control {mode:?}: max |a| / scale after the step {:.3e}, over it {:.3e}",
             last / scale,

@@ -191,6 +191,43 @@ impl ThkFourier2d {
     }
 }
 
+/// One boundary row's THK evaluation: per Fourier mode when the kernel keeps all offsets (cheaper), else
+/// in real space.
+#[derive(Debug, Clone)]
+pub(crate) enum RowThk {
+    /// Real space, kept offsets ([`super::ThkHistory2d`]).
+    Real(super::ThkHistory2d),
+    /// All offsets, per Fourier mode.
+    Fourier(ThkFourier2d),
+}
+
+impl RowThk {
+    /// The cheaper evaluation of `k` (validated).
+    pub(crate) fn new(k: &ThkKernel2d) -> Result<Self, BridgeError> {
+        if k.n_offsets() == k.atoms_per_row && k.atoms_per_row > 1 {
+            Ok(RowThk::Fourier(ThkFourier2d::new(k)?))
+        } else {
+            Ok(RowThk::Real(super::ThkHistory2d::new(k)?))
+        }
+    }
+
+    /// Appends the boundary row of the next MD step.
+    pub(crate) fn push(&mut self, u: &[f64]) -> Result<(), BridgeError> {
+        match self {
+            RowThk::Real(h) => h.push(u),
+            RowThk::Fourier(h) => h.push(u),
+        }
+    }
+
+    /// Ghost row for the newest step pushed.
+    pub(crate) fn ghost_into(&mut self, out: &mut [f64]) -> Result<(), BridgeError> {
+        match self {
+            RowThk::Real(h) => h.ghost_into(out),
+            RowThk::Fourier(h) => h.ghost_into(out),
+        }
+    }
+}
+
 /// Inverse real DFT of the modes n = 0..=⌊M/2⌋ of a 2-component row: u[g] = (1/M) Σ_{n=0}^{M−1} û(n)
 /// e^{2πi ng/M} with û(M−n) = conj û(n); ascending n for each atom.
 fn inverse_dft(m: usize, nq: usize, acc: &[f64], cos: &[f64], sin: &[f64], out: &mut [f64]) {

@@ -7,9 +7,9 @@
 //! ends with more energy than it started with has pumped energy in — unstable or non-passive; the probe
 //! flags it ([`ProbeResult::grew`]). A heuristic, not a proof: a slowly growing mode may need a longer run.
 
-use super::fourier::ThkFourier2d;
+use super::fourier::RowThk;
 use super::hex::{HexLattice, Side};
-use super::kernel2d::{ThkHistory2d, ThkKernel2d};
+use super::kernel2d::ThkKernel2d;
 use crate::BridgeError;
 
 /// Outcome of [`stability_probe`].
@@ -27,36 +27,6 @@ impl ProbeResult {
     /// Whether the strip ended with more energy than it started with (energy pumped in by the boundary).
     pub fn grew(&self) -> bool {
         !(self.energy_end <= 1.0)
-    }
-}
-
-/// A boundary row's THK: per Fourier mode when the kernel keeps all offsets (cheaper), else real space.
-enum Boundary {
-    Real(ThkHistory2d),
-    Fourier(ThkFourier2d),
-}
-
-impl Boundary {
-    fn new(k: &ThkKernel2d) -> Result<Self, BridgeError> {
-        if k.n_offsets() == k.atoms_per_row {
-            Ok(Boundary::Fourier(ThkFourier2d::new(k)?))
-        } else {
-            Ok(Boundary::Real(ThkHistory2d::new(k)?))
-        }
-    }
-
-    fn push(&mut self, u: &[f64]) -> Result<(), BridgeError> {
-        match self {
-            Boundary::Real(h) => h.push(u),
-            Boundary::Fourier(h) => h.push(u),
-        }
-    }
-
-    fn ghost_into(&mut self, out: &mut [f64]) -> Result<(), BridgeError> {
-        match self {
-            Boundary::Real(h) => h.ghost_into(out),
-            Boundary::Fourier(h) => h.ghost_into(out),
-        }
     }
 }
 
@@ -95,8 +65,8 @@ pub fn stability_probe(
         )));
     }
     let dt = bottom.dt;
-    let mut hb = Boundary::new(bottom)?;
-    let mut ht = Boundary::new(top)?;
+    let mut hb = RowThk::new(bottom)?;
+    let mut ht = RowThk::new(top)?;
     let h = 3.0_f64.sqrt() / 2.0;
     let dirs = [[1.0, 0.0], [0.5, h], [-0.5, h]];
     let k = dirs.map(|d| lattice.bond_stiffness(d));

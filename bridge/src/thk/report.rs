@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use super::hex::{HexLattice, Side};
 use super::kernel::KernelForm;
-use super::kernel2d::ThkKernel2d;
+use super::kernel2d::{Taper, ThkKernel2d};
 use super::probe::{stability_probe, ProbeResult};
 use crate::BridgeError;
 
@@ -34,6 +34,9 @@ pub struct KernelSpec {
     pub neighbours: Option<usize>,
     /// Kernel kind.
     pub kind: KernelKind,
+    /// Window of the dynamic part after truncation ([`ThkKernel2d::tapered`]; static-split only —
+    /// anything but [`Taper::Abrupt`] with another kind is an error).
+    pub taper: Taper,
     /// Sides to build (a strip has both).
     pub sides: Vec<Side>,
     /// MD steps of the [`stability_probe`] (12-row strip between the bottom and top kernels); 0 = no probe.
@@ -120,7 +123,23 @@ fn side_report(
     cache_dir: Option<&Path>,
 ) -> Result<(SideReport, ThkKernel2d), BridgeError> {
     let t0 = Instant::now();
-    let (kernel, cache) = match cache_dir {
+    let (kernel, cache) = side_kernel(spec, side, cache_dir)?;
+    let kernel = if spec.taper == Taper::Abrupt {
+        kernel
+    } else {
+        kernel.tapered(spec.taper)?
+    };
+    let seconds = t0.elapsed().as_secs_f64();
+    side_summary(side, kernel, cache, seconds)
+}
+
+/// The kernel of one side (through the cache if given) and the cache line.
+fn side_kernel(
+    spec: &KernelSpec,
+    side: Side,
+    cache_dir: Option<&Path>,
+) -> Result<(ThkKernel2d, Option<String>), BridgeError> {
+    Ok(match cache_dir {
         None => (compute(spec, side)?, None),
         Some(dir) => {
             let c = match spec.kind {
@@ -155,8 +174,16 @@ fn side_report(
                 Err(e) => return Err(e),
             }
         }
-    };
-    let seconds = t0.elapsed().as_secs_f64();
+    })
+}
+
+/// The report of one side's kernel.
+fn side_summary(
+    side: Side,
+    kernel: ThkKernel2d,
+    cache: Option<String>,
+    seconds: f64,
+) -> Result<(SideReport, ThkKernel2d), BridgeError> {
     let g = kernel.uniform_gain();
     let gain_error = [g[0] - 1.0, g[1], g[2], g[3] - 1.0]
         .iter()
@@ -244,7 +271,8 @@ pub fn kernel_report(
         let kernel_of = |side: Side| -> Result<ThkKernel2d, BridgeError> {
             match built.iter().find(|(r, _)| r.side == side) {
                 Some((_, k)) => Ok(k.clone()),
-                None => compute(spec, side),
+                None if spec.taper == Taper::Abrupt => compute(spec, side),
+                None => compute(spec, side)?.tapered(spec.taper),
             }
         };
         let (b, t) = (kernel_of(Side::Bottom)?, kernel_of(Side::Top)?);
@@ -273,7 +301,7 @@ impl fmt::Display for KernelReport {
         writeln!(
             f,
             "THK kernels: hex NN lattice a = {}, m = {}, k_r = {:.6e}, k_t = {:.6e}, M = {}; δt = {}, t_c = {}, \
-             J = {}, {}",
+             J = {}, {}{}",
             l.spacing,
             l.mass,
             l.k_radial,
@@ -286,6 +314,11 @@ impl fmt::Display for KernelReport {
                 KernelKind::Plain(KernelForm::Velocity) => "plain velocity form",
                 KernelKind::Plain(KernelForm::Displacement) => "displacement form",
                 KernelKind::StaticSplit => "static-split velocity form",
+            },
+            match s.taper {
+                Taper::Abrupt => "",
+                Taper::Bartlett => ", Bartlett taper",
+                Taper::Parzen => ", Parzen taper",
             }
         )?;
         for r in &self.sides {
@@ -358,6 +391,7 @@ mod tests {
             kind,
             sides: vec![Side::Bottom, Side::Top],
             probe_steps: 0,
+            taper: Taper::Abrupt,
         }
     }
 
@@ -420,6 +454,23 @@ mod tests {
         assert!(good.probe.is_some_and(|(p, _)| !p.grew()));
         assert!(bad.probe.is_some_and(|(p, _)| p.grew()));
         assert!(bad.to_string().contains("WARNING"));
+        // A Bartlett taper on a short, wide truncation: the abrupt cut grows, the tapered one does not.
+        let mut short = spec(KernelKind::StaticSplit, 10.0, None);
+        short.lattice.atoms_per_row = 16;
+        short.probe_steps = 3000;
+        let abrupt = kernel_report(&short, None).expect("abrupt");
+        short.taper = Taper::Bartlett;
+        let tapered = kernel_report(&short, None).expect("tapered");
+        print!("{abrupt}{tapered}");
+        assert!(abrupt.probe.is_some_and(|(p, _)| p.grew()));
+        assert!(tapered.probe.is_some_and(|(p, _)| !p.grew()));
+        assert!(tapered.sides.iter().all(|s| s.gain_error < 1e-12));
+        let mut wrong = spec(KernelKind::Plain(KernelForm::Velocity), 4.0, None);
+        wrong.taper = Taper::Parzen;
+        assert!(matches!(
+            kernel_report(&wrong, None),
+            Err(BridgeError::Invalid { .. })
+        ));
         let mut none = spec(KernelKind::StaticSplit, 4.0, None);
         none.sides.clear();
         assert!(kernel_report(&none, None).is_err());
