@@ -189,6 +189,13 @@ fn uniform_strain_leaves_the_coupled_strip_at_rest() {
         acc3 / scale
     );
     assert!(acc3 / scale <= 1e-8);
+    // All offsets (the fine part evaluated per Fourier mode along the row).
+    let (accf, _, _) = run(Ghosts::Bridged, 2, None);
+    println!(
+        "bridged ghosts, all offsets (Fourier), 2 particle steps: over them {:.3e}",
+        accf / scale
+    );
+    assert!(accf / scale <= 1e-8);
     for mode in [Ghosts::ThkOfTotal, Ghosts::Fixed] {
         let (acc, last, _) = run(mode, 1, Some(4));
         println!(
