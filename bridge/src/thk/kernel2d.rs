@@ -14,12 +14,15 @@
 //! - plain ([`ThkKernel2d::numeric`]): G_j = δ_{j0}I (ghost atom g follows boundary atom g) and
 //!   B_{k,j} = δ_{j0}I − S_{k,j}, S the step response. For j ≠ 0, B_{k,j} → −S_{∞,j} ≠ 0: the coefficients
 //!   settle at minus the static response instead of decaying, so truncation in t_c throws the static
-//!   coupling of neighbouring atoms away (measured: spurious energy ≥ 0.16 at t_c = 40 for M = 32).
+//!   coupling of neighbouring atoms away (measured, M = 32: spurious energy 0.16 at t_c = 40, and every
+//!   truncation tried grows without bound over a few thousand steps, [`super::stability_probe`]).
 //! - static-split ([`ThkKernel2d::numeric_split`]): G_j = S_{∞,j}, the exact static response of the
 //!   half-lattice ([`super::static_response`]), and B_{k,j} = D_{k,j} = S_{∞,j} − S_{k,j}, the dynamic part
 //!   alone, which decays in time; truncation in t_c then drops only the decaying tail, and the static gain
-//!   of every offset stays exact. 𝒥 is the set of
-//! offsets kept: J neighbours means |dx_j| ≤ (J + ½)a with dx_j = (j + s/2)a the position of the ghost atom
+//!   of every offset stays exact. An abrupt cut can still pump energy in at short t_c with many offsets;
+//!   a Bartlett or Parzen taper of the dynamic part ([`ThkKernel2d::tapered`]) keeps it passive.
+//!
+//! 𝒥 is the set of offsets kept: J neighbours means |dx_j| ≤ (J + ½)a with dx_j = (j + s/2)a the position of the ghost atom
 //! along the row relative to the boundary atom (s = +1 top, −1 bottom), i.e. 2J + 2 offsets; J = 0 keeps the
 //! two atoms a ghost is bonded to. Without truncation 𝒥 holds all M residues and the kernel is the exact
 //! elimination of the M-periodic half-lattice for K MD steps (to round-off).
@@ -895,7 +898,7 @@ mod tests {
             for step in 0..kv.lags() + 5 {
                 h.push(&row).expect("push");
                 h.ghost_into(&mut g).expect("ghost");
-                if step + 1 >= kv.lags() + 1 {
+                if step + 1 > kv.lags() {
                     worst = g
                         .iter()
                         .zip(&row)

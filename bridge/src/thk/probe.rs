@@ -26,7 +26,7 @@ pub struct ProbeResult {
 impl ProbeResult {
     /// Whether the strip ended with more energy than it started with (energy pumped in by the boundary).
     pub fn grew(&self) -> bool {
-        !(self.energy_end <= 1.0)
+        self.energy_end > 1.0 || self.energy_end.is_nan()
     }
 }
 

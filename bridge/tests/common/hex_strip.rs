@@ -526,9 +526,9 @@ pub fn table(probe_steps: usize, quick: bool) -> (String, Vec<Cell>, Vec<Cell>) 
         .iter()
         .map(|&tc| cell_with(&split, None, tc, true, Taper::Abrupt))
         .collect();
-    let _ = write!(
+    let _ = writeln!(
         out,
-        "all M offsets, evaluated per Fourier mode along the row (ThkFourier2d):\n"
+        "all M offsets, evaluated per Fourier mode along the row (ThkFourier2d):"
     );
     row(&mut out, &fourier_cells);
     split_cells.extend(fourier_cells);
