@@ -569,7 +569,7 @@ pub fn table(probe_steps: usize, quick: bool) -> (String, Vec<Cell>, Vec<Cell>) 
             "stability probe: energy left / E0 after {probe_steps} MD steps (12-row strip, packet at rest; \
              > 1 = the truncated boundary pumps energy in):"
         );
-        let _ = write!(out, "{:>8}", "J \\ t_c");
+        let _ = write!(out, "{:>13}", "J \\ t_c");
         for tc in tcs {
             let _ = write!(
                 out,
@@ -585,7 +585,7 @@ pub fn table(probe_steps: usize, quick: bool) -> (String, Vec<Cell>, Vec<Cell>) 
         ] {
             for j in jj {
                 let label = format!("{name} {}", j.map_or("full".into(), |j| format!("{j}")));
-                let _ = write!(out, "{label:>11}");
+                let _ = write!(out, "{label:>13}");
                 for tc in tcs {
                     let _ = write!(out, " | {:>9.2e}", probe(k, j, tc, taper));
                 }
