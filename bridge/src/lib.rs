@@ -4,7 +4,10 @@
 //!
 //! - [`thk`]: time-history kernels (THK) of the eliminated fine-scale lattice — the exact 1D harmonic-chain
 //!   kernels and the numeric impulse response of a generic half-lattice under velocity Verlet — plus the
-//!   lock-step convolution split ([`thk::ThkHistory`], [`thk::NearField`]).
+//!   lock-step convolution split ([`thk::ThkHistory`], [`thk::NearField`]). 2D hexagonal lattice: per-offset
+//!   kernels ([`thk::ThkKernel2d`]; static-split form with the exact static response [`thk::static_response`],
+//!   tapers), real-space and Fourier evaluation ([`thk::ThkHistory2d`], [`thk::ThkFourier2d`]), disk cache,
+//!   stability probe and the `atp kernel` report ([`thk::kernel_report`]).
 //! - [`bessel`]: Bessel functions of the first kind, integer order, for the chain kernels.
 //! - [`ghost`]: coarse (particle) displacement at ghost and boundary atom sites over the MD sub-steps, and the
 //!   2D ghost row (coarse part + THK fine part, [`ghost::GhostRow2d`]).
