@@ -470,7 +470,7 @@ impl ThkKernel2d {
     }
 
     /// The same convolution as a dense [`ThkKernel`] over the 2M dofs of the row (`[atom][x, y]`), for
-    /// [`super::ThkHistory`] and [`super::NearField`]: block (2g+c, 2b+c') = θ_j[c][c'] with j ≡ g − b.
+    /// [`super::ThkHistory`] and [`super::NearField`]: block (2g+c, 2b+c') = θ_j\[c\]\[c'\] with j ≡ g − b.
     /// A static-split kernel has no dense velocity form (its static map is not the identity): it is given
     /// as the displacement form of its effective kernel E ([`ThkKernel2d::effective_displacement`]).
     pub fn to_dense(&self) -> ThkKernel {
