@@ -988,6 +988,16 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
         })
         .collect();
     let tmax = maxf(&|p| p.temperature);
+    match onset {
+        Some((t_on, x_on)) => eprintln!(
+            "continuum-run: ASB onset at t = {t_on:.4e} s, reference position [{:.4e}, {:.4e}] m (ε_p ≥ {}, T ≥ {} K)",
+            x_on[0], x_on[1], sc.asb.eps_c, sc.asb.t_c
+        ),
+        None => eprintln!(
+            "continuum-run: no ASB onset by t = {t:.4e} s (no point with ε_p ≥ {} and T ≥ {} K)",
+            sc.asb.eps_c, sc.asb.t_c
+        ),
+    }
     let summary = serde_json::json!({
         "kind": "plane",
         "particles": n,
@@ -1014,6 +1024,7 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
         "asb": {
             "eps_c": sc.asb.eps_c,
             "t_c_k": sc.asb.t_c,
+            "onset": onset.is_some(),
             "onset_time": onset.map(|o| o.0),
             "onset_position": onset.map(|o| o.1),
             "flagged_over_time": flagged_history,

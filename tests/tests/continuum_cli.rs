@@ -127,20 +127,39 @@ fn hard_cases_run_to_the_end_with_finite_fields() {
 
 #[test]
 fn one_and_two_threads_give_identical_bytes() {
-    let (a, b) = (TempDir::new("cont-t1"), TempDir::new("cont-t2"));
-    let sc = scene("continuum/copper_wall.toml");
-    let extra = ["--set", "time.t_end=2e-6", "--set", "output.vtu_every=50"];
-    let s1 = run(&sc, a.path(), 1, &extra);
-    let s2 = run(&sc, b.path(), 2, &extra);
-    assert_eq!(s1["state_hash"], s2["state_hash"]);
-    let files = s1["vtu"].as_array().expect("vtu list").clone();
-    assert!(!files.is_empty());
-    for f in &files {
-        let f = f.as_str().expect("name");
-        let x = std::fs::read(a.join(f)).expect("vtu 1");
-        let y = std::fs::read(b.join(f)).expect("vtu 2");
-        assert!(x == y, "{f} differs between 1 and 2 threads");
+    // The hat: graded layout + transformation-method fixed / symmetry / ramped-velocity boundaries.
+    for (name, t_end) in [
+        ("continuum/copper_wall.toml", "time.t_end=2e-6"),
+        ("continuum/hat.toml", "time.t_end=1e-6"),
+    ] {
+        let (a, b) = (TempDir::new("cont-t1"), TempDir::new("cont-t2"));
+        let sc = scene(name);
+        let extra = ["--set", t_end, "--set", "output.vtu_every=50"];
+        let s1 = run(&sc, a.path(), 1, &extra);
+        let s2 = run(&sc, b.path(), 2, &extra);
+        assert_eq!(s1["state_hash"], s2["state_hash"], "{name}");
+        let files = s1["vtu"].as_array().expect("vtu list").clone();
+        assert!(!files.is_empty());
+        for f in &files {
+            let f = f.as_str().expect("name");
+            let x = std::fs::read(a.join(f)).expect("vtu 1");
+            let y = std::fs::read(b.join(f)).expect("vtu 2");
+            assert!(x == y, "{name}: {f} differs between 1 and 2 threads");
+        }
+        println!(
+            "{name}: 1 vs 2 threads: {} VTU files identical, state hash {}",
+            files.len(),
+            s1["state_hash"]
+        );
     }
+    let (a, _b) = (TempDir::new("cont-t1"), ());
+    let s1 = run(
+        &scene("continuum/copper_wall.toml"),
+        a.path(),
+        1,
+        &["--set", "time.t_end=2e-7"],
+    );
+    let files = s1["vtu"].as_array().expect("vtu list").clone();
     let text = std::fs::read_to_string(a.join(files[0].as_str().unwrap_or(""))).expect("vtu");
     for name in [
         "\"u\"",
@@ -153,9 +172,112 @@ fn one_and_two_threads_give_identical_bytes() {
         assert!(text.contains(name), "VTU lacks {name}");
     }
     assert!(text.starts_with("<?xml") && text.contains("UnstructuredGrid"));
-    println!(
-        "1 vs 2 threads: {} VTU files identical, state hash {}",
-        files.len(),
-        s1["state_hash"]
+}
+
+/// The hat-shaped specimen (graded layout, transformation BCs, Johnson–Cook): runs to the end with
+/// finite fields and reports an ASB onset inside the refined shear ligament, or says there is none.
+#[test]
+fn hat_specimen_reports_the_asb_onset_in_the_ligament() {
+    let d = TempDir::new("cont-hat");
+    let t0 = std::time::Instant::now();
+    let s = run(
+        &scene("continuum/hat.toml"),
+        d.path(),
+        2,
+        &["--set", "output.vtu=false"],
     );
+    let wall = t0.elapsed().as_secs_f64();
+    assert_eq!(s["finite"], true);
+    let a = &s["asb"];
+    println!(
+        "hat: {} particles, {} steps, max ε_p {:.3}, max T {:.1} K, asb onset {} at {} (reference m), flagged over time {}, {wall:.1} s",
+        s["particles"],
+        s["steps"],
+        s["max_plastic_strain"].as_f64().unwrap_or(0.0),
+        s["max_temperature_k"].as_f64().unwrap_or(0.0),
+        a["onset_time"],
+        a["onset_position"],
+        a["flagged_over_time"]
+    );
+    let onset = a["onset"].as_bool().expect("asb.onset is reported");
+    if onset {
+        let t = a["onset_time"].as_f64().expect("onset_time");
+        assert!(t > 0.0 && t <= s["t_end_s"].as_f64().unwrap_or(0.0));
+        let x: Vec<f64> = a["onset_position"]
+            .as_array()
+            .expect("onset_position")
+            .iter()
+            .filter_map(|v| v.as_f64())
+            .collect();
+        // The refined zone around the ligament from (3, 2) mm to (3.2, 1) mm.
+        assert!(
+            (2.6e-3..=3.6e-3).contains(&x[0]) && (0.6e-3..=2.4e-3).contains(&x[1]),
+            "onset outside the shear ligament: {x:?}"
+        );
+    } else {
+        assert!(a["onset_time"].is_null() && a["onset_position"].is_null());
+    }
+    // The punch must have sheared the ligament hard (the band is what the criterion looks for).
+    assert!(s["max_plastic_strain"].as_f64().unwrap_or(0.0) > 0.3);
+}
+
+/// Bad graded layouts and a bad `boundary_method`: one line naming the key, exit 2.
+#[test]
+fn bad_refine_zone_and_boundary_method_are_one_line_and_exit_2() {
+    let base = "kind = \"plane\"\n[geometry]\nouter = [[0.0, 0.0], [0.01, 0.0], [0.01, 0.01], [0.0, 0.01], [0.0, 0.0]]\n[particles]\nspacing = 1e-3\n";
+    for (extra, expected) in [
+        (
+            "[[particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = -5e-4\n",
+            "particles.refine: refine zone 0",
+        ),
+        (
+            "[[particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 0.0\n",
+            "spacing must be positive",
+        ),
+        (
+            "[[particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 5e-4\n[[particles.refine]]\nmin = [0.02, 0.0]\nmax = [0.024, 0.004]\nspacing = 5e-4\n",
+            "refine zone 1",
+        ),
+        (
+            "[[particles.refine]]\nmin = [0.02, 0.0]\nmax = [0.024, 0.004]\nspacing = 5e-4\n",
+            "outside the region",
+        ),
+        (
+            "[[particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 5e-4\ncolour = 1\n",
+            "unknown field `colour`",
+        ),
+        ("boundary_method = \"penalty\"\n", "boundary_method `penalty`"),
+    ] {
+        let d = TempDir::new("cont-bad-refine");
+        let toml = d.join("scene.toml");
+        // Top-level keys must precede the tables.
+        let text = if extra.starts_with('[') {
+            format!("{base}{extra}")
+        } else {
+            format!("{extra}{base}")
+        };
+        std::fs::write(&toml, text).expect("write scene");
+        let o = atp([
+            OsString::from("continuum-run"),
+            toml.clone().into(),
+            "--out".into(),
+            d.join("out").into(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        println!("{expected}: {}", err.trim());
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(expected), "`{err}` lacks `{expected}`");
+    }
+    // A good graded layout runs.
+    let d = TempDir::new("cont-graded");
+    let toml = d.join("scene.toml");
+    std::fs::write(
+        &toml,
+        format!("{base}[[particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 5e-4\n[time]\nt_end = 1e-7\n[output]\nvtu = false\n"),
+    )
+    .expect("write scene");
+    let s = run(&toml, &d.join("out"), 1, &[]);
+    // 11×11 base grid − 25 points within ¼ mm of the zone + the zone's 9×9.
+    assert_eq!(s["particles"], 121 - 25 + 81);
 }
