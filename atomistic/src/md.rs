@@ -267,8 +267,8 @@ impl Md {
     /// Prescribe the Ghost atoms: unwrapped positions `x` (length) and, if given, velocities `v`
     /// (length/time), `n_ghost × dim` each, interleaved, in the order of [`Md::ghost_ids`].
     /// Call it from the hook of [`Md::step_with`] for the positions at the end of the step, or
-    /// before the first step (then call [`Md::forces`] to refresh the forces). Errors: wrong
-    /// length, non-finite entry; nothing is changed then.
+    /// between steps (then call [`Md::update_forces`] so that the list and the forces follow).
+    /// Errors: wrong length, non-finite entry; nothing is changed then.
     pub fn set_ghost_positions(&mut self, x: &[f64], v: Option<&[f64]>) -> Result<()> {
         let d = self.sys.dim;
         let ng = self.ghosts.len();
@@ -305,8 +305,8 @@ impl Md {
 
     /// Set the external force on every atom (force: ε/σ in `lj`, eV/Å in `metal`),
     /// `n_atoms × dim` interleaved in ascending-id order; added to the interatomic force from
-    /// the next force evaluation on (call [`Md::forces`] to apply it to the current step's
-    /// forces). Errors: wrong length, non-finite entry; nothing is changed then.
+    /// the next force evaluation on (call [`Md::update_forces`] to apply it to the current
+    /// step's forces). Errors: wrong length, non-finite entry; nothing is changed then.
     pub fn set_external_forces(&mut self, f: &[f64]) -> Result<()> {
         let d = self.sys.dim;
         let n = self.sys.n_atoms();
@@ -326,6 +326,21 @@ impl Md {
         for (k, &i) in self.by_id.iter().enumerate() {
             self.sys.f_ext[i * d..(i + 1) * d].copy_from_slice(&f[k * d..(k + 1) * d]);
         }
+        Ok(())
+    }
+
+    /// Bring the list and the forces (with energies) up to date with the current positions
+    /// and external forces, outside a step: rebuild the list if some atom (ghosts included)
+    /// moved more than half the skin since the last build, then evaluate the forces. Use it
+    /// after [`Md::set_ghost_positions`] / [`Md::set_external_forces`] between steps.
+    pub fn update_forces(&mut self) -> Result<()> {
+        let t0 = Instant::now();
+        if self.list.needs_rebuild(&self.sys.x) {
+            self.build_list()?;
+            self.ago = 0;
+        }
+        self.timings.neigh += t0.elapsed().as_secs_f64();
+        self.forces(true);
         Ok(())
     }
 

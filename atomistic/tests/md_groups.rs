@@ -264,6 +264,34 @@ fn prescribed_ghost_motion_triggers_a_rebuild() {
         },
     );
     assert_eq!(stale.list.builds, 1);
+    // between steps: set_ghost_positions + update_forces rebuilds and gives the same forces
+    let r = reference(1);
+    let zero = (r.positions_by_id(), vec![0.0; r.sys.v.len()]);
+    let mut between = strip(&zero, &r.simbox, 1);
+    let yc = 0.5 * (r.simbox.lo[1] + r.simbox.hi[1]);
+    let mut gx = pick(&zero.0, &between.ghost_ids());
+    for p in gx.chunks_exact_mut(2) {
+        if p[1] > yc {
+            p[1] -= 0.6;
+        }
+    }
+    between.set_ghost_positions(&gx, None).unwrap();
+    between.update_forces().unwrap();
+    assert_eq!(between.list.builds, 2, "update_forces rebuilt the list");
+    let (fa, fb) = (between.forces_by_id(), md.forces_by_id());
+    let ids = between.ids();
+    let g = between.groups_by_id();
+    let scale = fb.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let mut e = 0.0f64;
+    for a in 0..ids.len() {
+        if g[a] != Group::Ghost {
+            for k in 0..2 {
+                e = e.max((fa[2 * a + k] - fb[2 * a + k]).abs() / scale);
+            }
+        }
+    }
+    eprintln!("ghosts moved between steps + update_forces: interior max |Δf| / max |f| = {e:.3e}");
+    assert!(e <= 1e-12, "update_forces: {e:e}");
     let e = err(&stale);
     eprintln!("control without the rebuild: max |Δf| / max |f| = {e:.3e}");
     assert!(e > 1e-6, "a stale list should miss pairs ({e:e})");
