@@ -138,12 +138,12 @@ impl NeighborList {
                 )));
             }
         }
-        for i in 0..n {
-            sb.wrap(
-                &mut sys.x[i * dim..(i + 1) * dim],
-                &mut sys.image[i * dim..(i + 1) * dim],
-            );
-        }
+        let chunk = 4096;
+        exec.for_chunks2(&mut sys.x, &mut sys.image, chunk * dim, |_, x, image| {
+            for (p, im) in x.chunks_exact_mut(dim).zip(image.chunks_exact_mut(dim)) {
+                sb.wrap(p, im);
+            }
+        });
         for (c, sh) in self.shifts.iter_mut().enumerate().take(27) {
             let s = [
                 (c % 3) as f64 - 1.0,
@@ -309,9 +309,16 @@ impl NeighborList {
                 }
                 c[0] + nc[0] * (c[1] + nc[1] * c[2])
             };
-            let cells: Vec<usize> = (0..n)
-                .map(|i| cell_of(&sys.x[i * dim..(i + 1) * dim]))
-                .collect();
+            let mut cells = vec![0usize; n];
+            {
+                let x = &sys.x;
+                exec.for_chunks(&mut cells, chunk, |c, out| {
+                    for (a, o) in out.iter_mut().enumerate() {
+                        let i = c * chunk + a;
+                        *o = cell_of(&x[i * dim..(i + 1) * dim]);
+                    }
+                });
+            }
             let mut start = vec![0usize; ncell + 1];
             for &c in &cells {
                 start[c + 1] += 1;
@@ -332,8 +339,13 @@ impl NeighborList {
             // +2 planes, so a pair's j is in the slab of i or the next)
             let np = nc[sd];
             let periodic = sb.periodic[sd];
+            // A multiple of 4 when there are 4 or more: each phase then has an even number
+            // of equal slabs (balanced on 2 threads). The count depends on the geometry only,
+            // never on the thread count (it fixes the summation order).
             let mut nslab = (np / 2).min(32);
-            if periodic {
+            if nslab >= 4 {
+                nslab -= nslab % 4;
+            } else if periodic {
                 nslab -= nslab % 2;
             }
             let nslab = nslab.max(1);
@@ -372,11 +384,11 @@ impl NeighborList {
             // positions by component (x of all atoms, then y, ...) for the vectorised
             // candidate distances
             let mut soa = vec![0.0; dim * n];
-            for (a, p) in x.chunks_exact(dim).enumerate() {
-                for k in 0..dim {
-                    soa[k * n + a] = p[k];
+            exec.for_chunks(&mut soa, n.max(1), |k, out| {
+                for (o, p) in out.iter_mut().zip(x.chunks_exact(dim)) {
+                    *o = p[k];
                 }
-            }
+            });
             let g = Grid {
                 nc,
                 soa: &soa,

@@ -66,4 +66,32 @@ impl Exec {
             }),
         }
     }
+
+    /// Apply `f(chunk_index, a_chunk, b_chunk)` to matching fixed chunks of two slices:
+    /// `chunk` elements of `a` with the `chunk · b.len() / a.len()` elements of `b` beside them.
+    pub fn for_chunks2<A: Send, B: Send>(
+        &self,
+        a: &mut [A],
+        b: &mut [B],
+        chunk: usize,
+        f: impl Fn(usize, &mut [A], &mut [B]) + Sync,
+    ) {
+        if a.is_empty() {
+            return;
+        }
+        let cb = chunk * b.len() / a.len();
+        match &self.pool {
+            None => a
+                .chunks_mut(chunk)
+                .zip(b.chunks_mut(cb.max(1)))
+                .enumerate()
+                .for_each(|(c, (x, y))| f(c, x, y)),
+            Some(p) => p.install(|| {
+                a.par_chunks_mut(chunk)
+                    .zip(b.par_chunks_mut(cb.max(1)))
+                    .enumerate()
+                    .for_each(|(c, (x, y))| (&f)(c, x, y))
+            }),
+        }
+    }
 }
