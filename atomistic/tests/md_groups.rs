@@ -11,6 +11,8 @@
 //! * `constant_external_force_accelerates_the_centre_of_mass`: `metal` units, F on every atom
 //!   → centre-of-mass acceleration F/m (Å/ps², checked against the SI value of
 //!   1 eV/Å/amu too) and displacement ½ a t².
+//! * `static_strain_with_ghosts_stays_at_rest`: a uniformly strained strip with ghosts held at
+//!   the strained sites feels no force (issue 5's ghost-force test, engine side).
 //! * `one_and_two_threads_identical_with_groups_and_external_forces`.
 //! * `bad_group_and_external_force_input_is_one_clear_error`.
 
@@ -465,4 +467,74 @@ fn bad_group_and_external_force_input_is_one_clear_error() {
         .unwrap_err();
     assert!(e.to_string().contains("ghost v"), "{e}");
     eprintln!("set_ghost_positions(v = inf): {e}");
+}
+
+/// Issue 5's ghost-force property at the engine level: a hex strip under a uniform static
+/// strain (ε_xx = 1 %, ε_yy = −0.5 %, periodic x box strained with it), ghost bands held at the
+/// strained lattice sites, stays at rest: max |f| on the integrated atoms relative to one
+/// nearest-neighbour bond force, at step 0 and after 200 steps.
+#[test]
+fn static_strain_with_ghosts_stays_at_rest() {
+    let (exx, eyy) = (0.01, -0.005);
+    let r = reference(1);
+    let sb0 = r.simbox;
+    let yc = 0.5 * (sb0.lo[1] + sb0.hi[1]);
+    let x0 = r.positions_by_id();
+    let strained: Vec<f64> = x0
+        .chunks_exact(2)
+        .flat_map(|p| {
+            [
+                sb0.lo[0] + (p[0] - sb0.lo[0]) * (1.0 + exx),
+                yc + (p[1] - yc) * (1.0 + eyy),
+            ]
+        })
+        .collect();
+    let mut sb = sb0;
+    sb.hi[0] = sb0.lo[0] + (sb0.hi[0] - sb0.lo[0]) * (1.0 + exx);
+    // the strip selection by the unstrained rows, then strained positions, at rest
+    let md0 = strip(&(x0.clone(), vec![0.0; x0.len()]), &sb0, 1);
+    let ids = md0.ids();
+    let g = md0.groups_by_id();
+    let m = ids.len();
+    let sys = System::new(2, pick(&strained, &ids), vec![1.0; m], g.clone(), ids).unwrap();
+    let b = SimBox::new(
+        2,
+        [sb.lo[0], md0.simbox.lo[1], -0.5],
+        [sb.hi[0], md0.simbox.hi[1], 0.5],
+        [true, false, true],
+    )
+    .unwrap();
+    let mut md = Md::new(sys, b, Units::Lj, lj(), SKIN, DT, 2).unwrap();
+    let a = Lattice::from_lammps("hex", 0.9, Units::Lj)
+        .unwrap()
+        .nearest_neighbour_distance()
+        * (1.0 + exx);
+    let bond = match &md.pot {
+        ManyBody::LjCut(p) => p.eval(0, a * a).1.abs() * a,
+        _ => unreachable!(),
+    };
+    let worst = |md: &Md| {
+        let (f, v, g) = (md.forces_by_id(), md.velocities_by_id(), md.groups_by_id());
+        let mut w = (0.0f64, 0.0f64);
+        for i in 0..g.len() {
+            if g[i] != Group::Ghost {
+                for k in 0..2 {
+                    w.0 = w.0.max(f[2 * i + k].abs() / bond);
+                    w.1 = w.1.max(v[2 * i + k].abs());
+                }
+            }
+        }
+        w
+    };
+    let (f0, _) = worst(&md);
+    for _ in 0..200 {
+        md.step(false).unwrap();
+    }
+    let (f1, v1) = worst(&md);
+    eprintln!("static strain (1 %, −0.5 %) with held ghosts: max |f| / bond force {f0:.3e} at step 0, {f1:.3e} after 200 steps (max |v| {v1:.3e}); bond force {bond:.4}");
+    // positions carry ~1e-15 relative round-off, times the LJ stiffness (~60 ε/σ²)
+    assert!(
+        f0 <= 1e-11 && f1 <= 1e-11,
+        "the strained strip moves: {f0:e}, {f1:e}"
+    );
 }
