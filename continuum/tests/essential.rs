@@ -4,14 +4,15 @@
 //! `cargo test --release -p continuum --test essential -- --nocapture` prints the figures.
 
 use continuum::integrate::ContinuumState;
-use continuum::scni::scni;
+use continuum::scni::{gauss, scni};
 use continuum::{
-    Constraint, ElasticPlane, Essential, EssentialMethod, Layout, ParticleSet, PlaneMaterial,
-    PlaneModel, Region, ShapeFunctions, ShapeOptions,
+    Constraint, ElasticPlane, Essential, EssentialMethod, GaussQuadrature, Layout, ParticleSet,
+    PlaneMaterial, PlaneModel, Region, ShapeFunctions, ShapeOptions,
 };
 use std::f64::consts::PI;
 
-fn plate(h: f64) -> PlaneModel {
+/// SCNI (`order` 0) or Gauss order×order on cells of h.
+fn plate_with(h: f64, order: usize) -> PlaneModel {
     let r = Region::rectangle([0.0, 0.0], [1.0, 1.0]).expect("region");
     let p = ParticleSet::on_region(
         &r,
@@ -23,15 +24,37 @@ fn plate(h: f64) -> PlaneModel {
         },
     )
     .expect("particles");
-    let int = scni(&p, &r, h, 4, &ShapeOptions::default()).expect("scni");
+    let int = if order == 0 {
+        scni(&p, &r, h, 4, &ShapeOptions::default()).expect("scni")
+    } else {
+        let q = GaussQuadrature::cells_2d(&r, h, order).expect("cells");
+        gauss(&p, q, &ShapeOptions::default()).expect("gauss")
+    };
     let mat = ElasticPlane::new(2.0, 0.3, false).expect("material");
     PlaneModel::new(p, int, PlaneMaterial::Elastic(mat), 1.0, h, None, 0.0).expect("model")
 }
 
-/// Bottom edge fixed; top edge v = (0, V sin(πx)) from t = 0 (constant in time).
-fn constraints(m: &PlaneModel, v: f64) -> Vec<Constraint> {
+fn plate(h: f64) -> PlaneModel {
+    plate_with(h, 0)
+}
+
+/// Bottom edge fixed; top edge v = (0, V sin(πx)), reached at `ramp` (0 = from t = 0); with `sym`, the
+/// left edge is a symmetry line (u_x = 0 only).
+fn constraints(m: &PlaneModel, v: f64, ramp: f64, sym: bool) -> Vec<Constraint> {
     let p = m.particles();
     let mut c = Vec::new();
+    if sym {
+        for i in p
+            .boundary_set("left", [0.0, 0.0], [0.0, 1.0], 1e-9)
+            .expect("left")
+        {
+            c.push(Constraint {
+                dof: 2 * i,
+                velocity: 0.0,
+                ramp: 0.0,
+            });
+        }
+    }
     for i in p
         .boundary_set("bottom", [0.0, 0.0], [1.0, 0.0], 1e-9)
         .expect("bottom")
@@ -57,18 +80,19 @@ fn constraints(m: &PlaneModel, v: f64) -> Vec<Constraint> {
         c.push(Constraint {
             dof: 2 * i + 1,
             velocity: v * (PI * x).sin(),
-            ramp: 0.0,
+            ramp,
         });
     }
     c
 }
 
-/// Runs 200 steps at ½Δt_crit; returns (max |uʰ(x_I) − v̄_I t| / max |v̄ t| over the constrained
-/// components, the same for the velocity at t_{n+½}, Δt_crit).
-fn run(h: f64, method: EssentialMethod) -> (f64, f64, f64) {
+/// Runs 200 steps at ½Δt_crit; returns (max |uʰ(x_I) − ū_I(t)| / max |ū(t)| over the constrained
+/// components, max |u̇ʰ(x_I, t_{n+½}) − v̄_I(t_{n+½})| / V, Δt_crit). ū = ∫v̄ dt (the ramp, when longer
+/// than the run, is integrated exactly by the midpoint rule).
+fn run(h: f64, method: EssentialMethod, order: usize, ramp: f64, sym: bool) -> (f64, f64, f64) {
     let vel = 1e-3;
-    let mut m = plate(h);
-    let cons = constraints(&m, vel);
+    let mut m = plate_with(h, order);
+    let cons = constraints(&m, vel, ramp, sym);
     let bc = Essential::new(&m, &cons, method).expect("essential");
     let dt_crit = m.stable_dt(&bc);
     let dt = 0.5 * dt_crit;
@@ -80,6 +104,12 @@ fn run(h: f64, method: EssentialMethod) -> (f64, f64, f64) {
         m.step(&mut s, dt, k as f64 * dt, k, &bc).expect("step");
     }
     let t_end = steps as f64 * dt;
+    assert!(ramp == 0.0 || ramp > t_end);
+    let (disp, v_now) = if ramp > 0.0 {
+        (t_end * t_end / (2.0 * ramp), (t_end - 0.5 * dt) / ramp)
+    } else {
+        (t_end, 1.0)
+    };
     // Physical values at the constrained particles, by an independent evaluation of N_J(x_I).
     let p = m.particles();
     let pts: Vec<f64> = cons
@@ -96,9 +126,9 @@ fn run(h: f64, method: EssentialMethod) -> (f64, f64, f64) {
             u += t.value[e] * s.d[2 * j + k];
             v += t.value[e] * s.v_half[2 * j + k];
         }
-        eu = eu.max((u - c.velocity * t_end).abs());
-        ev = ev.max((v - c.velocity).abs());
-        umax = umax.max((c.velocity * t_end).abs());
+        eu = eu.max((u - c.velocity * disp).abs());
+        ev = ev.max((v - c.velocity * v_now).abs());
+        umax = umax.max((c.velocity * disp).abs());
     }
     (eu / umax, ev / vel, dt_crit)
 }
@@ -115,7 +145,7 @@ fn transformation_meets_a_sine_edge_velocity_at_the_boundary_particles() {
             EssentialMethod::Transformation,
             EssentialMethod::Coefficient,
         ] {
-            let (eu, ev, dtc) = run(h, method);
+            let (eu, ev, dtc) = run(h, method, 0, 0.0, false);
             println!(
                 "  {h:<6} {:<15} {eu:<25.3e} {ev:<25.3e} {dtc:.4e}",
                 format!("{method:?}")
@@ -140,6 +170,14 @@ fn transformation_meets_a_sine_edge_velocity_at_the_boundary_particles() {
         "  coefficient-method error rate between h = 0.1 and 0.05: {rate:.2} (O(h²) expected)"
     );
     assert!(rate > 1.5, "coefficient error should fall as h²: {coef:?}");
+    // Ramped data (ramp longer than the run), a symmetry edge (one component), and Gauss 2×2 / 4×4.
+    for (order, name) in [(0usize, "SCNI"), (2, "Gauss 2x2"), (4, "Gauss 4x4")] {
+        let (eu, ev, _) = run(0.1, EssentialMethod::Transformation, order, 100.0, true);
+        let (cu, _, _) = run(0.1, EssentialMethod::Coefficient, order, 100.0, true);
+        println!("  ramped + left symmetry, {name}, h 0.1: transformation {eu:.3e} / {ev:.3e}, coefficient {cu:.3e}");
+        assert!(eu <= 1e-10 && ev <= 1e-10, "{name} ramped: {eu:e} {ev:e}");
+        assert!(cu > 1e-4, "{name} ramped coefficient: {cu:e}");
+    }
 }
 
 /// With homogeneous conditions (left edge fixed) the transformation's constraint forces do no work:
