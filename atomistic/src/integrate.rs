@@ -7,15 +7,16 @@ use crate::system::System;
 use crate::units::Units;
 use crate::Result;
 
-/// Velocity Verlet (Swope et al. 1982) for the Real atoms; Ghost positions are set by the caller.
+/// Velocity Verlet (Swope et al. 1982) for the integrated atoms (Real and Boundary); Ghost
+/// positions are set by the caller.
 ///
 /// One step from `t` to `t + dt`, with `a = c f/m` (`c` = [`Units::force_to_accel`]):
-/// 1. `v += ½ dt a(t)` (Real);
-/// 2. `x += dt v` (Real);
+/// 1. `v += ½ dt a(t)` (Real, Boundary);
+/// 2. `x += dt v` (Real, Boundary);
 /// 3. the caller sets the Ghost positions for `t + dt` (it may read the new Real positions —
 ///    the THK boundary needs the boundary atom's current position);
 /// 4. forces at `t + dt`: `f = f_bonds + f_ext`;
-/// 5. `v += ½ dt a(t + dt)` (Real).
+/// 5. `v += ½ dt a(t + dt)` (Real, Boundary).
 ///
 /// Precondition: `sys.f` holds the force at the current positions — call
 /// [`VelocityVerlet::init_forces`] once before the first step.
