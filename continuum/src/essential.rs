@@ -388,7 +388,7 @@ impl Envelope {
                 if j < i {
                     l[off[i] + j - first[i]] = s / l[off[j + 1] - 1];
                 } else {
-                    if !(s > 1e-12 * diag0) || !s.is_finite() {
+                    if s.is_nan() || s <= 1e-12 * diag0 || !s.is_finite() {
                         return Err((order[i], s / diag0));
                     }
                     l[off[i + 1] - 1] = s.sqrt();

@@ -218,6 +218,9 @@ pub struct RefineZone {
     pub spacing: f64,
 }
 
+/// One grid level of a graded layout: (lower corner, upper corner, spacing, intervals per axis).
+type Level = ([f64; 2], [f64; 2], f64, [usize; 2]);
+
 /// Distance from `p` to the closed rectangle [min, max] (0 inside).
 fn rect_distance(p: [f64; 2], min: [f64; 2], max: [f64; 2]) -> f64 {
     let dx = (min[0] - p[0]).max(0.0).max(p[0] - max[0]);
@@ -287,7 +290,7 @@ impl ParticleSet {
             why,
         };
         // Levels: (lower corner, upper corner, spacing, counts per axis); level 0 = base grid.
-        let mut levels: Vec<([f64; 2], [f64; 2], f64, [usize; 2])> = vec![(
+        let mut levels: Vec<Level> = vec![(
             lo,
             hi,
             h,
