@@ -8,9 +8,12 @@
 //! [`RkpmBar`] (1D small-strain bar: lumped mass, internal force, energies, stable time step) →
 //! [`integrate`] (explicit central difference).
 //!
-//! 2D plane strain: [`Region`] (polygon with holes) → [`ParticleSet::on_region`] → [`scni::scni`] or
-//! [`scni::gauss`] on [`GaussQuadrature::cells_2d`] → [`PlaneModel`] with a [`PlaneMaterial`]
-//! (linear elastic or J2/Johnson–Cook with adiabatic heating, [`material2d`]).
+//! 2D plane strain: [`Region`] (polygon with holes) → [`ParticleSet::on_region`] (or
+//! [`ParticleSet::on_region_refined`] with [`RefineZone`]s: graded spacing, support × local spacing) →
+//! [`scni::scni`] or [`scni::gauss`] on [`GaussQuadrature::cells_2d`] → [`PlaneModel`] with a
+//! [`PlaneMaterial`] (linear elastic or J2/Johnson–Cook with adiabatic heating, [`material2d`]) →
+//! essential boundary conditions by the mixed transformation method ([`Essential`], [`essential`]:
+//! prescribed values hold at the boundary particles although the basis does not interpolate).
 //!
 //! No I/O, no global state; every floating-point reduction runs in a fixed order (DESIGN §9).
 #![deny(missing_docs)]
