@@ -1,6 +1,7 @@
 //! `atp`: the one binary. See README.md for the commands.
 
 mod continuum_run;
+mod kernel;
 mod md_run;
 mod metrics;
 mod physics;
@@ -29,6 +30,7 @@ const USAGE: &str = "usage:
   atp replay RECORDING --role continuum|md|bridge [--set key=value ...]
   atp summary RECORDING [--reference DIR]
   atp continuum-run SCENE.toml [--out DIR] [--set key=value ...]
+  atp kernel SCENE [--set key=value ...]
   atp bench continuum [PARTICLES]
   atp bench bus [SCENE]
   atp md-run SCENE.toml [--out DIR]
@@ -90,6 +92,15 @@ fn one_positional(a: &Args, what: &str) -> Result<String, Fail> {
 }
 
 fn load_scene(path: &str, sets: &[String]) -> Result<(scene::Scene, String), Fail> {
+    let is_2d = std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .is_some_and(|t| t.contains_key("lattice"));
+    if is_2d {
+        return Err(bad(format!(
+            "{path}: a 2D lattice scene: `atp run` of the 2D coupled scenes is not built yet (issue 5); `atp kernel {path}` computes its THK kernels"
+        )));
+    }
     let s = scene::load(Path::new(path), sets).map_err(|e| bad(e.0))?;
     let text = scene::to_toml(&s);
     Ok((s, text))
@@ -685,6 +696,7 @@ fn main() -> ExitCode {
         "continuum-run" => {
             continuum_run::cli(&a.positional, a.out.as_deref(), &a.sets).map_err(|e| Fail(e.0, e.1))
         }
+        "kernel" => kernel::cli(&a.positional, &a.sets).map_err(|(m, c)| Fail(m, c)),
         "md-run" => md_run::run(&a.positional, a.out.as_deref()).map_err(|(m, c)| Fail(m, c)),
         "-h" | "--help" | "help" => {
             out!("{USAGE}");

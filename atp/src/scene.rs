@@ -338,10 +338,13 @@ pub fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), SceneError> {
     Ok(())
 }
 
-/// Deserialises a table into a scene, naming the key path of any error.
-fn from_table(table: toml::Table, origin: &str) -> Result<Scene, SceneError> {
+/// Deserialises a table into a scene type, naming the key path of any error.
+fn from_table<T: serde::de::DeserializeOwned>(
+    table: toml::Table,
+    origin: &str,
+) -> Result<T, SceneError> {
     let de = toml::Value::Table(table);
-    serde_path_to_error::deserialize::<_, Scene>(de).map_err(|e| {
+    serde_path_to_error::deserialize::<_, T>(de).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.inner().message().replace('\n', " ").trim().to_string();
         if path == "." || path.is_empty() {
@@ -361,6 +364,18 @@ pub fn load(path: &Path, sets: &[String]) -> Result<Scene, SceneError> {
 
 /// [`load`] from text; `origin` names the source in errors.
 pub fn load_str(text: &str, origin: &str, sets: &[String]) -> Result<Scene, SceneError> {
+    let scene: Scene = load_typed(text, origin, sets)?;
+    scene.validate()?;
+    Ok(scene)
+}
+
+/// Any scene type from text with `--set` overrides (not validated): TOML syntax errors and unknown keys of
+/// the file with their line, errors after `--set` naming the key path.
+pub fn load_typed<T: serde::de::DeserializeOwned>(
+    text: &str,
+    origin: &str,
+    sets: &[String],
+) -> Result<T, SceneError> {
     let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
         let line = e
             .span()
@@ -372,15 +387,16 @@ pub fn load_str(text: &str, origin: &str, sets: &[String]) -> Result<Scene, Scen
         }
     })?;
     // Unknown keys of the file itself, with a line number.
-    if let Err(e) = from_table(table.clone(), origin) {
+    if let Err(e) = from_table::<T>(table.clone(), origin) {
         return Err(locate(e, text, origin));
+    }
+    if sets.is_empty() {
+        return from_table(table, origin);
     }
     for s in sets {
         apply_set(&mut table, s)?;
     }
-    let scene = from_table(table, &format!("{origin} with --set"))?;
-    scene.validate()?;
-    Ok(scene)
+    from_table(table, &format!("{origin} with --set"))
 }
 
 /// Adds the line of the offending key to an error message from the file.
