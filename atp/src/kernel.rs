@@ -186,7 +186,7 @@ impl KernelScene {
         let dt = positive("md.dt", self.md.dt)?;
         let t_c = positive("boundary.t_c", self.boundary.t_c)?;
         let mrow = self.lattice.atoms_per_row;
-        if mrow < 2 || mrow % 2 != 0 {
+        if mrow < 2 || !mrow.is_multiple_of(2) {
             return Err(err(format!(
                 "key `lattice.atoms_per_row` = {mrow}: must be even and ≥ 2"
             )));

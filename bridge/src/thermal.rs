@@ -163,7 +163,8 @@ impl ThermalGrid {
         let n_sub = (dt / self.stable_substep()).ceil().max(1.0) as usize;
         let ds = dt / n_sub as f64;
         let (nx, ny) = (self.p.nodes[0], self.p.nodes[1]);
-        let cx = self.p.kappa * if self.dim == 2 { self.h[1] } else { self.h[1] } / self.h[0] * ds;
+        // Face area of an x-face: h_y (the cross-section in 1D, see `spacing`).
+        let cx = self.p.kappa * self.h[1] / self.h[0] * ds;
         let cy = if self.dim == 2 {
             self.p.kappa * self.h[0] / self.h[1] * ds
         } else {
