@@ -1,0 +1,525 @@
+//! Issue 5, "Strip, full kernels", with the real MD engine: the 2D hexagonal THK boundary of `bridge`
+//! driving the ghost rows of `atomistic::Md` (velocity Verlet, neighbour list, Lennard-Jones), checked
+//! against an all-atom run of the same engine. Pure library test, no bus.
+//!
+//! Units: LAMMPS `lj` (ε = σ = m = 1; length σ, energy ε, time τ = σ√(m/ε)). Numbers quoted "in 1/ω" are
+//! times in units of 1/ω, ω = √(k_r/m) ≈ 7.560/τ, k_r = φ''(a) ≈ 57.15 ε/σ² the radial bond stiffness.
+//!
+//! Set-up.
+//! - Lattice: hexagonal, nearest-neighbour distance a = 2^{1/6}σ (the LJ minimum), close-packed rows along
+//!   x, row spacing a√3/2, M = 32 atoms per row, periodic along x (box length M a), free along y (`p f p`).
+//!   Atom i of global row r sits at x = (i + r/2 + ¼)a (mod M a), y = r a√3/2: the sheared labelling of
+//!   `bridge::thk::HexLattice` (the ¼ keeps every site off the periodic box face), atom ids row-major.
+//! - Potential: `lj/cut` with r_c = 1.5σ, between a ≈ 1.122σ and the second-neighbour distance
+//!   √3 a ≈ 1.944σ, unshifted (the shift changes no force). Only nearest neighbours interact, as in the
+//!   THK linearisation (`HexLattice::lennard_jones`: k_r = φ''(a), k_t = φ'(a)/a = 0 at the minimum), so
+//!   the comparison is about the boundary, not the potential. r_c + skin = 1.7σ < √3 a: the Verlet list
+//!   holds nearest-neighbour pairs only. The lattice is stress-free (every bond at the minimum), free
+//!   surfaces included.
+//! - THK strip: MD rows 0..24 (global), rows 0 and 23 `Group::Boundary`, the rest `Group::Real`; one ghost
+//!   row on each side (rows −1 and 24, `Group::Ghost`) — the only rows within r_c of the boundary rows.
+//!   Each MD step, inside `Md::step_with`'s prescribe hook (after the drift, so the boundary rows are at
+//!   t + δt), the boundary rows' displacements are pushed into the THK history and the ghosts placed at
+//!   site + u_g, u_g = the THK term of the boundary history (static-split kernels,
+//!   `ThkKernel2d::numeric_split`, evaluated by `ThkFourier2d` for all offsets, `ThkHistory2d` for J
+//!   offsets, or through `ghost::GhostRow2d`). The coarse part is zero: there is no continuum in this test,
+//!   and in the bridging-scale decomposition a packet that starts inside Ω_md with the particles at rest
+//!   leaves the coarse field ū = 0 (its projection onto a particle field is not taken here), so the whole
+//!   displacement is fine scale and ghost = THK term. Step 0 is pushed before the first step (u_b^0 = 0).
+//! - Packet (Wagner–Liu type, radial): u = A(1 + b cos(2πρ/H)) e^{−(ρ/s)²} ρ̂, ρ the distance from the
+//!   strip centre (periodic along x), b = 0.5, s = 3a, H = 2.5a, A = 1e-3 a unless stated; zero in the
+//!   boundary rows and beyond; zero initial velocity.
+//! - Reference: the same packet in a tall all-Real strip of the same engine, rows −pad..24 + pad with
+//!   pad = steps/2 + 4. With nearest-neighbour forces one velocity-Verlet step couples adjacent rows only,
+//!   so a disturbance moves at most one row per step: whatever its free ends do cannot come back into rows
+//!   0..24 within the run (it needs 2·pad + 1 > steps steps). The reference is exact for the window, not
+//!   an approximation of it.
+//! - Time: δt = 0.2/ω ≈ 0.0265τ, T = 120/ω ≈ 15.9τ (600 steps), by which time the packet's fronts (c_l ≈
+//!   1.06 aω) have crossed the strip about five times over; what is left in the reference window (about
+//!   a fifth of E0) travels nearly along x.
+//! - Spurious energy = E(u − u_ref, v − v_ref)/E0 over rows 0..24 at T, where E is the linearised
+//!   nearest-neighbour energy of a field (the same stiffness the kernels use):
+//!   E(Δu, Δv) = Σ_i ½ m|Δv_i|² + Σ_bonds ½ [k_r (n·δ)² + k_t (|δ|² − (n·δ)²)], δ = Δu_j − Δu_i over every
+//!   bond with both atoms in rows 0..24, n its unit vector at the lattice site; E0 = E(u0, 0) [ε]. The MD
+//!   engine has no per-atom energy yet, and a harmonic measure of the difference field is what the
+//!   issue's ratio means for small amplitudes.
+//!
+//! `cargo test --release -p bridge --test md_strip -- --nocapture` prints the figures;
+//! `cargo test --release -p bridge --test md_strip -- --ignored --nocapture` the full table.
+
+use std::time::Instant;
+
+use atomistic::{Group, LjCut, ManyBody, Md, SimBox, System, Units};
+use bridge::ghost::GhostRow2d;
+use bridge::thk::{HexLattice, Side, ThkFourier2d, ThkHistory2d, ThkKernel2d};
+use continuum::ShapeTable;
+
+/// Atoms per row M.
+const M: usize = 32;
+/// MD rows (global rows 0..ROWS; the outermost two are the boundary rows).
+const ROWS: usize = 24;
+/// `lj/cut` cutoff [σ].
+const RC: f64 = 1.5;
+/// Verlet skin [σ].
+const SKIN: f64 = 0.2;
+/// MD step [1/ω].
+const DT_OMEGA: f64 = 0.2;
+/// Run length [1/ω].
+const T_OMEGA: f64 = 120.0;
+/// Packet amplitude A of the default runs [a].
+const AMPLITUDE: f64 = 1e-3;
+/// Packet modulation b [dimensionless].
+const MODULATION: f64 = 0.5;
+/// Packet Gaussian width s [a].
+const WIDTH: f64 = 3.0;
+/// Packet modulation wavelength H [a].
+const WAVELENGTH: f64 = 2.5;
+
+/// Nearest-neighbour distance a = 2^{1/6}σ [σ].
+fn spacing() -> f64 {
+    2f64.powf(1.0 / 6.0)
+}
+
+/// The linearised lattice of the kernels (ε = σ = m = 1).
+fn lattice() -> HexLattice {
+    HexLattice::lennard_jones(1.0, 1.0, spacing(), 1.0, M)
+}
+
+/// ω = √(k_r/m) [1/τ].
+fn omega() -> f64 {
+    (lattice().k_radial / lattice().mass).sqrt()
+}
+
+/// MD step δt [τ].
+fn dt() -> f64 {
+    DT_OMEGA / omega()
+}
+
+/// MD steps of a run.
+fn steps() -> usize {
+    (T_OMEGA / DT_OMEGA).round() as usize
+}
+
+/// Lattice site of atom i of global row r [σ] (module docs).
+fn site(i: usize, r: i64) -> [f64; 2] {
+    let a = spacing();
+    let l = M as f64 * a;
+    [
+        ((i as f64 + 0.5 * r as f64 + 0.25) * a).rem_euclid(l),
+        r as f64 * a * 3f64.sqrt() / 2.0,
+    ]
+}
+
+/// Initial packet displacement of atom i of global row r [σ], amplitude `amp` [a]; zero outside the rows
+/// 1..ROWS−1.
+fn packet(amp: f64, i: usize, r: i64) -> [f64; 2] {
+    if r <= 0 || r >= ROWS as i64 - 1 {
+        return [0.0; 2];
+    }
+    let a = spacing();
+    let l = M as f64 * a;
+    let [x, y] = site(i, r);
+    let (xc, yc) = (0.5 * l, 0.5 * (ROWS as f64 - 1.0) * a * 3f64.sqrt() / 2.0);
+    let dx = (x - xc + 0.5 * l).rem_euclid(l) - 0.5 * l;
+    let dy = y - yc;
+    let rho = (dx * dx + dy * dy).sqrt();
+    if rho == 0.0 {
+        return [0.0; 2];
+    }
+    let w = amp
+        * a
+        * (1.0 + MODULATION * (2.0 * std::f64::consts::PI * rho / (WAVELENGTH * a)).cos())
+        * (-(rho / (WIDTH * a)).powi(2)).exp();
+    [w * dx / rho, w * dy / rho]
+}
+
+/// An engine over the global rows `r_lo..r_hi` (ids 1.. row-major, atom i of a row = sheared index i), the
+/// packet of amplitude `amp` [a] displacing the rows 1..ROWS−1, at rest; with `ghosts`, the first and last
+/// rows are Ghost and the next ones in Boundary.
+fn engine(r_lo: i64, r_hi: i64, ghosts: bool, amp: f64, threads: usize) -> Md {
+    let (mut x0, mut x, mut group) = (vec![], vec![], vec![]);
+    for r in r_lo..r_hi {
+        let g = if !ghosts {
+            Group::Real
+        } else if r == r_lo || r == r_hi - 1 {
+            Group::Ghost
+        } else if r == r_lo + 1 || r == r_hi - 2 {
+            Group::Boundary
+        } else {
+            Group::Real
+        };
+        for i in 0..M {
+            let (s, u) = (site(i, r), packet(amp, i, r));
+            x0.extend_from_slice(&s);
+            x.extend_from_slice(&[s[0] + u[0], s[1] + u[1]]);
+            group.push(g);
+        }
+    }
+    let n = group.len();
+    let mut sys =
+        System::new(2, x0, vec![1.0; n], group, (1..=n as i64).collect()).expect("system");
+    sys.x = x;
+    let a = spacing();
+    let h = a * 3f64.sqrt() / 2.0;
+    let b = SimBox::new(
+        2,
+        [0.0, r_lo as f64 * h - 2.0, -0.5],
+        [M as f64 * a, (r_hi - 1) as f64 * h + 2.0, 0.5],
+        [true, false, true],
+    )
+    .expect("box");
+    let lj = ManyBody::LjCut(LjCut::new(1, 1.0, 1.0, RC, false).expect("lj/cut"));
+    Md::new(sys, b, Units::Lj, lj, SKIN, dt(), threads).expect("engine")
+}
+
+/// Linearised nearest-neighbour energy of a field over the rows 0..ROWS (module docs) [ε]; `du`, `dv` flat
+/// `[row][atom][x, y]` [σ, σ/τ].
+fn energy(du: &[f64], dv: &[f64]) -> f64 {
+    let lat = lattice();
+    let mut e = 0.5 * lat.mass * dv.iter().map(|v| v * v).sum::<f64>();
+    // The three bonds each atom owns: (Δi, Δr) = (1, 0), (0, 1), (−1, 1) of HexLattice::bonds().
+    let owned: Vec<(i64, i64, [f64; 4])> = HexLattice::bonds()
+        .into_iter()
+        .filter(|&(di, dr, _)| (dr == 0 && di == 1) || dr == 1)
+        .map(|(di, dr, n)| (di, dr, lat.bond_stiffness(n)))
+        .collect();
+    assert_eq!(owned.len(), 3);
+    for r in 0..ROWS {
+        for i in 0..M {
+            let p = 2 * (r * M + i);
+            for &(di, dr, k) in &owned {
+                let rp = r + dr as usize;
+                if rp >= ROWS {
+                    continue;
+                }
+                let ip = (i as i64 + di).rem_euclid(M as i64) as usize;
+                let q = 2 * (rp * M + ip);
+                let d = [du[q] - du[p], du[q + 1] - du[p + 1]];
+                e +=
+                    0.5 * (d[0] * (k[0] * d[0] + k[1] * d[1]) + d[1] * (k[2] * d[0] + k[3] * d[1]));
+            }
+        }
+    }
+    e
+}
+
+/// The window rows 0..ROWS of a by-id array of an engine whose first row is `r_lo`.
+fn window(all: &[f64], r_lo: i64) -> Vec<f64> {
+    let from = 2 * M * (-r_lo) as usize;
+    all[from..from + 2 * M * ROWS].to_vec()
+}
+
+/// The all-atom reference at T: (u, v) of the window rows.
+fn reference(amp: f64) -> (Vec<f64>, Vec<f64>) {
+    let pad = (steps() / 2 + 4) as i64;
+    let mut md = engine(-pad, ROWS as i64 + pad, false, amp, 1);
+    for _ in 0..steps() {
+        md.step(false).expect("step");
+    }
+    (
+        window(&md.displacements_by_id(), -pad),
+        window(&md.velocities_by_id(), -pad),
+    )
+}
+
+/// How the ghost rows are prescribed.
+enum Boundary {
+    /// Held at their lattice sites.
+    Fixed,
+    /// All offsets, per Fourier mode along the row (bottom, top).
+    Fourier(ThkFourier2d, ThkFourier2d),
+    /// The kept offsets, in real space.
+    Real(ThkHistory2d, ThkHistory2d),
+    /// The assembled ghost rows of `bridge::ghost` (coarse part from a zero particle field, one particle
+    /// step spanning the run), and the next substep index.
+    Row(Box<(GhostRow2d, GhostRow2d)>, usize),
+}
+
+impl Boundary {
+    fn fourier(k: &(ThkKernel2d, ThkKernel2d)) -> Self {
+        Boundary::Fourier(
+            ThkFourier2d::new(&k.0).expect("bottom"),
+            ThkFourier2d::new(&k.1).expect("top"),
+        )
+    }
+
+    fn real(k: &(ThkKernel2d, ThkKernel2d)) -> Self {
+        Boundary::Real(
+            ThkHistory2d::new(&k.0).expect("bottom"),
+            ThkHistory2d::new(&k.1).expect("top"),
+        )
+    }
+
+    /// Ghost rows with a zero coarse field: one particle with d = v = a = 0 and N = 1 at every site.
+    fn row(k: &(ThkKernel2d, ThkKernel2d)) -> Self {
+        let table = || ShapeTable {
+            dim: 2,
+            offsets: (0..=M).collect(),
+            index: vec![0; M],
+            value: vec![1.0; M],
+            grad: vec![],
+        };
+        let make = |kernel: &ThkKernel2d| {
+            let mut g = GhostRow2d::new(kernel, table(), table(), 1).expect("ghost row");
+            g.start_step(&[0.0; 2], &[0.0; 2], &[0.0; 2], dt(), steps())
+                .expect("start");
+            g
+        };
+        let pair = (make(&k.0), make(&k.1));
+        Boundary::Row(Box::new(pair), 0)
+    }
+
+    /// Pushes the boundary rows of the current step (2M values each [σ]) and writes the ghost rows'
+    /// displacements.
+    fn ghosts(&mut self, ub: &[f64], ut: &[f64], gb: &mut [f64], gt: &mut [f64]) {
+        match self {
+            Boundary::Fixed => {}
+            Boundary::Fourier(b, t) => {
+                b.push(ub).expect("push");
+                t.push(ut).expect("push");
+                b.ghost_into(gb).expect("ghost");
+                t.ghost_into(gt).expect("ghost");
+            }
+            Boundary::Real(b, t) => {
+                b.push(ub).expect("push");
+                t.push(ut).expect("push");
+                b.ghost_into(gb).expect("ghost");
+                t.ghost_into(gt).expect("ghost");
+            }
+            Boundary::Row(rows, s) => {
+                rows.0.ghost_into(*s, ub, gb).expect("ghost row");
+                rows.1.ghost_into(*s, ut, gt).expect("ghost row");
+                *s += 1;
+            }
+        }
+    }
+}
+
+/// One THK-strip run.
+struct Run {
+    /// Window displacements and velocities at T [σ, σ/τ].
+    u: Vec<f64>,
+    v: Vec<f64>,
+    /// Mean wall time per MD step of the THK evaluation (both rows; gather and scatter excluded) and of the
+    /// engine's force computation [s].
+    thk_seconds: f64,
+    force_seconds: f64,
+    /// Positions, velocities and forces of every atom at T, little-endian bytes.
+    bytes: Vec<u8>,
+}
+
+/// Runs the THK strip (rows −1..=ROWS) with packet amplitude `amp` [a].
+fn run(amp: f64, mut bnd: Boundary, threads: usize) -> Run {
+    let r_lo = -1;
+    let mut md = engine(r_lo, ROWS as i64 + 1, true, amp, threads);
+    assert_eq!(md.ids_in_group(Group::Boundary).len(), 2 * M);
+    assert_eq!(md.ghost_ids().len(), 2 * M);
+    // Sites of the boundary rows (0, ROWS − 1) and ghost rows (−1, ROWS), ascending id = the kernels'
+    // atom order.
+    let row_sites = |r: i64| (0..M).flat_map(move |i| site(i, r)).collect::<Vec<f64>>();
+    let b_sites = [row_sites(0), row_sites(ROWS as i64 - 1)].concat();
+    let g_sites = [row_sites(-1), row_sites(ROWS as i64)].concat();
+    let n = 2 * M;
+    let mut g = vec![0.0; 2 * n];
+    let mut ub = vec![0.0; 2 * n];
+    let mut thk_time = 0.0;
+    let mut prescribe = |m: &mut Md, g: &mut [f64], thk_time: &mut f64| -> atomistic::Result<()> {
+        let (xb, _) = m.state_in_group(Group::Boundary);
+        for ((u, x), s) in ub.iter_mut().zip(&xb).zip(&b_sites) {
+            *u = x - s;
+        }
+        let t0 = Instant::now();
+        let (gb, gt) = g.split_at_mut(n);
+        bnd.ghosts(&ub[..n], &ub[n..], gb, gt);
+        *thk_time += t0.elapsed().as_secs_f64();
+        let gx: Vec<f64> = g_sites.iter().zip(g.iter()).map(|(s, u)| s + u).collect();
+        m.set_ghost_positions(&gx, None)
+    };
+    // Step 0: the initial boundary rows enter the history; ghosts and forces follow.
+    prescribe(&mut md, &mut g, &mut thk_time).expect("step 0");
+    md.update_forces().expect("forces");
+    thk_time = 0.0;
+    let pair0 = md.timings.pair;
+    for _ in 0..steps() {
+        md.step_with(false, |m| prescribe(m, &mut g, &mut thk_time))
+            .expect("step");
+    }
+    let mut bytes = Vec::new();
+    for arr in [
+        md.positions_by_id(),
+        md.velocities_by_id(),
+        md.forces_by_id(),
+    ] {
+        for x in arr {
+            bytes.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    Run {
+        u: window(&md.displacements_by_id(), r_lo),
+        v: window(&md.velocities_by_id(), r_lo),
+        thk_seconds: thk_time / steps() as f64,
+        force_seconds: (md.timings.pair - pair0) / steps() as f64,
+        bytes,
+    }
+}
+
+/// The case: reference, initial energy and the full static-split kernels (all offsets, t_c = T).
+struct Case {
+    amp: f64,
+    reference: (Vec<f64>, Vec<f64>),
+    e0: f64,
+}
+
+impl Case {
+    fn new(amp: f64) -> Self {
+        let mut u0 = Vec::with_capacity(2 * M * ROWS);
+        for r in 0..ROWS as i64 {
+            for i in 0..M {
+                u0.extend_from_slice(&packet(amp, i, r));
+            }
+        }
+        let e0 = energy(&u0, &vec![0.0; u0.len()]);
+        Case {
+            amp,
+            reference: reference(amp),
+            e0,
+        }
+    }
+
+    /// Spurious-energy fraction of a run.
+    fn spurious(&self, r: &Run) -> f64 {
+        let du: Vec<f64> =
+            r.u.iter()
+                .zip(&self.reference.0)
+                .map(|(a, b)| a - b)
+                .collect();
+        let dv: Vec<f64> =
+            r.v.iter()
+                .zip(&self.reference.1)
+                .map(|(a, b)| a - b)
+                .collect();
+        energy(&du, &dv) / self.e0
+    }
+
+    /// Energy left in the window at T over E0.
+    fn left(&self, r: &Run) -> f64 {
+        energy(&r.u, &r.v) / self.e0
+    }
+}
+
+/// The full static-split kernels (bottom, top): all M offsets, t_c = T.
+fn full_kernels() -> (ThkKernel2d, ThkKernel2d) {
+    let lat = lattice();
+    let t_c = steps() as f64 * dt();
+    (
+        ThkKernel2d::numeric_split(&lat, Side::Bottom, dt(), t_c).expect("bottom"),
+        ThkKernel2d::numeric_split(&lat, Side::Top, dt(), t_c).expect("top"),
+    )
+}
+
+/// Truncated to t_c [1/ω] (`None` = T) and J neighbours (`None` = all; far offsets lumped).
+fn truncated(
+    k: &(ThkKernel2d, ThkKernel2d),
+    t_c: Option<f64>,
+    j: Option<usize>,
+) -> (ThkKernel2d, ThkKernel2d) {
+    let tc = t_c.map(|t| t / omega());
+    (
+        k.0.truncated(tc, j).expect("bottom"),
+        k.1.truncated(tc, j).expect("top"),
+    )
+}
+
+fn label(t_c: Option<f64>, j: Option<usize>) -> String {
+    format!(
+        "t_c = {:>4}/ω, J = {:>4}",
+        t_c.map_or("T".into(), |t| format!("{t}")),
+        j.map_or("all".into(), |j| format!("{j}"))
+    )
+}
+
+#[test]
+fn thk_ghost_rows_absorb_a_packet_in_the_md_engine() {
+    let t_start = Instant::now();
+    let lat = lattice();
+    println!(
+        "hex LJ strip, NN-only lj/cut {RC}: M = {M}, {ROWS} MD rows + 2 ghost rows, a = {:.6}σ, k_r = {:.4}, \
+         k_t = {:.1e} ε/σ², ω = {:.4}/τ, δt = {DT_OMEGA}/ω = {:.5}τ, T = {T_OMEGA}/ω ({} steps)",
+        spacing(),
+        lat.k_radial,
+        lat.k_transverse,
+        omega(),
+        dt(),
+        steps()
+    );
+    let case = Case::new(AMPLITUDE);
+    let t_ref = t_start.elapsed().as_secs_f64();
+    let full = full_kernels();
+    let t_kernel = t_start.elapsed().as_secs_f64() - t_ref;
+    println!(
+        "A = {AMPLITUDE} a: E0 = {:.4e} ε; reference window energy left at T {:.3e} E0 (reference {t_ref:.1} s, \
+         kernels {t_kernel:.1} s)",
+        case.e0,
+        energy(&case.reference.0, &case.reference.1) / case.e0
+    );
+
+    // Control: ghosts held at their sites reflect the packet.
+    let fixed = run(case.amp, Boundary::Fixed, 1);
+    let s_fixed = case.spurious(&fixed);
+    println!(
+        "fixed ghosts:                   spurious {s_fixed:.3e}, left {:.3e}",
+        case.left(&fixed)
+    );
+    assert!(s_fixed >= 0.5, "fixed ghosts: {s_fixed}");
+
+    // Full kernels (all offsets, t_c = T), per Fourier mode.
+    let r_full = run(case.amp, Boundary::fourier(&full), 1);
+    let s_full = case.spurious(&r_full);
+    println!(
+        "{}:  spurious {s_full:.3e}, left {:.3e}; THK {:.2e} s / force {:.2e} s per MD step",
+        label(None, None),
+        case.left(&r_full),
+        r_full.thk_seconds,
+        r_full.force_seconds
+    );
+    assert!(s_full <= 1e-3, "full kernels: {s_full}");
+
+    // Moderate truncation t_c = 40/ω: all offsets (Fourier) and J = 8 (real space, far offsets lumped).
+    let k40 = truncated(&full, Some(40.0), None);
+    let r40 = run(case.amp, Boundary::fourier(&k40), 1);
+    let s40 = case.spurious(&r40);
+    let k40j8 = truncated(&full, Some(40.0), Some(8));
+    let r40j8 = run(case.amp, Boundary::real(&k40j8), 1);
+    let s40j8 = case.spurious(&r40j8);
+    for (tc, j, r, s) in [
+        (Some(40.0), None, &r40, s40),
+        (Some(40.0), Some(8), &r40j8, s40j8),
+    ] {
+        println!(
+            "{}:  spurious {s:.3e}, left {:.3e}; THK {:.2e} s / force {:.2e} s per MD step",
+            label(tc, j),
+            case.left(r),
+            r.thk_seconds,
+            r.force_seconds
+        );
+    }
+    assert!(s40 <= 1e-2, "t_c = 40, all offsets: {s40}");
+    assert!(s40j8 <= 1e-2, "t_c = 40, J = 8: {s40j8}");
+
+    // The assembled ghost rows (bridge::ghost::GhostRow2d, zero coarse field) are the same boundary.
+    let r_row = run(case.amp, Boundary::row(&k40), 1);
+    assert!(
+        r_row.bytes == r40.bytes,
+        "GhostRow2d differs from ThkFourier2d"
+    );
+    println!("GhostRow2d (zero coarse field) = ThkFourier2d, t_c = 40/ω: identical bytes");
+
+    // 1 vs 2 engine threads: identical final state.
+    let r2 = run(case.amp, Boundary::real(&k40j8), 2);
+    assert!(r2.bytes == r40j8.bytes, "1 and 2 threads differ");
+    println!(
+        "1 vs 2 threads, t_c = 40/ω, J = 8: identical bytes ({} compared)",
+        r2.bytes.len()
+    );
+    println!("total {:.1} s", t_start.elapsed().as_secs_f64());
+}
