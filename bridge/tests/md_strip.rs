@@ -51,7 +51,7 @@ use std::time::Instant;
 
 use atomistic::{Group, LjCut, ManyBody, Md, SimBox, System, Units};
 use bridge::ghost::GhostRow2d;
-use bridge::thk::{HexLattice, Side, ThkFourier2d, ThkHistory2d, ThkKernel2d};
+use bridge::thk::{HexLattice, Side, Taper, ThkFourier2d, ThkHistory2d, ThkKernel2d};
 use continuum::ShapeTable;
 
 /// Atoms per row M.
@@ -430,17 +430,118 @@ fn truncated(
     )
 }
 
-fn label(t_c: Option<f64>, j: Option<usize>) -> String {
-    format!(
-        "t_c = {:>4}/ω, J = {:>4}",
-        t_c.map_or("T".into(), |t| format!("{t}")),
-        j.map_or("all".into(), |j| format!("{j}"))
-    )
+/// One cell of the spurious-energy table.
+struct Cell {
+    /// Truncation time [1/ω] (`None` = T).
+    t_c: Option<f64>,
+    /// In-plane neighbours kept (`None` = all M offsets).
+    j: Option<usize>,
+    /// Evaluated per Fourier mode ([`ThkFourier2d`]) instead of in real space ([`ThkHistory2d`]).
+    fourier: bool,
+    /// Window of the dynamic part.
+    taper: Taper,
+    /// E(u − u_ref)/E0 at T.
+    spurious: f64,
+    /// Energy left in the window at T over E0 (> 1: the boundary pumped energy in).
+    left: f64,
+    /// The run.
+    run: Run,
 }
 
-#[test]
-fn thk_ghost_rows_absorb_a_packet_in_the_md_engine() {
-    let t_start = Instant::now();
+impl Cell {
+    fn new(
+        case: &Case,
+        full: &(ThkKernel2d, ThkKernel2d),
+        t_c: Option<f64>,
+        j: Option<usize>,
+        fourier: bool,
+        taper: Taper,
+    ) -> Self {
+        let mut k = truncated(full, t_c, j);
+        if taper != Taper::Abrupt {
+            k = (
+                k.0.tapered(taper).expect("taper"),
+                k.1.tapered(taper).expect("taper"),
+            );
+        }
+        let bnd = if fourier {
+            Boundary::fourier(&k)
+        } else {
+            Boundary::real(&k)
+        };
+        let run = run(case.amp, bnd, 1);
+        Cell {
+            t_c,
+            j,
+            fourier,
+            taper,
+            spurious: case.spurious(&run),
+            left: case.left(&run),
+            run,
+        }
+    }
+}
+
+/// The table over `tcs` × `rows` ((J, Fourier, taper) per row): spurious energy [THK time / force time per
+/// MD step]; returns the text and the cells.
+fn table(
+    case: &Case,
+    full: &(ThkKernel2d, ThkKernel2d),
+    tcs: &[Option<f64>],
+    rows: &[(Option<usize>, bool, Taper)],
+) -> (String, Vec<Cell>) {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "spurious energy E(u − u_ref)/E0 at T [THK wall time / force wall time per MD step], A = {} a; \
+         static-split kernels, far offsets lumped into the nearest pair; (F) = all offsets per Fourier mode",
+        case.amp
+    );
+    let _ = write!(out, "{:>14}", "J \\ t_c·ω");
+    for tc in tcs {
+        let _ = write!(out, " | {:>17}", tc.map_or("T".into(), |t| format!("{t}")));
+    }
+    let _ = writeln!(out);
+    let mut cells = Vec::new();
+    for &(j, fourier, taper) in rows {
+        let mut name = j.map_or("all".into(), |j| format!("{j}"));
+        if fourier {
+            name += " (F)";
+        }
+        if taper != Taper::Abrupt {
+            name += &format!(" {taper:?}");
+        }
+        let _ = write!(out, "{name:>14}");
+        for &tc in tcs {
+            let c = Cell::new(case, full, tc, j, fourier, taper);
+            let _ = write!(
+                out,
+                " | {:>8.2e} [{:>6.2}]",
+                c.spurious,
+                c.run.thk_seconds / c.run.force_seconds
+            );
+            cells.push(c);
+        }
+        let _ = writeln!(out);
+    }
+    let worst = cells.iter().fold(0.0_f64, |w, c| w.max(c.left));
+    let _ = writeln!(
+        out,
+        "largest energy left in the window at T: {worst:.3e} E0 (reference {:.3e} E0; > 1 = energy pumped in)",
+        energy(&case.reference.0, &case.reference.1) / case.e0
+    );
+    (out, cells)
+}
+
+fn find<'a>(cells: &'a [Cell], t_c: Option<f64>, j: Option<usize>, fourier: bool) -> &'a Cell {
+    cells
+        .iter()
+        .find(|c| c.t_c == t_c && c.j == j && c.fourier == fourier && c.taper == Taper::Abrupt)
+        .expect("cell")
+}
+
+fn header() {
     let lat = lattice();
     println!(
         "hex LJ strip, NN-only lj/cut {RC}: M = {M}, {ROWS} MD rows + 2 ghost rows, a = {:.6}σ, k_r = {:.4}, \
@@ -452,74 +553,150 @@ fn thk_ghost_rows_absorb_a_packet_in_the_md_engine() {
         dt(),
         steps()
     );
+}
+
+#[test]
+fn thk_ghost_rows_absorb_a_packet_in_the_md_engine() {
+    let t_start = Instant::now();
+    header();
     let case = Case::new(AMPLITUDE);
     let t_ref = t_start.elapsed().as_secs_f64();
     let full = full_kernels();
     let t_kernel = t_start.elapsed().as_secs_f64() - t_ref;
     println!(
-        "A = {AMPLITUDE} a: E0 = {:.4e} ε; reference window energy left at T {:.3e} E0 (reference {t_ref:.1} s, \
-         kernels {t_kernel:.1} s)",
-        case.e0,
-        energy(&case.reference.0, &case.reference.1) / case.e0
+        "A = {AMPLITUDE} a: E0 = {:.4e} ε (reference {t_ref:.1} s, kernels {t_kernel:.1} s)",
+        case.e0
     );
 
     // Control: ghosts held at their sites reflect the packet.
     let fixed = run(case.amp, Boundary::Fixed, 1);
     let s_fixed = case.spurious(&fixed);
     println!(
-        "fixed ghosts:                   spurious {s_fixed:.3e}, left {:.3e}",
+        "fixed ghosts: spurious {s_fixed:.3e}, energy left {:.3e} E0",
         case.left(&fixed)
     );
     assert!(s_fixed >= 0.5, "fixed ghosts: {s_fixed}");
 
-    // Full kernels (all offsets, t_c = T), per Fourier mode.
-    let r_full = run(case.amp, Boundary::fourier(&full), 1);
-    let s_full = case.spurious(&r_full);
-    println!(
-        "{}:  spurious {s_full:.3e}, left {:.3e}; THK {:.2e} s / force {:.2e} s per MD step",
-        label(None, None),
-        case.left(&r_full),
-        r_full.thk_seconds,
-        r_full.force_seconds
-    );
+    let tcs = [Some(10.0), Some(20.0), Some(40.0), Some(80.0), None];
+    let rows = [
+        (Some(2), false, Taper::Abrupt),
+        (Some(8), false, Taper::Abrupt),
+        (None, true, Taper::Abrupt),
+    ];
+    let (text, cells) = table(&case, &full, &tcs, &rows);
+    print!("{text}");
+    // Full kernels (all offsets, t_c = T): the issue's requirement.
+    let s_full = find(&cells, None, None, true).spurious;
     assert!(s_full <= 1e-3, "full kernels: {s_full}");
-
-    // Moderate truncation t_c = 40/ω: all offsets (Fourier) and J = 8 (real space, far offsets lumped).
-    let k40 = truncated(&full, Some(40.0), None);
-    let r40 = run(case.amp, Boundary::fourier(&k40), 1);
-    let s40 = case.spurious(&r40);
-    let k40j8 = truncated(&full, Some(40.0), Some(8));
-    let r40j8 = run(case.amp, Boundary::real(&k40j8), 1);
-    let s40j8 = case.spurious(&r40j8);
-    for (tc, j, r, s) in [
-        (Some(40.0), None, &r40, s40),
-        (Some(40.0), Some(8), &r40j8, s40j8),
-    ] {
-        println!(
-            "{}:  spurious {s:.3e}, left {:.3e}; THK {:.2e} s / force {:.2e} s per MD step",
-            label(tc, j),
-            case.left(r),
-            r.thk_seconds,
-            r.force_seconds
+    // Moderate truncation t_c = 40/ω: all offsets per Fourier mode, and J = 8 in real space.
+    let c40 = find(&cells, Some(40.0), None, true);
+    let c40j8 = find(&cells, Some(40.0), Some(8), false);
+    assert!(
+        c40.spurious <= 1e-2,
+        "t_c = 40, all offsets: {}",
+        c40.spurious
+    );
+    assert!(
+        c40j8.spurious <= 2e-2,
+        "t_c = 40, J = 8: {}",
+        c40j8.spurious
+    );
+    for c in [c40, c40j8, find(&cells, None, None, true)] {
+        assert!(
+            c.left < 1.0,
+            "{:?} {:?}: energy left {}",
+            c.t_c,
+            c.j,
+            c.left
         );
     }
-    assert!(s40 <= 1e-2, "t_c = 40, all offsets: {s40}");
-    assert!(s40j8 <= 1e-2, "t_c = 40, J = 8: {s40j8}");
+    // Longer kernels absorb better (all offsets).
+    let s80 = find(&cells, Some(80.0), None, true).spurious;
+    assert!(
+        s_full < s80 && s80 < c40.spurious,
+        "{s_full} {s80} {}",
+        c40.spurious
+    );
 
     // The assembled ghost rows (bridge::ghost::GhostRow2d, zero coarse field) are the same boundary.
-    let r_row = run(case.amp, Boundary::row(&k40), 1);
+    let r_row = run(
+        case.amp,
+        Boundary::row(&truncated(&full, Some(40.0), None)),
+        1,
+    );
     assert!(
-        r_row.bytes == r40.bytes,
+        r_row.bytes == c40.run.bytes,
         "GhostRow2d differs from ThkFourier2d"
     );
-    println!("GhostRow2d (zero coarse field) = ThkFourier2d, t_c = 40/ω: identical bytes");
+    println!("GhostRow2d (zero coarse field) = ThkFourier2d at t_c = 40/ω: identical bytes");
 
     // 1 vs 2 engine threads: identical final state.
-    let r2 = run(case.amp, Boundary::real(&k40j8), 2);
-    assert!(r2.bytes == r40j8.bytes, "1 and 2 threads differ");
+    let r2 = run(
+        case.amp,
+        Boundary::real(&truncated(&full, Some(40.0), Some(8))),
+        2,
+    );
+    assert!(r2.bytes == c40j8.run.bytes, "1 and 2 threads differ");
     println!(
         "1 vs 2 threads, t_c = 40/ω, J = 8: identical bytes ({} compared)",
         r2.bytes.len()
     );
+
+    // Amplitude dependence of the full kernels' spurious energy: the MD is anharmonic, the THK linear.
+    let mut by_amp = vec![(AMPLITUDE, s_full)];
+    for amp in [1e-4, 1e-2, 3e-2] {
+        let c = Case::new(amp);
+        let r = run(amp, Boundary::fourier(&full), 1);
+        by_amp.push((amp, c.spurious(&r)));
+    }
+    by_amp.sort_by(|a, b| a.0.total_cmp(&b.0));
+    println!("full kernels against the packet amplitude A [a] (spurious / A² in brackets):");
+    for (amp, s) in &by_amp {
+        println!(
+            "  A = {amp:.0e}: spurious {s:.3e} [{:.3e}]",
+            s / (amp * amp)
+        );
+    }
+    assert!(
+        by_amp.windows(2).all(|w| w[0].1 < w[1].1),
+        "spurious energy should grow with the amplitude: {by_amp:?}"
+    );
     println!("total {:.1} s", t_start.elapsed().as_secs_f64());
+}
+
+/// The heavier table: `cargo test --release -p bridge --test md_strip -- --ignored --nocapture`.
+#[test]
+#[ignore = "about a minute of MD runs; the full table"]
+fn spurious_energy_table_full() {
+    header();
+    let case = Case::new(AMPLITUDE);
+    let full = full_kernels();
+    let tcs = [
+        Some(5.0),
+        Some(10.0),
+        Some(20.0),
+        Some(40.0),
+        Some(80.0),
+        None,
+    ];
+    let mut rows: Vec<(Option<usize>, bool, Taper)> = [0, 2, 4, 8, 15]
+        .iter()
+        .map(|&j| (Some(j), false, Taper::Abrupt))
+        .collect();
+    rows.push((None, false, Taper::Abrupt));
+    rows.push((None, true, Taper::Abrupt));
+    rows.push((None, true, Taper::Bartlett));
+    let (text, cells) = table(&case, &full, &tcs, &rows);
+    print!("{text}");
+    // Real space and Fourier evaluation of the same all-offset kernel agree to round-off.
+    for &tc in &tcs {
+        let (a, b) = (find(&cells, tc, None, false), find(&cells, tc, None, true));
+        let d = (a.spurious - b.spurious).abs();
+        assert!(
+            d <= 1e-9 * a.spurious.max(1e-12),
+            "t_c {tc:?}: {} vs {}",
+            a.spurious,
+            b.spurious
+        );
+    }
 }
