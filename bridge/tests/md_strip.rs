@@ -498,7 +498,7 @@ fn table(
          static-split kernels, far offsets lumped into the nearest pair; (F) = all offsets per Fourier mode",
         case.amp
     );
-    let _ = write!(out, "{:>14}", "J \\ t_c·ω");
+    let _ = write!(out, "{:>16}", "J \\ t_c·ω");
     for tc in tcs {
         let _ = write!(out, " | {:>17}", tc.map_or("T".into(), |t| format!("{t}")));
     }
@@ -512,7 +512,7 @@ fn table(
         if taper != Taper::Abrupt {
             name += &format!(" {taper:?}");
         }
-        let _ = write!(out, "{name:>14}");
+        let _ = write!(out, "{name:>16}");
         for &tc in tcs {
             let c = Cell::new(case, full, tc, j, fourier, taper);
             let _ = write!(
@@ -534,7 +534,8 @@ fn table(
     (out, cells)
 }
 
-fn find<'a>(cells: &'a [Cell], t_c: Option<f64>, j: Option<usize>, fourier: bool) -> &'a Cell {
+/// The untapered cell of (t_c, J, Fourier).
+fn find(cells: &[Cell], t_c: Option<f64>, j: Option<usize>, fourier: bool) -> &Cell {
     cells
         .iter()
         .find(|c| c.t_c == t_c && c.j == j && c.fourier == fourier && c.taper == Taper::Abrupt)
@@ -559,6 +560,8 @@ fn header() {
 fn thk_ghost_rows_absorb_a_packet_in_the_md_engine() {
     let t_start = Instant::now();
     header();
+    // Nearest neighbours only, in the forces and in the Verlet list (a < r_c, r_c + skin < √3 a).
+    assert!(spacing() < RC && RC + SKIN < 3f64.sqrt() * spacing());
     let case = Case::new(AMPLITUDE);
     let t_ref = t_start.elapsed().as_secs_f64();
     let full = full_kernels();
@@ -661,12 +664,19 @@ fn thk_ghost_rows_absorb_a_packet_in_the_md_engine() {
         by_amp.windows(2).all(|w| w[0].1 < w[1].1),
         "spurious energy should grow with the amplitude: {by_amp:?}"
     );
+    // ... as A²: the error displacement is second order in A (the quadratic part of the LJ force, which
+    // the linear kernels do not see), not a floor of the harness (which would be A-independent).
+    let per_a2: Vec<f64> = by_amp.iter().map(|(a, s)| s / (a * a)).collect();
+    let (lo, hi) = per_a2
+        .iter()
+        .fold((f64::INFINITY, 0.0_f64), |(l, h), &x| (l.min(x), h.max(x)));
+    assert!(hi <= 2.0 * lo, "spurious / A² not constant: {per_a2:?}");
     println!("total {:.1} s", t_start.elapsed().as_secs_f64());
 }
 
 /// The heavier table: `cargo test --release -p bridge --test md_strip -- --ignored --nocapture`.
 #[test]
-#[ignore = "about a minute of MD runs; the full table"]
+#[ignore = "30–80 s of MD runs on a busy 2-core machine: the full table"]
 fn spurious_energy_table_full() {
     header();
     let case = Case::new(AMPLITUDE);
@@ -688,12 +698,23 @@ fn spurious_energy_table_full() {
     rows.push((None, true, Taper::Bartlett));
     let (text, cells) = table(&case, &full, &tcs, &rows);
     print!("{text}");
-    // Real space and Fourier evaluation of the same all-offset kernel agree to round-off.
+    // Real space and Fourier evaluation of the same all-offset kernel agree to round-off (the final
+    // displacements, relative to the packet's largest; the spurious energy itself is a difference).
+    let scale = AMPLITUDE * spacing();
     for &tc in &tcs {
         let (a, b) = (find(&cells, tc, None, false), find(&cells, tc, None, true));
-        let d = (a.spurious - b.spurious).abs();
+        let d = a
+            .run
+            .u
+            .iter()
+            .zip(&b.run.u)
+            .fold(0.0_f64, |w, (p, q)| w.max((p - q).abs()));
+        println!(
+            "t_c {tc:?}: real space vs Fourier, max |Δu| / A = {:.2e}",
+            d / scale
+        );
         assert!(
-            d <= 1e-9 * a.spurious.max(1e-12),
+            d <= 1e-10 * scale,
             "t_c {tc:?}: {} vs {}",
             a.spurious,
             b.spurious
