@@ -62,7 +62,7 @@ impl Exec {
             Some(p) => p.install(|| {
                 data.par_chunks_mut(chunk)
                     .enumerate()
-                    .for_each(|(c, d)| (&f)(c, d))
+                    .for_each(|(c, d)| f(c, d))
             }),
         }
     }
@@ -90,7 +90,7 @@ impl Exec {
                 a.par_chunks_mut(chunk)
                     .zip(b.par_chunks_mut(cb.max(1)))
                     .enumerate()
-                    .for_each(|(c, (x, y))| (&f)(c, x, y))
+                    .for_each(|(c, (x, y))| f(c, x, y))
             }),
         }
     }
