@@ -31,7 +31,7 @@ const USAGE: &str = "usage:
   atp summary RECORDING [--reference DIR]
   atp continuum-run SCENE.toml [--out DIR] [--set key=value ...]
   atp kernel SCENE [--set key=value ...]
-  atp bench continuum [PARTICLES]
+  atp bench continuum [PARTICLES] [JITTER]
   atp bench bus [SCENE]
   atp md-run SCENE.toml [--out DIR]
   atp bench md [REPEAT]";
