@@ -66,6 +66,10 @@ const SKIN: f64 = 0.2;
 const DT_OMEGA: f64 = 0.2;
 /// Run length [1/ω].
 const T_OMEGA: f64 = 120.0;
+/// A run stops as unstable once a boundary or ghost displacement passes this [σ]: 7× the largest packet
+/// amplitude tried, far beyond the linear regime (left to run, a growing boundary drives atoms apart, and
+/// the engine slows down without failing).
+const U_LIMIT: f64 = 0.25;
 /// Packet amplitude A of the default runs [a].
 const AMPLITUDE: f64 = 1e-3;
 /// Packet modulation b [dimensionless].
@@ -306,6 +310,8 @@ struct Run {
     force_seconds: f64,
     /// Positions, velocities and forces of every atom at T, little-endian bytes.
     bytes: Vec<u8>,
+    /// The MD step at which a boundary or ghost displacement passed [`U_LIMIT`] (the run stops there).
+    unstable_at: Option<usize>,
 }
 
 /// Runs the THK strip (rows −1..=ROWS) with packet amplitude `amp` [a].
@@ -323,26 +329,35 @@ fn run(amp: f64, mut bnd: Boundary, threads: usize) -> Run {
     let mut g = vec![0.0; 2 * n];
     let mut ub = vec![0.0; 2 * n];
     let mut thk_time = 0.0;
-    let mut prescribe = |m: &mut Md, g: &mut [f64], thk_time: &mut f64| -> atomistic::Result<()> {
+    // Largest |u| of the boundary and ghost rows so far [σ].
+    let mut u_max = 0.0_f64;
+    let mut prescribe = |m: &mut Md, g: &mut [f64], thk_time: &mut f64, u_max: &mut f64| {
         let (xb, _) = m.state_in_group(Group::Boundary);
         for ((u, x), s) in ub.iter_mut().zip(&xb).zip(&b_sites) {
             *u = x - s;
+            *u_max = u_max.max(u.abs());
         }
         let t0 = Instant::now();
         let (gb, gt) = g.split_at_mut(n);
         bnd.ghosts(&ub[..n], &ub[n..], gb, gt);
         *thk_time += t0.elapsed().as_secs_f64();
+        *u_max = g.iter().fold(*u_max, |w, u| w.max(u.abs()));
         let gx: Vec<f64> = g_sites.iter().zip(g.iter()).map(|(s, u)| s + u).collect();
         m.set_ghost_positions(&gx, None)
     };
     // Step 0: the initial boundary rows enter the history; ghosts and forces follow.
-    prescribe(&mut md, &mut g, &mut thk_time).expect("step 0");
+    prescribe(&mut md, &mut g, &mut thk_time, &mut u_max).expect("step 0");
     md.update_forces().expect("forces");
     thk_time = 0.0;
     let pair0 = md.timings.pair;
-    for _ in 0..steps() {
-        md.step_with(false, |m| prescribe(m, &mut g, &mut thk_time))
+    let mut unstable_at = None;
+    for step in 1..=steps() {
+        md.step_with(false, |m| prescribe(m, &mut g, &mut thk_time, &mut u_max))
             .expect("step");
+        if !(u_max <= U_LIMIT) {
+            unstable_at = Some(step);
+            break;
+        }
     }
     let mut bytes = Vec::new();
     for arr in [
@@ -360,6 +375,7 @@ fn run(amp: f64, mut bnd: Boundary, threads: usize) -> Run {
         thk_seconds: thk_time / steps() as f64,
         force_seconds: (md.timings.pair - pair0) / steps() as f64,
         bytes,
+        unstable_at,
     }
 }
 
@@ -386,8 +402,11 @@ impl Case {
         }
     }
 
-    /// Spurious-energy fraction of a run.
+    /// Spurious-energy fraction of a run (infinite for a run stopped as unstable).
     fn spurious(&self, r: &Run) -> f64 {
+        if r.unstable_at.is_some() {
+            return f64::INFINITY;
+        }
         let du: Vec<f64> =
             r.u.iter()
                 .zip(&self.reference.0)
@@ -401,8 +420,11 @@ impl Case {
         energy(&du, &dv) / self.e0
     }
 
-    /// Energy left in the window at T over E0.
+    /// Energy left in the window at T over E0 (infinite for a run stopped as unstable).
     fn left(&self, r: &Run) -> f64 {
+        if r.unstable_at.is_some() {
+            return f64::INFINITY;
+        }
         energy(&r.u, &r.v) / self.e0
     }
 }
