@@ -35,14 +35,23 @@
 //!   0..24 within the run (it needs 2·pad + 1 > steps steps). The reference is exact for the window, not
 //!   an approximation of it.
 //! - Time: δt = 0.2/ω ≈ 0.0265τ, T = 120/ω ≈ 15.9τ (600 steps), by which time the packet's fronts (c_l ≈
-//!   1.06 aω) have crossed the strip about five times over; what is left in the reference window (about
-//!   a fifth of E0) travels nearly along x.
+//!   1.06 aω) have travelled c_l T ≈ 127a, six times the strip's height (≈ 20a); what is left in the
+//!   reference window (about a fifth of E0) travels nearly along x, through the periodic direction.
+//! - A run whose boundary or ghost displacement passes `U_LIMIT` is stopped as unstable (spurious = ∞):
+//!   left alone, a boundary that pumps energy in drives atoms out of the free box faces and the engine
+//!   slows to a crawl instead of failing.
 //! - Spurious energy = E(u − u_ref, v − v_ref)/E0 over rows 0..24 at T, where E is the linearised
 //!   nearest-neighbour energy of a field (the same stiffness the kernels use):
 //!   E(Δu, Δv) = Σ_i ½ m|Δv_i|² + Σ_bonds ½ [k_r (n·δ)² + k_t (|δ|² − (n·δ)²)], δ = Δu_j − Δu_i over every
 //!   bond with both atoms in rows 0..24, n its unit vector at the lattice site; E0 = E(u0, 0) [ε]. The MD
 //!   engine has no per-atom energy yet, and a harmonic measure of the difference field is what the
 //!   issue's ratio means for small amplitudes.
+//!
+//! Asserted: fixed ghosts ≥ 0.5; full kernels ≤ 1e-3; t_c = 40/ω ≤ 1e-2 (all offsets) and ≤ 2e-2 (J = 8);
+//! longer kernels absorb better; no asserted cell leaves more energy than E0; `GhostRow2d` with a zero coarse
+//! field = `ThkFourier2d` byte for byte; 1 vs 2 engine threads byte-identical; the full kernels' spurious
+//! energy grows with the amplitude as A² (A = 1e-4..3e-2 a), the signature of the quadratic part of the LJ
+//! force that the linear kernels do not see.
 //!
 //! `cargo test --release -p bridge --test md_strip -- --nocapture` prints the figures;
 //! `cargo test --release -p bridge --test md_strip -- --ignored --nocapture` the full table.
