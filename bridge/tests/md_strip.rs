@@ -363,7 +363,7 @@ fn run(amp: f64, mut bnd: Boundary, threads: usize) -> Run {
     for step in 1..=steps() {
         md.step_with(false, |m| prescribe(m, &mut g, &mut thk_time, &mut u_max))
             .expect("step");
-        if !(u_max <= U_LIMIT) {
+        if u_max > U_LIMIT {
             unstable_at = Some(step);
             break;
         }
