@@ -34,7 +34,7 @@ const USAGE: &str = "usage:
   atp bench continuum [PARTICLES] [JITTER]
   atp bench bus [SCENE]
   atp md-run SCENE.toml [--out DIR]
-  atp bench md [REPEAT]";
+  atp bench md [REPEAT] [ours]";
 
 /// A failure: message and exit code (2 = bad input, 1 = the run failed).
 struct Fail(String, u8);
