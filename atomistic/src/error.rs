@@ -107,6 +107,18 @@ pub enum AtomisticError {
         /// z (length).
         z: f64,
     },
+    /// An atom crossed a non-periodic face of the box during a run (LAMMPS: "Lost atoms").
+    #[error("lost atom {id}: it left the box through a non-periodic face (at ({x}, {y}, {z})); the run is unstable or the box too tight")]
+    LostAtom {
+        /// Atom id (tag).
+        id: i64,
+        /// x (length).
+        x: f64,
+        /// y (length).
+        y: f64,
+        /// z (length).
+        z: f64,
+    },
     /// Two atoms sit (almost) on the same point.
     #[error("atoms {id1} and {id2} overlap (distance {r:e} < {min:e})")]
     OverlappingAtoms {

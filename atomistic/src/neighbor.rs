@@ -144,6 +144,21 @@ impl NeighborList {
                 sb.wrap(p, im);
             }
         });
+        // An atom past a non-periodic face is lost (LAMMPS's default `thermo_modify lost error`): binning it
+        // into the edge cell would keep the pairs right but let an unstable run crawl on.
+        if (0..dim).any(|k| !sb.periodic[k]) {
+            for (i, p) in sys.x.chunks_exact(dim).enumerate() {
+                if (0..dim).any(|k| !sb.periodic[k] && !(p[k] >= sb.lo[k] && p[k] <= sb.hi[k])) {
+                    let c = |k: usize| if k < dim { p[k] } else { 0.0 };
+                    return Err(AtomisticError::LostAtom {
+                        id: sys.id[i],
+                        x: c(0),
+                        y: c(1),
+                        z: c(2),
+                    });
+                }
+            }
+        }
         for (c, sh) in self.shifts.iter_mut().enumerate().take(27) {
             let s = [
                 (c % 3) as f64 - 1.0,
