@@ -154,7 +154,9 @@ fn positive(key: &str, v: f64) -> Result<f64, SceneError> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
     } else {
-        Err(err(format!("key `{key}` = {v}: must be positive and finite")))
+        Err(err(format!(
+            "key `{key}` = {v}: must be positive and finite"
+        )))
     }
 }
 
@@ -261,7 +263,10 @@ pub fn cli(positional: &[String], sets: &[String]) -> Result<(), (String, u8)> {
     for r in &report.sides {
         if let Err(why) = &r.accepted {
             return Err((
-                format!("{path}: keys `boundary.*`: the {:?} kernel is refused: {why}", r.side),
+                format!(
+                    "{path}: keys `boundary.*`: the {:?} kernel is refused: {why}",
+                    r.side
+                ),
                 2,
             ));
         }

@@ -414,8 +414,7 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
         let path = one_positional(a, "SCENE")?;
         let (sc, text) = load_scene(&path, &a.sets)?;
         let out = PathBuf::from(a.out.clone().unwrap_or_else(|| "out".into()));
-        std::fs::create_dir_all(&out)
-            .map_err(|e| bad(format!("--out {}: {e}", out.display())))?;
+        std::fs::create_dir_all(&out).map_err(|e| bad(format!("--out {}: {e}", out.display())))?;
         let _ = std::fs::remove_file(out.join("summary.json"));
         let scene_path = out.join("scene.toml");
         std::fs::write(&scene_path, &text).map_err(|e| failed(e.to_string()))?;
@@ -448,8 +447,21 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
 /// earlier resume that was itself interrupted, whichever reaches further. Returns it with its path.
 fn interrupted_recording(
     dir: &Path,
-) -> Result<(PathBuf, bus::recorder::Recording, scene::Scene, runner::Resume), Fail> {
-    let mut best: Option<(PathBuf, bus::recorder::Recording, scene::Scene, runner::Resume)> = None;
+) -> Result<
+    (
+        PathBuf,
+        bus::recorder::Recording,
+        scene::Scene,
+        runner::Resume,
+    ),
+    Fail,
+> {
+    let mut best: Option<(
+        PathBuf,
+        bus::recorder::Recording,
+        scene::Scene,
+        runner::Resume,
+    )> = None;
     let mut first_err = None;
     for name in ["run.mcap", "run.interrupted.mcap"] {
         let p = dir.join(name);

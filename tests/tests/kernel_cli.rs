@@ -41,8 +41,15 @@ fn kernels_are_cached_and_a_corrupt_cache_is_recomputed() {
     let (code, first, err) = kernel(&cache, &[]);
     assert_eq!(code, Some(0), "{err}");
     assert_eq!(numbers(&first).len(), 2, "{first}");
-    assert_eq!(first.matches("missing: computed and stored").count(), 2, "{first}");
-    assert!(first.contains("|gain − I| = ") && first.contains("no growth"), "{first}");
+    assert_eq!(
+        first.matches("missing: computed and stored").count(),
+        2,
+        "{first}"
+    );
+    assert!(
+        first.contains("|gain − I| = ") && first.contains("no growth"),
+        "{first}"
+    );
     let (code, second, err) = kernel(&cache, &[]);
     assert_eq!(code, Some(0), "{err}");
     assert_eq!(second.matches(": hit").count(), 2, "{second}");
@@ -60,10 +67,18 @@ fn kernels_are_cached_and_a_corrupt_cache_is_recomputed() {
     assert_eq!(files, 2);
     let (code, third, err) = kernel(&cache, &[]);
     assert_eq!(code, Some(0), "{err}");
-    assert_eq!(third.matches("recomputed, not trusted").count(), 2, "{third}");
+    assert_eq!(
+        third.matches("recomputed, not trusted").count(),
+        2,
+        "{third}"
+    );
     assert_eq!(numbers(&third), numbers(&first));
     let (_, fourth, _) = kernel(&cache, &[]);
-    assert_eq!(fourth.matches(": hit").count(), 2, "the recomputed kernels were not stored: {fourth}");
+    assert_eq!(
+        fourth.matches(": hit").count(),
+        2,
+        "the recomputed kernels were not stored: {fourth}"
+    );
 }
 
 #[test]
@@ -72,12 +87,24 @@ fn unusable_kernels_and_bad_keys_exit_2_with_one_line() {
     let cache = dir.join("kernels");
     for (sets, want) in [
         // The plain velocity form truncated in 2D pumps energy in (bridge::thk, stability probe).
-        (vec!["boundary.kernel=velocity", "boundary.probe_steps=1500"], "pump energy in"),
-        (vec!["boundary.neighbours=\"al\""], "key `boundary.neighbours`"),
+        (
+            vec!["boundary.kernel=velocity", "boundary.probe_steps=1500"],
+            "pump energy in",
+        ),
+        (
+            vec!["boundary.neighbours=\"al\""],
+            "key `boundary.neighbours`",
+        ),
         (vec!["boundary.colour=1"], "unknown field `colour`"),
         (vec!["md.dt=-0.1"], "key `md.dt`"),
-        (vec!["lattice.atoms_per_row=7"], "key `lattice.atoms_per_row`"),
-        (vec!["boundary.taper=bartlett", "boundary.kernel=displacement"], "a taper needs"),
+        (
+            vec!["lattice.atoms_per_row=7"],
+            "key `lattice.atoms_per_row`",
+        ),
+        (
+            vec!["boundary.taper=bartlett", "boundary.kernel=displacement"],
+            "a taper needs",
+        ),
     ] {
         let (code, _, err) = kernel(&cache, &sets);
         assert_eq!(code, Some(2), "{sets:?}: {err}");
