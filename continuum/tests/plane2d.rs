@@ -69,19 +69,15 @@ fn patch(jitter: f64, order: usize) -> Patch {
     patch_on(p, &r, int, &bnd, h)
 }
 
+/// A small-strain elastic plane model (E, ν; ρ₀ = 1, no viscosity, no initial temperature) on `p`.
+fn elastic_model(p: ParticleSet, int: Integration, e: f64, nu: f64, h: f64) -> PlaneModel {
+    let mat = ElasticPlane::new(e, nu, false).expect("mat");
+    PlaneModel::new(p, int, PlaneMaterial::Elastic(mat), 1.0, h, None, 0.0).expect("model")
+}
+
 /// The patch test on given particles, integration and boundary rule (boundary particles = those on ∂Ω).
 fn patch_on(p: ParticleSet, r: &Region, int: Integration, bnd: &[[f64; 4]], h: f64) -> Patch {
-    let mat = ElasticPlane::new(E, NU, false).expect("mat");
-    let mut m = PlaneModel::new(
-        p.clone(),
-        int,
-        PlaneMaterial::Elastic(mat),
-        1.0,
-        h,
-        None,
-        0.0,
-    )
-    .expect("model");
+    let mut m = elastic_model(p.clone(), int, E, NU, h);
     let (a, b) = ([1e-3, 2e-3, -1e-3], [-2e-3, 0.5e-3, 1.5e-3]);
     let u = |x: &[f64]| {
         [
@@ -90,7 +86,9 @@ fn patch_on(p: ParticleSet, r: &Region, int: Integration, bnd: &[[f64; 4]], h: f
         ]
     };
     let f_exact = [1.0 + a[1], a[2], b[1], 1.0 + b[2]];
-    let (_, _, sig) = mat.stress(&f_exact);
+    let (_, _, sig) = ElasticPlane::new(E, NU, false)
+        .expect("mat")
+        .stress(&f_exact);
     let n = p.len();
     let exact: Vec<f64> = (0..n).flat_map(|i| u(p.position(i))).collect();
     // External force f_I = Σ_b N_I(x_b) σ·(n ℓ)_b.
@@ -254,17 +252,7 @@ fn plane_wave_error(h: f64, order: usize) -> (usize, f64) {
     )
     .expect("particles");
     let int = integration(&p, &r, h, order);
-    let mat = ElasticPlane::new(1.0, 0.0, false).expect("mat");
-    let mut m = PlaneModel::new(
-        p.clone(),
-        int,
-        PlaneMaterial::Elastic(mat),
-        1.0,
-        h,
-        None,
-        0.0,
-    )
-    .expect("model");
+    let mut m = elastic_model(p.clone(), int, 1.0, 0.0, h);
     let g = |x: f64| (-x * x / 2.0).exp();
     let n = p.len();
     let dt_crit = m.stable_dt(&Essential::none());
@@ -350,17 +338,7 @@ fn elastic_energy_is_conserved_over_10000_steps_scni() {
     )
     .expect("particles");
     let int = integration(&p, &r, h, 0);
-    let mat = ElasticPlane::new(E, NU, false).expect("mat");
-    let mut m = PlaneModel::new(
-        p.clone(),
-        int,
-        PlaneMaterial::Elastic(mat),
-        1.0,
-        h,
-        None,
-        0.0,
-    )
-    .expect("model");
+    let mut m = elastic_model(p.clone(), int, E, NU, h);
     let n = p.len();
     let dt = 0.9 * m.stable_dt(&Essential::none());
     let mut d = vec![0.0; 2 * n];
@@ -427,17 +405,7 @@ fn heat_conduction_decays_a_cosine_mode_at_kappa_k2_over_rho_c() {
                 )
                 .expect("particles");
                 let int = integration(&p, &r, h, order);
-                let mat = ElasticPlane::new(E, NU, false).expect("mat");
-                let mut m = PlaneModel::new(
-                    p.clone(),
-                    int,
-                    PlaneMaterial::Elastic(mat),
-                    1.0,
-                    h,
-                    None,
-                    0.0,
-                )
-                .expect("model");
+                let mut m = elastic_model(p.clone(), int, E, NU, h);
                 m.set_conduction(1.0, 1.0).expect("conduction");
                 let (kx, ky) = (mx * PI, my * PI);
                 let phi = |x: &[f64]| (kx * x[0]).cos() * (ky * x[1]).cos();
