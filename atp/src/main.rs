@@ -443,50 +443,59 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
     Ok(())
 }
 
+/// An interrupted run found by [`interrupted_recording`].
+struct Interrupted {
+    /// The recording it was read from.
+    path: PathBuf,
+    run_id: String,
+    /// The scene attachment's text and the scene.
+    text: String,
+    scene: scene::Scene,
+    resume: runner::Resume,
+}
+
 /// The interrupted recording of `dir` to resume from: `run.mcap`, or `run.interrupted.mcap` left by an
-/// earlier resume that was itself interrupted, whichever reaches further. Returns it with its path.
-fn interrupted_recording(
-    dir: &Path,
-) -> Result<
-    (
-        PathBuf,
-        bus::recorder::Recording,
-        scene::Scene,
-        runner::Resume,
-    ),
-    Fail,
-> {
-    let mut best: Option<(
-        PathBuf,
-        bus::recorder::Recording,
-        scene::Scene,
-        runner::Resume,
-    )> = None;
+/// earlier resume that was itself interrupted, whichever reaches further.
+fn interrupted_recording(dir: &Path) -> Result<Interrupted, Fail> {
+    let mut best: Option<Interrupted> = None;
     let mut first_err = None;
     for name in ["run.mcap", "run.interrupted.mcap"] {
-        let p = dir.join(name);
-        if !p.is_file() {
+        let path = dir.join(name);
+        if !path.is_file() {
             continue;
         }
         let got = (|| {
-            let rec = bus::recorder::read_recording(&p)?;
-            let text = rec
-                .scene()
-                .ok_or_else(|| format!("{}: the recording has no scene attachment", p.display()))?;
+            let rec = bus::recorder::read_recording(&path)?;
+            let text = rec.scene().ok_or_else(|| {
+                format!("{}: the recording has no scene attachment", path.display())
+            })?;
             let run_id = rec
                 .run_id()
-                .ok_or_else(|| format!("{}: the recording has no run id", p.display()))?
+                .ok_or_else(|| format!("{}: the recording has no run id", path.display()))?
                 .to_string();
-            let sc = scene::load_str(&text, &format!("{} (scene attachment)", p.display()), &[])
-                .map_err(|e| e.0)?;
-            let r = runner::Resume::new(&sc, &run_id, rec.messages.clone())
-                .map_err(|e| format!("{}: {e}", p.display()))?;
-            Ok::<_, String>((rec, sc, r))
+            let scene = scene::load_str(
+                &text,
+                &format!("{} (scene attachment)", path.display()),
+                &[],
+            )
+            .map_err(|e| e.0)?;
+            let resume = runner::Resume::new(&scene, rec.messages)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            Ok::<_, String>(Interrupted {
+                path: path.clone(),
+                run_id,
+                text,
+                scene,
+                resume,
+            })
         })();
         match got {
-            Ok((rec, sc, r)) => {
-                if best.as_ref().is_none_or(|b| r.at.step > b.3.at.step) {
-                    best = Some((p, rec, sc, r));
+            Ok(i) => {
+                if best
+                    .as_ref()
+                    .is_none_or(|b| i.resume.at.step > b.resume.at.step)
+                {
+                    best = Some(i);
                 }
             }
             // A finished run.mcap is never overwritten, whatever an older interrupted file says.
@@ -513,9 +522,13 @@ fn resume_run(a: &Args, dir: &Path) -> Result<(scene::Scene, PathBuf), Fail> {
             "--resume DIR continues the scene recorded in DIR: give no SCENE, --set or --out",
         ));
     }
-    let (src, rec, sc, resume) = interrupted_recording(dir)?;
-    let run_id = rec.run_id().unwrap_or_default().to_string();
-    let text = rec.scene().unwrap_or_default();
+    let Interrupted {
+        path: src,
+        run_id,
+        text,
+        scene: sc,
+        resume,
+    } = interrupted_recording(dir)?;
     let kept = dir.join("run.interrupted.mcap");
     if src != kept {
         std::fs::rename(&src, &kept).map_err(|e| failed(format!("{}: {e}", src.display())))?;
@@ -561,7 +574,7 @@ fn cmd_role(role: Role, a: &Args) -> Result<(), Fail> {
                     rec.run_id().unwrap_or("(none)")
                 )));
             }
-            Some(runner::Resume::new(&sc, &run_id, rec.messages).map_err(bad)?)
+            Some(runner::Resume::new(&sc, rec.messages).map_err(bad)?)
         }
     };
     runner::run_role(&sc, &text, role, &run_id, &ep, &out, resume.as_ref()).map_err(failed)?;

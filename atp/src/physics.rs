@@ -228,7 +228,7 @@ impl Participant for ContinuumProc {
         Some(vec![Topic::SetupBridge, Topic::Correction])
     }
     fn outputs(&self) -> Vec<Topic> {
-        vec![Topic::SetupContinuum, Topic::Coarse]
+        role_outputs(Role::Continuum)
     }
     fn start(&mut self) -> PResult<Vec<Outgoing>> {
         let p = self.bar.particles();
@@ -557,7 +557,7 @@ impl Participant for MdProc {
         })
     }
     fn outputs(&self) -> Vec<Topic> {
-        vec![Topic::SetupMd, Topic::MdOut]
+        role_outputs(Role::Md)
     }
     fn start(&mut self) -> PResult<Vec<Outgoing>> {
         self.setup_sent = true;
@@ -887,7 +887,7 @@ impl Participant for BridgeProc {
         ])
     }
     fn outputs(&self) -> Vec<Topic> {
-        vec![Topic::SetupBridge, Topic::MdBc, Topic::Correction]
+        role_outputs(Role::Bridge)
     }
     fn start(&mut self) -> PResult<Vec<Outgoing>> {
         Ok(vec![])
@@ -1014,6 +1014,16 @@ impl Participant for BridgeProc {
     }
     fn steps_done(&self) -> u64 {
         self.next_out
+    }
+}
+
+/// The data topics a solver role publishes (without building it).
+pub fn role_outputs(role: Role) -> Vec<Topic> {
+    match role {
+        Role::Continuum => vec![Topic::SetupContinuum, Topic::Coarse],
+        Role::Md => vec![Topic::SetupMd, Topic::MdOut],
+        Role::Bridge => vec![Topic::SetupBridge, Topic::MdBc, Topic::Correction],
+        _ => vec![],
     }
 }
 

@@ -1,7 +1,7 @@
 //! Runs participants: one role over Zenoh (a process), or every role in one process over the in-memory
 //! transport (tests, benchmarks).
 
-use crate::physics::participant;
+use crate::physics::{participant, role_outputs};
 use crate::scene::Scene;
 use bus::memory::MemoryBus;
 use bus::recorder::{RecordedMessage, Recorder, RecorderConfig};
@@ -63,16 +63,8 @@ pub struct Resume {
 
 impl Resume {
     /// The resume point of `messages` for the scene's roles (one line on error).
-    pub fn new(
-        scene: &Scene,
-        run_id: &str,
-        messages: Vec<RecordedMessage>,
-    ) -> Result<Resume, String> {
-        let mut topics = Vec::new();
-        for r in scene.roles() {
-            let p = participant(scene, r, run_id).map_err(|e| e.to_string())?;
-            topics.extend(p.outputs().into_iter().filter(|t| Topic::DATA.contains(t)));
-        }
+    pub fn new(scene: &Scene, messages: Vec<RecordedMessage>) -> Result<Resume, String> {
+        let topics: Vec<Topic> = scene.roles().into_iter().flat_map(role_outputs).collect();
         let at = resume_step(&messages, &topics, &scene.roles())?;
         Ok(Resume { messages, at })
     }
