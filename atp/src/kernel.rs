@@ -5,7 +5,7 @@
 //!
 //! Units: `lj` (reduced: length σ, energy ε, mass m, time σ√(m/ε)).
 
-use crate::scene::{load_typed, SceneError};
+use crate::scene::{load_typed, positive_key as positive, SceneError};
 use bridge::thk::{kernel_report, HexLattice, KernelForm, KernelKind, KernelSpec, Side, Taper};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -148,16 +148,6 @@ impl Default for BoundaryKeys {
 
 fn err(s: impl Into<String>) -> SceneError {
     SceneError(s.into())
-}
-
-fn positive(key: &str, v: f64) -> Result<f64, SceneError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(err(format!(
-            "key `{key}` = {v}: must be positive and finite"
-        )))
-    }
 }
 
 impl KernelScene {

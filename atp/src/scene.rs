@@ -301,6 +301,17 @@ fn err(s: impl Into<String>) -> SceneError {
     SceneError(s.into())
 }
 
+/// `v` when it is positive and finite, else an error naming scene key `name`.
+pub fn positive_key(name: &str, v: f64) -> Result<f64, SceneError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(err(format!(
+            "key `{name}` = {v}: must be a positive number"
+        )))
+    }
+}
+
 /// Parses `value` of a `--set key=value` as a TOML value; a bare word is a string.
 fn parse_value(v: &str) -> toml::Value {
     let doc = format!("v = {v}");
@@ -463,15 +474,7 @@ impl Scene {
 
     /// Checks every value against its meaning; the first violation as one line naming the key.
     pub fn validate(&self) -> Result<(), SceneError> {
-        let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(err(format!(
-                    "key `{name}` = {v}: must be a positive number"
-                )))
-            }
-        };
+        let pos = |name: &str, v: f64| positive_key(name, v).map(|_| ());
         pos("time.dt", self.time.dt)?;
         if self.time.steps == 0 {
             return Err(err("key `time.steps` = 0: must be at least 1"));
