@@ -531,6 +531,13 @@ impl MdProc {
             f_interior: self.flat(|i| self.forces.interior[i]),
             energy: self.energy(),
             cell_temperature: vec![],
+            accel_max: self
+                .real
+                .clone()
+                .map(|i| (self.forces.all[i] / self.sys.mass[i] * self.units.force_to_accel()).abs())
+                .fold(0.0, f64::max),
+            rescale_kinetic: 0.0,
+            rescale_momentum_change: 0.0,
         };
         let n = self.next;
         self.next += 1;
@@ -581,6 +588,7 @@ impl Participant for MdProc {
             u0: self.flat(|i| self.sys.x[i] - self.sys.x0[i]),
             v0: self.flat(|i| self.sys.v[i]),
             f0_interior: self.flat(|i| self.forces.interior[i]),
+            period: vec![0.0],
         };
         Ok(vec![msg(
             Topic::SetupMd,
@@ -962,6 +970,8 @@ impl Participant for BridgeProc {
                     boundary_coarse: c.boundary_coarse.clone(),
                     thk_history,
                     lambda: vec![],
+                    heat_in: 0.0,
+                    grid_cell_temperature: vec![],
                 };
                 Ok(vec![msg(
                     Topic::MdBc,

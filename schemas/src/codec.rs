@@ -6,7 +6,7 @@ use crate::topics::{Role, Topic};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 /// Version of the whole message set; bump on any change to a message type.
-pub const SCHEMA_VERSION: u16 = 1;
+pub const SCHEMA_VERSION: u16 = 2;
 
 /// Largest message accepted by [`decode`], bytes.
 pub const MAX_MESSAGE_BYTES: usize = 256 << 20;

@@ -109,6 +109,9 @@ pub struct SetupMd {
     pub v0: Vec<f64>,
     /// Initial force on every real atom from interactions among real atoms, force.
     pub f0_interior: Vec<f64>,
+    /// Length of the periodic box per direction, `[dim]`, length; 0 = not periodic along it (2D strip:
+    /// `[M·a, 0]`).
+    pub period: Vec<f64>,
 }
 
 /// Near-field part of a time-history kernel: the lags inside one particle step, applied by the MD process.
@@ -137,7 +140,9 @@ pub struct SetupBridge {
     pub boundary: BoundaryKind,
     /// THK near field (empty coefficients unless `boundary` is THK).
     pub near_field: NearField,
-    /// Thermal grid layout (empty when the scene has no thermal coupling).
+    /// Rescaling cells of the thermal coupling, `[x0, y0, lx, ly, nx, ny]`: the rectangle with lower-left
+    /// corner (x0, y0) and extent (lx, ly), length, cut into nx × ny cells (x fastest; 1D: `[x0, lx, nx]`).
+    /// Empty when the scene has no thermal coupling.
     pub thermal_grid: Vec<f64>,
 }
 
@@ -150,7 +155,8 @@ pub struct Coarse {
     pub v: Vec<f64>,
     /// Accelerations a_I(t_n), length/time² (constant over the step: the ghost predictor).
     pub a: Vec<f64>,
-    /// Temperature on Γ_md (empty without thermal coupling), K or reduced.
+    /// Temperature of the coarse set's particles at t_n, in coarse-set order (empty without thermal
+    /// coupling), K (metal) or ε/k_B (lj).
     pub temperature: Vec<f64>,
     /// Heat flux through Γ_md (empty without thermal coupling), energy/(length^(dim−1)·time).
     pub heat_flux: Vec<f64>,
@@ -169,8 +175,16 @@ pub struct MdBc {
     pub boundary_coarse: Vec<f64>,
     /// THK history term (lags before this particle step) at sub-steps s = 1..=n_sub, `[s][ghost][dim]`.
     pub thk_history: Vec<f64>,
-    /// Velocity scale factors per thermal cell (empty without thermal coupling).
+    /// Velocity scale factors λ_c per thermal cell, applied to the peculiar velocities (about each cell's
+    /// centre-of-mass velocity) at the start of the step, before the first MD step (empty without thermal
+    /// coupling; dimensionless).
     pub lambda: Vec<f64>,
+    /// Heat Q that crossed Γ_md into the thermal grid over the previous particle step, which the λ_c put
+    /// into the atoms' kinetic energy, energy (0 without thermal coupling).
+    pub heat_in: f64,
+    /// Temperature of the thermal grid averaged over each rescaling cell after that step (empty without
+    /// thermal coupling), K (metal) or ε/k_B (lj).
+    pub grid_cell_temperature: Vec<f64>,
 }
 
 /// `md_out`: the atomic state at the end t_{n+1} of particle step n.
@@ -186,8 +200,18 @@ pub struct MdOut {
     pub f_interior: Vec<f64>,
     /// Energies at t_{n+1}.
     pub energy: MdEnergy,
-    /// Cell temperatures (empty without thermal coupling).
+    /// Cell temperatures from the peculiar kinetic energy of each rescaling cell at t_{n+1} (empty without
+    /// thermal coupling), K (metal) or ε/k_B (lj).
     pub cell_temperature: Vec<f64>,
+    /// Largest |a| over the real atoms at t_{n+1}, every interaction counted (ghosts included),
+    /// length/time².
+    pub accel_max: f64,
+    /// Kinetic energy the λ_c of `md_bc(n)` added, ½Σm|v'|² − ½Σm|v|² at the rescale, energy (0 without
+    /// thermal coupling).
+    pub rescale_kinetic: f64,
+    /// Largest change of a cell's momentum at the rescale over that cell's Σm|v|, dimensionless (0 without
+    /// thermal coupling).
+    pub rescale_momentum_change: f64,
 }
 
 /// `correction`: what the atoms say about the particles at t_{n+1}.
