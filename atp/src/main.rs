@@ -4,6 +4,7 @@ mod continuum_run;
 mod kernel;
 mod md_run;
 mod metrics;
+mod metrics2d;
 mod physics;
 mod runner;
 mod scene;
