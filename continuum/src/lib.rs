@@ -15,9 +15,14 @@
 //! essential boundary conditions by the mixed transformation method ([`Essential`], [`essential`]:
 //! prescribed values hold at the boundary particles although the basis does not interpolate).
 //!
+//! x-periodic plates (the 2D coupled strip): [`ParticleSet::grid_2d`] → [`periodic::gauss_periodic_x`]
+//! (shape functions of the periodic set folded onto the primary particles) → [`PlaneModel`];
+//! [`PlaneModel::exclude_stiffness`] switches off the integration points inside the MD region.
+//!
 //! No I/O, no global state; every floating-point reduction runs in a fixed order (DESIGN §9).
 #![deny(missing_docs)]
 
+pub mod cauchy_born;
 pub mod essential;
 pub mod geometry;
 pub mod integrate;
@@ -26,6 +31,7 @@ pub mod material;
 pub mod material2d;
 pub mod model;
 pub mod particles;
+pub mod periodic;
 pub mod plane;
 pub mod quadrature;
 pub mod scni;
@@ -34,6 +40,7 @@ mod table;
 #[cfg(test)]
 mod testutil;
 
+pub use cauchy_born::{CauchyBornHex, PairLaw};
 pub use essential::{Essential, EssentialError, EssentialMethod};
 pub use geometry::{GeometryError, Layout, RefineZone, Region};
 pub use integrate::{ContinuumState, ExplicitModel};
@@ -45,6 +52,7 @@ pub use material2d::{
 };
 pub use model::{ModelError, PowerIteration, RkpmBar};
 pub use particles::{ParticleError, ParticleSet};
+pub use periodic::{gauss_periodic_x, shape_table_periodic_x, PeriodicError};
 pub use plane::{BulkViscosity, Constraint, PlaneError, PlaneModel};
 pub use quadrature::{GaussQuadrature, Quadrature, QuadratureError};
 pub use scni::{Integration, ScniError};

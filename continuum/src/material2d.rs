@@ -531,6 +531,8 @@ pub enum PlaneMaterial {
     Elastic(ElasticPlane),
     /// J2 + Johnson–Cook + adiabatic heating.
     JohnsonCook(JohnsonCookPlane),
+    /// Cauchy–Born hexagonal lattice (hyperelastic; stress per unit thickness, density m/A₀).
+    CauchyBorn(crate::cauchy_born::CauchyBornHex),
 }
 
 impl PlaneMaterial {
@@ -539,6 +541,7 @@ impl PlaneMaterial {
         match self {
             Self::Elastic(e) => (e.lambda, e.mu),
             Self::JohnsonCook(j) => j.lame(),
+            Self::CauchyBorn(c) => c.lame(),
         }
     }
 
@@ -556,6 +559,13 @@ impl PlaneMaterial {
             Self::JohnsonCook(j) => {
                 j.update(s, f_new, dt);
                 piola_from_cauchy(&s.sigma, f_new, 0.0)
+            }
+            Self::CauchyBorn(c) => {
+                let (p, w, sig) = c.stress(f_new);
+                s.f = *f_new;
+                s.sigma = sig;
+                s.work = w;
+                p
             }
         }
     }

@@ -164,6 +164,42 @@ impl ParticleSet {
         Self::new(2, x, support)
     }
 
+    /// Uniform 2D grid with per-axis spacing: particles at `origin + (i·h_x, j·h_y)` for
+    /// i = 0..counts[0], j = 0..counts[1] (ends exclusive, so a grid meant to be periodic along x with
+    /// period L = counts[0]·h_x does not repeat its first column), i fastest (index `j·counts[0] + i`).
+    /// Support radius per axis `a_k = support_factor × h_k` (length, scene units; `origin`, `spacing` in
+    /// length). Errors on a zero count, a non-positive spacing or factor, or a non-finite origin.
+    pub fn grid_2d(
+        origin: [f64; 2],
+        counts: [usize; 2],
+        spacing: [f64; 2],
+        support_factor: f64,
+    ) -> Result<Self, ParticleError> {
+        positive("spacing[0]", spacing[0])?;
+        positive("spacing[1]", spacing[1])?;
+        positive("support_factor", support_factor)?;
+        positive("counts[0]", counts[0] as f64)?;
+        positive("counts[1]", counts[1] as f64)?;
+        if let Some(index) = origin.iter().position(|v| !v.is_finite()) {
+            return Err(ParticleError::NonFinite { index });
+        }
+        let n = counts[0]
+            .checked_mul(counts[1])
+            .filter(|&n| n <= u32::MAX as usize)
+            .ok_or(ParticleError::TooMany(usize::MAX))?;
+        let mut x = Vec::with_capacity(2 * n);
+        let mut support = Vec::with_capacity(2 * n);
+        for j in 0..counts[1] {
+            for i in 0..counts[0] {
+                x.push(origin[0] + i as f64 * spacing[0]);
+                x.push(origin[1] + j as f64 * spacing[1]);
+                support.push(support_factor * spacing[0]);
+                support.push(support_factor * spacing[1]);
+            }
+        }
+        Self::new(2, x, support)
+    }
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.x.len() / self.dim.max(1)
@@ -217,6 +253,19 @@ mod tests {
             Err(ParticleError::NonPositive { .. })
         ));
         assert!(ParticleSet::new(2, vec![0.0; 3], vec![1.0; 3]).is_err());
+    }
+
+    #[test]
+    fn grid_2d_anisotropic_layout_and_supports() {
+        let p = ParticleSet::grid_2d([1.0, -2.0], [4, 3], [0.5, 0.25], 2.0).expect("valid");
+        assert_eq!(p.len(), 12);
+        assert_eq!(p.position(0), &[1.0, -2.0]);
+        assert_eq!(p.position(1), &[1.5, -2.0]);
+        assert_eq!(p.position(4 + 3), &[2.5, -1.75]);
+        assert_eq!(p.support_of(5), &[1.0, 0.5]);
+        assert!(ParticleSet::grid_2d([0.0, 0.0], [0, 3], [0.5, 0.25], 2.0).is_err());
+        assert!(ParticleSet::grid_2d([0.0, 0.0], [2, 3], [0.5, -0.25], 2.0).is_err());
+        assert!(ParticleSet::grid_2d([f64::NAN, 0.0], [2, 3], [0.5, 0.25], 2.0).is_err());
     }
 
     #[test]

@@ -40,6 +40,9 @@ pub enum PlaneError {
         /// Step.
         step: u64,
     },
+    /// Invalid [`PlaneModel::hold_temperature`] input (one-line message).
+    #[error("plane model: hold_temperature: {0}")]
+    Hold(String),
     /// Inverted or crushed point: det F ≤ 0.
     #[error("plane model: det F = {jac:.3e} ≤ 0 at integration point {point} (position {position:?}) at step {step}: material inverted")]
     Inverted {
@@ -52,6 +55,12 @@ pub enum PlaneError {
         /// Step.
         step: u64,
     },
+}
+
+/// Invalid held-temperature input ([`PlaneModel::hold_temperature`]); kept apart from [`PlaneError`]'s
+/// other variants by its message.
+fn hold_error(msg: String) -> PlaneError {
+    PlaneError::Hold(msg)
 }
 
 /// Artificial bulk viscosity (von Neumann–Richtmyer + linear term; Wilkins 1980):
@@ -122,6 +131,12 @@ pub struct PlaneModel {
     f_scratch: Vec<[f64; 4]>,
     /// Heat conduction: (κ thermal conductivity, c specific heat); `None` = adiabatic.
     conduction: Option<(f64, f64)>,
+    /// Integration points switched off by [`PlaneModel::exclude_stiffness`].
+    excluded: Vec<bool>,
+    /// Particles held at a prescribed temperature by [`PlaneModel::hold_temperature`]: (particle, T).
+    held: Vec<(usize, f64)>,
+    /// Heat supplied through each held particle so far (energy per thickness; 0 for free particles).
+    held_heat: Vec<f64>,
 }
 
 impl PlaneModel {
@@ -198,6 +213,9 @@ impl PlaneModel {
             states: vec![PointState::reference(t0); nq],
             wp: vec![[0.0; 4]; nq],
             f_scratch: vec![[1.0, 0.0, 0.0, 1.0]; nq],
+            excluded: vec![false; nq],
+            held: Vec::new(),
+            held_heat: vec![0.0; n],
             integration,
             conduction: None,
         })
@@ -285,6 +303,150 @@ impl PlaneModel {
                     .sum::<f64>();
             }
         }
+        self.apply_held();
+    }
+
+    /// Holds `particles` at temperature `t` (K): a Dirichlet condition on the particle temperatures
+    /// ([`PlaneModel::particle_temperatures`]) applied now and after every [`PlaneModel::conduct`] step.
+    /// Calls accumulate (a particle held again takes the new `t`). The shape functions do not
+    /// interpolate, so for Gauss points the condition is met by a correction of the particle
+    /// coefficients of the held set, δ, with G δ = m ⊙ (t − T_held), G_IJ = Σ_q w_q ρ₀ N_I N_J (I, J
+    /// held; solved by conjugate gradients to ~1e-15 relative): after it the lumped projection of the
+    /// point temperatures equals `t` at every held particle. Free particles near the held ones change
+    /// too (their shape functions overlap). The heat this supplies, c m_J δ_J per held particle J, is
+    /// counted in [`PlaneModel::held_heat`] (only while conduction is on, c from
+    /// [`PlaneModel::set_conduction`]). Errors on an index out of range or a non-finite `t`.
+    pub fn hold_temperature(&mut self, particles: &[usize], t: f64) -> Result<(), PlaneError> {
+        if !t.is_finite() {
+            return Err(hold_error(format!("temperature must be finite, got {t}")));
+        }
+        let n = self.particles.len();
+        if let Some(&i) = particles.iter().find(|&&i| i >= n) {
+            return Err(hold_error(format!(
+                "particle index {i} out of range ({n} particles)"
+            )));
+        }
+        for &i in particles {
+            match self.held.iter_mut().find(|h| h.0 == i) {
+                Some(h) => h.1 = t,
+                None => self.held.push((i, t)),
+            }
+        }
+        self.held.sort_by_key(|h| h.0);
+        self.apply_held();
+        Ok(())
+    }
+
+    /// Heat supplied so far through each particle by [`PlaneModel::hold_temperature`] (energy per
+    /// thickness, positive into the body; 0 for free particles). With zero-flux boundaries elsewhere,
+    /// the change of [`PlaneModel::thermal_energy`] equals the sum of these to round-off.
+    pub fn held_heat(&self) -> &[f64] {
+        &self.held_heat
+    }
+
+    /// Thermal energy c Σ_q w_q ρ₀ T_q (= c Σ_I m_I T_I for Gauss points; energy per thickness, with
+    /// the specific heat of [`PlaneModel::set_conduction`]); `None` while conduction is off.
+    pub fn thermal_energy(&self) -> Option<f64> {
+        let (_, c) = self.conduction?;
+        let w = &self.integration.quadrature.weights;
+        Some(if self.integration.nodal {
+            (0..self.states.len())
+                .map(|i| c * self.mass[i] * self.states[i].temperature)
+                .sum()
+        } else {
+            self.states
+                .iter()
+                .zip(w)
+                .map(|(s, w)| c * w * self.density * s.temperature)
+                .sum()
+        })
+    }
+
+    /// Brings the held particles to their prescribed temperatures (see [`PlaneModel::hold_temperature`]).
+    fn apply_held(&mut self) {
+        if self.held.is_empty() {
+            return;
+        }
+        let c = self.conduction.map(|(_, c)| c).unwrap_or(0.0);
+        if self.integration.nodal {
+            for &(i, t) in &self.held {
+                let d = t - self.states[i].temperature;
+                self.states[i].temperature = t;
+                self.held_heat[i] += c * self.mass[i] * d;
+            }
+            return;
+        }
+        let tp = self.particle_temperatures();
+        let nh = self.held.len();
+        let mut pos = vec![usize::MAX; self.particles.len()];
+        for (k, &(i, _)) in self.held.iter().enumerate() {
+            pos[i] = k;
+        }
+        let rhs: Vec<f64> = self
+            .held
+            .iter()
+            .map(|&(i, t)| self.mass[i] * (t - tp[i]))
+            .collect();
+        let table = &self.integration.table;
+        let w = &self.integration.quadrature.weights;
+        let rho = self.density;
+        // Point values of Σ_J∈H N_J v_J.
+        let at_points = |v: &[f64]| -> Vec<f64> {
+            (0..w.len())
+                .map(|q| {
+                    table
+                        .row(q)
+                        .filter(|&e| pos[table.index[e] as usize] != usize::MAX)
+                        .map(|e| table.value[e] * v[pos[table.index[e] as usize]])
+                        .sum()
+                })
+                .collect()
+        };
+        let gram = |v: &[f64]| -> Vec<f64> {
+            let u = at_points(v);
+            self.held
+                .iter()
+                .map(|&(i, _)| {
+                    (self.t_off[i]..self.t_off[i + 1])
+                        .map(|r| {
+                            let q = self.t_point[r] as usize;
+                            w[q] * rho * table.value[self.t_entry[r] as usize] * u[q]
+                        })
+                        .sum()
+                })
+                .collect()
+        };
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        // Conjugate gradients on the SPD Gram matrix of the held set.
+        let mut x = vec![0.0; nh];
+        let mut r = rhs.clone();
+        let mut p = r.clone();
+        let mut rr = dot(&r, &r);
+        let stop = 1e-30 * rr;
+        for _ in 0..(10 * nh + 100) {
+            if rr <= stop || rr == 0.0 {
+                break;
+            }
+            let gp = gram(&p);
+            let alpha = rr / dot(&p, &gp);
+            for k in 0..nh {
+                x[k] += alpha * p[k];
+                r[k] -= alpha * gp[k];
+            }
+            let rr_new = dot(&r, &r);
+            let beta = rr_new / rr;
+            rr = rr_new;
+            for k in 0..nh {
+                p[k] = r[k] + beta * p[k];
+            }
+        }
+        let u = at_points(&x);
+        for (s, du) in self.states.iter_mut().zip(&u) {
+            s.temperature += du;
+        }
+        for (k, &(i, _)) in self.held.iter().enumerate() {
+            self.held_heat[i] += c * self.mass[i] * x[k];
+        }
     }
 
     /// Particles (reference configuration).
@@ -361,6 +523,9 @@ impl PlaneModel {
             });
         // Check before the material sees it.
         for (q, f) in self.f_scratch.iter().enumerate() {
+            if self.excluded[q] {
+                continue;
+            }
             let j = det(f);
             let x = &self.integration.quadrature.points[2 * q..2 * q + 2];
             if !j.is_finite() || f.iter().any(|v| !v.is_finite()) {
@@ -380,6 +545,7 @@ impl PlaneModel {
             }
         }
         let fs = &self.f_scratch;
+        let excluded = &self.excluded;
         self.states
             .par_chunks_mut(CHUNK)
             .zip(self.wp.par_chunks_mut(CHUNK))
@@ -387,6 +553,10 @@ impl PlaneModel {
             .for_each(|(ch, (st, wp))| {
                 for k in 0..st.len() {
                     let q = ch * CHUNK + k;
+                    if excluded[q] {
+                        wp[k] = [0.0; 4];
+                        continue;
+                    }
                     let f = &fs[q];
                     let j_old = det(&st[k].f);
                     let mut p = material.update(&mut st[k], f, dt);
@@ -445,12 +615,17 @@ impl PlaneModel {
         let (lam, mu) = self.material.lame();
         let table = &self.integration.table;
         let weights = &self.integration.quadrature.weights;
+        let excluded = &self.excluded;
         self.wp
             .par_chunks_mut(CHUNK)
             .enumerate()
             .for_each(|(ch, wp)| {
                 for (k, o) in wp.iter_mut().enumerate() {
                     let q = ch * CHUNK + k;
+                    if excluded[q] {
+                        *o = [0.0; 4];
+                        continue;
+                    }
                     let f = Self::gradient(table, q, v);
                     let (exx, eyy, exy) = (f[0] - 1.0, f[3] - 1.0, 0.5 * (f[1] + f[2]));
                     let tr = exx + eyy;
@@ -595,13 +770,42 @@ impl PlaneModel {
             .sum::<f64>()
     }
 
-    /// Σ_q w_q W_q: strain energy (elastic) or stress work (plastic), energy per thickness.
+    /// Σ_q w_q W_q: strain energy (elastic) or stress work (plastic), energy per thickness; points
+    /// excluded by [`PlaneModel::exclude_stiffness`] contribute nothing.
     pub fn stress_work(&self) -> f64 {
         self.states
             .iter()
             .zip(&self.integration.quadrature.weights)
-            .map(|(s, w)| w * s.work)
+            .zip(&self.excluded)
+            .map(|((s, w), &x)| if x { 0.0 } else { w * s.work })
             .sum()
+    }
+
+    /// Switches off the integration points whose reference position (length) satisfies `exclude`
+    /// (inside the MD region, where the atoms supply the internal force), and switches every other point
+    /// back on: each call replaces the previous exclusion. Excluded points contribute nothing to
+    /// [`PlaneModel::internal_force`], [`PlaneModel::stiffness_apply`] (hence the [`PlaneModel::stable_dt`]
+    /// estimate) and [`PlaneModel::stress_work`]; their state is reset to the reference (F = I, no
+    /// stress, no plastic strain, no work; the temperature is kept) and stays there. The lumped mass
+    /// and heat conduction ([`PlaneModel::conduct`]) are unchanged. Returns the number of points excluded.
+    pub fn exclude_stiffness(&mut self, exclude: impl Fn([f64; 2]) -> bool) -> usize {
+        let pts = &self.integration.quadrature.points;
+        let mut count = 0;
+        for q in 0..self.states.len() {
+            let x = exclude([pts[2 * q], pts[2 * q + 1]]);
+            self.excluded[q] = x;
+            if x {
+                count += 1;
+                let t = self.states[q].temperature;
+                self.states[q] = PointState::reference(t);
+            }
+        }
+        count
+    }
+
+    /// Whether integration point `q` is excluded by [`PlaneModel::exclude_stiffness`].
+    pub fn is_excluded(&self, q: usize) -> bool {
+        self.excluded[q]
     }
 
     /// One central-difference step from t_n = `t`: a_n = M⁻¹(f_int(d_n) + f_ext), corrected by `bc`
