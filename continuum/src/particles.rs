@@ -165,8 +165,8 @@ impl ParticleSet {
     }
 
     /// Uniform 2D grid with per-axis spacing: particles at `origin + (i·h_x, j·h_y)` for
-    /// i = 0..counts[0], j = 0..counts[1] (ends exclusive, so a grid meant to be periodic along x with
-    /// period L = counts[0]·h_x does not repeat its first column), i fastest (index `j·counts[0] + i`).
+    /// `i = 0..counts[0]`, `j = 0..counts[1]` (ends exclusive, so a grid meant to be periodic along x with
+    /// period `L = counts[0]·h_x` does not repeat its first column), i fastest (index `j·counts[0] + i`).
     /// Support radius per axis `a_k = support_factor × h_k` (length, scene units; `origin`, `spacing` in
     /// length). Errors on a zero count, a non-positive spacing or factor, or a non-finite origin.
     pub fn grid_2d(

@@ -212,7 +212,7 @@ fn check_breaks(name: &str, b: &[f64]) -> Result<(), PeriodicError> {
 }
 
 /// Tensor Gauss–Legendre integration (`order` × `order` points per cell, 1..=8) on the cells
-/// [x_breaks[i], x_breaks[i+1]] × [y_breaks[j], y_breaks[j+1]] (length), with the shape table of the
+/// `[x_breaks[i], x_breaks[i+1]] × [y_breaks[j], y_breaks[j+1]]` (length), with the shape table of the
 /// x-periodic particle set ([`shape_table_periodic_x`], period `period`, length). `x_breaks` must span
 /// exactly one period (within 1e-12 relative); breaks strictly increasing and finite. Points are stored
 /// at their positions as given (not wrapped), cell by cell (j outer, i inner), within a cell y-Gauss
