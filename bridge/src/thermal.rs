@@ -408,21 +408,28 @@ impl VelocityRescale {
             .collect())
     }
 
-    /// Rescales peculiar velocities: v ← v_cm + λ_c (v − v_cm), λ_c = √(1 + ΔK_c / K_c), so the cell's kinetic
-    /// energy changes by ΔK_c (`targets`, one per cell [energy]) and its momentum does not change.
-    ///
-    /// Cells with ΔK_c = 0 are skipped (λ = 1, whatever their content). Errors, naming the cell:
-    /// ΔK_c < −K_c ([`BridgeError::CellEnergyDeficit`]); ΔK_c ≠ 0 in a cell with no peculiar kinetic energy —
-    /// empty, one atom, or all atoms moving together ([`BridgeError::CellCannotAbsorb`]). On error nothing is
-    /// changed.
-    pub fn apply(
+    /// Binning and per-cell sums of the current velocities, after the length checks.
+    fn prepare(
         &self,
         positions: &[f64],
         masses: &[f64],
-        velocities: &mut [f64],
-        targets: &[f64],
-    ) -> Result<RescaleReport, BridgeError> {
+        velocities: &[f64],
+    ) -> Result<CellState, BridgeError> {
         let n = self.check(positions, masses, velocities)?;
+        let cell = self.bin(positions, n)?;
+        let (count, mass, p, k) = self.cell_sums(&cell, masses, velocities);
+        Ok(CellState {
+            cell,
+            count,
+            mass,
+            p,
+            k,
+        })
+    }
+
+    /// λ_c = √(1 + ΔK_c / K_c) per cell from the targets (1 where ΔK_c = 0), with the errors of
+    /// [`VelocityRescale::apply`].
+    fn lambdas(&self, st: &CellState, targets: &[f64]) -> Result<Vec<f64>, BridgeError> {
         let nc = self.cells.len();
         if targets.len() != nc {
             return Err(BridgeError::LengthMismatch {
@@ -431,35 +438,45 @@ impl VelocityRescale {
                 got: targets.len(),
             });
         }
-        let d = self.dim;
-        let cell = self.bin(positions, n)?;
-        let (count, mass, p, k) = self.cell_sums(&cell, masses, velocities);
         let mut lambda = vec![1.0; nc];
         for c in 0..nc {
             let dk = targets[c];
             if dk == 0.0 {
                 continue;
             }
-            if !(k[c] > 0.0) {
+            if !(st.k[c] > 0.0) {
                 return Err(BridgeError::CellCannotAbsorb {
                     cell: c,
-                    atoms: count[c],
+                    atoms: st.count[c],
                     dk,
                 });
             }
-            if dk < -k[c] {
+            if dk < -st.k[c] {
                 return Err(BridgeError::CellEnergyDeficit {
                     cell: c,
                     dk,
-                    neg_k: -k[c],
+                    neg_k: -st.k[c],
                 });
             }
-            lambda[c] = (1.0 + dk / k[c]).sqrt();
+            lambda[c] = (1.0 + dk / st.k[c]).sqrt();
         }
+        Ok(lambda)
+    }
+
+    /// v ← v_cm + λ_c (v − v_cm) (λ_c = 1: untouched) and the report; `lambda` already validated.
+    fn scale(
+        &self,
+        st: &CellState,
+        masses: &[f64],
+        velocities: &mut [f64],
+        lambda: Vec<f64>,
+    ) -> RescaleReport {
+        let (d, nc) = (self.dim, self.cells.len());
+        let (mass, p) = (&st.mass, &st.p);
         let mut realised = vec![0.0; nc];
         let mut p_new = vec![0.0; nc * d];
         let mut scale = vec![0.0; nc];
-        for (a, &c) in cell.iter().enumerate() {
+        for (a, &c) in st.cell.iter().enumerate() {
             let mut v2 = (0.0, 0.0);
             let mut speed = 0.0;
             for x in 0..d {
@@ -490,12 +507,101 @@ impl VelocityRescale {
                 worst = worst.max(dp / scale[c]);
             }
         }
-        Ok(RescaleReport {
+        RescaleReport {
             lambda,
             realised,
             momentum_change_max: worst,
-        })
+        }
     }
+
+    /// The velocity scale factors λ_c [dimensionless, one per cell] that [`VelocityRescale::apply`] would use
+    /// for these `targets` (ΔK_c per cell [energy]): λ_c = √(1 + ΔK_c / K_c) about each cell's centre-of-mass
+    /// velocity, 1 where ΔK_c = 0. Same errors as `apply`; nothing is mutated. The bridge's half of the
+    /// split rescale (it sends these in `md_bc.lambda`; the MD applies them with
+    /// [`VelocityRescale::apply_factors`]).
+    pub fn factors(
+        &self,
+        positions: &[f64],
+        masses: &[f64],
+        velocities: &[f64],
+        targets: &[f64],
+    ) -> Result<Vec<f64>, BridgeError> {
+        let st = self.prepare(positions, masses, velocities)?;
+        self.lambdas(&st, targets)
+    }
+
+    /// Applies given scale factors: v ← v_cm + λ_c (v − v_cm) per cell (`lambda` one per cell,
+    /// dimensionless), v_cm the cell's centre-of-mass velocity computed from `velocities`; cells with
+    /// λ_c = 1 are left untouched bit for bit. Returns the realised ΔK per cell [energy] and the
+    /// momentum-change figure of [`RescaleReport`] (`lambda` copied into the report). The MD's half of the
+    /// split rescale.
+    ///
+    /// Errors, with `velocities` unchanged: length mismatches ([`BridgeError::LengthMismatch`]); an atom
+    /// outside the cells ([`BridgeError::OutsideGrid`]); a non-finite or negative λ_c
+    /// ([`BridgeError::Invalid`], naming the cell).
+    pub fn apply_factors(
+        &self,
+        positions: &[f64],
+        masses: &[f64],
+        velocities: &mut [f64],
+        lambda: &[f64],
+    ) -> Result<RescaleReport, BridgeError> {
+        let nc = self.cells.len();
+        if lambda.len() != nc {
+            return Err(BridgeError::LengthMismatch {
+                what: "cell velocity scale factors",
+                expected: nc,
+                got: lambda.len(),
+            });
+        }
+        if let Some((c, l)) = lambda
+            .iter()
+            .enumerate()
+            .find(|(_, l)| !(l.is_finite() && **l >= 0.0))
+        {
+            return Err(BridgeError::Invalid {
+                what: "velocity scale factor",
+                reason: format!("cell {c}: λ = {l} (must be finite and ≥ 0)"),
+            });
+        }
+        let st = self.prepare(positions, masses, velocities)?;
+        Ok(self.scale(&st, masses, velocities, lambda.to_vec()))
+    }
+
+    /// Rescales peculiar velocities: v ← v_cm + λ_c (v − v_cm), λ_c = √(1 + ΔK_c / K_c), so the cell's kinetic
+    /// energy changes by ΔK_c (`targets`, one per cell [energy]) and its momentum does not change.
+    /// Equivalent to [`VelocityRescale::factors`] then [`VelocityRescale::apply_factors`] (same bytes), with
+    /// the cell sums computed once.
+    ///
+    /// Cells with ΔK_c = 0 are skipped (λ = 1, whatever their content). Errors, naming the cell:
+    /// ΔK_c < −K_c ([`BridgeError::CellEnergyDeficit`]); ΔK_c ≠ 0 in a cell with no peculiar kinetic energy —
+    /// empty, one atom, or all atoms moving together ([`BridgeError::CellCannotAbsorb`]). On error nothing is
+    /// changed.
+    pub fn apply(
+        &self,
+        positions: &[f64],
+        masses: &[f64],
+        velocities: &mut [f64],
+        targets: &[f64],
+    ) -> Result<RescaleReport, BridgeError> {
+        let st = self.prepare(positions, masses, velocities)?;
+        let lambda = self.lambdas(&st, targets)?;
+        Ok(self.scale(&st, masses, velocities, lambda))
+    }
+}
+
+/// Per-cell sums of one velocity state (see `VelocityRescale::cell_sums`).
+struct CellState {
+    /// Cell of every atom.
+    cell: Vec<usize>,
+    /// Atoms per cell.
+    count: Vec<usize>,
+    /// Mass per cell [mass].
+    mass: Vec<f64>,
+    /// Momentum per cell, `[cell][dim]` [mass·length/time].
+    p: Vec<f64>,
+    /// Peculiar kinetic energy per cell [energy].
+    k: Vec<f64>,
 }
 
 #[cfg(test)]

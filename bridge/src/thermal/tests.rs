@@ -362,3 +362,146 @@ fn averaged_cell_temperatures_follow_the_grid() {
     assert!(hot > 1.2, "the heat reached the atoms: {hot}");
     assert!(worst <= 0.05, "{worst}");
 }
+
+/// Per-cell momentum `[cell][2]` and mass-weighted speed Σm|v| of a 2D velocity state.
+fn cell_momenta(cells: &CellBinning, x: &[f64], m: &[f64], v: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let mut p = vec![0.0; 2 * cells.len()];
+    let mut s = vec![0.0; cells.len()];
+    for a in 0..m.len() {
+        let c = cells.cell_of([x[2 * a], x[2 * a + 1]]).expect("inside");
+        p[2 * c] += m[a] * v[2 * a];
+        p[2 * c + 1] += m[a] * v[2 * a + 1];
+        s[c] += m[a] * v[2 * a].hypot(v[2 * a + 1]);
+    }
+    (p, s)
+}
+
+#[test]
+fn split_rescale_equals_apply_bit_for_bit() {
+    let mut g = grid2d([9, 7]);
+    let tb: Vec<f64> = (0..g.boundary_nodes().len())
+        .map(|i| if i % 2 == 0 { 2.5 } else { 0.5 })
+        .collect();
+    g.set_boundary(&tb).expect("boundary");
+    let cells = CellBinning {
+        origin: [0.0, 0.0],
+        lengths: [8.0, 6.0],
+        cells: [4, 3],
+    };
+    let rescale = VelocityRescale {
+        cells: cells.clone(),
+        dim: 2,
+    };
+    let mut rng = Rng(5);
+    let (x, v0, m) = atoms(24, [8.0, 6.0], &mut rng, 1.0);
+    let (mut v_one, mut v_split) = (v0.clone(), v0.clone());
+    let (mut worst_ledger, mut worst_p, mut worst_p_cell) = (0.0_f64, 0.0_f64, 0.0_f64);
+    let mut skipped_cells = 0usize;
+    for step in 0..20 {
+        let s = g.step(1.0).expect("step");
+        let mut dk = cells.targets(&g, &s).expect("targets");
+        if step % 5 == 0 {
+            dk[3] = 0.0; // a skipped cell: λ = 1, untouched bit for bit
+        }
+        let before = v_split.clone();
+        let r1 = rescale.apply(&x, &m, &mut v_one, &dk).expect("apply");
+        let lambda = rescale.factors(&x, &m, &v_split, &dk).expect("factors");
+        assert_eq!(v_split, before, "factors mutates nothing");
+        let r2 = rescale
+            .apply_factors(&x, &m, &mut v_split, &lambda)
+            .expect("apply_factors");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&v_one), bits(&v_split), "velocities, step {step}");
+        assert_eq!(bits(&r1.lambda), bits(&r2.lambda));
+        assert_eq!(bits(&r1.realised), bits(&r2.realised));
+        assert_eq!(
+            r1.momentum_change_max.to_bits(),
+            r2.momentum_change_max.to_bits()
+        );
+        for c in 0..cells.len() {
+            if lambda[c] == 1.0 {
+                skipped_cells += 1;
+                for a in 0..m.len() {
+                    if cells.cell_of([x[2 * a], x[2 * a + 1]]) == Some(c) {
+                        assert_eq!(
+                            bits(&v_split[2 * a..2 * a + 2]),
+                            bits(&before[2 * a..2 * a + 2])
+                        );
+                    }
+                }
+            }
+        }
+        let target: f64 = dk.iter().sum();
+        let realised: f64 = r2.realised.iter().sum();
+        worst_ledger = worst_ledger.max((realised - target).abs() / target.abs());
+        worst_p = worst_p.max(r2.momentum_change_max);
+        let (p0, s0) = cell_momenta(&cells, &x, &m, &before);
+        let (p1, _) = cell_momenta(&cells, &x, &m, &v_split);
+        for c in 0..cells.len() {
+            let dp = (p1[2 * c] - p0[2 * c]).hypot(p1[2 * c + 1] - p0[2 * c + 1]);
+            let rel = dp / p0[2 * c].hypot(p0[2 * c + 1]);
+            assert!(dp <= 1e-12 * s0[c], "cell {c}: |Δp| = {dp:e}");
+            worst_p_cell = worst_p_cell.max(rel);
+        }
+    }
+    println!(
+        "split rescale: identical bytes to apply over 20 steps ({skipped_cells} skipped cells untouched); \
+         |ΣΔK − Σtargets|/|Σtargets| ≤ {worst_ledger:.2e}; reported momentum change ≤ {worst_p:.2e}; \
+         max cell |Δp|/|p| = {worst_p_cell:.2e}"
+    );
+    assert!(skipped_cells >= 4);
+    assert!(worst_ledger <= 1e-12, "{worst_ledger}");
+    assert!(worst_p <= 1e-12, "{worst_p}");
+    assert!(worst_p_cell <= 1e-12, "{worst_p_cell}");
+}
+
+#[test]
+fn bad_factors_are_refused_with_velocities_untouched() {
+    let cells = CellBinning {
+        origin: [0.0, 0.0],
+        lengths: [2.0, 1.0],
+        cells: [2, 1],
+    };
+    let r = VelocityRescale { cells, dim: 2 };
+    let x = vec![0.2, 0.5, 0.7, 0.5, 1.5, 0.5, 1.8, 0.2];
+    let m = vec![1.0, 2.0, 1.0, 1.5];
+    let v0 = vec![1.0, 0.0, -0.5, 0.3, 3.0, 1.0, -1.0, 0.5];
+    let mut v = v0.clone();
+    for bad in [
+        vec![1.1],
+        vec![1.1, 0.9, 1.0],
+        vec![1.1, f64::NAN],
+        vec![f64::INFINITY, 1.0],
+        vec![1.0, -0.5],
+    ] {
+        let e = r.apply_factors(&x, &m, &mut v, &bad).expect_err("refused");
+        println!("λ = {bad:?}: {e}");
+        assert!(!e.to_string().contains('\n'));
+        assert_eq!(
+            v.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            v0.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+    }
+    let e = r
+        .apply_factors(&x, &m, &mut v, &[1.0, -0.5])
+        .expect_err("negative");
+    assert!(e.to_string().contains("cell 1"), "{e}");
+    // Mismatched velocities, atom outside the cells: refused, nothing changed.
+    assert!(r.apply_factors(&x, &m, &mut v[..6], &[1.1, 1.1]).is_err());
+    let mut xo = x.clone();
+    xo[0] = 5.0;
+    assert!(matches!(
+        r.apply_factors(&xo, &m, &mut v, &[1.1, 1.1]),
+        Err(BridgeError::OutsideGrid { atom: 0, .. })
+    ));
+    assert_eq!(v, v0);
+    // λ = 0 is allowed: the cell is brought to rest about its centre of mass; K drops by K_peculiar.
+    let rep = r.apply_factors(&x, &m, &mut v, &[0.0, 1.0]).expect("λ = 0");
+    assert!((v[0] - v[2]).abs() < 1e-15 && (v[1] - v[3]).abs() < 1e-15);
+    assert_eq!(&v[4..], &v0[4..]);
+    assert_eq!(rep.realised[1], 0.0);
+    // factors errs as apply does and leaves the input alone.
+    let e = r.factors(&x, &m, &v0, &[-100.0, 0.0]).expect_err("deficit");
+    assert!(matches!(e, BridgeError::CellEnergyDeficit { cell: 0, .. }));
+    assert!(r.factors(&x, &m, &v0, &[0.1]).is_err());
+}
