@@ -6,8 +6,10 @@ mod md_run;
 mod metrics;
 mod metrics2d;
 mod physics;
+mod physics2d;
 mod runner;
 mod scene;
+mod scene2d;
 
 use schemas::Role;
 use std::io::{BufRead, BufReader, IsTerminal, Write};
@@ -93,15 +95,6 @@ fn one_positional(a: &Args, what: &str) -> Result<String, Fail> {
 }
 
 fn load_scene(path: &str, sets: &[String]) -> Result<(scene::Scene, String), Fail> {
-    let is_2d = std::fs::read_to_string(path)
-        .ok()
-        .and_then(|t| t.parse::<toml::Table>().ok())
-        .is_some_and(|t| t.contains_key("lattice"));
-    if is_2d {
-        return Err(bad(format!(
-            "{path}: a 2D lattice scene: `atp run` of the 2D coupled scenes is not built yet (issue 5); `atp kernel {path}` computes its THK kernels"
-        )));
-    }
     let s = scene::load(Path::new(path), sets).map_err(|e| bad(e.0))?;
     let text = scene::to_toml(&s);
     Ok((s, text))

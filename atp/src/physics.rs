@@ -30,7 +30,7 @@ use schemas::{
 
 type PResult<T> = Result<T, ParticipantError>;
 
-fn msg<T: serde::Serialize>(
+pub(crate) fn msg<T: serde::Serialize>(
     topic: Topic,
     run_id: &str,
     sender: Role,
@@ -699,7 +699,7 @@ pub struct BridgeProc {
     done: bool,
 }
 
-fn berr(e: impl std::fmt::Display) -> ParticipantError {
+pub(crate) fn berr(e: impl std::fmt::Display) -> ParticipantError {
     e.to_string().into()
 }
 
@@ -1043,6 +1043,9 @@ pub fn participant(
     role: Role,
     run_id: &str,
 ) -> Result<Box<dyn Participant + Send>, SceneError> {
+    if let Some(l) = &scene.lattice2d {
+        return crate::physics2d::participant(l, role, run_id);
+    }
     Ok(match role {
         Role::Continuum => Box::new(ContinuumProc::new(scene, run_id)?),
         Role::Md => Box::new(MdProc::new(scene, run_id)?),

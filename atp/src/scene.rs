@@ -28,6 +28,10 @@ pub struct Scene {
     pub packet: PacketKeys,
     /// Bus settings.
     pub bus: BusKeys,
+    /// A 2D lattice scene (a file with a `[lattice]` table, [`crate::scene2d`]): `mode`, `time` and `bus`
+    /// above are copied from it and the 1D tables are unused.
+    #[serde(skip)]
+    pub lattice2d: Option<Box<crate::scene2d::Lattice2dScene>>,
 }
 
 /// Unit system key.
@@ -210,6 +214,7 @@ impl Default for Scene {
             boundary: BoundaryKeys::default(),
             packet: PacketKeys::default(),
             bus: BusKeys::default(),
+            lattice2d: None,
         }
     }
 }
@@ -375,6 +380,15 @@ pub fn load(path: &Path, sets: &[String]) -> Result<Scene, SceneError> {
 
 /// [`load`] from text; `origin` names the source in errors.
 pub fn load_str(text: &str, origin: &str, sets: &[String]) -> Result<Scene, SceneError> {
+    let is_2d = text
+        .parse::<toml::Table>()
+        .is_ok_and(|t| t.contains_key("lattice"));
+    if is_2d {
+        let l: crate::scene2d::Lattice2dScene = load_typed(text, origin, sets)?;
+        l.validate()
+            .map_err(|e| err(format!("{origin}: {}", e.0)))?;
+        return Ok(Scene::from_2d(l));
+    }
     let scene: Scene = load_typed(text, origin, sets)?;
     scene.validate()?;
     Ok(scene)
@@ -437,10 +451,27 @@ fn locate(e: SceneError, text: &str, origin: &str) -> SceneError {
 
 /// Serialises a scene back to TOML (the resolved scene every child process reads).
 pub fn to_toml(scene: &Scene) -> String {
-    toml::to_string(scene).unwrap_or_default()
+    match &scene.lattice2d {
+        Some(l) => toml::to_string(l.as_ref()).unwrap_or_default(),
+        None => toml::to_string(scene).unwrap_or_default(),
+    }
 }
 
 impl Scene {
+    /// The run-level view of a 2D lattice scene (mode, time, bus copied; the scene kept whole).
+    pub fn from_2d(l: crate::scene2d::Lattice2dScene) -> Scene {
+        Scene {
+            mode: l.mode,
+            time: TimeKeys {
+                dt: l.time.dt,
+                steps: l.time.steps,
+            },
+            bus: l.bus.clone(),
+            lattice2d: Some(Box::new(l)),
+            ..Scene::default()
+        }
+    }
+
     /// Roles this scene runs (the recorder comes on top).
     pub fn roles(&self) -> Vec<schemas::Role> {
         use schemas::Role;

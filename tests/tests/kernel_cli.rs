@@ -96,7 +96,8 @@ fn unusable_kernels_and_bad_keys_exit_2_with_one_line() {
             "key `boundary.neighbours`",
         ),
         (vec!["boundary.colour=1"], "unknown field `colour`"),
-        (vec!["md.dt=-0.1"], "key `md.dt`"),
+        (vec!["md.n_sub=0"], "key `md.n_sub`"),
+        (vec!["time.dt=-0.1"], "key `time.dt`"),
         (
             vec!["lattice.atoms_per_row=7"],
             "key `lattice.atoms_per_row`",

@@ -1,0 +1,1530 @@
+//! The three processes of a 2D hexagonal-lattice scene ([`crate::scene2d`]) as bus participants (issue 5).
+//! Same lock-step scheme and message set as the 1D chain ([`crate::physics`]), with 2D layouts:
+//!
+//! * `continuum`: a plane-strain RKPM plate periodic along x (period L = M·a), particles on a grid whose
+//!   lines include the two boundary rows, cubic B-spline supports, Gauss cells between grid lines, a
+//!   Cauchy–Born material computed from the potential; inside Ω_md (between the boundary rows) the
+//!   stiffness quadrature is switched off and the atoms supply the internal force (overlap force). With
+//!   thermal coupling the plate conducts heat from its held bottom edge.
+//! * `md`: the strip (rows 0..rows−1 real, rows 0 and rows−1 the boundary rows) between two ghost rows
+//!   (−1 and rows), `lj/cut` nearest neighbours, velocity Verlet; ghosts = coarse field at the ghost
+//!   sites (from `md_bc`) + THK fine part: the bridge's history term plus the near field of the current
+//!   particle step applied here as soon as the boundary positions of a sub-step exist.
+//! * `bridge`: shape tables (periodic) at atoms, ghost and boundary sites; ghost/boundary coarse
+//!   trajectories by the constant-acceleration predictor; the static-split THK (per side, dense 2M × 2M
+//!   blocks per lag) history; projection and overlap force; thermal grid and velocity factors.
+//!
+//! fullmd: `md` alone runs the padded strip (ghost rows at both far ends held at their initial sites).
+//!
+//! Orders: atoms in ascending id ([`Lattice2dScene::atom_id`]: row-major from the bottom); the boundary
+//! atoms are row 0 then row rows−1 and the ghosts row −1 then row rows, each row in i order (the kernels'
+//! atom order). Near field: `coeffs` holds for the bottom side then the top side n_sub blocks of
+//! (2M × 2M) dofs ([x, y] per atom), lag 0 first.
+
+use crate::physics::{berr, msg, role_outputs};
+use crate::scene::{Mode, SceneError};
+use crate::scene2d::{Boundary2d, Lattice2dScene};
+use atomistic::{Group, LjCut, ManyBody, Md, SimBox, System, Units};
+use bridge::ghost::CoarseField;
+use bridge::overlap::OverlapForce;
+use bridge::projection::Projection;
+use bridge::thermal::{CellBinning, ThermalGrid, ThermalGridParams, VelocityRescale, KB_LJ};
+use bridge::thk::{NearField, Side, Taper, ThkHistory, ThkKernel2d};
+use bus::{Outgoing, Participant, ParticipantError};
+use continuum::cauchy_born::{CauchyBornHex, PairLaw};
+use continuum::essential::{Essential, EssentialMethod};
+use continuum::integrate::{advance, ContinuumState};
+use continuum::material2d::PlaneMaterial;
+use continuum::{
+    gauss_periodic_x, shape_table_periodic_x, Constraint, ParticleSet, PlaneModel, ShapeTable,
+};
+use schemas::{
+    decode, BoundaryKind, Coarse, Correction, Envelope, KernelKind, MdBc, MdEnergy, MdOut, Role,
+    SetupBridge, SetupContinuum, SetupMd, Topic,
+};
+
+type PResult<T> = Result<T, ParticipantError>;
+
+/// Heat capacity of the classical 2D lattice: 2 k_B per atom (kinetic + potential, two dofs), energy per
+/// temperature.
+pub const HEAT_CAPACITY_PER_ATOM: f64 = 2.0 * KB_LJ;
+
+/// Geometry shared by the three processes.
+#[derive(Debug, Clone)]
+pub struct Geometry {
+    /// Atoms per row M.
+    pub m: usize,
+    /// MD rows.
+    pub rows: usize,
+    /// Period L, length.
+    pub period: f64,
+    /// Row spacing, length.
+    pub h_r: f64,
+    /// y of the top boundary row (the bottom one is at 0), length.
+    pub y_top: f64,
+    /// Particle spacings [h_x, h_y], length.
+    pub h: [f64; 2],
+    /// Particle columns (one period) and rows.
+    pub counts: [usize; 2],
+    /// y of the lowest particle row, length.
+    pub y_min: f64,
+}
+
+impl Geometry {
+    /// The geometry of a scene; errors name the key (an MD region the plate does not cover).
+    pub fn new(s: &Lattice2dScene) -> Result<Geometry, SceneError> {
+        let m = s.lattice.atoms_per_row;
+        let rows = s.md.rows;
+        let h_r = s.row_spacing();
+        let y_top = (rows - 1) as f64 * h_r;
+        let n = s.continuum.atoms_per_spacing;
+        let hx = n as f64 * s.lattice.a;
+        let k = (y_top / hx).round().max(1.0);
+        let hy = y_top / k;
+        let support = s.continuum.support_factor * hy;
+        let (below, above) = (s.continuum.below, s.continuum.above);
+        // The ghost rows and a support radius around them must lie inside the plate.
+        let need = h_r + support;
+        for (key, v) in [("continuum.below", below), ("continuum.above", above)] {
+            if v < need {
+                return Err(SceneError(format!(
+                    "key `{key}` = {v}: Ω_md is not covered by particles: the plate must reach at least {need:.3} beyond the boundary row (ghost row {h_r:.3} + one support radius {support:.3})"
+                )));
+            }
+        }
+        let j_lo = (below / hy).ceil() as usize;
+        let j_hi = (above / hy).ceil() as usize;
+        Ok(Geometry {
+            m,
+            rows,
+            period: s.period(),
+            h_r,
+            y_top,
+            h: [hx, hy],
+            counts: [m / n, j_lo + k as usize + j_hi + 1],
+            y_min: -(j_lo as f64) * hy,
+        })
+    }
+
+    /// The particle set (x fastest).
+    pub fn particles(&self, support_factor: f64) -> Result<ParticleSet, SceneError> {
+        ParticleSet::grid_2d([0.0, self.y_min], self.counts, self.h, support_factor)
+            .map_err(|e| SceneError(format!("key `continuum`: {e}")))
+    }
+
+    /// y of the highest particle row, length.
+    pub fn y_max(&self) -> f64 {
+        self.y_min + (self.counts[1] - 1) as f64 * self.h[1]
+    }
+}
+
+fn scene_err(key: &str, e: impl std::fmt::Display) -> SceneError {
+    SceneError(format!("key `{key}`: {e}"))
+}
+
+// ---------------------------------------------------------------------------------------------------
+// continuum
+
+/// The `continuum` process of a 2D scene.
+pub struct Continuum2dProc {
+    run_id: String,
+    model: PlaneModel,
+    bc: Essential,
+    state: ContinuumState,
+    f_ext: Vec<f64>,
+    setup: Option<SetupBridge>,
+    dt: f64,
+    steps: u64,
+    next: u64,
+    done: bool,
+    thermal: bool,
+    threads: usize,
+    held: Vec<usize>,
+}
+
+/// The Cauchy–Born material of the scene's lattice and potential.
+pub fn cauchy_born(s: &Lattice2dScene) -> Result<CauchyBornHex, SceneError> {
+    CauchyBornHex::new(
+        s.lattice.a,
+        PairLaw::Lj {
+            epsilon: s.potential.epsilon,
+            sigma: s.potential.sigma,
+            cutoff: s.potential.cutoff,
+        },
+    )
+    .map_err(|e| scene_err("potential", e))
+}
+
+impl Continuum2dProc {
+    /// The plate of the scene, at the initial uniform strain, at rest.
+    pub fn new(s: &Lattice2dScene, run_id: &str) -> Result<Continuum2dProc, SceneError> {
+        let g = Geometry::new(s)?;
+        let c = &s.continuum;
+        let particles = g.particles(c.support_factor)?;
+        let xb: Vec<f64> = (0..=g.counts[0]).map(|i| i as f64 * g.h[0]).collect();
+        let yb: Vec<f64> = (0..g.counts[1])
+            .map(|j| g.y_min + j as f64 * g.h[1])
+            .collect();
+        let integration = gauss_periodic_x(&particles, &xb, &yb, c.gauss, g.period)
+            .map_err(|e| scene_err("continuum", e))?;
+        let cb = cauchy_born(s)?;
+        let a = s.lattice.a;
+        let density = s.lattice.mass / (a * a * 3f64.sqrt() / 2.0);
+        let t0 = if s.thermal.enabled {
+            s.md.temperature
+        } else {
+            0.0
+        };
+        let mut model = PlaneModel::new(
+            particles,
+            integration,
+            PlaneMaterial::CauchyBorn(cb),
+            density,
+            g.h[0].min(g.h[1]),
+            None,
+            t0,
+        )
+        .map_err(|e| scene_err("continuum", e))?;
+        let y_top = g.y_top;
+        model.exclude_stiffness(|x| x[1] > 0.0 && x[1] < y_top);
+        let np = model.particles().len();
+        let nx = g.counts[0];
+        let bottom: Vec<usize> = (0..nx).collect();
+        let top: Vec<usize> = (np - nx..np).collect();
+        let mut held = Vec::new();
+        if s.thermal.enabled {
+            model
+                .set_conduction(s.thermal.kappa, HEAT_CAPACITY_PER_ATOM / s.lattice.mass)
+                .map_err(|e| scene_err("thermal.kappa", e))?;
+            model
+                .hold_temperature(&bottom, s.thermal.hot_temperature)
+                .map_err(|e| scene_err("thermal.hot_temperature", e))?;
+            held = bottom.clone();
+        }
+        let constraints: Vec<Constraint> = if c.edges == "held" {
+            bottom
+                .iter()
+                .chain(&top)
+                .flat_map(|&p| {
+                    (0..2).map(move |k| Constraint {
+                        dof: 2 * p + k,
+                        velocity: 0.0,
+                        ramp: 0.0,
+                    })
+                })
+                .collect()
+        } else {
+            vec![]
+        };
+        // Velocity 0 is constant data: the coefficient method is exact for it (and needs no
+        // non-periodic shape evaluation at the edges).
+        let bc = Essential::new(&model, &constraints, EssentialMethod::Coefficient)
+            .map_err(|e| scene_err("continuum.edges", e))?;
+        let limit = model.stable_dt(&bc);
+        if s.time.dt > c.dt_safety * limit {
+            return Err(SceneError(format!(
+                "key `time.dt` = {}: above the plate's stable step {:.4} (× continuum.dt_safety = {})",
+                s.time.dt, limit, c.dt_safety
+            )));
+        }
+        let mut state = ContinuumState::at_rest(2 * np);
+        for p in 0..np {
+            let x = model.particles().position(p);
+            let u = s.strained([x[0], x[1]]);
+            state.d[2 * p] = u[0];
+            state.d[2 * p + 1] = u[1];
+        }
+        Ok(Continuum2dProc {
+            run_id: run_id.into(),
+            f_ext: vec![0.0; 2 * np],
+            model,
+            bc,
+            state,
+            setup: None,
+            dt: s.time.dt,
+            steps: s.time.steps,
+            next: 0,
+            done: false,
+            thermal: s.thermal.enabled,
+            threads: s.threads,
+            held,
+        })
+    }
+
+    fn correction(&mut self, c: Correction) -> PResult<Vec<Outgoing>> {
+        let s = self.setup.as_ref().ok_or("correction before setup/bridge")?;
+        let (np, nf) = (s.projected_set.len(), s.force_set.len());
+        if c.d.len() != 2 * np || c.v.len() != 2 * np || c.force.len() != 2 * nf {
+            return Err("correction: array lengths do not match setup/bridge".into());
+        }
+        for (k, &i) in s.projected_set.iter().enumerate() {
+            let i = i as usize;
+            self.state.d[2 * i] = c.d[2 * k];
+            self.state.d[2 * i + 1] = c.d[2 * k + 1];
+        }
+        self.f_ext.iter_mut().for_each(|f| *f = 0.0);
+        for (k, &i) in s.force_set.iter().enumerate() {
+            let i = i as usize;
+            self.f_ext[2 * i] = c.force[2 * k];
+            self.f_ext[2 * i + 1] = c.force[2 * k + 1];
+        }
+        let (dt, n) = (self.dt, self.next);
+        let half = 0.5 * dt;
+        let mut a = std::mem::take(&mut self.state.a);
+        let (model, d) = (&mut self.model, &self.state.d);
+        continuum::with_threads(self.threads, || model.internal_force(d, dt, n, &mut a))
+            .map_err(berr)?
+            .map_err(berr)?;
+        let mass = self.model.lumped_mass();
+        for (k, ak) in a.iter_mut().enumerate() {
+            *ak = (*ak + self.f_ext[k]) / mass[k / 2];
+        }
+        if n == 0 {
+            // Start from rest: v_{−½} = v_0 − ½Δt a_0 with v_0 = 0.
+            for (v, ak) in self.state.v_half.iter_mut().zip(&a) {
+                *v = -half * ak;
+            }
+            for c in self.bc.constraints() {
+                self.state.v_half[c.dof] = 0.0;
+            }
+        }
+        self.bc
+            .apply(&mut a, &self.state.v_half, n as f64 * dt + half, dt);
+        for (k, &i) in s.projected_set.iter().enumerate() {
+            let i = i as usize;
+            for d in 0..2 {
+                self.state.v_half[2 * i + d] = c.v[2 * k + d] - half * a[2 * i + d];
+            }
+        }
+        self.state.a = a;
+        if n == self.steps {
+            self.done = true;
+            return Ok(vec![]);
+        }
+        let vn: Vec<f64> = self
+            .state
+            .v_half
+            .iter()
+            .zip(&self.state.a)
+            .map(|(v, a)| v + half * a)
+            .collect();
+        let pick = |x: &[f64]| -> Vec<f64> {
+            s.coarse_set
+                .iter()
+                .flat_map(|&i| [x[2 * i as usize], x[2 * i as usize + 1]])
+                .collect()
+        };
+        let temperature = if self.thermal {
+            let t = self.model.particle_temperatures();
+            s.coarse_set.iter().map(|&i| t[i as usize]).collect()
+        } else {
+            vec![]
+        };
+        let body = Coarse {
+            d: pick(&self.state.d),
+            v: pick(&vn),
+            a: pick(&self.state.a),
+            temperature,
+            heat_flux: vec![],
+            kinetic: self.model.kinetic_energy(&vn),
+            strain: self.model.stress_work(),
+        };
+        let out = msg(
+            Topic::Coarse,
+            &self.run_id,
+            Role::Continuum,
+            n,
+            n as f64 * dt,
+            &body,
+        )?;
+        advance(&mut self.state, dt);
+        if self.thermal {
+            let model = &mut self.model;
+            continuum::with_threads(self.threads, || model.conduct(dt)).map_err(berr)?;
+            debug_assert!(!self.held.is_empty());
+        }
+        self.next += 1;
+        Ok(vec![out])
+    }
+}
+
+impl Participant for Continuum2dProc {
+    fn role(&self) -> Role {
+        Role::Continuum
+    }
+    fn inputs(&self) -> Option<Vec<Topic>> {
+        Some(vec![Topic::SetupBridge, Topic::Correction])
+    }
+    fn outputs(&self) -> Vec<Topic> {
+        role_outputs(Role::Continuum)
+    }
+    fn start(&mut self) -> PResult<Vec<Outgoing>> {
+        let p = self.model.particles();
+        let body = SetupContinuum {
+            units: schemas::Units::Lj,
+            dim: 2,
+            x: p.x.clone(),
+            support: p.support.clone(),
+            kernel: KernelKind::CubicBSpline,
+            dt: self.dt,
+            steps: self.steps,
+        };
+        Ok(vec![msg(
+            Topic::SetupContinuum,
+            &self.run_id,
+            Role::Continuum,
+            0,
+            0.0,
+            &body,
+        )?])
+    }
+    fn handle(&mut self, topic: Topic, bytes: &[u8]) -> PResult<Vec<Outgoing>> {
+        match topic {
+            Topic::SetupBridge => {
+                let (_, s): (Envelope, SetupBridge) = decode(topic, &self.run_id, bytes)?;
+                let n = self.model.particles().len() as u32;
+                if let Some(bad) = s
+                    .projected_set
+                    .iter()
+                    .chain(&s.force_set)
+                    .chain(&s.coarse_set)
+                    .find(|&&i| i >= n)
+                {
+                    return Err(
+                        format!("setup/bridge names particle {bad}, the plate has {n}").into(),
+                    );
+                }
+                self.setup = Some(s);
+                Ok(vec![])
+            }
+            Topic::Correction => {
+                let (env, c): (Envelope, Correction) = decode(topic, &self.run_id, bytes)?;
+                if env.step != self.next {
+                    return Err(format!(
+                        "correction for step {} while at step {}",
+                        env.step, self.next
+                    )
+                    .into());
+                }
+                self.correction(c)
+            }
+            other => Err(format!("continuum does not take {other}").into()),
+        }
+    }
+    fn finished(&self) -> bool {
+        self.done
+    }
+    fn steps_done(&self) -> u64 {
+        self.next
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// md
+
+/// The `md` process of a 2D scene: the coupled strip or the padded reference.
+pub struct Md2dProc {
+    run_id: String,
+    md: Md,
+    m: usize,
+    period: f64,
+    fullmd: bool,
+    kind: Boundary2d,
+    /// Ids of the real atoms (Real and Boundary), ascending; their reference sites.
+    real_ids: Vec<i64>,
+    x0: Vec<f64>,
+    masses: Vec<f64>,
+    /// Positions (into the real atoms) of the boundary atoms, bottom row then top row.
+    boundary: Vec<u32>,
+    b_sites: Vec<f64>,
+    g_sites: Vec<f64>,
+    /// Ghost displacement held in fullmd / the strain's ghost displacement at MD step 0.
+    near: Option<(NearField, NearField)>,
+    cells: Option<VelocityRescale>,
+    have_setup: bool,
+    setup_sent: bool,
+    n_sub: usize,
+    dt: f64,
+    steps: u64,
+    next: u64,
+    pe_ref: f64,
+    eps: f64,
+    sigma: f64,
+    rc: f64,
+}
+
+fn lj_pair_force(eps: f64, sigma: f64, d: [f64; 2]) -> [f64; 2] {
+    let r2 = d[0] * d[0] + d[1] * d[1];
+    let s6 = (sigma * sigma / r2).powi(3);
+    // f on the first atom of d = x_1 − x_2: 24ε(2s¹² − s⁶)/r² · d.
+    let f = 24.0 * eps * (2.0 * s6 * s6 - s6) / r2;
+    [f * d[0], f * d[1]]
+}
+
+impl Md2dProc {
+    /// The strip of the scene with the packet (and strain) as initial displacement.
+    pub fn new(s: &Lattice2dScene, run_id: &str) -> Result<Md2dProc, SceneError> {
+        let fullmd = s.mode == Mode::Fullmd;
+        let m = s.lattice.atoms_per_row;
+        let rows = s.md.rows as i64;
+        let (r_lo, r_hi) = if fullmd {
+            let p = s.pad_rows() as i64;
+            (-p - 1, rows + p)
+        } else {
+            (-1, rows)
+        };
+        let (mut x0, mut x, mut group, mut ids) = (vec![], vec![], vec![], vec![]);
+        for r in r_lo..=r_hi {
+            let g = if r == r_lo || r == r_hi {
+                Group::Ghost
+            } else if !fullmd && (r == 0 || r == rows - 1) {
+                Group::Boundary
+            } else {
+                Group::Real
+            };
+            for i in 0..m {
+                let site = s.site(i, r);
+                let e = s.strained(site);
+                let p = s.packet(i, r);
+                x0.extend_from_slice(&site);
+                x.extend_from_slice(&[
+                    (site[0] + e[0] + p[0]).rem_euclid(s.period()),
+                    site[1] + e[1] + p[1],
+                ]);
+                group.push(g);
+                ids.push(s.atom_id(i, r));
+            }
+        }
+        let n = group.len();
+        let e = |x: atomistic::AtomisticError| SceneError(format!("key `md`: {x}"));
+        let h = s.row_spacing();
+        let bx = SimBox::new(
+            2,
+            [0.0, r_lo as f64 * h - 2.0, -0.5],
+            [s.period(), r_hi as f64 * h + 2.0, 0.5],
+            [true, false, true],
+        )
+        .map_err(e)?;
+        let pot = || -> Result<ManyBody, SceneError> {
+            Ok(ManyBody::LjCut(
+                LjCut::new(
+                    1,
+                    s.potential.epsilon,
+                    s.potential.sigma,
+                    s.potential.cutoff,
+                    false,
+                )
+                .map_err(e)?,
+            ))
+        };
+        // Energy of the perfect lattice (the zero of the potential energies reported).
+        let reference = System::new(
+            2,
+            x0.clone(),
+            vec![s.lattice.mass; n],
+            vec![Group::Real; n],
+            ids.clone(),
+        )
+        .map_err(e)?;
+        let mut md_ref = Md::new(
+            reference,
+            bx.clone(),
+            Units::Lj,
+            pot()?,
+            s.md.skin,
+            s.md_dt(),
+            1,
+        )
+        .map_err(e)?;
+        md_ref.forces(true);
+        let pe_ref = md_ref.pe;
+        let mut sys = System::new(2, x0, vec![s.lattice.mass; n], group.clone(), ids).map_err(e)?;
+        sys.x = x;
+        if s.md.temperature > 0.0 {
+            // Velocities at 2T (equipartition with the potential energy brings the lattice near T), drawn
+            // over the integrated atoms only.
+            let real: Vec<usize> = (0..n).filter(|&i| group[i] != Group::Ghost).collect();
+            let mut sub = System::new(
+                2,
+                real.iter()
+                    .flat_map(|&i| [sys.x0[2 * i], sys.x0[2 * i + 1]])
+                    .collect(),
+                vec![s.lattice.mass; real.len()],
+                vec![Group::Real; real.len()],
+                real.iter().map(|&i| sys.id[i]).collect(),
+            )
+            .map_err(e)?;
+            atomistic::create_velocities(&mut sub, Units::Lj, 2.0 * s.md.temperature, s.md.seed);
+            for (k, &i) in real.iter().enumerate() {
+                sys.v[2 * i] = sub.v[2 * k];
+                sys.v[2 * i + 1] = sub.v[2 * k + 1];
+            }
+        }
+        let md = Md::new(sys, bx, Units::Lj, pot()?, s.md.skin, s.md_dt(), s.threads).map_err(e)?;
+        let groups = md.groups_by_id();
+        let all_ids = md.ids();
+        let mut real_ids = vec![];
+        let mut x0r = vec![];
+        let x0_all: Vec<f64> = {
+            let pos = md.positions_by_id();
+            let u = md.displacements_by_id();
+            pos.iter().zip(&u).map(|(p, u)| p - u).collect()
+        };
+        let mut boundary = vec![];
+        for (k, g) in groups.iter().enumerate() {
+            if *g == Group::Ghost {
+                continue;
+            }
+            if *g == Group::Boundary {
+                boundary.push(real_ids.len() as u32);
+            }
+            real_ids.push(all_ids[k]);
+            x0r.extend_from_slice(&x0_all[2 * k..2 * k + 2]);
+        }
+        let row_sites = |r: i64| (0..m).flat_map(move |i| s.site(i, r)).collect::<Vec<f64>>();
+        let (b_sites, g_sites) = if fullmd {
+            (vec![], vec![])
+        } else {
+            (
+                [row_sites(0), row_sites(rows - 1)].concat(),
+                [row_sites(-1), row_sites(rows)].concat(),
+            )
+        };
+        let nr = real_ids.len();
+        Ok(Md2dProc {
+            run_id: run_id.into(),
+            md,
+            m,
+            period: s.period(),
+            fullmd,
+            kind: s.boundary_kind()?,
+            real_ids,
+            x0: x0r,
+            masses: vec![s.lattice.mass; nr],
+            boundary,
+            b_sites,
+            g_sites,
+            near: None,
+            cells: None,
+            have_setup: false,
+            setup_sent: false,
+            n_sub: s.md.n_sub as usize,
+            dt: s.time.dt,
+            steps: s.time.steps,
+            next: 0,
+            pe_ref,
+            eps: s.potential.epsilon,
+            sigma: s.potential.sigma,
+            rc: s.potential.cutoff,
+        })
+    }
+
+    /// (u, v, wrapped positions) of the real atoms, ascending id.
+    fn real_state(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let groups = self.md.groups_by_id();
+        let (u_all, v_all, x_all) = (
+            self.md.displacements_by_id(),
+            self.md.velocities_by_id(),
+            self.md.positions_by_id(),
+        );
+        let (mut u, mut v, mut x) = (vec![], vec![], vec![]);
+        for (k, g) in groups.iter().enumerate() {
+            if *g == Group::Ghost {
+                continue;
+            }
+            u.extend_from_slice(&u_all[2 * k..2 * k + 2]);
+            v.extend_from_slice(&v_all[2 * k..2 * k + 2]);
+            x.extend_from_slice(&[x_all[2 * k].rem_euclid(self.period), x_all[2 * k + 1]]);
+        }
+        (u, v, x)
+    }
+
+    /// Total forces on the real atoms and the real–real part (total minus the pair forces from ghosts),
+    /// ascending id, force.
+    fn real_forces(&self) -> (Vec<f64>, Vec<f64>) {
+        let groups = self.md.groups_by_id();
+        let f_all = self.md.forces_by_id();
+        let x_all = self.md.positions_by_id();
+        let ghosts: Vec<usize> = (0..groups.len())
+            .filter(|&k| groups[k] == Group::Ghost)
+            .collect();
+        let (mut total, mut interior) = (vec![], vec![]);
+        let (l, rc2) = (self.period, self.rc * self.rc);
+        for (k, g) in groups.iter().enumerate() {
+            if *g == Group::Ghost {
+                continue;
+            }
+            let f = [f_all[2 * k], f_all[2 * k + 1]];
+            total.extend_from_slice(&f);
+            let mut fi = f;
+            if *g == Group::Boundary || self.fullmd {
+                for &q in &ghosts {
+                    let mut d = [
+                        x_all[2 * k] - x_all[2 * q],
+                        x_all[2 * k + 1] - x_all[2 * q + 1],
+                    ];
+                    d[0] -= l * (d[0] / l).round();
+                    if d[0] * d[0] + d[1] * d[1] < rc2 {
+                        let p = lj_pair_force(self.eps, self.sigma, d);
+                        fi[0] -= p[0];
+                        fi[1] -= p[1];
+                    }
+                }
+            }
+            interior.extend_from_slice(&fi);
+        }
+        (total, interior)
+    }
+
+    fn energy(&self, v: &[f64]) -> MdEnergy {
+        let kinetic = 0.5
+            * v.chunks_exact(2)
+                .zip(&self.masses)
+                .map(|(v, m)| m * (v[0] * v[0] + v[1] * v[1]))
+                .sum::<f64>();
+        MdEnergy {
+            kinetic,
+            potential_interior: self.md.pe - self.pe_ref,
+            potential_boundary: 0.0,
+        }
+    }
+
+    /// Runs the n_sub MD steps of the current particle step with `bc` (`None`: fullmd, ghosts held).
+    /// Returns the boundary atoms' total displacements at every sub-step, `[s][boundary][x, y]`.
+    fn run_step(&mut self, bc: Option<&MdBc>) -> PResult<Vec<f64>> {
+        let n_sub = self.n_sub;
+        let nb = self.b_sites.len(); // 2 · 2M values
+        let half = nb / 2;
+        let mut u_boundary = vec![0.0; n_sub * nb];
+        let mut current = [vec![0.0; n_sub * half], vec![0.0; n_sub * half]];
+        let mut fine = vec![0.0; half];
+        let mut gx = vec![0.0; nb];
+        let (kind, near) = (self.kind, self.near.as_ref());
+        let (b_sites, g_sites) = (&self.b_sites, &self.g_sites);
+        for s in 1..=n_sub {
+            let eflag = s == n_sub;
+            let ub = &mut u_boundary;
+            let cur = &mut current;
+            let fine = &mut fine;
+            let gx = &mut gx;
+            let result = self.md.step_with(eflag, |md| {
+                let Some(bc) = bc else { return Ok(()) };
+                let (xb, _) = md.state_in_group(Group::Boundary);
+                let row = &mut ub[(s - 1) * nb..s * nb];
+                for ((u, x), s0) in row.iter_mut().zip(&xb).zip(b_sites) {
+                    *u = x - s0;
+                }
+                let coarse_g = &bc.ghost_coarse[(s - 1) * nb..s * nb];
+                for side in 0..2 {
+                    let range = side * half..(side + 1) * half;
+                    let g = &mut gx[range.clone()];
+                    for ((o, s0), c) in g.iter_mut().zip(&g_sites[range.clone()]).zip(&coarse_g[range.clone()]) {
+                        *o = s0 + c;
+                    }
+                    if let (Boundary2d::Thk, Some((nb_, nt))) = (kind, near) {
+                        let nf = if side == 0 { nb_ } else { nt };
+                        let cb = &bc.boundary_coarse[(s - 1) * nb + side * half..(s - 1) * nb + (side + 1) * half];
+                        let c = &mut cur[side][(s - 1) * half..s * half];
+                        for ((f, u), cb) in c.iter_mut().zip(&row[range.clone()]).zip(cb) {
+                            *f = u - cb;
+                        }
+                        let h = &bc.thk_history[(s - 1) * nb + side * half..(s - 1) * nb + (side + 1) * half];
+                        nf.ghost_into(s, &cur[side], h, fine).map_err(|e| {
+                            atomistic::AtomisticError::Unsupported(format!("THK near field: {e}"))
+                        })?;
+                        for (o, f) in g.iter_mut().zip(fine.iter()) {
+                            *o += f;
+                        }
+                    }
+                }
+                md.set_ghost_positions(gx, None)
+            });
+            result.map_err(|e| e.to_string())?;
+        }
+        Ok(u_boundary)
+    }
+
+    fn out_message(&mut self, u_boundary: Vec<f64>, rescale: (f64, f64)) -> PResult<Outgoing> {
+        let (u, v, x) = self.real_state();
+        let (total, interior) = self.real_forces();
+        let accel_max = total
+            .chunks_exact(2)
+            .zip(&self.masses)
+            .map(|(f, m)| (f[0] * f[0] + f[1] * f[1]).sqrt() / m)
+            .fold(0.0, f64::max);
+        let cell_temperature = match &self.cells {
+            Some(c) => c
+                .temperatures(&x, &self.masses, &v, KB_LJ)
+                .map_err(berr)?
+                .into_iter()
+                .map(|t| t.unwrap_or(0.0))
+                .collect(),
+            None => vec![],
+        };
+        let body = MdOut {
+            u_boundary,
+            energy: self.energy(&v),
+            u,
+            v,
+            f_interior: interior,
+            cell_temperature,
+            accel_max,
+            rescale_kinetic: rescale.0,
+            rescale_momentum_change: rescale.1,
+        };
+        let n = self.next;
+        self.next += 1;
+        msg(
+            Topic::MdOut,
+            &self.run_id,
+            Role::Md,
+            n,
+            (n + 1) as f64 * self.dt,
+            &body,
+        )
+    }
+
+    /// Applies the cells' velocity factors; returns (ΔK realised, largest cell momentum change).
+    fn rescale(&mut self, lambda: &[f64]) -> PResult<(f64, f64)> {
+        let Some(cells) = &self.cells else {
+            return if lambda.is_empty() {
+                Ok((0.0, 0.0))
+            } else {
+                Err("md_bc carries velocity factors but setup/bridge has no thermal cells".into())
+            };
+        };
+        let (_, mut v, x) = self.real_state();
+        let report = cells
+            .apply_factors(&x, &self.masses, &mut v, lambda)
+            .map_err(berr)?;
+        // Write back into the engine (ascending id → internal index).
+        let groups = self.md.groups_by_id();
+        let by_id = self.md.index_by_id().to_vec();
+        let mut k = 0;
+        for (j, g) in groups.iter().enumerate() {
+            if *g == Group::Ghost {
+                continue;
+            }
+            let i = by_id[j];
+            self.md.sys.v[2 * i] = v[2 * k];
+            self.md.sys.v[2 * i + 1] = v[2 * k + 1];
+            k += 1;
+        }
+        Ok((report.realised.iter().sum(), report.momentum_change_max))
+    }
+}
+
+impl Participant for Md2dProc {
+    fn role(&self) -> Role {
+        Role::Md
+    }
+    fn inputs(&self) -> Option<Vec<Topic>> {
+        Some(if self.fullmd {
+            vec![]
+        } else {
+            vec![Topic::SetupBridge, Topic::MdBc]
+        })
+    }
+    fn outputs(&self) -> Vec<Topic> {
+        role_outputs(Role::Md)
+    }
+    fn start(&mut self) -> PResult<Vec<Outgoing>> {
+        self.setup_sent = true;
+        let (u, v, _) = self.real_state();
+        let (_, interior) = self.real_forces();
+        let ghost_x0 = self.g_sites.clone();
+        let body = SetupMd {
+            units: schemas::Units::Lj,
+            dim: 2,
+            lattice_constant: self.period / self.m as f64,
+            atom_id: self.real_ids.clone(),
+            x0: self.x0.clone(),
+            mass: self.masses.clone(),
+            boundary: self.boundary.clone(),
+            ghost_x0,
+            dt: self.md.dt,
+            n_sub: self.n_sub as u32,
+            linear_k: 0.0,
+            energy0: self.energy(&v),
+            u0: u,
+            v0: v,
+            f0_interior: interior,
+            period: vec![self.period, 0.0],
+        };
+        Ok(vec![msg(
+            Topic::SetupMd,
+            &self.run_id,
+            Role::Md,
+            0,
+            0.0,
+            &body,
+        )?])
+    }
+    fn tick(&mut self) -> PResult<Option<Vec<Outgoing>>> {
+        if !self.fullmd || !self.setup_sent || self.next >= self.steps {
+            return Ok(None);
+        }
+        self.run_step(None)?;
+        Ok(Some(vec![self.out_message(vec![], (0.0, 0.0))?]))
+    }
+    fn handle(&mut self, topic: Topic, bytes: &[u8]) -> PResult<Vec<Outgoing>> {
+        match topic {
+            Topic::SetupBridge => {
+                let (_, s): (Envelope, SetupBridge) = decode(topic, &self.run_id, bytes)?;
+                let n = 2 * self.m;
+                if s.boundary == BoundaryKind::Thk {
+                    let nf = &s.near_field;
+                    let block = self.n_sub * n * n;
+                    if nf.n_ghost as usize != n
+                        || nf.n_boundary as usize != n
+                        || nf.coeffs.len() != 2 * block
+                    {
+                        return Err(format!(
+                            "setup/bridge: the near field must hold 2 sides × n_sub × ({n} × {n}) coefficients"
+                        )
+                        .into());
+                    }
+                    let side = |k: usize| NearField {
+                        n_ghost: n,
+                        n_boundary: n,
+                        n_sub: self.n_sub,
+                        coeffs: nf.coeffs[k * block..(k + 1) * block].to_vec(),
+                    };
+                    self.near = Some((side(0), side(1)));
+                }
+                if !s.thermal_grid.is_empty() {
+                    let g = &s.thermal_grid;
+                    if g.len() != 6 || g[4] < 1.0 || g[5] < 1.0 {
+                        return Err("setup/bridge: thermal_grid must be [x0, y0, lx, ly, nx, ny]".into());
+                    }
+                    self.cells = Some(VelocityRescale {
+                        cells: CellBinning {
+                            origin: [g[0], g[1]],
+                            lengths: [g[2], g[3]],
+                            cells: [g[4] as usize, g[5] as usize],
+                        },
+                        dim: 2,
+                    });
+                }
+                self.have_setup = true;
+                Ok(vec![])
+            }
+            Topic::MdBc => {
+                let (env, bc): (Envelope, MdBc) = decode(topic, &self.run_id, bytes)?;
+                if !self.have_setup {
+                    return Err("md_bc before setup/bridge".into());
+                }
+                if env.step != self.next {
+                    return Err(
+                        format!("md_bc for step {} while at step {}", env.step, self.next).into(),
+                    );
+                }
+                let want = self.n_sub * self.g_sites.len();
+                if bc.ghost_coarse.len() != want
+                    || bc.boundary_coarse.len() != want
+                    || (self.kind == Boundary2d::Thk && bc.thk_history.len() != want)
+                {
+                    return Err(
+                        format!("md_bc: arrays must hold n_sub × ghosts × 2 = {want} values").into(),
+                    );
+                }
+                let rescale = self.rescale(&bc.lambda)?;
+                let ub = self.run_step(Some(&bc))?;
+                Ok(vec![self.out_message(ub, rescale)?])
+            }
+            other => Err(format!("md does not take {other}").into()),
+        }
+    }
+    fn finished(&self) -> bool {
+        self.next >= self.steps
+    }
+    fn steps_done(&self) -> u64 {
+        self.next
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// bridge
+
+/// Thermal side of the bridge.
+struct Thermal {
+    grid: ThermalGrid,
+    cells: CellBinning,
+    rescale: VelocityRescale,
+    /// Shape table at the grid's boundary nodes.
+    table: ShapeTable,
+    /// Atoms' wrapped positions and velocities at t_n (from setup/md or the last md_out).
+    x: Vec<f64>,
+    v: Vec<f64>,
+}
+
+struct Coupling2d {
+    n_particles: usize,
+    coarse_set: Vec<u32>,
+    projected: Vec<u32>,
+    ghost_field: CoarseField,
+    boundary_field: CoarseField,
+    boundary_table: ShapeTable,
+    projection: Projection,
+    overlap: OverlapForce,
+    histories: Vec<ThkHistory>,
+    kernels: Option<(ThkKernel2d, ThkKernel2d)>,
+    thermal: Option<Thermal>,
+    masses: Vec<f64>,
+    x0: Vec<f64>,
+    period: f64,
+    n_sub: usize,
+    md_dt: f64,
+    dt: f64,
+    steps: u64,
+    d: Vec<f64>,
+    v: Vec<f64>,
+    a: Vec<f64>,
+    temperature: Vec<f64>,
+    u_b0: Vec<f64>,
+    boundary_coarse: Vec<f64>,
+    scratch_r: Vec<f64>,
+}
+
+/// The `bridge` process of a 2D scene.
+pub struct Bridge2dProc {
+    run_id: String,
+    scene: Lattice2dScene,
+    kind: Boundary2d,
+    setup_c: Option<SetupContinuum>,
+    setup_m: Option<SetupMd>,
+    c: Option<Coupling2d>,
+    next_coarse: u64,
+    next_out: u64,
+    done: bool,
+}
+
+impl Bridge2dProc {
+    /// A bridge for the scene (kernels are built when both setups have arrived).
+    pub fn new(s: &Lattice2dScene, run_id: &str) -> Result<Bridge2dProc, SceneError> {
+        Ok(Bridge2dProc {
+            run_id: run_id.into(),
+            scene: s.clone(),
+            kind: s.boundary_kind()?,
+            setup_c: None,
+            setup_m: None,
+            c: None,
+            next_coarse: 0,
+            next_out: 0,
+            done: false,
+        })
+    }
+
+    /// The two kernels of the scene through the disk cache (a corrupt or foreign file is reported on
+    /// stderr and recomputed).
+    pub fn kernels(s: &Lattice2dScene) -> Result<(ThkKernel2d, ThkKernel2d), String> {
+        let spec = s.spec().map_err(|e| e.0)?;
+        let dir = &s.boundary.cache_dir;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("key `boundary.cache_dir` = {}: {e}", dir.display()))?;
+        let one = |side: Side| -> Result<ThkKernel2d, String> {
+            if spec.kind != bridge::thk::KernelKind::StaticSplit {
+                return Err(format!(
+                    "key `boundary.kernel` = {:?}: the coupled run uses \"static_split\" (the plain forms are unstable when truncated in 2D; `atp kernel` reports them)",
+                    s.boundary.kernel
+                ));
+            }
+            let got = ThkKernel2d::cached_split(
+                dir,
+                &spec.lattice,
+                side,
+                spec.dt,
+                spec.t_c,
+                spec.neighbours,
+            )
+            .map_err(|e| e.to_string())?;
+            if !matches!(got.status, bridge::thk::CacheStatus::Hit) {
+                eprintln!("atp bridge: {got}");
+            }
+            if spec.taper == Taper::Abrupt {
+                Ok(got.kernel)
+            } else {
+                got.kernel.tapered(spec.taper).map_err(|e| e.to_string())
+            }
+        };
+        Ok((one(Side::Bottom)?, one(Side::Top)?))
+    }
+
+    fn build(&mut self) -> PResult<Vec<Outgoing>> {
+        let (Some(sc), Some(sm)) = (self.setup_c.as_ref(), self.setup_m.as_ref()) else {
+            return Ok(vec![]);
+        };
+        if sc.dim != 2 || sm.dim != 2 || sm.period.len() != 2 || sm.period[0] <= 0.0 {
+            return Err("the 2D bridge needs dim = 2 setups and an x-periodic strip".into());
+        }
+        let period = sm.period[0];
+        let particles = ParticleSet::new(2, sc.x.clone(), sc.support.clone()).map_err(berr)?;
+        let n_particles = particles.len();
+        let table = |x: &[f64]| shape_table_periodic_x(&particles, x, period, false).map_err(berr);
+        let atoms = table(&sm.x0)?;
+        let ghost_table = table(&sm.ghost_x0)?;
+        let bx: Vec<f64> = sm
+            .boundary
+            .iter()
+            .flat_map(|&b| [sm.x0[2 * b as usize], sm.x0[2 * b as usize + 1]])
+            .collect();
+        let boundary_table = table(&bx)?;
+        let (lo, hi) = sm
+            .x0
+            .chunks_exact(2)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
+                (l.min(x[1]), h.max(x[1]))
+            });
+        let projected: Vec<u32> = (0..n_particles)
+            .filter(|&i| {
+                let (y, s) = (sc.x[2 * i + 1], sc.support[2 * i + 1]);
+                y - s >= lo && y + s <= hi
+            })
+            .map(|i| i as u32)
+            .collect();
+        let projection =
+            Projection::new(atoms.clone(), &sm.mass, &projected, n_particles).map_err(berr)?;
+        let overlap = OverlapForce::new(atoms.clone()).map_err(berr)?;
+        let n_sub = sm.n_sub as usize;
+        let s = &self.scene;
+        let mut thermal = None;
+        let mut coarse_extra: Vec<u32> = vec![];
+        if s.thermal.enabled {
+            let t = &s.thermal;
+            let origin = [0.0, lo];
+            let lengths = [period, hi - lo];
+            let nodes = [
+                t.cells[0] * t.nodes_per_cell[0] + 1,
+                t.cells[1] * t.nodes_per_cell[1] + 1,
+            ];
+            let area = 3f64.sqrt() / 2.0 * s.lattice.a * s.lattice.a;
+            let grid = ThermalGrid::new(
+                ThermalGridParams {
+                    origin,
+                    lengths,
+                    nodes,
+                    rho_cp: HEAT_CAPACITY_PER_ATOM / area,
+                    kappa: t.kappa,
+                },
+                s.md.temperature,
+            )
+            .map_err(berr)?;
+            let h_r = s.row_spacing();
+            let cells = CellBinning {
+                origin: [0.0, lo - 0.5 * h_r],
+                lengths: [period, hi - lo + h_r],
+                cells: t.cells,
+            };
+            let bn: Vec<f64> = grid
+                .boundary_nodes()
+                .iter()
+                .flat_map(|&k| grid.node_position(k))
+                .collect();
+            let table = table(&bn)?;
+            coarse_extra.extend_from_slice(&table.index);
+            let x = sm
+                .x0
+                .chunks_exact(2)
+                .zip(sm.u0.chunks_exact(2))
+                .flat_map(|(x, u)| [(x[0] + u[0]).rem_euclid(period), x[1] + u[1]])
+                .collect();
+            thermal = Some(Thermal {
+                grid,
+                rescale: VelocityRescale {
+                    cells: cells.clone(),
+                    dim: 2,
+                },
+                cells,
+                table,
+                x,
+                v: sm.v0.clone(),
+            });
+        }
+        let mut coarse_set: Vec<u32> = atoms
+            .index
+            .iter()
+            .chain(&ghost_table.index)
+            .chain(&boundary_table.index)
+            .chain(&coarse_extra)
+            .copied()
+            .collect();
+        coarse_set.sort_unstable();
+        coarse_set.dedup();
+        let kernels = match self.kind {
+            Boundary2d::Thk => Some(Self::kernels(s)?),
+            Boundary2d::Fixed => None,
+        };
+        let n = 2 * s.lattice.atoms_per_row;
+        let u_b0: Vec<f64> = sm
+            .boundary
+            .iter()
+            .flat_map(|&b| [sm.u0[2 * b as usize], sm.u0[2 * b as usize + 1]])
+            .collect();
+        let near_field = match &kernels {
+            Some((kb, kt)) => {
+                let mut coeffs = vec![];
+                for k in [kb, kt] {
+                    let h = ThkHistory::new(&k.to_dense(), &vec![0.0; n]).map_err(berr)?;
+                    coeffs.extend_from_slice(&h.near_field(n_sub).coeffs);
+                }
+                schemas::NearField {
+                    form: schemas::KernelForm::Displacement,
+                    n_ghost: n as u32,
+                    n_boundary: n as u32,
+                    coeffs,
+                }
+            }
+            None => schemas::NearField {
+                form: schemas::KernelForm::Displacement,
+                n_ghost: 0,
+                n_boundary: 0,
+                coeffs: vec![],
+            },
+        };
+        let thermal_grid = match &thermal {
+            Some(t) => vec![
+                t.cells.origin[0],
+                t.cells.origin[1],
+                t.cells.lengths[0],
+                t.cells.lengths[1],
+                t.cells.cells[0] as f64,
+                t.cells.cells[1] as f64,
+            ],
+            None => vec![],
+        };
+        let setup = SetupBridge {
+            coarse_set: coarse_set.clone(),
+            projected_set: projected.clone(),
+            force_set: overlap.particles().to_vec(),
+            boundary: match self.kind {
+                Boundary2d::Thk => BoundaryKind::Thk,
+                Boundary2d::Fixed => BoundaryKind::Fixed,
+            },
+            near_field,
+            thermal_grid,
+        };
+        let nb = u_b0.len();
+        let mut c = Coupling2d {
+            n_particles,
+            coarse_set,
+            projected,
+            ghost_field: CoarseField::new(ghost_table, n_particles).map_err(berr)?,
+            boundary_field: CoarseField::new(boundary_table.clone(), n_particles)
+                .map_err(berr)?,
+            boundary_table,
+            projection,
+            overlap,
+            histories: vec![],
+            kernels,
+            thermal,
+            masses: sm.mass.clone(),
+            x0: sm.x0.clone(),
+            period,
+            n_sub,
+            md_dt: sm.dt,
+            dt: sc.dt,
+            steps: sc.steps,
+            d: vec![0.0; 2 * n_particles],
+            v: vec![0.0; 2 * n_particles],
+            a: vec![0.0; 2 * n_particles],
+            temperature: vec![0.0; n_particles],
+            u_b0,
+            boundary_coarse: vec![0.0; n_sub * nb],
+            scratch_r: vec![0.0; sm.x0.len()],
+        };
+        let (u0, v0, f0) = (sm.u0.clone(), sm.v0.clone(), sm.f0_interior.clone());
+        let corr = c.correction(&u0, &v0, &f0, false)?;
+        self.c = Some(c);
+        Ok(vec![
+            msg(
+                Topic::SetupBridge,
+                &self.run_id,
+                Role::Bridge,
+                0,
+                0.0,
+                &setup,
+            )?,
+            msg(Topic::Correction, &self.run_id, Role::Bridge, 0, 0.0, &corr)?,
+        ])
+    }
+}
+
+impl Coupling2d {
+    /// Projection of the atoms onto the projected set and the overlap force, the other particles'
+    /// coefficients predicted to the end of the step (`advance`) or as they are.
+    fn correction(
+        &mut self,
+        u: &[f64],
+        v: &[f64],
+        f: &[f64],
+        advance: bool,
+    ) -> PResult<Correction> {
+        let dt = self.dt;
+        let nd = 2 * self.n_particles;
+        let (d_pred, v_pred): (Vec<f64>, Vec<f64>) = if advance {
+            (0..nd)
+                .map(|i| {
+                    (
+                        self.d[i] + dt * self.v[i] + 0.5 * dt * dt * self.a[i],
+                        self.v[i] + dt * self.a[i],
+                    )
+                })
+                .unzip()
+        } else {
+            (self.d.clone(), self.v.clone())
+        };
+        let np = 2 * self.projected.len();
+        let mut wd = vec![0.0; np];
+        let mut wv = vec![0.0; np];
+        self.projection
+            .unprojected(&d_pred, &mut self.scratch_r)
+            .map_err(berr)?;
+        self.projection
+            .project(u, &self.scratch_r, &mut wd)
+            .map_err(berr)?;
+        self.projection
+            .unprojected(&v_pred, &mut self.scratch_r)
+            .map_err(berr)?;
+        self.projection
+            .project(v, &self.scratch_r, &mut wv)
+            .map_err(berr)?;
+        let mut force = vec![0.0; 2 * self.overlap.particles().len()];
+        self.overlap.apply(f, &mut force).map_err(berr)?;
+        Ok(Correction {
+            d: wd,
+            v: wv,
+            force,
+        })
+    }
+
+    /// The thermal grid over the particle step starting at t_n: boundary temperatures from the plate,
+    /// diffusion, cell energy targets, velocity factors from the atoms at t_n. Returns (λ, Q, grid cell
+    /// temperatures).
+    fn thermal_step(&mut self) -> PResult<(Vec<f64>, f64, Vec<f64>)> {
+        let Some(t) = self.thermal.as_mut() else {
+            return Ok((vec![], 0.0, vec![]));
+        };
+        let mut tb = vec![0.0; t.table.n_points()];
+        t.table
+            .interpolate(&self.temperature, 1, &mut tb)
+            .ok_or("thermal boundary table")?;
+        t.grid.set_boundary(&tb).map_err(berr)?;
+        let step = t.grid.step(self.dt).map_err(berr)?;
+        let targets = t.cells.targets(&t.grid, &step).map_err(berr)?;
+        let lambda = t
+            .rescale
+            .factors(&t.x, &self.masses, &t.v, &targets)
+            .map_err(berr)?;
+        let nc = t.cells.len();
+        let (mut sum, mut count) = (vec![0.0; nc], vec![0usize; nc]);
+        for (k, temp) in t.grid.temperature.iter().enumerate() {
+            if let Some(c) = t.cells.cell_of(t.grid.node_position(k)) {
+                sum[c] += temp;
+                count[c] += 1;
+            }
+        }
+        let cell_t = sum
+            .iter()
+            .zip(&count)
+            .map(|(s, &c)| if c > 0 { s / c as f64 } else { 0.0 })
+            .collect();
+        Ok((lambda, step.heat_in, cell_t))
+    }
+}
+
+impl Participant for Bridge2dProc {
+    fn role(&self) -> Role {
+        Role::Bridge
+    }
+    fn inputs(&self) -> Option<Vec<Topic>> {
+        Some(vec![
+            Topic::SetupContinuum,
+            Topic::SetupMd,
+            Topic::Coarse,
+            Topic::MdOut,
+        ])
+    }
+    fn outputs(&self) -> Vec<Topic> {
+        role_outputs(Role::Bridge)
+    }
+    fn start(&mut self) -> PResult<Vec<Outgoing>> {
+        Ok(vec![])
+    }
+    fn handle(&mut self, topic: Topic, bytes: &[u8]) -> PResult<Vec<Outgoing>> {
+        match topic {
+            Topic::SetupContinuum => {
+                let (_, s): (Envelope, SetupContinuum) = decode(topic, &self.run_id, bytes)?;
+                self.setup_c = Some(s);
+                self.build()
+            }
+            Topic::SetupMd => {
+                let (_, s): (Envelope, SetupMd) = decode(topic, &self.run_id, bytes)?;
+                self.setup_m = Some(s);
+                self.build()
+            }
+            Topic::Coarse => {
+                let (env, m): (Envelope, Coarse) = decode(topic, &self.run_id, bytes)?;
+                let c = self.c.as_mut().ok_or("coarse before both setups")?;
+                if env.step != self.next_coarse {
+                    return Err(format!(
+                        "coarse for step {} while at step {}",
+                        env.step, self.next_coarse
+                    )
+                    .into());
+                }
+                let n = c.coarse_set.len();
+                let thermal = c.thermal.is_some();
+                if m.d.len() != 2 * n
+                    || m.v.len() != 2 * n
+                    || m.a.len() != 2 * n
+                    || (thermal && m.temperature.len() != n)
+                {
+                    return Err(format!(
+                        "coarse: arrays must hold the {n} particles of the coarse set"
+                    )
+                    .into());
+                }
+                for (k, &i) in c.coarse_set.iter().enumerate() {
+                    let i = i as usize;
+                    for d in 0..2 {
+                        c.d[2 * i + d] = m.d[2 * k + d];
+                        c.v[2 * i + d] = m.v[2 * k + d];
+                        c.a[2 * i + d] = m.a[2 * k + d];
+                    }
+                    if thermal {
+                        c.temperature[i] = m.temperature[k];
+                    }
+                }
+                let nb = c.u_b0.len();
+                let n_sub = c.n_sub;
+                let mut ghost_coarse = vec![0.0; n_sub * nb];
+                c.ghost_field
+                    .trajectory_into(&c.d, &c.v, &c.a, c.md_dt, n_sub, &mut ghost_coarse)
+                    .map_err(berr)?;
+                c.boundary_field
+                    .trajectory_into(&c.d, &c.v, &c.a, c.md_dt, n_sub, &mut c.boundary_coarse)
+                    .map_err(berr)?;
+                let mut thk_history = vec![];
+                if let Some((kb, kt)) = &c.kernels {
+                    let half = nb / 2;
+                    if c.histories.is_empty() {
+                        // Fine-scale part of the boundary atoms at t_0.
+                        let mut ubar = vec![0.0; nb];
+                        c.boundary_table
+                            .interpolate(&c.d, 2, &mut ubar)
+                            .ok_or("boundary table")?;
+                        for (side, k) in [kb, kt].into_iter().enumerate() {
+                            let r = side * half..(side + 1) * half;
+                            let fine: Vec<f64> = c.u_b0[r.clone()]
+                                .iter()
+                                .zip(&ubar[r])
+                                .map(|(u, b)| u - b)
+                                .collect();
+                            c.histories
+                                .push(ThkHistory::new(&k.to_dense(), &fine).map_err(berr)?);
+                        }
+                    }
+                    thk_history = vec![0.0; n_sub * nb];
+                    for (side, h) in c.histories.iter().enumerate() {
+                        let terms = h.history_terms(n_sub);
+                        for s in 0..n_sub {
+                            thk_history[s * nb + side * half..s * nb + (side + 1) * half]
+                                .copy_from_slice(&terms[s * half..(s + 1) * half]);
+                        }
+                    }
+                }
+                let (lambda, heat_in, grid_cell_temperature) = c.thermal_step()?;
+                self.next_coarse += 1;
+                let body = MdBc {
+                    ghost_coarse,
+                    boundary_coarse: c.boundary_coarse.clone(),
+                    thk_history,
+                    lambda,
+                    heat_in,
+                    grid_cell_temperature,
+                };
+                Ok(vec![msg(
+                    Topic::MdBc,
+                    &self.run_id,
+                    Role::Bridge,
+                    env.step,
+                    env.time,
+                    &body,
+                )?])
+            }
+            Topic::MdOut => {
+                let (env, m): (Envelope, MdOut) = decode(topic, &self.run_id, bytes)?;
+                let c = self.c.as_mut().ok_or("md_out before both setups")?;
+                if env.step != self.next_out || self.next_out >= self.next_coarse {
+                    return Err(format!("md_out for step {} out of order", env.step).into());
+                }
+                let nb = c.u_b0.len();
+                let na = c.masses.len();
+                if m.u_boundary.len() != c.n_sub * nb
+                    || m.u.len() != 2 * na
+                    || m.v.len() != 2 * na
+                    || m.f_interior.len() != 2 * na
+                {
+                    return Err(
+                        "md_out: arrays do not match the atoms and boundary of setup/md".into(),
+                    );
+                }
+                if !c.histories.is_empty() {
+                    let half = nb / 2;
+                    let mut fine = vec![0.0; c.n_sub * half];
+                    for (side, h) in c.histories.iter_mut().enumerate() {
+                        for s in 0..c.n_sub {
+                            for k in 0..half {
+                                let j = s * nb + side * half + k;
+                                fine[s * half + k] = m.u_boundary[j] - c.boundary_coarse[j];
+                            }
+                        }
+                        h.push(&fine).map_err(berr)?;
+                    }
+                }
+                if let Some(t) = c.thermal.as_mut() {
+                    for (k, (x, u)) in c.x0.chunks_exact(2).zip(m.u.chunks_exact(2)).enumerate() {
+                        t.x[2 * k] = (x[0] + u[0]).rem_euclid(c.period);
+                        t.x[2 * k + 1] = x[1] + u[1];
+                    }
+                    t.v.copy_from_slice(&m.v);
+                }
+                let corr = c.correction(&m.u, &m.v, &m.f_interior, true)?;
+                self.next_out += 1;
+                if self.next_out >= c.steps {
+                    self.done = true;
+                }
+                let n = self.next_out;
+                Ok(vec![msg(
+                    Topic::Correction,
+                    &self.run_id,
+                    Role::Bridge,
+                    n,
+                    n as f64 * c.dt,
+                    &corr,
+                )?])
+            }
+            other => Err(format!("bridge does not take {other}").into()),
+        }
+    }
+    fn finished(&self) -> bool {
+        self.done
+    }
+    fn steps_done(&self) -> u64 {
+        self.next_out
+    }
+}
+
+/// The participant of `role` for a 2D scene.
+pub fn participant(
+    scene: &Lattice2dScene,
+    role: Role,
+    run_id: &str,
+) -> Result<Box<dyn Participant + Send>, SceneError> {
+    Ok(match role {
+        Role::Continuum => Box::new(Continuum2dProc::new(scene, run_id)?),
+        Role::Md => Box::new(Md2dProc::new(scene, run_id)?),
+        Role::Bridge => Box::new(Bridge2dProc::new(scene, run_id)?),
+        other => return Err(SceneError(format!("role `{other}` has no solver"))),
+    })
+}
