@@ -424,14 +424,22 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
     let s = write_summary(&out, a.reference.as_deref(), sc.time.steps)?;
     let m = &s["metrics"];
     let mut line = format!(
-        "atp run: {} steps in {:.2} s, bus {:.1} µs/round, reflected energy fraction {:.3e}",
+        "atp run: {} steps in {:.2} s, bus {:.1} µs/round",
         s["steps"],
         t0.elapsed().as_secs_f64(),
         s["bus_s_per_round"].as_f64().unwrap_or(f64::NAN) * 1e6,
-        m["reflected_energy_fraction"].as_f64().unwrap_or(f64::NAN)
     );
-    if let Some(e) = m.get("md_displacement_rel_l2").and_then(|v| v.as_f64()) {
-        line += &format!(", md displacement rel L2 {e:.3e}");
+    for (key, what) in [
+        ("reflected_energy_fraction", "reflected energy fraction"),
+        ("md_displacement_rel_l2", "md displacement rel L2"),
+        ("md_energy_left_fraction", "energy left in Ω_md"),
+        ("spurious_energy_fraction", "spurious energy fraction"),
+        ("ghost_force_rel_accel", "ghost-force rel accel"),
+        ("thermal_ledger_rel_error", "thermal ledger rel error"),
+    ] {
+        if let Some(e) = m.get(key).and_then(|v| v.as_f64()) {
+            line += &format!(", {what} {e:.3e}");
+        }
     }
     out!("{line}; wrote {}", out.join("summary.json").display());
     Ok(())

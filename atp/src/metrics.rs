@@ -2,7 +2,7 @@
 //! lock-step round, and the accuracy metrics.
 
 use bus::recorder::Recording;
-use schemas::{decode, Diag, Done, Envelope, MdOut, Role, SetupMd, Topic};
+use schemas::{decode, Diag, Done, Envelope, MdBc, MdOut, Role, SetupMd, Topic};
 use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
 
@@ -152,7 +152,9 @@ pub fn summary(
     let trace = md_trace(rec)?;
     let e0 = trace.setup.energy0.total();
     let coupled = rec.messages.iter().any(|m| m.topic == Topic::SetupBridge);
-    if let (true, Some(last)) = (coupled, trace.out.last()) {
+    if trace.setup.dim == 2 {
+        metrics2d_into(rec, &run, &trace, reference, coupled, &mut metrics)?;
+    } else if let (true, Some(last)) = (coupled, trace.out.last()) {
         metrics.insert(
             "reflected_energy_fraction".into(),
             json!(last.energy.total() / e0),
@@ -160,7 +162,7 @@ pub fn summary(
         metrics.insert("md_energy_initial".into(), json!(e0));
         metrics.insert("md_energy_final".into(), json!(last.energy.total()));
     }
-    if let Some(r) = reference {
+    if let (Some(r), 1) = (reference, trace.setup.dim) {
         let rt = md_trace(r)?;
         let (err, first, last) = displacement_rel_l2(&trace, &rt)?;
         metrics.insert("md_displacement_rel_l2".into(), json!(err));
@@ -176,4 +178,78 @@ pub fn summary(
         "bus_rounds_measured": bus_rounds.len(),
         "metrics": metrics,
     }))
+}
+
+/// The 2D metrics (README.md, "summary.json"): `spurious_energy_fraction` (with a reference),
+/// `md_energy_left_fraction`, `ghost_force_rel_accel` (scenes with an initial strain),
+/// `thermal_ledger_rel_error`, `cell_momentum_change_max`, `cell_temperature_rel_error` (thermal scenes).
+fn metrics2d_into(
+    rec: &Recording,
+    run: &str,
+    trace: &MdTrace,
+    reference: Option<&Recording>,
+    coupled: bool,
+    metrics: &mut Map<String, Value>,
+) -> Result<(), String> {
+    use crate::metrics2d as m2;
+    let text = rec.scene().ok_or("recording has no scene attachment")?;
+    let sc: crate::scene2d::Lattice2dScene =
+        crate::scene::load_typed(&text, "scene attachment", &[]).map_err(|e| e.0)?;
+    let hex = sc.hex();
+    let (kr, kt) = (hex.k_radial, hex.k_transverse);
+    let e0 = m2::linear_energy(
+        &trace.setup,
+        &trace.setup.u0,
+        &trace.setup.v0,
+        kr,
+        kt,
+    )?;
+    if let Some(last) = trace.out.last() {
+        if e0 > 0.0 {
+            let left = m2::linear_energy(&trace.setup, &last.u, &last.v, kr, kt)?;
+            metrics.insert("md_energy_left_fraction".into(), json!(left / e0));
+        }
+        metrics.insert("md_energy_initial_linear".into(), json!(e0));
+    }
+    if let Some(r) = reference {
+        let rt = md_trace(r)?;
+        let (f, n) = m2::spurious_energy_fraction(trace, &rt, kr, kt)?;
+        metrics.insert("spurious_energy_fraction".into(), json!(f));
+        metrics.insert("spurious_energy_step".into(), json!(n));
+    }
+    let eps = sc
+        .strain
+        .gradient
+        .iter()
+        .fold(0.0_f64, |m, e| m.max(e.abs()));
+    if eps > 0.0 {
+        // A single bond's force scale as an acceleration: k_r a |ε| / m.
+        let scale = kr * sc.lattice.a * eps / sc.lattice.mass;
+        metrics.insert(
+            "ghost_force_rel_accel".into(),
+            json!(m2::ghost_force_rel_accel(trace, scale)?),
+        );
+    }
+    if coupled && sc.thermal.enabled {
+        let mut bcs: BTreeMap<u64, MdBc> = BTreeMap::new();
+        for m in &rec.messages {
+            if m.topic == Topic::MdBc {
+                let (e, b): (Envelope, MdBc) =
+                    decode(m.topic, run, &m.bytes).map_err(|e| e.to_string())?;
+                bcs.insert(e.step, b);
+            }
+        }
+        let bcs: Vec<MdBc> = bcs.into_values().collect();
+        let l = m2::thermal_ledger(&bcs, &trace.out);
+        metrics.insert("thermal_ledger_rel_error".into(), json!(l.rel_error_max));
+        metrics.insert("cell_momentum_change_max".into(), json!(l.momentum_change_max));
+        metrics.insert("thermal_heat_in_total".into(), json!(l.heat_total));
+        metrics.insert("thermal_rescaled_total".into(), json!(l.rescaled_total));
+        let from = bcs.len() / 2;
+        metrics.insert(
+            "cell_temperature_rel_error".into(),
+            json!(m2::cell_temperature_rel_error(&bcs, &trace.out, from)?),
+        );
+    }
+    Ok(())
 }

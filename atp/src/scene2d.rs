@@ -112,7 +112,7 @@ pub struct MdKeys {
 #[serde(deny_unknown_fields, default)]
 pub struct ContinuumKeys {
     /// Particle spacing along x in lattice spacings, h_x = n·a (an integer: the plate's period holds
-    /// M/n particles; the force balance of a uniform strain is exact only for integer n). Default 2.
+    /// M/n particles; the force balance of a uniform strain is exact only for integer n). Default 4.
     pub atoms_per_spacing: usize,
     /// Plate extent below the bottom boundary row, length (the plate must cover the ghost rows and the
     /// supports around them). Default 80.
@@ -281,7 +281,7 @@ impl Default for MdKeys {
 impl Default for ContinuumKeys {
     fn default() -> Self {
         ContinuumKeys {
-            atoms_per_spacing: 2,
+            atoms_per_spacing: 4,
             below: 80.0,
             above: 80.0,
             support_factor: 2.0,
