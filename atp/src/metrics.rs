@@ -246,6 +246,31 @@ fn metrics2d_into(
         metrics.insert("thermal_heat_in_total".into(), json!(l.heat_total));
         metrics.insert("thermal_rescaled_total".into(), json!(l.rescaled_total));
         let from = bcs.len() / 2;
+        // Per-cell averages over the same window, for the reader: atoms (md_out(n−1), t_n) and grid
+        // (md_bc(n), t_n).
+        let nc = bcs.first().map_or(0, |b| b.grid_cell_temperature.len());
+        let (mut tm, mut tg, mut count) = (vec![0.0; nc], vec![0.0; nc], 0usize);
+        for n in from.max(1)..bcs.len().min(trace.out.len() + 1) {
+            let (o, b) = (&trace.out[n - 1], &bcs[n]);
+            if o.cell_temperature.len() != nc || b.grid_cell_temperature.len() != nc {
+                continue;
+            }
+            for c in 0..nc {
+                tm[c] += o.cell_temperature[c];
+                tg[c] += b.grid_cell_temperature[c];
+            }
+            count += 1;
+        }
+        let k = count.max(1) as f64;
+        metrics.insert(
+            "cell_temperature_md_mean".into(),
+            json!(tm.iter().map(|t| t / k).collect::<Vec<f64>>()),
+        );
+        metrics.insert(
+            "cell_temperature_grid_mean".into(),
+            json!(tg.iter().map(|t| t / k).collect::<Vec<f64>>()),
+        );
+        metrics.insert("cell_temperature_window_steps".into(), json!([from.max(1), from.max(1) + count]));
         metrics.insert(
             "cell_temperature_rel_error".into(),
             json!(m2::cell_temperature_rel_error(&bcs, &trace.out, from)?),

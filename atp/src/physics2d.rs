@@ -139,7 +139,6 @@ pub struct Continuum2dProc {
     done: bool,
     thermal: bool,
     threads: usize,
-    held: Vec<usize>,
 }
 
 /// The Cauchy–Born material of the scene's lattice and potential.
@@ -191,7 +190,6 @@ impl Continuum2dProc {
         let nx = g.counts[0];
         let bottom: Vec<usize> = (0..nx).collect();
         let top: Vec<usize> = (np - nx..np).collect();
-        let mut held = Vec::new();
         if s.thermal.enabled {
             model
                 .set_conduction(s.thermal.kappa, HEAT_CAPACITY_PER_ATOM / s.lattice.mass)
@@ -199,7 +197,6 @@ impl Continuum2dProc {
             model
                 .hold_temperature(&bottom, s.thermal.hot_temperature)
                 .map_err(|e| scene_err("thermal.hot_temperature", e))?;
-            held = bottom.clone();
         }
         let constraints: Vec<Constraint> = if c.edges == "held" {
             bottom
@@ -247,7 +244,6 @@ impl Continuum2dProc {
             done: false,
             thermal: s.thermal.enabled,
             threads: s.threads,
-            held,
         })
     }
 
@@ -339,9 +335,15 @@ impl Continuum2dProc {
         )?;
         advance(&mut self.state, dt);
         if self.thermal {
+            // Explicit conduction, sub-cycled below its stable step.
             let model = &mut self.model;
-            continuum::with_threads(self.threads, || model.conduct(dt)).map_err(berr)?;
-            debug_assert!(!self.held.is_empty());
+            let sub = (dt / (0.9 * model.conduction_dt())).ceil().max(1.0) as usize;
+            continuum::with_threads(self.threads, || {
+                for _ in 0..sub {
+                    model.conduct(dt / sub as f64);
+                }
+            })
+            .map_err(berr)?;
         }
         self.next += 1;
         Ok(vec![out])
@@ -1317,7 +1319,11 @@ impl Coupling2d {
             .map_err(berr)?;
         let nc = t.cells.len();
         let (mut sum, mut count) = (vec![0.0; nc], vec![0usize; nc]);
+        let boundary = t.grid.boundary_nodes();
         for (k, temp) in t.grid.temperature.iter().enumerate() {
+            if boundary.binary_search(&k).is_ok() {
+                continue; // Dirichlet nodes carry the plate's temperature, not the grid's solution
+            }
             if let Some(c) = t.cells.cell_of(t.grid.node_position(k)) {
                 sum[c] += temp;
                 count[c] += 1;
