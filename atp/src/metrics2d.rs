@@ -10,9 +10,6 @@
 //! - [`cell_temperature_rel_error`]: time-averaged MD cell temperatures against the thermal grid's;
 //! - [`ghost_force_rel_accel`]: the largest atomic acceleration after the first step over a force scale.
 
-// Wired into `summary` by the lead; until then only the tests use these.
-#![allow(dead_code)]
-
 use crate::metrics::MdTrace;
 use schemas::{MdBc, MdOut, SetupMd};
 use std::collections::{BTreeMap, HashMap};
@@ -24,7 +21,7 @@ pub struct Bond {
     pub i: usize,
     /// Second atom.
     pub j: usize,
-    /// Unit vector from atom i to atom j (minimum image along periodic directions) [dimensionless].
+    /// Unit vector from atom i to atom j (minimum image along periodic directions) (dimensionless).
     pub e: [f64; 2],
 }
 
@@ -150,11 +147,11 @@ pub fn hex_bonds(setup: &SetupMd) -> Result<Vec<Bond>, String> {
     Ok(bonds)
 }
 
-/// Linearised nearest-neighbour energy of a 2D hexagonal-lattice field [energy]:
+/// Linearised nearest-neighbour energy of a 2D hexagonal-lattice field (energy):
 /// ½ Σ_α m_α |dv_α|² + Σ_bonds ½ [k_r ((Δu)·ê)² + k_t ((Δu)·t̂)²], Δu = du_j − du_i, ê the unit bond vector
-/// of [`hex_bonds`] (minimum image along periodic directions), t̂ ⊥ ê. `du` [length] and `dv`
-/// [length/time] are flat `[atom][x, y]` in the order of `setup.atom_id`; masses from `setup.mass`;
-/// `k_r`, `k_t` the radial and tangential bond stiffnesses [energy/length²] (for a central pair potential
+/// of [`hex_bonds`] (minimum image along periodic directions), t̂ ⊥ ê. `du` (length) and `dv`
+/// (length/time) are flat `[atom][x, y]` in the order of `setup.atom_id`; masses from `setup.mass`;
+/// `k_r`, `k_t` the radial and tangential bond stiffnesses (energy/length²) (for a central pair potential
 /// k_r = φ''(a), k_t = φ'(a)/a, which is 0 at the equilibrium spacing). Errors: those of [`hex_bonds`],
 /// `du`/`dv` of the wrong length.
 pub fn linear_energy(
@@ -205,7 +202,7 @@ fn linear_energy_on(
 /// Spurious (reflected) energy of a coupled 2D run: at the last `md_out` step n of `run`, the atoms of
 /// `run` are matched to the `reference` (full-MD) atoms by `atom_id`, and E_lin(u − u_ref, v − v_ref) is
 /// divided by E_lin(u0, v0) of `run.setup` ([`linear_energy`] on the run's lattice, stiffnesses `k_r`,
-/// `k_t` [energy/length²]). Returns (fraction [dimensionless], n). Errors: `run` has no `md_out`, the
+/// `k_t` (energy/length²)). Returns (fraction (dimensionless), n). Errors: `run` has no `md_out`, the
 /// reference lacks step n, an atom id of `run` missing from the reference (the first one is named), a
 /// dimension mismatch, E0 = 0.
 pub fn spurious_energy_fraction(
@@ -287,14 +284,14 @@ pub fn spurious_energy_fraction(
 /// Energy ledger of the thermal coupling over a run (see [`thermal_ledger`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ThermalLedger {
-    /// max over steps of |realised − heat| / |heat| [dimensionless]; 0 for steps where both are 0,
+    /// max over steps of |realised − heat| / |heat| (dimensionless); 0 for steps where both are 0,
     /// infinity where heat = 0 but realised ≠ 0 (NaN propagates).
     pub rel_error_max: f64,
-    /// max over steps of `md_out(n).rescale_momentum_change` [dimensionless].
+    /// max over steps of `md_out(n).rescale_momentum_change` (dimensionless).
     pub momentum_change_max: f64,
-    /// Σ_n `md_bc(n).heat_in`, the heat the bridge asked the atoms to take [energy].
+    /// Σ_n `md_bc(n).heat_in`, the heat the bridge asked the atoms to take (energy).
     pub heat_total: f64,
-    /// Σ_n `md_out(n).rescale_kinetic`, the kinetic energy the rescale realised [energy].
+    /// Σ_n `md_out(n).rescale_kinetic`, the kinetic energy the rescale realised (energy).
     pub rescaled_total: f64,
     /// Steps with `heat_in` ≠ 0.
     pub steps_with_heat: usize,
@@ -310,7 +307,7 @@ fn max_nan(acc: f64, x: f64) -> f64 {
 }
 
 /// Thermal ledger: for particle step n, `md_bc(n).heat_in` is the heat the bridge asked for (the λ_c it
-/// sent) and `md_out(n).rescale_kinetic` the kinetic energy the MD realised with them [energy]. `bcs[n]`
+/// sent) and `md_out(n).rescale_kinetic` the kinetic energy the MD realised with them (energy). `bcs[n]`
 /// = md_bc(n), `outs[n]` = md_out(n); steps beyond the shorter slice are ignored.
 pub fn thermal_ledger(bcs: &[MdBc], outs: &[MdOut]) -> ThermalLedger {
     let mut l = ThermalLedger {
@@ -343,7 +340,7 @@ pub fn thermal_ledger(bcs: &[MdBc], outs: &[MdOut]) -> ThermalLedger {
 /// Time-averaged cell temperatures of the atoms against the thermal grid's: over particle steps n with
 /// n ≥ max(`from_step`, 1) for which both md_bc(n) and md_out(n−1) exist, averages per cell
 /// `md_out(n−1).cell_temperature` (the atoms at t_n) and `md_bc(n).grid_cell_temperature` (the grid at t_n)
-/// [temperature], and returns max over cells |⟨T_md⟩ − ⟨T_grid⟩| / ⟨T_grid⟩ [dimensionless].
+/// (temperature), and returns max over cells |⟨T_md⟩ − ⟨T_grid⟩| / ⟨T_grid⟩ (dimensionless).
 /// `bcs[n]` = md_bc(n), `outs[n]` = md_out(n). Errors: no such steps, no cells, a step whose cell
 /// count differs from the first's (naming the step).
 pub fn cell_temperature_rel_error(
@@ -390,7 +387,7 @@ pub fn cell_temperature_rel_error(
 }
 
 /// Ghost-force figure: `md_out(0).accel_max` (the largest |a| over the real atoms after the first particle
-/// step [length/time²]) over `scale` [length/time²], the acceleration a bond's force scale gives an atom
+/// step (length/time²)) over `scale` (length/time²), the acceleration a bond's force scale gives an atom
 /// (chosen by the caller, e.g. k_r·a/m). Errors: no `md_out`, `scale` not positive and finite.
 pub fn ghost_force_rel_accel(trace: &MdTrace, scale: f64) -> Result<f64, String> {
     if !(scale.is_finite() && scale > 0.0) {
@@ -686,8 +683,6 @@ mod tests {
         // A run atom the reference lacks is named.
         short.out = reference.out.clone();
         short.setup.atom_id[20] = 7;
-        let missing = short.setup.atom_id.len() - 20;
-        let _ = missing;
         let e = spurious_energy_fraction(&run, &short, 3.0, 0.7).expect_err("missing");
         assert_eq!(e, "reference has no atom 120");
         // E0 = 0 is refused.
@@ -729,7 +724,7 @@ mod tests {
         assert_eq!(l.steps_with_heat, 3);
         outs[3].rescale_kinetic = 1e-3; // realised with no heat asked
         assert_eq!(thermal_ledger(&bcs, &outs).rel_error_max, f64::INFINITY);
-        outs[3].rescale_kinetic = f64::NAN;
+        outs[2].rescale_kinetic = f64::NAN; // a NaN is not lost in the max
         assert!(thermal_ledger(&bcs, &outs).rel_error_max.is_nan());
     }
 

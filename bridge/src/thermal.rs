@@ -2,40 +2,40 @@
 //! grid over Ω_md with the continuum temperature on Γ_md, and velocity rescaling per cell so that the kinetic
 //! energy added over a particle step equals the heat that crossed Γ_md in it, each cell's momentum unchanged.
 //!
-//! Units: the scene's. In 2D every extensive quantity is per unit thickness (ρc_p [energy/(length²·T)],
-//! κ [energy/(time·T)], Q [energy]); in 1D the cross-section `lengths[1]` [length] multiplies volumes and
+//! Units: the scene's. In 2D every extensive quantity is per unit thickness (ρc_p (energy/(length²·T)),
+//! κ (energy/(time·T)), Q (energy)); in 1D the cross-section `lengths[1]` (length) multiplies volumes and
 //! faces. Boltzmann constant [`KB_LJ`] = 1 (lj), [`KB_METAL`] = 8.617333262e-5 eV/K (metal).
 
 use crate::BridgeError;
 
-/// k_B in lj units [energy/temperature].
+/// k_B in lj units (energy/temperature).
 pub const KB_LJ: f64 = 1.0;
-/// k_B in metal units [eV/K].
+/// k_B in metal units (eV/K).
 pub const KB_METAL: f64 = 8.617_333_262e-5;
 
 /// Uniform grid over the rectangle Ω_md (node-centred, boundary nodes on Γ_md).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ThermalGridParams {
-    /// Lower-left corner of Ω_md [length].
+    /// Lower-left corner of Ω_md (length).
     pub origin: [f64; 2],
-    /// Extent of Ω_md [length]; in 1D `lengths[1]` is the cross-section.
+    /// Extent of Ω_md (length); in 1D `lengths[1]` is the cross-section.
     pub lengths: [f64; 2],
     /// Nodes per direction including the boundary nodes (≥ 3; `nodes[1] == 1` makes the grid 1D).
     pub nodes: [usize; 2],
-    /// Volumetric heat capacity ρc_p [energy/(length^dim · temperature)].
+    /// Volumetric heat capacity ρc_p (energy/(length^dim · temperature)).
     pub rho_cp: f64,
-    /// Conductivity κ [energy/(time · length^(dim−2) · temperature)].
+    /// Conductivity κ (energy/(time · length^(dim−2) · temperature)).
     pub kappa: f64,
 }
 
 /// Result of one particle step of the grid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ThermalStep {
-    /// Heat that crossed Γ_md into the interior, Q = Σ_substeps Σ_boundary faces κ A/h (T_b − T_i) δt_s [energy].
+    /// Heat that crossed Γ_md into the interior, Q = Σ_substeps Σ_boundary faces κ A/h (T_b − T_i) δt_s (energy).
     pub heat_in: f64,
     /// Sub-steps taken.
     pub substeps: usize,
-    /// Energy change of each node's control volume over the step (0 on boundary nodes) [energy].
+    /// Energy change of each node's control volume over the step (0 on boundary nodes) (energy).
     pub node_energy_change: Vec<f64>,
 }
 
@@ -45,7 +45,7 @@ pub struct ThermalGrid {
     p: ThermalGridParams,
     h: [f64; 2],
     dim: usize,
-    /// Temperature per node, row-major (x fastest) [temperature].
+    /// Temperature per node, row-major (x fastest) (temperature).
     pub temperature: Vec<f64>,
     boundary: Vec<usize>,
     flux: Vec<f64>,
@@ -103,7 +103,7 @@ impl ThermalGrid {
         self.dim
     }
 
-    /// Node spacing [length] (h_y = cross-section in 1D).
+    /// Node spacing (length; h_y = the cross-section in 1D).
     pub fn spacing(&self) -> [f64; 2] {
         self.h
     }
@@ -113,7 +113,7 @@ impl ThermalGrid {
         &self.boundary
     }
 
-    /// Position of node k [length].
+    /// Position of node k (length).
     pub fn node_position(&self, k: usize) -> [f64; 2] {
         let (i, j) = (k % self.p.nodes[0], k / self.p.nodes[0]);
         [
@@ -127,7 +127,7 @@ impl ThermalGrid {
         ]
     }
 
-    /// Control volume of an interior node V = h_x h_y [length^dim] (h_x × cross-section in 1D).
+    /// Control volume of an interior node V = h_x h_y (length^dim; h_x × the cross-section in 1D).
     pub fn cell_volume(&self) -> f64 {
         self.h[0] * self.h[1]
     }
@@ -147,7 +147,7 @@ impl ThermalGrid {
         Ok(())
     }
 
-    /// Stability limit of the explicit (FTCS) scheme: δt_s ≤ ρc_p / (2κ Σ_d 1/h_d²) [time].
+    /// Stability limit of the explicit (FTCS) scheme: δt_s ≤ ρc_p / (2κ Σ_d 1/h_d²) (time).
     pub fn stable_substep(&self) -> f64 {
         let s: f64 = (0..self.dim).map(|d| 1.0 / (self.h[d] * self.h[d])).sum();
         self.p.rho_cp / (2.0 * self.p.kappa * s)
@@ -215,7 +215,7 @@ impl ThermalGrid {
         })
     }
 
-    /// Thermal energy of the interior, Σ_p ρc_p V T_p [energy] (relative to T = 0).
+    /// Thermal energy of the interior, Σ_p ρc_p V T_p (energy, relative to T = 0).
     pub fn interior_energy(&self) -> f64 {
         let cap = self.p.rho_cp * self.cell_volume();
         let b = &self.boundary;
@@ -235,9 +235,9 @@ impl ThermalGrid {
 /// Uniform binning of Ω_md into rescaling cells (x fastest).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CellBinning {
-    /// Lower-left corner [length].
+    /// Lower-left corner (length).
     pub origin: [f64; 2],
-    /// Extent [length].
+    /// Extent (length).
     pub lengths: [f64; 2],
     /// Cells per direction (`cells[1] == 1` in 1D).
     pub cells: [usize; 2],
@@ -273,7 +273,7 @@ impl CellBinning {
 
     /// Target ΔK_c per cell from a grid step: the energy change of the grid nodes in each cell, then the
     /// round-off residual r = Q − Σ_c ΔE_c spread ∝ |ΔE_c| so that Σ_c ΔK_c = Q (seed Eq. 6) to the last
-    /// bits [energy].
+    /// bits (energy).
     pub fn targets(&self, grid: &ThermalGrid, step: &ThermalStep) -> Result<Vec<f64>, BridgeError> {
         let mut dk = vec![0.0; self.len()];
         for (k, de) in step.node_energy_change.iter().enumerate() {
@@ -303,11 +303,11 @@ impl CellBinning {
 /// Per-cell outcome of a rescale.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RescaleReport {
-    /// λ_c per cell (1 where skipped) [dimensionless].
+    /// λ_c per cell (1 where skipped) (dimensionless).
     pub lambda: Vec<f64>,
-    /// Kinetic energy change realised per cell, ½Σm|v'|² − ½Σm|v|² [energy].
+    /// Kinetic energy change realised per cell, ½Σm|v'|² − ½Σm|v|² (energy).
     pub realised: Vec<f64>,
-    /// Largest |Δp_c| over cells divided by the scale Σ_α m_α |v_α| of that cell [dimensionless].
+    /// Largest |Δp_c| over cells divided by the scale Σ_α m_α |v_α| of that cell (dimensionless).
     pub momentum_change_max: f64,
 }
 
@@ -360,8 +360,8 @@ impl VelocityRescale {
         Ok(n)
     }
 
-    /// Per cell: atoms, mass [mass], momentum (dim values) [mass·length/time], peculiar kinetic energy
-    /// K_c = ½ Σ m |v − v_cm|² [energy]; summed in atom order.
+    /// Per cell: atoms, mass (mass), momentum (dim values; mass·length/time), peculiar kinetic energy
+    /// K_c = ½ Σ m |v − v_cm|² (energy); summed in atom order.
     fn cell_sums(
         &self,
         cell: &[usize],
@@ -390,7 +390,7 @@ impl VelocityRescale {
     }
 
     /// Cell temperatures from the peculiar kinetic energy, T_c = 2K_c / (dim (n_c − 1) k_B) (the centre-of-mass
-    /// motion removes dim degrees of freedom) [temperature]; `None` for cells with fewer than 2 atoms.
+    /// motion removes dim degrees of freedom) (temperature); `None` for cells with fewer than 2 atoms.
     pub fn temperatures(
         &self,
         positions: &[f64],
@@ -514,8 +514,8 @@ impl VelocityRescale {
         }
     }
 
-    /// The velocity scale factors λ_c [dimensionless, one per cell] that [`VelocityRescale::apply`] would use
-    /// for these `targets` (ΔK_c per cell [energy]): λ_c = √(1 + ΔK_c / K_c) about each cell's centre-of-mass
+    /// The velocity scale factors λ_c (dimensionless, one per cell) that [`VelocityRescale::apply`] would use
+    /// for these `targets` (ΔK_c per cell, energy): λ_c = √(1 + ΔK_c / K_c) about each cell's centre-of-mass
     /// velocity, 1 where ΔK_c = 0. Same errors as `apply`; nothing is mutated. The bridge's half of the
     /// split rescale (it sends these in `md_bc.lambda`; the MD applies them with
     /// [`VelocityRescale::apply_factors`]).
@@ -532,7 +532,7 @@ impl VelocityRescale {
 
     /// Applies given scale factors: v ← v_cm + λ_c (v − v_cm) per cell (`lambda` one per cell,
     /// dimensionless), v_cm the cell's centre-of-mass velocity computed from `velocities`; cells with
-    /// λ_c = 1 are left untouched bit for bit. Returns the realised ΔK per cell [energy] and the
+    /// λ_c = 1 are left untouched bit for bit. Returns the realised ΔK per cell (energy) and the
     /// momentum-change figure of [`RescaleReport`] (`lambda` copied into the report). The MD's half of the
     /// split rescale.
     ///
@@ -569,7 +569,7 @@ impl VelocityRescale {
     }
 
     /// Rescales peculiar velocities: v ← v_cm + λ_c (v − v_cm), λ_c = √(1 + ΔK_c / K_c), so the cell's kinetic
-    /// energy changes by ΔK_c (`targets`, one per cell [energy]) and its momentum does not change.
+    /// energy changes by ΔK_c (`targets`, one per cell, energy) and its momentum does not change.
     /// Equivalent to [`VelocityRescale::factors`] then [`VelocityRescale::apply_factors`] (same bytes), with
     /// the cell sums computed once.
     ///
@@ -596,11 +596,11 @@ struct CellState {
     cell: Vec<usize>,
     /// Atoms per cell.
     count: Vec<usize>,
-    /// Mass per cell [mass].
+    /// Mass per cell (mass).
     mass: Vec<f64>,
-    /// Momentum per cell, `[cell][dim]` [mass·length/time].
+    /// Momentum per cell, `[cell][dim]` (mass·length/time).
     p: Vec<f64>,
-    /// Peculiar kinetic energy per cell [energy].
+    /// Peculiar kinetic energy per cell (energy).
     k: Vec<f64>,
 }
 
