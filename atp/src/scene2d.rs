@@ -656,6 +656,8 @@ impl Lattice2dScene {
                 "key `strain.gradient` = {g:?}: ∂u/∂x (entries 0 and 2) must be 0: the strip is periodic along x"
             )));
         }
+        // The plate must cover Ω_md and its ghost rows (one line naming the key otherwise).
+        crate::physics2d::Geometry::new(self)?;
         let t = &self.thermal;
         if t.enabled {
             if self.mode == Mode::Fullmd {

@@ -1,0 +1,253 @@
+//! Issue 5 through the three processes: the 2D hexagonal-lattice scenes (`scenes/lattice2d*.toml`).
+//!
+//! * Strip: the full static-split kernels (all offsets, t_c = T) leave spurious energy ≤ 1e-3 against the
+//!   all-atom reference; ghosts that carry only the coarse field (`boundary.type = "fixed"`) ≥ 0.5; the
+//!   default truncation (J = 8, t_c ≈ 40/ω) in between. Over Zenoh processes, with `atp replay` of every
+//!   role `identical`.
+//! * Ghost-force test: a uniform static strain through the plate leaves the atoms at rest after one
+//!   particle step (≤ 1e-8 of a bond's force scale); a plate whose kernels are not cardinal B-splines
+//!   (support 2.5 h) does not, so the test can fail.
+//! * Thermal ledger: per particle step the kinetic energy the velocity factors put in equals the heat that
+//!   crossed Γ_md to 1e-12; every cell's momentum unchanged to 1e-12.
+//! * 1 vs 2 threads: identical bytes. Bad input: one line each; a corrupt or foreign kernel cache file is
+//!   recomputed, never used, and gives the same bytes.
+
+use atp_tests::{atp, data_bodies, metric, run_ok, scene, TempDir};
+use std::path::Path;
+
+fn cache_set(dir: &Path) -> String {
+    format!("boundary.cache_dir=\"{}\"", dir.join("kernels").display())
+}
+
+fn run(scene_name: &str, out: &Path, sets: &[String], memory: bool) -> serde_json::Value {
+    let mut extra: Vec<&str> = vec![];
+    for s in sets {
+        extra.push("--set");
+        extra.push(s);
+    }
+    if memory {
+        extra.push("--memory");
+    }
+    run_ok(&scene(scene_name), out, &extra)
+}
+
+fn replay_identical(recording: &Path) {
+    for role in ["continuum", "md", "bridge"] {
+        let o = atp([
+            "replay".as_ref(),
+            recording.as_os_str(),
+            "--role".as_ref(),
+            role.as_ref(),
+        ]);
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success() && out.starts_with("identical (") && !out.contains("(0 messages"),
+            "replay --role {role}: {out}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
+
+#[test]
+fn strip_full_kernels_absorb_fixed_reflect_and_replay_is_identical() {
+    let dir = TempDir::new("lattice2d-strip");
+    let cache = cache_set(dir.path());
+    let reference = dir.join("ref");
+    run("lattice2d-fullmd.toml", &reference, &[], true);
+    let r = format!("{}", reference.display());
+    let with_ref = |out: &Path, sets: &[&str], memory: bool| {
+        let mut extra: Vec<&str> = vec!["--reference", &r];
+        let owned: Vec<String> = sets.iter().map(|s| s.to_string()).chain([cache.clone()]).collect();
+        for s in &owned {
+            extra.push("--set");
+            extra.push(s);
+        }
+        if memory {
+            extra.push("--memory");
+        }
+        run_ok(&scene("lattice2d.toml"), out, &extra)
+    };
+    // Full kernels over Zenoh processes (the default transport).
+    let full = dir.join("full");
+    let s = with_ref(
+        &full,
+        &["boundary.neighbours=\"all\"", "boundary.t_c=16.0"],
+        false,
+    );
+    let e_full = metric(&s, "spurious_energy_fraction");
+    println!("full kernels (all offsets, t_c = T): spurious energy fraction {e_full:.3e}");
+    assert!(e_full <= 1e-3, "{e_full}");
+    replay_identical(&full.join("run.mcap"));
+    // Ghosts at the coarse field only reflect the fine waves.
+    let s = with_ref(&dir.join("fixed"), &["boundary.type=\"fixed\""], true);
+    let e_fixed = metric(&s, "spurious_energy_fraction");
+    println!("fixed (coarse-field) ghosts: {e_fixed:.3e}");
+    assert!(e_fixed >= 0.5, "{e_fixed}");
+    // The scene's default truncation: in between.
+    let s = with_ref(&dir.join("default"), &[], true);
+    let e_def = metric(&s, "spurious_energy_fraction");
+    println!("J = 8, t_c = 5.3: {e_def:.3e}");
+    assert!(e_def > e_full && e_def <= 2e-2, "{e_def}");
+}
+
+#[test]
+fn uniform_strain_through_the_plate_leaves_the_atoms_at_rest() {
+    let dir = TempDir::new("lattice2d-ghost-force");
+    let base = [
+        "strain.gradient=[0.0, 1e-3, 0.0, -5e-4]".to_string(),
+        "packet.amplitude=0.0".into(),
+        "time.steps=1".into(),
+        cache_set(dir.path()),
+    ];
+    let s = run("lattice2d.toml", &dir.join("exact"), &base, false);
+    let g = metric(&s, "ghost_force_rel_accel");
+    println!("ghost-force test: max |a| after one particle step / (k_r a |ε| / m) = {g:.3e}");
+    assert!(g <= 1e-8, "{g}");
+    // Control: supports of 2.5 spacings are not cardinal B-splines; the Gauss cells are no longer exact
+    // and the plate itself is out of balance at Γ_md.
+    let mut sets = base.to_vec();
+    sets.push("continuum.support_factor=2.5".into());
+    let s = run("lattice2d.toml", &dir.join("control"), &sets, true);
+    let c = metric(&s, "ghost_force_rel_accel");
+    println!("control (support 2.5 h): {c:.3e}");
+    assert!(c > 1e-6, "{c}");
+}
+
+#[test]
+fn thermal_ledger_and_cell_momentum() {
+    let dir = TempDir::new("lattice2d-thermal");
+    let s = run(
+        "lattice2d-thermal.toml",
+        &dir.join("t"),
+        &[cache_set(dir.path())],
+        true,
+    );
+    let ledger = metric(&s, "thermal_ledger_rel_error");
+    let mom = metric(&s, "cell_momentum_change_max");
+    let heat = metric(&s, "thermal_heat_in_total");
+    println!(
+        "thermal: ledger {ledger:.3e}, cell momentum {mom:.3e}, heat in {heat:.4}, cell temperature rel error {:.3e}",
+        metric(&s, "cell_temperature_rel_error")
+    );
+    assert!(heat > 0.0);
+    assert!(ledger <= 1e-12, "{ledger}");
+    assert!(mom <= 1e-12, "{mom}");
+}
+
+#[test]
+fn one_and_two_threads_give_identical_bytes() {
+    let dir = TempDir::new("lattice2d-threads");
+    let cache = cache_set(dir.path());
+    let mut bodies = vec![];
+    for t in [1, 2] {
+        let out = dir.join(&format!("t{t}"));
+        run(
+            "lattice2d.toml",
+            &out,
+            &[format!("threads={t}"), "time.steps=30".into(), cache.clone()],
+            true,
+        );
+        bodies.push(data_bodies(&out.join("run.mcap")));
+    }
+    assert!(!bodies[0].is_empty());
+    assert!(bodies[0] == bodies[1], "1 and 2 threads differ");
+}
+
+fn fails_with(scene_name: &str, sets: &[&str], want: &str) {
+    let dir = TempDir::new("lattice2d-bad");
+    let mut args: Vec<String> = vec![
+        "run".into(),
+        scene(scene_name).display().to_string(),
+        "--out".into(),
+        dir.join("o").display().to_string(),
+        "--memory".into(),
+    ];
+    for s in sets {
+        args.push("--set".into());
+        args.push(s.to_string());
+    }
+    let o = atp(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{sets:?}: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "{sets:?}: {err}");
+    assert!(err.contains(want), "{sets:?}: {err}");
+    assert!(!dir.join("o").join("run.mcap").exists(), "{sets:?} wrote a recording");
+}
+
+#[test]
+fn bad_input_is_one_line_and_writes_nothing() {
+    fails_with("lattice2d.toml", &["continuum.below=5.0"], "not covered by particles");
+    fails_with(
+        "lattice2d-thermal.toml",
+        &["thermal.cells=[32, 24]"],
+        "the lattice allows at most",
+    );
+    fails_with(
+        "lattice2d-thermal.toml",
+        &["thermal.nodes_per_cell=[16, 16]"],
+        "finer than the lattice spacing",
+    );
+    fails_with("lattice2d.toml", &["potential.cutoff=2.5"], "key `potential.cutoff`");
+    fails_with(
+        "lattice2d.toml",
+        &["strain.gradient=[1e-3, 0.0, 0.0, 0.0]"],
+        "periodic along x",
+    );
+    fails_with("lattice2d.toml", &["md.colour=1"], "unknown field `colour`");
+}
+
+#[test]
+fn corrupt_or_foreign_kernel_cache_is_recomputed_not_trusted() {
+    let dir = TempDir::new("lattice2d-cache");
+    let cache = cache_set(dir.path());
+    let sets = ["time.steps=20".to_string(), cache];
+    let run_once = |name: &str| {
+        let out = dir.join(name);
+        let mut args: Vec<String> = vec![
+            "run".into(),
+            scene("lattice2d.toml").display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+            "--memory".into(),
+        ];
+        for s in &sets {
+            args.push("--set".into());
+            args.push(s.clone());
+        }
+        let o = atp(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+            data_bodies(&out.join("run.mcap")),
+        )
+    };
+    let (_, fresh) = run_once("a");
+    let kdir = dir.join("kernels");
+    let mut files: Vec<_> = std::fs::read_dir(&kdir)
+        .expect("cache dir")
+        .map(|e| e.expect("entry").path())
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 2, "{files:?}");
+    // Flip one byte in the middle of the first file.
+    let mut bytes = std::fs::read(&files[0]).expect("read");
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    std::fs::write(&files[0], &bytes).expect("write");
+    let (err, again) = run_once("b");
+    println!("corrupt: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains("kernel cache")).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(again == fresh, "a recomputed kernel must give the same bytes");
+    // A file from the other side (another kernel) under this name.
+    let other = std::fs::read(&files[1]).expect("read");
+    std::fs::write(&files[0], &other).expect("write");
+    let (err, again) = run_once("c");
+    println!("foreign: {err}");
+    assert_eq!(err.lines().filter(|l| l.contains("kernel cache")).count(), 1, "{err}");
+    assert!(again == fresh);
+    // Now the cache is whole again: a hit, nothing reported.
+    let (err, again) = run_once("d");
+    assert!(!err.contains("kernel cache"), "{err}");
+    assert!(again == fresh);
+}
