@@ -1,5 +1,6 @@
 //! `atp`: the one binary. See README.md for the commands.
 
+mod bench2d;
 mod continuum_run;
 mod kernel;
 mod md_run;
@@ -37,7 +38,8 @@ const USAGE: &str = "usage:
   atp bench continuum [PARTICLES] [JITTER]
   atp bench bus [SCENE]
   atp md-run SCENE.toml [--out DIR]
-  atp bench md [REPEAT] [ours]";
+  atp bench md [REPEAT] [ours]
+  atp bench thk2d [SCENE]";
 
 /// A failure: message and exit code (2 = bad input, 1 = the run failed).
 struct Fail(String, u8);
@@ -653,7 +655,12 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
             return continuum_run::bench_cli(&a.positional[1..]).map_err(|e| Fail(e.0, e.1))
         }
         Some("md") => return md_run::bench(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
-        _ => return Err(bad(format!("atp bench: expected `bus` or `md`\n{USAGE}"))),
+        Some("thk2d") => return bench2d::cli(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
+        _ => {
+            return Err(bad(format!(
+                "atp bench: expected `bus`, `md`, `continuum` or `thk2d`\n{USAGE}"
+            )))
+        }
     }
     let scene_path = a
         .positional

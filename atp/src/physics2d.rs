@@ -52,14 +52,8 @@ pub const HEAT_CAPACITY_PER_ATOM: f64 = 2.0 * KB_LJ;
 /// Geometry shared by the three processes.
 #[derive(Debug, Clone)]
 pub struct Geometry {
-    /// Atoms per row M.
-    pub m: usize,
-    /// MD rows.
-    pub rows: usize,
     /// Period L, length.
     pub period: f64,
-    /// Row spacing, length.
-    pub h_r: f64,
     /// y of the top boundary row (the bottom one is at 0), length.
     pub y_top: f64,
     /// Particle spacings [h_x, h_y], length.
@@ -95,10 +89,7 @@ impl Geometry {
         let j_lo = (below / hy).ceil() as usize;
         let j_hi = (above / hy).ceil() as usize;
         Ok(Geometry {
-            m,
-            rows,
             period: s.period(),
-            h_r,
             y_top,
             h: [hx, hy],
             counts: [m / n, j_lo + k as usize + j_hi + 1],
@@ -110,11 +101,6 @@ impl Geometry {
     pub fn particles(&self, support_factor: f64) -> Result<ParticleSet, SceneError> {
         ParticleSet::grid_2d([0.0, self.y_min], self.counts, self.h, support_factor)
             .map_err(|e| SceneError(format!("key `continuum`: {e}")))
-    }
-
-    /// y of the highest particle row, length.
-    pub fn y_max(&self) -> f64 {
-        self.y_min + (self.counts[1] - 1) as f64 * self.h[1]
     }
 }
 
@@ -619,6 +605,20 @@ impl Md2dProc {
             sigma: s.potential.sigma,
             rc: s.potential.cutoff,
         })
+    }
+
+    /// Median wall time of one force computation of the strip over `repeats` evaluations, seconds (for
+    /// `atp bench thk2d`: the cost the THK is compared with).
+    pub fn force_seconds(&mut self, repeats: usize) -> f64 {
+        let mut t: Vec<f64> = (0..repeats.max(1))
+            .map(|_| {
+                let t0 = std::time::Instant::now();
+                self.md.forces(false);
+                t0.elapsed().as_secs_f64()
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
     }
 
     /// (u, v, wrapped positions) of the real atoms, ascending id.

@@ -344,15 +344,6 @@ pub enum Boundary2d {
 }
 
 impl Lattice2dScene {
-    /// Roles this scene runs (the recorder comes on top).
-    pub fn roles(&self) -> Vec<schemas::Role> {
-        use schemas::Role;
-        match self.mode {
-            Mode::Coupled => vec![Role::Continuum, Role::Md, Role::Bridge],
-            Mode::Fullmd => vec![Role::Md],
-        }
-    }
-
     /// MD time step δt = Δt/n_sub, time.
     pub fn md_dt(&self) -> f64 {
         self.time.dt / self.md.n_sub as f64

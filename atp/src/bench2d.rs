@@ -1,0 +1,149 @@
+//! `atp bench thk2d [SCENE]`: speed against error of the 2D THK boundary (issue 5). For a grid of in-plane
+//! neighbours kept J and truncation times t_c, the coupled scene runs through the three participants (in
+//! memory) against its all-atom reference, and the THK's cost per MD step (the bridge's history term per
+//! sub-step + the MD's near field, both interfaces) is timed beside the strip's force computation, in the
+//! same process. Timings are medians; the ratio is what to compare across machines.
+
+use crate::metrics;
+use crate::physics2d::{Bridge2dProc, Md2dProc};
+use crate::runner::run_in_memory;
+use crate::scene::{self, Mode, Scene};
+use crate::scene2d::{Lattice2dScene, Neighbours};
+use bridge::thk::{ThkHistory, ThkKernel2d};
+use std::path::Path;
+
+/// THK cost per MD step of the coupled run's evaluation (bridge: dense history terms of both interfaces
+/// once per particle step; md: near field per sub-step), median of 5 timed particle steps after a filled
+/// history, seconds; and the kernel's lags.
+fn bridge_thk_cost(
+    kernels: &(ThkKernel2d, ThkKernel2d),
+    n_sub: usize,
+) -> Result<(f64, usize), String> {
+    let mut sides = vec![];
+    let mut lags = 0;
+    for k in [&kernels.0, &kernels.1] {
+        let dense = k.to_dense();
+        let n = dense.n_boundary;
+        let mut h = ThkHistory::new(&dense, &vec![0.0; n]).map_err(|e| e.to_string())?;
+        lags = dense.coeffs.len() / (n * n);
+        // A history of non-zero values over every lag.
+        let fill: Vec<f64> = (0..lags * n)
+            .map(|i| ((i * 37 % 101) as f64 - 50.0) * 1e-6)
+            .collect();
+        h.push(&fill).map_err(|e| e.to_string())?;
+        let nf = h.near_field(n_sub);
+        sides.push((h, nf, n));
+    }
+    let mut times = vec![];
+    for _ in 0..5 {
+        let t0 = std::time::Instant::now();
+        for (h, nf, n) in &sides {
+            let terms = h.history_terms(n_sub);
+            let current = vec![1e-6; n_sub * n];
+            let mut out = vec![0.0; *n];
+            for s in 1..=n_sub {
+                nf.ghost_into(s, &current, &terms[(s - 1) * n..s * n], &mut out)
+                    .map_err(|e| e.to_string())?;
+            }
+            std::hint::black_box(&out);
+        }
+        times.push(t0.elapsed().as_secs_f64() / n_sub as f64);
+    }
+    times.sort_by(f64::total_cmp);
+    Ok((times[2], lags))
+}
+
+fn fail(e: impl std::fmt::Display) -> (String, u8) {
+    (e.to_string(), 1)
+}
+
+fn run(l: &Lattice2dScene, out: &Path) -> Result<bus::recorder::Recording, (String, u8)> {
+    let sc = Scene::from_2d(l.clone());
+    std::fs::create_dir_all(out).map_err(fail)?;
+    let path = out.join("run.mcap");
+    run_in_memory(&sc, &scene::to_toml(&sc), "bench", &path, None).map_err(fail)?;
+    bus::recorder::read_recording(&path).map_err(fail)
+}
+
+/// The table (stdout); exit 2 on a bad scene, 1 on a failed run.
+pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
+    let path = args
+        .first()
+        .cloned()
+        .unwrap_or_else(|| "scenes/lattice2d.toml".into());
+    let sc = scene::load(Path::new(&path), &[]).map_err(|e| (e.0, 2))?;
+    let Some(base) = sc.lattice2d.as_deref() else {
+        return Err((format!("{path}: not a 2D lattice scene"), 2));
+    };
+    let dir = std::env::temp_dir().join(format!("atp-bench-thk2d-{}", std::process::id()));
+    let mut base = base.clone();
+    base.boundary.cache_dir = dir.join("kernels");
+    let mut reference = base.clone();
+    reference.mode = Mode::Fullmd;
+    let t0 = std::time::Instant::now();
+    let rref = run(&reference, &dir.join("ref"))?;
+    let t_run = base.time.dt * base.time.steps as f64;
+    println!(
+        "atp bench thk2d: {path}: {} atoms per row, {} rows, δt = {:.4}, n_sub = {}, T = {t_run:.2}; reference {:.1} s",
+        base.lattice.atoms_per_row,
+        base.md.rows,
+        base.md_dt(),
+        base.md.n_sub,
+        t0.elapsed().as_secs_f64()
+    );
+    let mut md = Md2dProc::new(&base, "bench").map_err(|e| (e.0, 2))?;
+    let force = md.force_seconds(200);
+    println!("strip force computation: {:.3e} s per MD step (median of 200)", force);
+    println!(
+        "{:>6} {:>8} {:>10} {:>14} {:>14} {:>10}",
+        "J", "t_c", "lags", "spurious E", "THK s/step", "THK/force"
+    );
+    let omega = (base.hex().k_radial / base.lattice.mass).sqrt();
+    let mut cells: Vec<(Neighbours, f64)> = vec![];
+    for j in [Neighbours::Count(4), Neighbours::Count(8), Neighbours::Word("all".into())] {
+        for tw in [20.0, 40.0, 80.0] {
+            cells.push((j.clone(), tw / omega));
+        }
+        cells.push((j, t_run));
+    }
+    let mut fixed = base.clone();
+    fixed.boundary.kind = "fixed".into();
+    let rf = run(&fixed, &dir.join("fixed"))?;
+    let s = metrics::summary(&rf, Some(&rref), base.time.steps).map_err(fail)?;
+    println!(
+        "{:>6} {:>8} {:>10} {:>14.3e} {:>14} {:>10}",
+        "fixed",
+        "-",
+        "-",
+        s["metrics"]["spurious_energy_fraction"].as_f64().unwrap_or(f64::NAN),
+        "-",
+        "-"
+    );
+    for (j, t_c) in cells {
+        let mut l = base.clone();
+        l.boundary.neighbours = j.clone();
+        l.boundary.t_c = t_c;
+        let rec = run(&l, &dir.join("coupled"))?;
+        let s = metrics::summary(&rec, Some(&rref), l.time.steps).map_err(fail)?;
+        let e = s["metrics"]["spurious_energy_fraction"]
+            .as_f64()
+            .unwrap_or(f64::NAN);
+        let kernels = Bridge2dProc::kernels(&l).map_err(fail)?;
+        let (thk, lags) = bridge_thk_cost(&kernels, l.md.n_sub as usize).map_err(fail)?;
+        let jl = match j {
+            Neighbours::Count(n) => n.to_string(),
+            Neighbours::Word(w) => w,
+        };
+        println!(
+            "{:>6} {:>8.2} {:>10} {:>14.3e} {:>14.3e} {:>10.2}",
+            jl,
+            t_c,
+            lags,
+            e,
+            thk,
+            thk / force
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
