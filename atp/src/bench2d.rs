@@ -9,41 +9,52 @@ use crate::physics2d::{Bridge2dProc, Md2dProc};
 use crate::runner::run_in_memory;
 use crate::scene::{self, Mode, Scene};
 use crate::scene2d::{Lattice2dScene, Neighbours};
-use bridge::thk::{ThkHistory, ThkKernel2d};
+use bridge::thk::{ThkFourier2d, ThkHistory, ThkHistory2d, ThkKernel2d};
 use std::path::Path;
 
-/// THK cost per MD step of the coupled run's evaluation (bridge: dense history terms of both interfaces
-/// once per particle step; md: near field per sub-step), median of 5 timed particle steps after a filled
-/// history, seconds; and the kernel's lags.
+/// THK cost per MD step as the coupled run evaluates it (bridge: history terms of both interfaces once
+/// per particle step — kept offsets in real space, all offsets per Fourier mode; md: the dense near field
+/// per sub-step), median of 5 timed particle steps after a filled history, seconds; and the kernel's lags.
 fn bridge_thk_cost(
     kernels: &(ThkKernel2d, ThkKernel2d),
     n_sub: usize,
 ) -> Result<(f64, usize), String> {
+    let e = |e: bridge::BridgeError| e.to_string();
     let mut sides = vec![];
     let mut lags = 0;
     for k in [&kernels.0, &kernels.1] {
-        let dense = k.to_dense();
-        let n = dense.n_boundary;
-        let mut h = ThkHistory::new(&dense, &vec![0.0; n]).map_err(|e| e.to_string())?;
-        lags = dense.coeffs.len() / (n * n);
-        // A history of non-zero values over every lag.
-        let fill: Vec<f64> = (0..lags * n)
-            .map(|i| ((i * 37 % 101) as f64 - 50.0) * 1e-6)
-            .collect();
-        h.push(&fill).map_err(|e| e.to_string())?;
-        let nf = h.near_field(n_sub);
-        sides.push((h, nf, n));
+        let n = 2 * k.atoms_per_row;
+        lags = k.lags();
+        let mut h: Box<dyn FnMut(&mut [f64]) -> Result<(), bridge::BridgeError>> =
+            if k.n_offsets() == k.atoms_per_row {
+                let mut f = ThkFourier2d::new(k).map_err(e)?;
+                for i in 0..lags + 2 {
+                    f.push(&row(i, n)).map_err(e)?;
+                }
+                Box::new(move |out| f.history_terms_into(n_sub, out))
+            } else {
+                let mut r = ThkHistory2d::new(k).map_err(e)?;
+                for i in 0..lags + 2 {
+                    r.push(&row(i, n)).map_err(e)?;
+                }
+                Box::new(move |out| r.history_terms_into(n_sub, out))
+            };
+        let dense = ThkHistory::new(&k.to_dense(), &vec![0.0; n]).map_err(e)?;
+        let nf = dense.near_field(n_sub);
+        let mut terms = vec![0.0; n_sub * n];
+        h(&mut terms).map_err(e)?;
+        sides.push((h, nf, n, terms));
     }
     let mut times = vec![];
     for _ in 0..5 {
         let t0 = std::time::Instant::now();
-        for (h, nf, n) in &sides {
-            let terms = h.history_terms(n_sub);
-            let current = vec![1e-6; n_sub * n];
+        for (h, nf, n, terms) in sides.iter_mut() {
+            h(terms).map_err(e)?;
+            let current = vec![1e-6; n_sub * *n];
             let mut out = vec![0.0; *n];
             for s in 1..=n_sub {
-                nf.ghost_into(s, &current, &terms[(s - 1) * n..s * n], &mut out)
-                    .map_err(|e| e.to_string())?;
+                nf.ghost_into(s, &current, &terms[(s - 1) * *n..s * *n], &mut out)
+                    .map_err(e)?;
             }
             std::hint::black_box(&out);
         }
@@ -51,6 +62,13 @@ fn bridge_thk_cost(
     }
     times.sort_by(f64::total_cmp);
     Ok((times[2], lags))
+}
+
+/// A deterministic non-zero boundary row.
+fn row(i: usize, n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|j| (((i * 37 + j * 11) % 101) as f64 - 50.0) * 1e-6)
+        .collect()
 }
 
 fn fail(e: impl std::fmt::Display) -> (String, u8) {

@@ -29,7 +29,7 @@ use bridge::ghost::CoarseField;
 use bridge::overlap::OverlapForce;
 use bridge::projection::Projection;
 use bridge::thermal::{CellBinning, ThermalGrid, ThermalGridParams, VelocityRescale, KB_LJ};
-use bridge::thk::{NearField, Side, Taper, ThkHistory, ThkKernel2d};
+use bridge::thk::{NearField, Side, Taper, ThkFourier2d, ThkHistory, ThkHistory2d, ThkKernel2d};
 use bus::{Outgoing, Participant, ParticipantError};
 use continuum::cauchy_born::{CauchyBornHex, PairLaw};
 use continuum::essential::{Essential, EssentialMethod};
@@ -948,6 +948,37 @@ impl Participant for Md2dProc {
 // ---------------------------------------------------------------------------------------------------
 // bridge
 
+/// The THK history of one interface in the bridge: kept offsets in real space, or all offsets per
+/// Fourier mode along the row (the cheaper evaluation of the same kernel).
+enum History2d {
+    Real(ThkHistory2d),
+    Fourier(ThkFourier2d),
+}
+
+impl History2d {
+    fn new(k: &ThkKernel2d, initial: &[f64]) -> Result<History2d, bridge::BridgeError> {
+        let mut h = if k.n_offsets() == k.atoms_per_row {
+            History2d::Fourier(ThkFourier2d::new(k)?)
+        } else {
+            History2d::Real(ThkHistory2d::new(k)?)
+        };
+        h.push(initial)?;
+        Ok(h)
+    }
+    fn push(&mut self, row: &[f64]) -> Result<(), bridge::BridgeError> {
+        match self {
+            History2d::Real(h) => h.push(row),
+            History2d::Fourier(h) => h.push(row),
+        }
+    }
+    fn history_terms_into(&mut self, n_sub: usize, out: &mut [f64]) -> Result<(), bridge::BridgeError> {
+        match self {
+            History2d::Real(h) => h.history_terms_into(n_sub, out),
+            History2d::Fourier(h) => h.history_terms_into(n_sub, out),
+        }
+    }
+}
+
 /// Thermal side of the bridge.
 struct Thermal {
     grid: ThermalGrid,
@@ -969,7 +1000,7 @@ struct Coupling2d {
     boundary_table: ShapeTable,
     projection: Projection,
     overlap: OverlapForce,
-    histories: Vec<ThkHistory>,
+    histories: Vec<History2d>,
     kernels: Option<(ThkKernel2d, ThkKernel2d)>,
     thermal: Option<Thermal>,
     masses: Vec<f64>,
@@ -1426,13 +1457,13 @@ impl Participant for Bridge2dProc {
                                 .zip(&ubar[r])
                                 .map(|(u, b)| u - b)
                                 .collect();
-                            c.histories
-                                .push(ThkHistory::new(&k.to_dense(), &fine).map_err(berr)?);
+                            c.histories.push(History2d::new(k, &fine).map_err(berr)?);
                         }
                     }
                     thk_history = vec![0.0; n_sub * nb];
-                    for (side, h) in c.histories.iter().enumerate() {
-                        let terms = h.history_terms(n_sub);
+                    let mut terms = vec![0.0; n_sub * half];
+                    for (side, h) in c.histories.iter_mut().enumerate() {
+                        h.history_terms_into(n_sub, &mut terms).map_err(berr)?;
                         for s in 0..n_sub {
                             thk_history[s * nb + side * half..s * nb + (side + 1) * half]
                                 .copy_from_slice(&terms[s * half..(s + 1) * half]);
@@ -1477,15 +1508,15 @@ impl Participant for Bridge2dProc {
                 }
                 if !c.histories.is_empty() {
                     let half = nb / 2;
-                    let mut fine = vec![0.0; c.n_sub * half];
+                    let mut fine = vec![0.0; half];
                     for (side, h) in c.histories.iter_mut().enumerate() {
                         for s in 0..c.n_sub {
                             for k in 0..half {
                                 let j = s * nb + side * half + k;
-                                fine[s * half + k] = m.u_boundary[j] - c.boundary_coarse[j];
+                                fine[k] = m.u_boundary[j] - c.boundary_coarse[j];
                             }
+                            h.push(&fine).map_err(berr)?;
                         }
-                        h.push(&fine).map_err(berr)?;
                     }
                 }
                 if let Some(t) = c.thermal.as_mut() {

@@ -623,6 +623,46 @@ impl ThkHistory2d {
         Ok(())
     }
 
+    /// History terms of the lock-step split ([`crate::thk::history`]) after the newest row pushed (MD step
+    /// m0 = rows pushed − 1): h_s = Σ_{k=s}^{L−1} Σ_j E_{k,j} u_b^{m0+s−k}[g−j] for s = 1..=n_sub, written
+    /// to `out` flat [s−1][atom][x, y] (n_sub·2M values [length]); rows before step 0 are zero. The MD adds
+    /// the near field Σ_{k<s} of the current step ([`ThkKernel2d::to_dense`] → [`super::NearField`]). Summed
+    /// in ascending k, then offset index (fixed order); cost n_sub·8·L·|𝒥|·M flops, allocation-free.
+    pub fn history_terms_into(&self, n_sub: usize, out: &mut [f64]) -> Result<(), BridgeError> {
+        let (m, n) = (self.m, 2 * self.m);
+        if out.len() != n_sub * n {
+            return Err(BridgeError::LengthMismatch {
+                what: "2D THK history terms",
+                expected: n_sub * n,
+                got: out.len(),
+            });
+        }
+        out.iter_mut().for_each(|x| *x = 0.0);
+        let no = self.residues.len();
+        for s in 1..=n_sub {
+            let h = &mut out[(s - 1) * n..s * n];
+            for k in s..self.lags {
+                // u_b^{m0+s−k}: j = k − s rows before the newest.
+                let j = k - s;
+                if j >= self.pushed {
+                    break;
+                }
+                let slot = (self.pushed - 1 - j) % self.lags;
+                let row = &self.ring[slot * n..(slot + 1) * n];
+                for (oi, &res) in self.residues.iter().enumerate() {
+                    let e = &self.eff[(k * no + oi) * 4..(k * no + oi) * 4 + 4];
+                    for g in 0..m {
+                        let b = if g >= res { g - res } else { g + m - res };
+                        let (ux, uy) = (row[2 * b], row[2 * b + 1]);
+                        h[2 * g] += e[0] * ux + e[1] * uy;
+                        h[2 * g + 1] += e[2] * ux + e[3] * uy;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Floating-point operations of one [`ThkHistory2d::ghost_into`] once the history is full:
     /// 8 per lag, offset and ghost atom (two 2-vector dot products and two additions).
     pub fn flops_per_step(&self) -> u64 {
@@ -634,6 +674,51 @@ impl ThkHistory2d {
 mod tests {
     use super::*;
     use crate::thk::{HalfLattice, ThkHistory};
+
+    #[test]
+    fn offset_history_terms_equal_the_dense_split() {
+        let lat = HexLattice {
+            k_transverse: 0.2,
+            ..HexLattice::harmonic(1.0, 1.0, 1.0, 8)
+        };
+        let k = ThkKernel2d::numeric_split(&lat, Side::Bottom, 0.1, 2.0)
+            .expect("kernel")
+            .truncated(None, Some(3))
+            .expect("truncated");
+        let dense = k.to_dense();
+        let n = 16;
+        let n_sub = 4;
+        let row = |m: usize| -> Vec<f64> {
+            (0..n)
+                .map(|i| (((m * 31 + i * 17) % 23) as f64 - 11.0) * 1e-3)
+                .collect()
+        };
+        let mut sparse = ThkHistory2d::new(&k).expect("history");
+        let mut full = ThkHistory::new(&dense, &row(0)).expect("dense");
+        sparse.push(&row(0)).expect("push");
+        let mut worst = 0.0_f64;
+        for step in 0..12 {
+            let mut hs = vec![0.0; n_sub * n];
+            sparse.history_terms_into(n_sub, &mut hs).expect("terms");
+            let hd = full.history_terms(n_sub);
+            for (a, b) in hs.iter().zip(&hd) {
+                worst = worst.max((a - b).abs());
+            }
+            let rows: Vec<f64> = (1..=n_sub).flat_map(|s| row(step * n_sub + s)).collect();
+            for r in rows.chunks_exact(n) {
+                sparse.push(r).expect("push");
+            }
+            full.push(&rows).expect("push");
+        }
+        assert!(worst < 1e-15, "{worst}");
+        let scale = full
+            .history_terms(n_sub)
+            .iter()
+            .fold(0.0_f64, |m, x| m.max(x.abs()));
+        assert!(scale > 1e-5, "history terms vanish: {scale}");
+        let mut bad = vec![0.0; 3];
+        assert!(sparse.history_terms_into(n_sub, &mut bad).is_err());
+    }
 
     fn lattice(m: usize) -> HexLattice {
         HexLattice {
