@@ -143,9 +143,11 @@ pub struct BoundaryKeys {
     /// half-lattice: the recommended kernel when truncating), `"velocity"` or `"displacement"` (plain forms;
     /// unstable when truncated in 2D, see bridge::thk). Default `"static_split"`.
     pub kernel: String,
-    /// Truncation time t_c, time (> 0). Default 5.3 (≈ 40/√(k_r/m)).
+    /// Truncation time t_c, time (> 0). Default 10.6 (≈ 80/√(k_r/m)).
     pub t_c: f64,
-    /// In-plane neighbours kept J: an integer, or `"all"` (all M offsets). Default 8.
+    /// In-plane neighbours kept J: an integer (evaluated in real space), or `"all"` (all M offsets,
+    /// evaluated per Fourier mode along the periodic row: cheaper than J = 8 in real space and more
+    /// accurate; `atp bench thk2d`). Default `"all"`.
     pub neighbours: Neighbours,
     /// Window of the dynamic part after t_c (static_split only): `"abrupt"`, `"bartlett"`, `"parzen"`.
     /// Default `"abrupt"`.
@@ -297,8 +299,8 @@ impl Default for BoundaryKeys {
         BoundaryKeys {
             kind: "thk".into(),
             kernel: "static_split".into(),
-            t_c: 5.3,
-            neighbours: Neighbours::Count(8),
+            t_c: 10.6,
+            neighbours: Neighbours::Word("all".into()),
             taper: "abrupt".into(),
             probe_steps: 3000,
             cache_dir: PathBuf::from("out/kernels"),

@@ -32,7 +32,11 @@ fn run(scene_name: &str, out: &Path, sets: &[String], memory: bool) -> serde_jso
 }
 
 fn replay_identical(recording: &Path) {
-    for role in ["continuum", "md", "bridge"] {
+    replay_roles(recording, &["continuum", "md", "bridge"]);
+}
+
+fn replay_roles(recording: &Path, roles: &[&str]) {
+    for &role in roles {
         let o = atp([
             "replay".as_ref(),
             recording.as_os_str(),
@@ -54,6 +58,7 @@ fn strip_full_kernels_absorb_fixed_reflect_and_replay_is_identical() {
     let cache = cache_set(dir.path());
     let reference = dir.join("ref");
     run("lattice2d-fullmd.toml", &reference, &[], true);
+    replay_roles(&reference.join("run.mcap"), &["md"]);
     let r = format!("{}", reference.display());
     let with_ref = |out: &Path, sets: &[&str], memory: bool| {
         let mut extra: Vec<&str> = vec!["--reference", &r];
@@ -83,11 +88,19 @@ fn strip_full_kernels_absorb_fixed_reflect_and_replay_is_identical() {
     let e_fixed = metric(&s, "spurious_energy_fraction");
     println!("fixed (coarse-field) ghosts: {e_fixed:.3e}");
     assert!(e_fixed >= 0.5, "{e_fixed}");
-    // The scene's default truncation: in between.
+    // The scene's default truncation (all offsets, t_c ≈ 80/ω) and a shorter one in real space (J = 8,
+    // t_c ≈ 40/ω): in between, in that order.
     let s = with_ref(&dir.join("default"), &[], true);
     let e_def = metric(&s, "spurious_energy_fraction");
-    println!("J = 8, t_c = 5.3: {e_def:.3e}");
-    assert!(e_def > e_full && e_def <= 2e-2, "{e_def}");
+    let s = with_ref(
+        &dir.join("j8"),
+        &["boundary.neighbours=8", "boundary.t_c=5.3"],
+        true,
+    );
+    let e_j8 = metric(&s, "spurious_energy_fraction");
+    println!("default (all, t_c = 10.6): {e_def:.3e}; J = 8, t_c = 5.3: {e_j8:.3e}");
+    assert!(e_def > e_full && e_def <= 1e-3, "{e_def}");
+    assert!(e_j8 > e_def && e_j8 <= 2e-2, "{e_j8}");
 }
 
 #[test]
@@ -116,12 +129,14 @@ fn uniform_strain_through_the_plate_leaves_the_atoms_at_rest() {
 #[test]
 fn thermal_ledger_and_cell_momentum() {
     let dir = TempDir::new("lattice2d-thermal");
+    // Through the Zenoh processes; every role replays identical.
     let s = run(
         "lattice2d-thermal.toml",
         &dir.join("t"),
         &[cache_set(dir.path())],
-        true,
+        false,
     );
+    replay_identical(&dir.join("t").join("run.mcap"));
     let ledger = metric(&s, "thermal_ledger_rel_error");
     let mom = metric(&s, "cell_momentum_change_max");
     let heat = metric(&s, "thermal_heat_in_total");
@@ -250,4 +265,31 @@ fn corrupt_or_foreign_kernel_cache_is_recomputed_not_trusted() {
     let (err, again) = run_once("d");
     assert!(!err.contains("kernel cache"), "{err}");
     assert!(again == fresh);
+}
+
+#[test]
+fn a_cut_2d_recording_resumes_to_the_same_bytes() {
+    let dir = TempDir::new("lattice2d-resume");
+    let full = dir.join("full");
+    let sets = [
+        "time.steps=40".to_string(),
+        "bus.flush_every=5".into(),
+        cache_set(dir.path()),
+    ];
+    run("lattice2d.toml", &full, &sets, true);
+    let want = data_bodies(&full.join("run.mcap"));
+    let b = std::fs::read(full.join("run.mcap")).expect("read");
+    let cut = dir.join("cut");
+    std::fs::create_dir_all(&cut).expect("mkdir");
+    std::fs::write(cut.join("run.mcap"), &b[..b.len() / 2]).expect("write");
+    let o = atp([
+        "run".as_ref(),
+        "--resume".as_ref(),
+        cut.as_os_str(),
+        "--memory".as_ref(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("resuming run"), "{err}");
+    assert!(data_bodies(&cut.join("run.mcap")) == want, "resumed 2D run differs");
 }
