@@ -4,9 +4,14 @@
 //!
 //! Units: the scene's. In 2D every extensive quantity is per unit thickness (ρc_p (energy/(length²·T)),
 //! κ (energy/(time·T)), Q (energy)); in 1D the cross-section `lengths[1]` (length) multiplies volumes and
-//! faces. Boltzmann constant [`KB_LJ`] = 1 (lj), [`KB_METAL`] = 8.617333262e-5 eV/K (metal).
+//! faces. [`ThermalGrid`] is node-centred with Dirichlet nodes on the whole boundary; [`StripGrid`] is the
+//! cell-centred grid of the periodic MD strip (periodic along x, Dirichlet faces at the bottom and top, every
+//! cell part of the heat capacity). Boltzmann constant [`KB_LJ`] = 1 (lj), [`KB_METAL`] = 8.617333262e-5 eV/K (metal).
 
 use crate::BridgeError;
+
+mod strip;
+pub use strip::{StripGrid, StripGridParams};
 
 /// k_B in lj units (energy/temperature).
 pub const KB_LJ: f64 = 1.0;
@@ -31,11 +36,13 @@ pub struct ThermalGridParams {
 /// Result of one particle step of the grid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ThermalStep {
-    /// Heat that crossed Γ_md into the interior, Q = Σ_substeps Σ_boundary faces κ A/h (T_b − T_i) δt_s (energy).
+    /// Heat that crossed Γ_md into the interior, Q = Σ_substeps Σ_boundary faces κ A/h (T_b − T_i) δt_s
+    /// (energy); for a [`StripGrid`] the heat through its bottom and top faces (h = h_y/2 there).
     pub heat_in: f64,
     /// Sub-steps taken.
     pub substeps: usize,
-    /// Energy change of each node's control volume over the step (0 on boundary nodes) (energy).
+    /// Energy change of each node's control volume over the step (0 on boundary nodes); for a [`StripGrid`]
+    /// of each cell, ρc_p h_x h_y ΔT (energy).
     pub node_energy_change: Vec<f64>,
 }
 
@@ -273,15 +280,46 @@ impl CellBinning {
 
     /// Target ΔK_c per cell from a grid step: the energy change of the grid nodes in each cell, then the
     /// round-off residual r = Q − Σ_c ΔE_c spread ∝ |ΔE_c| so that Σ_c ΔK_c = Q (seed Eq. 6) to the last
-    /// bits (energy).
+    /// bits (energy). [`CellBinning::targets_at`] with the node positions.
     pub fn targets(&self, grid: &ThermalGrid, step: &ThermalStep) -> Result<Vec<f64>, BridgeError> {
+        let positions: Vec<[f64; 2]> = (0..step.node_energy_change.len())
+            .map(|k| grid.node_position(k))
+            .collect();
+        self.targets_at(&positions, &step.node_energy_change, step.heat_in)
+    }
+
+    /// [`CellBinning::targets`] for a [`StripGrid`] step: the cells' energy changes binned by cell centre.
+    pub fn targets_strip(
+        &self,
+        grid: &StripGrid,
+        step: &ThermalStep,
+    ) -> Result<Vec<f64>, BridgeError> {
+        self.targets_at(&grid.cell_centres(), &step.node_energy_change, step.heat_in)
+    }
+
+    /// Target ΔK_c per rescaling cell from any grid: `energy_change[k]` (energy) at `positions[k]` (length)
+    /// summed per cell (entries exactly 0 are skipped, wherever they lie), then the residual
+    /// r = `heat_in` − Σ_c ΔE_c spread ∝ |ΔE_c| so that Σ_c ΔK_c = `heat_in` to the last bits (energy).
+    /// Errors: length mismatch; a nonzero entry outside the cells ([`BridgeError::OutsideGrid`], `atom` = k).
+    pub fn targets_at(
+        &self,
+        positions: &[[f64; 2]],
+        energy_change: &[f64],
+        heat_in: f64,
+    ) -> Result<Vec<f64>, BridgeError> {
+        if positions.len() != energy_change.len() {
+            return Err(BridgeError::LengthMismatch {
+                what: "grid positions for the energy changes",
+                expected: energy_change.len(),
+                got: positions.len(),
+            });
+        }
         let mut dk = vec![0.0; self.len()];
-        for (k, de) in step.node_energy_change.iter().enumerate() {
+        for (k, (de, x)) in energy_change.iter().zip(positions).enumerate() {
             if *de == 0.0 {
                 continue;
             }
-            let x = grid.node_position(k);
-            let c = self.cell_of(x).ok_or(BridgeError::OutsideGrid {
+            let c = self.cell_of(*x).ok_or(BridgeError::OutsideGrid {
                 atom: k,
                 x: x[0],
                 y: x[1],
@@ -291,7 +329,7 @@ impl CellBinning {
         let sum: f64 = dk.iter().sum();
         let abs: f64 = dk.iter().map(|x| x.abs()).sum();
         if abs > 0.0 {
-            let r = step.heat_in - sum;
+            let r = heat_in - sum;
             for x in dk.iter_mut() {
                 *x += r * x.abs() / abs;
             }
@@ -305,7 +343,8 @@ impl CellBinning {
 pub struct RescaleReport {
     /// λ_c per cell (1 where skipped) (dimensionless).
     pub lambda: Vec<f64>,
-    /// Kinetic energy change realised per cell, ½Σm|v'|² − ½Σm|v|² (energy).
+    /// Kinetic energy change realised per cell, computed as Σ ½ m (v' − v)·(v' + v) over the stored velocities
+    /// (free of the cancellation of ½Σm|v'|² − ½Σm|v|²) (energy).
     pub realised: Vec<f64>,
     /// Largest |Δp_c| over cells divided by the scale Σ_α m_α |v_α| of that cell (dimensionless).
     pub momentum_change_max: f64,
@@ -463,13 +502,17 @@ impl VelocityRescale {
         Ok(lambda)
     }
 
-    /// v ← v_cm + λ_c (v − v_cm) (λ_c = 1: untouched) and the report; `lambda` already validated.
+    /// v ← v + μ_c (v − v_cm) with μ_c = λ_c − 1 (μ_c = 0: untouched) and the report; `mu` already validated.
+    /// The realised ΔK per cell is Σ ½ m (v' − v)·(v' + v) over the stored velocities: v' − v is exact
+    /// (Sterbenz) for the small increments of a rescale, so the sum carries round-off ~eps·|ΔK| instead of
+    /// the ~eps·K of a difference of kinetic-energy sums.
     fn scale(
         &self,
         st: &CellState,
         masses: &[f64],
         velocities: &mut [f64],
         lambda: Vec<f64>,
+        mu: &[f64],
     ) -> RescaleReport {
         let (d, nc) = (self.dim, self.cells.len());
         let (mass, p) = (&st.mass, &st.p);
@@ -477,24 +520,23 @@ impl VelocityRescale {
         let mut p_new = vec![0.0; nc * d];
         let mut scale = vec![0.0; nc];
         for (a, &c) in st.cell.iter().enumerate() {
-            let mut v2 = (0.0, 0.0);
+            let mut dk = 0.0;
             let mut speed = 0.0;
             for x in 0..d {
                 let i = a * d + x;
                 let old = velocities[i];
                 let vcm = p[c * d + x] / mass[c];
-                let new = if lambda[c] == 1.0 {
+                let new = if mu[c] == 0.0 {
                     old
                 } else {
-                    vcm + lambda[c] * (old - vcm)
+                    old + mu[c] * (old - vcm)
                 };
                 velocities[i] = new;
-                v2.0 += old * old;
-                v2.1 += new * new;
+                dk += (new - old) * (new + old);
                 p_new[c * d + x] += masses[a] * new;
                 speed += old * old;
             }
-            realised[c] += 0.5 * masses[a] * (v2.1 - v2.0);
+            realised[c] += 0.5 * masses[a] * dk;
             scale[c] += masses[a] * speed.sqrt();
         }
         let mut worst = 0.0_f64;
@@ -514,6 +556,73 @@ impl VelocityRescale {
         }
     }
 
+    /// μ_c = λ_c − 1 = x/(1 + √(1 + x)), x = ΔK_c/K_c, per cell (0 where ΔK_c = 0), without the cancellation of
+    /// forming λ_c first; errors as [`VelocityRescale::lambdas`].
+    fn increments_of(&self, st: &CellState, targets: &[f64]) -> Result<Vec<f64>, BridgeError> {
+        let lambda = self.lambdas(st, targets)?;
+        Ok(lambda
+            .iter()
+            .zip(targets)
+            .zip(&st.k)
+            .map(|((&l, &dk), &k)| {
+                if l == 1.0 && dk == 0.0 {
+                    0.0
+                } else {
+                    let x = dk / k;
+                    x / (1.0 + (1.0 + x).sqrt())
+                }
+            })
+            .collect())
+    }
+
+    /// The velocity increments μ_c = λ_c − 1 (dimensionless, one per cell) for these `targets`, computed as
+    /// x/(1 + √(1 + x)) with x = ΔK_c/K_c: unlike λ_c, whose f64 spacing limits ΔK_c to a relative precision of
+    /// ~eps·K_c/ΔK_c, μ_c carries the target to ~eps relative however small ΔK_c/K_c. Same errors as
+    /// [`VelocityRescale::factors`]; nothing is mutated. Apply with [`VelocityRescale::apply_increments`].
+    pub fn increments(
+        &self,
+        positions: &[f64],
+        masses: &[f64],
+        velocities: &[f64],
+        targets: &[f64],
+    ) -> Result<Vec<f64>, BridgeError> {
+        let st = self.prepare(positions, masses, velocities)?;
+        self.increments_of(&st, targets)
+    }
+
+    /// Applies given increments: v ← v + μ_c (v − v_cm) per cell (`mu` one per cell, dimensionless, each
+    /// finite and ≥ −1); μ_c = 0 leaves the cell untouched bit for bit. The report's `lambda` is 1 + μ_c.
+    /// [`VelocityRescale::apply_factors`] with λ is this with μ = λ − 1 (same bytes).
+    pub fn apply_increments(
+        &self,
+        positions: &[f64],
+        masses: &[f64],
+        velocities: &mut [f64],
+        mu: &[f64],
+    ) -> Result<RescaleReport, BridgeError> {
+        let nc = self.cells.len();
+        if mu.len() != nc {
+            return Err(BridgeError::LengthMismatch {
+                what: "cell velocity increments",
+                expected: nc,
+                got: mu.len(),
+            });
+        }
+        if let Some((c, m)) = mu
+            .iter()
+            .enumerate()
+            .find(|(_, m)| !(m.is_finite() && **m >= -1.0))
+        {
+            return Err(BridgeError::Invalid {
+                what: "velocity increment",
+                reason: format!("cell {c}: μ = {m} (must be finite and ≥ −1)"),
+            });
+        }
+        let st = self.prepare(positions, masses, velocities)?;
+        let lambda = mu.iter().map(|m| 1.0 + m).collect();
+        Ok(self.scale(&st, masses, velocities, lambda, mu))
+    }
+
     /// The velocity scale factors λ_c (dimensionless, one per cell) that [`VelocityRescale::apply`] would use
     /// for these `targets` (ΔK_c per cell, energy): λ_c = √(1 + ΔK_c / K_c) about each cell's centre-of-mass
     /// velocity, 1 where ΔK_c = 0. Same errors as `apply`; nothing is mutated. The bridge's half of the
@@ -530,8 +639,9 @@ impl VelocityRescale {
         self.lambdas(&st, targets)
     }
 
-    /// Applies given scale factors: v ← v_cm + λ_c (v − v_cm) per cell (`lambda` one per cell,
-    /// dimensionless), v_cm the cell's centre-of-mass velocity computed from `velocities`; cells with
+    /// Applies given scale factors: v ← v_cm + λ_c (v − v_cm) per cell, evaluated as v + (λ_c − 1)(v − v_cm)
+    /// (`lambda` one per cell, dimensionless), v_cm the cell's centre-of-mass velocity computed from
+    /// `velocities`; cells with
     /// λ_c = 1 are left untouched bit for bit. Returns the realised ΔK per cell (energy) and the
     /// momentum-change figure of [`RescaleReport`] (`lambda` copied into the report). The MD's half of the
     /// split rescale.
@@ -565,7 +675,8 @@ impl VelocityRescale {
             });
         }
         let st = self.prepare(positions, masses, velocities)?;
-        Ok(self.scale(&st, masses, velocities, lambda.to_vec()))
+        let mu: Vec<f64> = lambda.iter().map(|l| l - 1.0).collect();
+        Ok(self.scale(&st, masses, velocities, lambda.to_vec(), &mu))
     }
 
     /// Rescales peculiar velocities: v ← v_cm + λ_c (v − v_cm), λ_c = √(1 + ΔK_c / K_c), so the cell's kinetic
@@ -586,7 +697,8 @@ impl VelocityRescale {
     ) -> Result<RescaleReport, BridgeError> {
         let st = self.prepare(positions, masses, velocities)?;
         let lambda = self.lambdas(&st, targets)?;
-        Ok(self.scale(&st, masses, velocities, lambda))
+        let mu: Vec<f64> = lambda.iter().map(|l| l - 1.0).collect();
+        Ok(self.scale(&st, masses, velocities, lambda, &mu))
     }
 }
 
