@@ -28,7 +28,7 @@ use atomistic::{Group, LjCut, ManyBody, Md, SimBox, System, Units};
 use bridge::ghost::CoarseField;
 use bridge::overlap::OverlapForce;
 use bridge::projection::Projection;
-use bridge::thermal::{CellBinning, ThermalGrid, ThermalGridParams, VelocityRescale, KB_LJ};
+use bridge::thermal::{CellBinning, StripGrid, StripGridParams, VelocityRescale, KB_LJ};
 use bridge::thk::{NearField, Side, Taper, ThkFourier2d, ThkHistory, ThkHistory2d, ThkKernel2d};
 use bus::{Outgoing, Participant, ParticipantError};
 use continuum::cauchy_born::{CauchyBornHex, PairLaw};
@@ -180,8 +180,12 @@ impl Continuum2dProc {
             model
                 .set_conduction(s.thermal.kappa, HEAT_CAPACITY_PER_ATOM / s.lattice.mass)
                 .map_err(|e| scene_err("thermal.kappa", e))?;
+            let mut hot = bottom.clone();
+            if s.thermal.hot_edges == "both" {
+                hot.extend_from_slice(&top);
+            }
             model
-                .hold_temperature(&bottom, s.thermal.hot_temperature)
+                .hold_temperature(&hot, s.thermal.hot_temperature)
                 .map_err(|e| scene_err("thermal.hot_temperature", e))?;
         }
         let constraints: Vec<Constraint> = if c.edges == "held" {
@@ -797,7 +801,7 @@ impl Md2dProc {
         };
         let (_, mut v, x) = self.real_state();
         let report = cells
-            .apply_factors(&x, &self.masses, &mut v, lambda)
+            .apply_increments(&x, &self.masses, &mut v, lambda)
             .map_err(berr)?;
         // Write back into the engine (ascending id → internal index).
         let groups = self.md.groups_by_id();
@@ -981,7 +985,7 @@ impl History2d {
 
 /// Thermal side of the bridge.
 struct Thermal {
-    grid: ThermalGrid,
+    grid: StripGrid,
     cells: CellBinning,
     rescale: VelocityRescale,
     /// Shape table at the grid's boundary nodes.
@@ -1123,37 +1127,38 @@ impl Bridge2dProc {
         let mut thermal = None;
         let mut coarse_extra: Vec<u32> = vec![];
         if s.thermal.enabled {
+            // Ω_md as the atoms' area: rows·h_r high, from half a row below the bottom boundary row;
+            // periodic along x, the plate's temperature on the bottom and top faces.
             let t = &s.thermal;
-            let origin = [0.0, lo];
-            let lengths = [period, hi - lo];
-            let nodes = [
-                t.cells[0] * t.nodes_per_cell[0] + 1,
-                t.cells[1] * t.nodes_per_cell[1] + 1,
-            ];
+            let h_r = s.row_spacing();
+            let origin = [0.0, lo - 0.5 * h_r];
+            let lengths = [period, hi - lo + h_r];
             let area = 3f64.sqrt() / 2.0 * s.lattice.a * s.lattice.a;
-            let grid = ThermalGrid::new(
-                ThermalGridParams {
+            let grid = StripGrid::new(
+                StripGridParams {
                     origin,
                     lengths,
-                    nodes,
+                    cells: [
+                        t.cells[0] * t.nodes_per_cell[0],
+                        t.cells[1] * t.nodes_per_cell[1],
+                    ],
                     rho_cp: HEAT_CAPACITY_PER_ATOM / area,
-                    kappa: t.kappa,
+                    kappa: if t.grid_kappa > 0.0 {
+                        t.grid_kappa
+                    } else {
+                        t.kappa
+                    },
                 },
                 s.md.temperature,
             )
             .map_err(berr)?;
-            let h_r = s.row_spacing();
             let cells = CellBinning {
-                origin: [0.0, lo - 0.5 * h_r],
-                lengths: [period, hi - lo + h_r],
+                origin,
+                lengths,
                 cells: t.cells,
             };
-            let bn: Vec<f64> = grid
-                .boundary_nodes()
-                .iter()
-                .flat_map(|&k| grid.node_position(k))
-                .collect();
-            let table = table(&bn)?;
+            let faces: Vec<f64> = grid.face_midpoints().into_iter().flatten().collect();
+            let table = table(&faces)?;
             coarse_extra.extend_from_slice(&table.index);
             let x = sm
                 .x0
@@ -1341,21 +1346,19 @@ impl Coupling2d {
         t.table
             .interpolate(&self.temperature, 1, &mut tb)
             .ok_or("thermal boundary table")?;
-        t.grid.set_boundary(&tb).map_err(berr)?;
+        let nx = tb.len() / 2;
+        t.grid.set_boundary(&tb[..nx], &tb[nx..]).map_err(berr)?;
         let step = t.grid.step(self.dt).map_err(berr)?;
-        let targets = t.cells.targets(&t.grid, &step).map_err(berr)?;
+        let targets = t.cells.targets_strip(&t.grid, &step).map_err(berr)?;
+        // μ_c = λ_c − 1: small heat inputs keep their precision (bridge::thermal).
         let lambda = t
             .rescale
-            .factors(&t.x, &self.masses, &t.v, &targets)
+            .increments(&t.x, &self.masses, &t.v, &targets)
             .map_err(berr)?;
         let nc = t.cells.len();
         let (mut sum, mut count) = (vec![0.0; nc], vec![0usize; nc]);
-        let boundary = t.grid.boundary_nodes();
         for (k, temp) in t.grid.temperature.iter().enumerate() {
-            if boundary.binary_search(&k).is_ok() {
-                continue; // Dirichlet nodes carry the plate's temperature, not the grid's solution
-            }
-            if let Some(c) = t.cells.cell_of(t.grid.node_position(k)) {
+            if let Some(c) = t.cells.cell_of(t.grid.cell_centre(k)) {
                 sum[c] += temp;
                 count[c] += 1;
             }

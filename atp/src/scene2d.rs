@@ -205,15 +205,23 @@ pub struct ThermalKeys {
     pub enabled: bool,
     /// Rescaling cells over Ω_md, [nx, ny]; each must hold at least 8 atoms. Default [4, 2].
     pub cells: [usize; 2],
-    /// Grid nodes per cell edge, [x, y] (the grid has cells·nodes_per_cell + 1 nodes per direction,
-    /// spacing ≥ a). Default [2, 2].
+    /// Finite-volume grid cells per rescaling cell, [x, y] (the grid over Ω_md — the atoms' area, rows·a√3/2
+    /// high, periodic along x — has cells·nodes_per_cell cells per direction; spacing ≥ a). Default [2, 2].
     pub nodes_per_cell: [usize; 2],
     /// Conductivity κ of plate and grid, energy/(time·temperature) (2D, per unit thickness). Plate and
     /// grid start at `md.temperature`; both use the lattice's classical heat capacity 2 k_B per atom.
     /// Default 20.
     pub kappa: f64,
-    /// Temperature held on the plate's bottom edge, temperature. Default 0.05.
+    /// Conductivity of the grid over Ω_md, energy/(time·temperature); 0 = `thermal.kappa`. The lattice's
+    /// own heat transport at low temperature is nearly ballistic over Ω_md, far faster than the plate's
+    /// diffusion: a grid that is to follow the atoms needs a larger value. Default 0.
+    pub grid_kappa: f64,
+    /// Temperature held on the heated plate edges, temperature. Default 0.05.
     pub hot_temperature: f64,
+    /// Heated plate edges: `"both"` (bottom and top: the faces of Ω_md see the same temperature) or
+    /// `"bottom"` (heat flows up through plate and grid; the atoms, whose ghost rows do not pass heat,
+    /// cannot carry that through-flux, so their cells do not follow the grid's gradient). Default `"both"`.
+    pub hot_edges: String,
 }
 
 impl Default for Lattice2dScene {
@@ -327,7 +335,9 @@ impl Default for ThermalKeys {
             cells: [4, 2],
             nodes_per_cell: [2, 2],
             kappa: 20.0,
+            grid_kappa: 0.0,
             hot_temperature: 0.05,
+            hot_edges: "both".into(),
         }
     }
 }
@@ -659,8 +669,20 @@ impl Lattice2dScene {
                 ));
             }
             positive("thermal.kappa", t.kappa)?;
+            if !(t.grid_kappa.is_finite() && t.grid_kappa >= 0.0) {
+                return Err(err(format!(
+                    "key `thermal.grid_kappa` = {}: must be ≥ 0 (0 = thermal.kappa)",
+                    t.grid_kappa
+                )));
+            }
             positive("thermal.hot_temperature", t.hot_temperature)?;
-            let (lx, ly) = (self.period(), (self.md.rows - 1) as f64 * self.row_spacing());
+            if t.hot_edges != "both" && t.hot_edges != "bottom" {
+                return Err(err(format!(
+                    "key `thermal.hot_edges` = {:?}: expected \"both\" or \"bottom\"",
+                    t.hot_edges
+                )));
+            }
+            let (lx, ly) = (self.period(), self.md.rows as f64 * self.row_spacing());
             for d in 0..2 {
                 if t.cells[d] == 0 || t.nodes_per_cell[d] == 0 {
                     return Err(err(format!(

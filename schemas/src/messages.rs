@@ -175,9 +175,10 @@ pub struct MdBc {
     pub boundary_coarse: Vec<f64>,
     /// THK history term (lags before this particle step) at sub-steps s = 1..=n_sub, `[s][ghost][dim]`.
     pub thk_history: Vec<f64>,
-    /// Velocity scale factors λ_c per thermal cell, applied to the peculiar velocities (about each cell's
-    /// centre-of-mass velocity) at the start of the step, before the first MD step (empty without thermal
-    /// coupling; dimensionless).
+    /// Velocity scale increments μ_c = λ_c − 1 per thermal cell: v ← v + μ_c (v − v_cm), the peculiar
+    /// velocities (about each cell's centre-of-mass velocity) scaled by λ_c at the start of the step, before
+    /// the first MD step; sent as λ − 1 so that small heat inputs keep their precision (empty without
+    /// thermal coupling; dimensionless).
     pub lambda: Vec<f64>,
     /// Heat Q that crossed Γ_md into the thermal grid over the previous particle step, which the λ_c put
     /// into the atoms' kinetic energy, energy (0 without thermal coupling).

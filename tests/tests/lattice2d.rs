@@ -147,6 +147,21 @@ fn thermal_ledger_and_cell_momentum() {
     assert!(heat > 0.0);
     assert!(ledger <= 1e-12, "{ledger}");
     assert!(mom <= 1e-12, "{mom}");
+    // The atoms' cells follow the grid (second half of the run, per cell) within 5 %.
+    let cells = metric(&s, "cell_temperature_rel_error");
+    assert!(cells <= 0.05, "{cells}");
+    // Control: heating one edge only drives a heat flux through Ω_md that the grid carries and the atoms
+    // (whose ghost rows do not pass heat) cannot; their cells then miss the grid's gradient.
+    let s = run(
+        "lattice2d-thermal.toml",
+        &dir.join("bottom"),
+        &[cache_set(dir.path()), "thermal.hot_edges=\"bottom\"".into()],
+        true,
+    );
+    let c = metric(&s, "cell_temperature_rel_error");
+    println!("control (bottom edge heated only): cell temperature rel error {c:.3e}");
+    assert!(c > 0.05, "{c}");
+    assert!(metric(&s, "thermal_ledger_rel_error") <= 1e-12);
 }
 
 #[test]
