@@ -29,7 +29,7 @@ use bridge::ghost::CoarseField;
 use bridge::overlap::OverlapForce;
 use bridge::projection::Projection;
 use bridge::thermal::{CellBinning, StripGrid, StripGridParams, VelocityRescale, KB_LJ};
-use bridge::thk::{NearField, Side, Taper, ThkFourier2d, ThkHistory, ThkHistory2d, ThkKernel2d};
+use bridge::thk::{NearField, Side, Taper, ThkFourier2d, ThkHistory, ThkHistory2d, ThkKernel, ThkKernel2d};
 use bus::{Outgoing, Participant, ParticipantError};
 use continuum::cauchy_born::{CauchyBornHex, PairLaw};
 use continuum::essential::{Essential, EssentialMethod};
@@ -62,6 +62,8 @@ pub struct Geometry {
     pub counts: [usize; 2],
     /// y of the lowest particle row, length.
     pub y_min: f64,
+    /// x of the first particle column, length (0 for the strip).
+    pub x_min: f64,
 }
 
 impl Geometry {
@@ -88,18 +90,40 @@ impl Geometry {
         }
         let j_lo = (below / hy).ceil() as usize;
         let j_hi = (above / hy).ceil() as usize;
+        let (x_min, nx) = if s.is_patch() {
+            // The patch's corners, the ghost columns one spacing beyond them, and a support radius.
+            let c = s.md.columns as i64;
+            let r = rows as i64;
+            let xs = [s.site(0, 0)[0], s.site(0, r - 1)[0], s.site(c - 1, 0)[0], s.site(c - 1, r - 1)[0]];
+            let (lo, hi) = xs
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
+            let beside = s.continuum.beside;
+            let need = s.lattice.a + s.continuum.support_factor * hx;
+            if beside < need {
+                return Err(SceneError(format!(
+                    "key `continuum.beside` = {beside}: Ω_md is not covered by particles: the plate must reach at least {need:.3} beyond the patch (ghost column + one support radius)"
+                )));
+            }
+            let i_lo = ((lo - beside) / hx).floor();
+            let i_hi = ((hi + beside) / hx).ceil();
+            (i_lo * hx, (i_hi - i_lo) as usize + 1)
+        } else {
+            (0.0, m / n)
+        };
         Ok(Geometry {
-            period: s.period(),
+            period: if s.is_patch() { 0.0 } else { s.period() },
             y_top,
             h: [hx, hy],
-            counts: [m / n, j_lo + k as usize + j_hi + 1],
+            counts: [nx, j_lo + k as usize + j_hi + 1],
             y_min: -(j_lo as f64) * hy,
+            x_min,
         })
     }
 
     /// The particle set (x fastest).
     pub fn particles(&self, support_factor: f64) -> Result<ParticleSet, SceneError> {
-        ParticleSet::grid_2d([0.0, self.y_min], self.counts, self.h, support_factor)
+        ParticleSet::grid_2d([self.x_min, self.y_min], self.counts, self.h, support_factor)
             .map_err(|e| SceneError(format!("key `continuum`: {e}")))
     }
 }
@@ -146,12 +170,40 @@ impl Continuum2dProc {
         let g = Geometry::new(s)?;
         let c = &s.continuum;
         let particles = g.particles(c.support_factor)?;
-        let xb: Vec<f64> = (0..=g.counts[0]).map(|i| i as f64 * g.h[0]).collect();
         let yb: Vec<f64> = (0..g.counts[1])
             .map(|j| g.y_min + j as f64 * g.h[1])
             .collect();
-        let integration = gauss_periodic_x(&particles, &xb, &yb, c.gauss, g.period)
-            .map_err(|e| scene_err("continuum", e))?;
+        let integration = if s.is_patch() {
+            // Tensor Gauss cells between the grid lines of the (non-periodic) plate.
+            let xb: Vec<f64> = (0..g.counts[0])
+                .map(|i| g.x_min + i as f64 * g.h[0])
+                .collect();
+            let (xi, wi) = continuum::GaussQuadrature::legendre(c.gauss)
+                .map_err(|e| scene_err("continuum.gauss", e))?;
+            let (mut points, mut weights) = (vec![], vec![]);
+            for y in yb.windows(2) {
+                for x in xb.windows(2) {
+                    let (hx, hy) = (x[1] - x[0], y[1] - y[0]);
+                    for (py, wy) in xi.iter().zip(&wi) {
+                        for (px, wx) in xi.iter().zip(&wi) {
+                            points.push(x[0] + 0.5 * hx * (px + 1.0));
+                            points.push(y[0] + 0.5 * hy * (py + 1.0));
+                            weights.push(0.25 * hx * hy * wx * wy);
+                        }
+                    }
+                }
+            }
+            continuum::scni::gauss(
+                &particles,
+                continuum::Quadrature { points, weights, dim: 2 },
+                &continuum::ShapeOptions::default(),
+            )
+            .map_err(|e| scene_err("continuum", e))?
+        } else {
+            let xb: Vec<f64> = (0..=g.counts[0]).map(|i| i as f64 * g.h[0]).collect();
+            gauss_periodic_x(&particles, &xb, &yb, c.gauss, g.period)
+                .map_err(|e| scene_err("continuum", e))?
+        };
         let cb = cauchy_born(s)?;
         let a = s.lattice.a;
         let density = s.lattice.mass / (a * a * 3f64.sqrt() / 2.0);
@@ -171,11 +223,26 @@ impl Continuum2dProc {
         )
         .map_err(|e| scene_err("continuum", e))?;
         let y_top = g.y_top;
-        model.exclude_stiffness(|x| x[1] > 0.0 && x[1] < y_top);
+        if s.is_patch() {
+            let (cols, rows) = ((s.md.columns - 1) as f64, (s.md.rows - 1) as f64);
+            model.exclude_stiffness(|x| {
+                let [i, r] = s.sheared(x);
+                i > 0.0 && i < cols && r > 0.0 && r < rows
+            });
+        } else {
+            model.exclude_stiffness(|x| x[1] > 0.0 && x[1] < y_top);
+        }
         let np = model.particles().len();
         let nx = g.counts[0];
         let bottom: Vec<usize> = (0..nx).collect();
         let top: Vec<usize> = (np - nx..np).collect();
+        let sides: Vec<usize> = if s.is_patch() {
+            (1..g.counts[1] - 1)
+                .flat_map(|j| [j * nx, j * nx + nx - 1])
+                .collect()
+        } else {
+            vec![]
+        };
         if s.thermal.enabled {
             model
                 .set_conduction(s.thermal.kappa, HEAT_CAPACITY_PER_ATOM / s.lattice.mass)
@@ -192,6 +259,7 @@ impl Continuum2dProc {
             bottom
                 .iter()
                 .chain(&top)
+                .chain(&sides)
                 .flat_map(|&p| {
                     (0..2).map(move |k| Constraint {
                         dof: 2 * p + k,
@@ -414,11 +482,67 @@ impl Participant for Continuum2dProc {
 // ---------------------------------------------------------------------------------------------------
 // md
 
+/// The lattice points (i, r) of the MD process and their groups: the strip (rows −1..=rows, ghosts at the
+/// ends) or the patch (its atoms and the ring of ghosts around it), or in fullmd the padded region with a
+/// held outer ring.
+pub fn layout(s: &Lattice2dScene) -> Vec<(i64, i64, Group)> {
+    let rows = s.md.rows as i64;
+    let fullmd = s.mode == Mode::Fullmd;
+    let p = if fullmd { s.pad_rows() as i64 } else { 0 };
+    let mut pts = vec![];
+    if s.is_patch() {
+        let c = s.md.columns as i64;
+        if fullmd {
+            for r in -p - 1..=rows + p {
+                for i in -p - 1..=c + p {
+                    let ring = r == -p - 1 || r == rows + p || i == -p - 1 || i == c + p;
+                    pts.push((i, r, if ring { Group::Ghost } else { Group::Real }));
+                }
+            }
+        } else {
+            for r in 0..rows {
+                for i in 0..c {
+                    let (_, edge) = s.in_patch(i, r);
+                    pts.push((i, r, if edge { Group::Boundary } else { Group::Real }));
+                }
+            }
+            // Ghosts: every outside site within a bond of an atom (NN bonds (±1, 0), (0, ±1), (−1, 1),
+            // (1, −1) in the sheared labelling).
+            for i in 0..=c {
+                pts.push((i, -1, Group::Ghost));
+            }
+            for i in -1..c {
+                pts.push((i, rows, Group::Ghost));
+            }
+            for r in 0..rows {
+                pts.push((-1, r, Group::Ghost));
+                pts.push((c, r, Group::Ghost));
+            }
+        }
+    } else {
+        let m = s.lattice.atoms_per_row as i64;
+        let (r_lo, r_hi) = (-p - 1, rows + p);
+        for r in r_lo..=r_hi {
+            let g = if r == r_lo || r == r_hi {
+                Group::Ghost
+            } else if !fullmd && (r == 0 || r == rows - 1) {
+                Group::Boundary
+            } else {
+                Group::Real
+            };
+            for i in 0..m {
+                pts.push((i, r, g));
+            }
+        }
+    }
+    pts
+}
+
 /// The `md` process of a 2D scene: the coupled strip or the padded reference.
 pub struct Md2dProc {
     run_id: String,
     md: Md,
-    m: usize,
+    a: f64,
     period: f64,
     fullmd: bool,
     kind: Boundary2d,
@@ -431,7 +555,7 @@ pub struct Md2dProc {
     b_sites: Vec<f64>,
     g_sites: Vec<f64>,
     /// Ghost displacement held in fullmd / the strain's ghost displacement at MD step 0.
-    near: Option<(NearField, NearField)>,
+    near: Vec<NearField>,
     cells: Option<VelocityRescale>,
     have_setup: bool,
     setup_sent: bool,
@@ -457,45 +581,45 @@ impl Md2dProc {
     /// The strip of the scene with the packet (and strain) as initial displacement.
     pub fn new(s: &Lattice2dScene, run_id: &str) -> Result<Md2dProc, SceneError> {
         let fullmd = s.mode == Mode::Fullmd;
-        let m = s.lattice.atoms_per_row;
         let rows = s.md.rows as i64;
-        let (r_lo, r_hi) = if fullmd {
-            let p = s.pad_rows() as i64;
-            (-p - 1, rows + p)
-        } else {
-            (-1, rows)
-        };
+        let pts = layout(s);
+        let periodic = !s.is_patch();
         let (mut x0, mut x, mut group, mut ids) = (vec![], vec![], vec![], vec![]);
-        for r in r_lo..=r_hi {
-            let g = if r == r_lo || r == r_hi {
-                Group::Ghost
-            } else if !fullmd && (r == 0 || r == rows - 1) {
-                Group::Boundary
-            } else {
-                Group::Real
-            };
-            for i in 0..m {
-                let site = s.site(i, r);
-                let e = s.strained(site);
-                let p = s.packet(i, r);
-                x0.extend_from_slice(&site);
-                x.extend_from_slice(&[
-                    (site[0] + e[0] + p[0]).rem_euclid(s.period()),
-                    site[1] + e[1] + p[1],
-                ]);
-                group.push(g);
-                ids.push(s.atom_id(i, r));
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for &(i, r, g) in &pts {
+            let site = s.site(i, r);
+            let e = s.strained(site);
+            let p = s.packet(i, r);
+            x0.extend_from_slice(&site);
+            let xx = site[0] + e[0] + p[0];
+            x.extend_from_slice(&[
+                if periodic { xx.rem_euclid(s.period()) } else { xx },
+                site[1] + e[1] + p[1],
+            ]);
+            for d in 0..2 {
+                lo[d] = lo[d].min(site[d]);
+                hi[d] = hi[d].max(site[d]);
             }
+            group.push(g);
+            ids.push(s.atom_id(i, r));
         }
         let n = group.len();
         let e = |x: atomistic::AtomisticError| SceneError(format!("key `md`: {x}"));
-        let h = s.row_spacing();
-        let bx = SimBox::new(
-            2,
-            [0.0, r_lo as f64 * h - 2.0, -0.5],
-            [s.period(), r_hi as f64 * h + 2.0, 0.5],
-            [true, false, true],
-        )
+        let bx = if periodic {
+            SimBox::new(
+                2,
+                [0.0, lo[1] - 2.0, -0.5],
+                [s.period(), hi[1] + 2.0, 0.5],
+                [true, false, true],
+            )
+        } else {
+            SimBox::new(
+                2,
+                [lo[0] - 2.0, lo[1] - 2.0, -0.5],
+                [hi[0] + 2.0, hi[1] + 2.0, 0.5],
+                [false, false, true],
+            )
+        }
         .map_err(e)?;
         let pot = || -> Result<ManyBody, SceneError> {
             Ok(ManyBody::LjCut(
@@ -573,21 +697,27 @@ impl Md2dProc {
             real_ids.push(all_ids[k]);
             x0r.extend_from_slice(&x0_all[2 * k..2 * k + 2]);
         }
-        let row_sites = |r: i64| (0..m).flat_map(move |i| s.site(i, r)).collect::<Vec<f64>>();
         let (b_sites, g_sites) = if fullmd {
             (vec![], vec![])
         } else {
-            (
-                [row_sites(0), row_sites(rows - 1)].concat(),
-                [row_sites(-1), row_sites(rows)].concat(),
-            )
+            let sorted = |want: Group| {
+                let mut v: Vec<(i64, [f64; 2])> = pts
+                    .iter()
+                    .filter(|p| p.2 == want)
+                    .map(|&(i, r, _)| (s.atom_id(i, r), s.site(i, r)))
+                    .collect();
+                v.sort_by_key(|p| p.0);
+                v.into_iter().flat_map(|p| p.1).collect::<Vec<f64>>()
+            };
+            (sorted(Group::Boundary), sorted(Group::Ghost))
         };
+        let _ = rows;
         let nr = real_ids.len();
         Ok(Md2dProc {
             run_id: run_id.into(),
             md,
-            m,
-            period: s.period(),
+            a: s.lattice.a,
+            period: if periodic { s.period() } else { 0.0 },
             fullmd,
             kind: s.boundary_kind()?,
             real_ids,
@@ -596,7 +726,7 @@ impl Md2dProc {
             boundary,
             b_sites,
             g_sites,
-            near: None,
+            near: vec![],
             cells: None,
             have_setup: false,
             setup_sent: false,
@@ -640,7 +770,12 @@ impl Md2dProc {
             }
             u.extend_from_slice(&u_all[2 * k..2 * k + 2]);
             v.extend_from_slice(&v_all[2 * k..2 * k + 2]);
-            x.extend_from_slice(&[x_all[2 * k].rem_euclid(self.period), x_all[2 * k + 1]]);
+            let xw = if self.period > 0.0 {
+                x_all[2 * k].rem_euclid(self.period)
+            } else {
+                x_all[2 * k]
+            };
+            x.extend_from_slice(&[xw, x_all[2 * k + 1]]);
         }
         (u, v, x)
     }
@@ -669,7 +804,9 @@ impl Md2dProc {
                         x_all[2 * k] - x_all[2 * q],
                         x_all[2 * k + 1] - x_all[2 * q + 1],
                     ];
-                    d[0] -= l * (d[0] / l).round();
+                    if l > 0.0 {
+                        d[0] -= l * (d[0] / l).round();
+                    }
                     if d[0] * d[0] + d[1] * d[1] < rc2 {
                         let p = lj_pair_force(self.eps, self.sigma, d);
                         fi[0] -= p[0];
@@ -699,13 +836,18 @@ impl Md2dProc {
     /// Returns the boundary atoms' total displacements at every sub-step, `[s][boundary][x, y]`.
     fn run_step(&mut self, bc: Option<&MdBc>) -> PResult<Vec<f64>> {
         let n_sub = self.n_sub;
-        let nb = self.b_sites.len(); // 2 · 2M values
-        let half = nb / 2;
+        let nb = self.b_sites.len();
+        let ng = self.g_sites.len();
         let mut u_boundary = vec![0.0; n_sub * nb];
-        let mut current = [vec![0.0; n_sub * half], vec![0.0; n_sub * half]];
-        let mut fine = vec![0.0; half];
-        let mut gx = vec![0.0; nb];
-        let (kind, near) = (self.kind, self.near.as_ref());
+        // Per near-field block: the boundary fine history of the current step, flat [s][dof].
+        let mut current: Vec<Vec<f64>> = self
+            .near
+            .iter()
+            .map(|nf| vec![0.0; n_sub * nf.n_boundary])
+            .collect();
+        let mut fine = vec![0.0; ng];
+        let mut gx = vec![0.0; ng];
+        let (kind, near) = (self.kind, &self.near);
         let (b_sites, g_sites) = (&self.b_sites, &self.g_sites);
         for s in 1..=n_sub {
             let eflag = s == n_sub;
@@ -720,25 +862,26 @@ impl Md2dProc {
                 for ((u, x), s0) in row.iter_mut().zip(&xb).zip(b_sites) {
                     *u = x - s0;
                 }
-                let coarse_g = &bc.ghost_coarse[(s - 1) * nb..s * nb];
-                for side in 0..2 {
-                    let range = side * half..(side + 1) * half;
-                    let g = &mut gx[range.clone()];
-                    for ((o, s0), c) in g.iter_mut().zip(&g_sites[range.clone()]).zip(&coarse_g[range.clone()]) {
-                        *o = s0 + c;
-                    }
-                    if let (Boundary2d::Thk, Some((nb_, nt))) = (kind, near) {
-                        let nf = if side == 0 { nb_ } else { nt };
-                        let cb = &bc.boundary_coarse[(s - 1) * nb + side * half..(s - 1) * nb + (side + 1) * half];
-                        let c = &mut cur[side][(s - 1) * half..s * half];
-                        for ((f, u), cb) in c.iter_mut().zip(&row[range.clone()]).zip(cb) {
+                let coarse_g = &bc.ghost_coarse[(s - 1) * ng..s * ng];
+                for ((o, s0), c) in gx.iter_mut().zip(g_sites).zip(coarse_g) {
+                    *o = s0 + c;
+                }
+                if kind == Boundary2d::Thk {
+                    // Block k maps boundary dofs [k·nb_k, (k+1)·nb_k) to ghost dofs [k·ng_k, (k+1)·ng_k).
+                    for (k, nf) in near.iter().enumerate() {
+                        let (gk, bk) = (nf.n_ghost, nf.n_boundary);
+                        let br = k * bk..(k + 1) * bk;
+                        let cb = &bc.boundary_coarse[(s - 1) * nb + br.start..(s - 1) * nb + br.end];
+                        let c = &mut cur[k][(s - 1) * bk..s * bk];
+                        for ((f, u), cb) in c.iter_mut().zip(&row[br.clone()]).zip(cb) {
                             *f = u - cb;
                         }
-                        let h = &bc.thk_history[(s - 1) * nb + side * half..(s - 1) * nb + (side + 1) * half];
-                        nf.ghost_into(s, &cur[side], h, fine).map_err(|e| {
+                        let gr = k * gk..(k + 1) * gk;
+                        let h = &bc.thk_history[(s - 1) * ng + gr.start..(s - 1) * ng + gr.end];
+                        nf.ghost_into(s, &cur[k], h, &mut fine[..gk]).map_err(|e| {
                             atomistic::AtomisticError::Unsupported(format!("THK near field: {e}"))
                         })?;
-                        for (o, f) in g.iter_mut().zip(fine.iter()) {
+                        for (o, f) in gx[gr].iter_mut().zip(fine.iter()) {
                             *o += f;
                         }
                     }
@@ -842,7 +985,7 @@ impl Participant for Md2dProc {
         let body = SetupMd {
             units: schemas::Units::Lj,
             dim: 2,
-            lattice_constant: self.period / self.m as f64,
+            lattice_constant: self.a,
             atom_id: self.real_ids.clone(),
             x0: self.x0.clone(),
             mass: self.masses.clone(),
@@ -877,26 +1020,35 @@ impl Participant for Md2dProc {
         match topic {
             Topic::SetupBridge => {
                 let (_, s): (Envelope, SetupBridge) = decode(topic, &self.run_id, bytes)?;
-                let n = 2 * self.m;
                 if s.boundary == BoundaryKind::Thk {
+                    // Blocks of n_sub × (n_ghost × n_boundary) coefficients that tile the ghost and
+                    // boundary dofs in order (the strip: bottom and top; the patch: one block).
                     let nf = &s.near_field;
-                    let block = self.n_sub * n * n;
-                    if nf.n_ghost as usize != n
-                        || nf.n_boundary as usize != n
-                        || nf.coeffs.len() != 2 * block
+                    let (gk, bk) = (nf.n_ghost as usize, nf.n_boundary as usize);
+                    let block = self.n_sub * gk * bk;
+                    let blocks = if block == 0 { 0 } else { nf.coeffs.len() / block };
+                    if block == 0
+                        || blocks * block != nf.coeffs.len()
+                        || blocks * gk != self.g_sites.len()
+                        || blocks * bk != self.b_sites.len()
                     {
                         return Err(format!(
-                            "setup/bridge: the near field must hold 2 sides × n_sub × ({n} × {n}) coefficients"
+                            "setup/bridge: the near field ({} coefficients of {gk} × {bk} blocks) does not tile the {} ghost and {} boundary dofs over n_sub = {}",
+                            nf.coeffs.len(),
+                            self.g_sites.len(),
+                            self.b_sites.len(),
+                            self.n_sub
                         )
                         .into());
                     }
-                    let side = |k: usize| NearField {
-                        n_ghost: n,
-                        n_boundary: n,
-                        n_sub: self.n_sub,
-                        coeffs: nf.coeffs[k * block..(k + 1) * block].to_vec(),
-                    };
-                    self.near = Some((side(0), side(1)));
+                    self.near = (0..blocks)
+                        .map(|k| NearField {
+                            n_ghost: gk,
+                            n_boundary: bk,
+                            n_sub: self.n_sub,
+                            coeffs: nf.coeffs[k * block..(k + 1) * block].to_vec(),
+                        })
+                        .collect();
                 }
                 if !s.thermal_grid.is_empty() {
                     let g = &s.thermal_grid;
@@ -925,14 +1077,18 @@ impl Participant for Md2dProc {
                         format!("md_bc for step {} while at step {}", env.step, self.next).into(),
                     );
                 }
-                let want = self.n_sub * self.g_sites.len();
-                if bc.ghost_coarse.len() != want
-                    || bc.boundary_coarse.len() != want
-                    || (self.kind == Boundary2d::Thk && bc.thk_history.len() != want)
+                let (wg, wb) = (
+                    self.n_sub * self.g_sites.len(),
+                    self.n_sub * self.b_sites.len(),
+                );
+                if bc.ghost_coarse.len() != wg
+                    || bc.boundary_coarse.len() != wb
+                    || (self.kind == Boundary2d::Thk && bc.thk_history.len() != wg)
                 {
-                    return Err(
-                        format!("md_bc: arrays must hold n_sub × ghosts × 2 = {want} values").into(),
-                    );
+                    return Err(format!(
+                        "md_bc: arrays must hold n_sub × ghosts × 2 = {wg} (ghost) and n_sub × boundary atoms × 2 = {wb} (boundary) values"
+                    )
+                    .into());
                 }
                 let rescale = self.rescale(&bc.lambda)?;
                 let ub = self.run_step(Some(&bc))?;
@@ -983,6 +1139,136 @@ impl History2d {
     }
 }
 
+/// The kernels of the scene's boundary.
+enum Kernels {
+    /// Strip: bottom and top interfaces, periodic rows.
+    Strip(ThkKernel2d, ThkKernel2d),
+    /// Patch: one dense displacement-form kernel over every ghost and boundary dof.
+    Patch(ThkKernel),
+}
+
+/// A THK history and the ghost and boundary dofs it maps.
+struct Block {
+    hist: BlockHist,
+    ghosts: std::ops::Range<usize>,
+    boundary: std::ops::Range<usize>,
+}
+
+enum BlockHist {
+    Row(History2d),
+    Dense(ThkHistory),
+}
+
+/// The closed patch's THK kernel (displacement form, all ghosts × all boundary atoms, ascending id as in
+/// setup/md): each edge uses the strip's kernel of its orientation — bottom edge (ghost row −1) the bottom
+/// kernel, top edge the top kernel, the left 60° edge (ghost column i = −1) the top kernel and the right
+/// edge (i = S) the bottom kernel, rotated by −60° (the lattice maps to itself; sheared labels
+/// (i, r) → (i + r, −i)). Offsets that run past an edge's end are lumped onto its end atom, so every
+/// ghost's static gain stays I. Corner ghosts (S, −1) and (−1, rows) belong to the bottom and top edges.
+fn patch_kernel(
+    s: &Lattice2dScene,
+    kb: &ThkKernel2d,
+    kt: &ThkKernel2d,
+    sm: &SetupMd,
+) -> Result<ThkKernel, String> {
+    let label = |x: &[f64]| {
+        let [i, r] = s.sheared([x[0], x[1]]);
+        (i.round() as i64, r.round() as i64)
+    };
+    let ghosts: Vec<(i64, i64)> = sm.ghost_x0.chunks_exact(2).map(label).collect();
+    let boundary: Vec<(i64, i64)> = sm
+        .boundary
+        .iter()
+        .map(|&b| label(&sm.x0[2 * b as usize..2 * b as usize + 2]))
+        .collect();
+    let index: std::collections::BTreeMap<(i64, i64), usize> =
+        boundary.iter().enumerate().map(|(k, &p)| (p, k)).collect();
+    let (c, rows) = (s.md.columns as i64, s.md.rows as i64);
+    let (eb, et) = (kb.effective_displacement(), kt.effective_displacement());
+    let lags = eb.len() / (4 * kb.n_offsets());
+    if et.len() / (4 * kt.n_offsets()) != lags {
+        return Err("patch kernel: the bottom and top kernels have different lags".into());
+    }
+    let (ng, nb) = (2 * ghosts.len(), 2 * boundary.len());
+    let mut coeffs = vec![0.0; lags * ng * nb];
+    // Q = R(−60°): u' = Q u; a block E in the rotated frame acts as Qᵀ E Q.
+    let (c6, s6) = (0.5, 3f64.sqrt() / 2.0);
+    let q = [c6, s6, -s6, c6];
+    let rotate = |e: &[f64]| -> [f64; 4] {
+        // Qᵀ E Q.
+        let eq = [
+            e[0] * q[0] + e[1] * q[2],
+            e[0] * q[1] + e[1] * q[3],
+            e[2] * q[0] + e[3] * q[2],
+            e[2] * q[1] + e[3] * q[3],
+        ];
+        [
+            q[0] * eq[0] + q[2] * eq[2],
+            q[0] * eq[1] + q[2] * eq[3],
+            q[1] * eq[0] + q[3] * eq[2],
+            q[1] * eq[1] + q[3] * eq[3],
+        ]
+    };
+    for (g, &(i, r)) in ghosts.iter().enumerate() {
+        // (kernel, rotated, along-edge position of the ghost, boundary atom of along-edge position t).
+        let (k, e, rot, tg, len): (&ThkKernel2d, &[f64], bool, i64, i64) = if r == -1 {
+            (kb, &eb, false, i, c)
+        } else if r == rows {
+            (kt, &et, false, i, c)
+        } else if i == -1 {
+            (kt, &et, true, r - 1, rows)
+        } else if i == c {
+            (kb, &eb, true, c + r, rows)
+        } else {
+            return Err(format!("patch kernel: ghost ({i}, {r}) is on no edge"));
+        };
+        let atom = |t: i64| -> (i64, i64) {
+            let t = t.clamp(0, len - 1);
+            if r == -1 {
+                (t, 0)
+            } else if r == rows {
+                (t, rows - 1)
+            } else if i == -1 {
+                (0, t)
+            } else {
+                (c - 1, t)
+            }
+        };
+        let no = k.n_offsets();
+        for (oi, &j) in k.offsets.iter().enumerate() {
+            // Boundary along-edge position: t_g − j (right edge: i'_b = S − 1 + r_b).
+            let t = if r == -1 || r == rows || i == -1 {
+                tg - j
+            } else {
+                tg - j - (c - 1)
+            };
+            let bk = *index
+                .get(&atom(t))
+                .ok_or_else(|| format!("patch kernel: no boundary atom at {:?}", atom(t)))?;
+            for lag in 0..lags {
+                let blk = &e[(lag * no + oi) * 4..(lag * no + oi) * 4 + 4];
+                let b4 = if rot { rotate(blk) } else { [blk[0], blk[1], blk[2], blk[3]] };
+                let base = lag * ng * nb;
+                for a in 0..2 {
+                    for d in 0..2 {
+                        coeffs[base + (2 * g + a) * nb + 2 * bk + d] += b4[2 * a + d];
+                    }
+                }
+            }
+        }
+    }
+    let k = ThkKernel {
+        form: bridge::thk::KernelForm::Displacement,
+        dt: kb.dt,
+        coeffs,
+        n_ghost: ng,
+        n_boundary: nb,
+        components: 2,
+    };
+    k.validate().map_err(|e| format!("patch kernel: {e}"))?;
+    Ok(k)
+}
+
 /// Thermal side of the bridge.
 struct Thermal {
     grid: StripGrid,
@@ -1004,8 +1290,8 @@ struct Coupling2d {
     boundary_table: ShapeTable,
     projection: Projection,
     overlap: OverlapForce,
-    histories: Vec<History2d>,
-    kernels: Option<(ThkKernel2d, ThkKernel2d)>,
+    histories: Vec<Block>,
+    kernels: Option<Kernels>,
     thermal: Option<Thermal>,
     masses: Vec<f64>,
     x0: Vec<f64>,
@@ -1091,13 +1377,20 @@ impl Bridge2dProc {
         let (Some(sc), Some(sm)) = (self.setup_c.as_ref(), self.setup_m.as_ref()) else {
             return Ok(vec![]);
         };
-        if sc.dim != 2 || sm.dim != 2 || sm.period.len() != 2 || sm.period[0] <= 0.0 {
-            return Err("the 2D bridge needs dim = 2 setups and an x-periodic strip".into());
+        let patch = self.scene.is_patch();
+        if sc.dim != 2 || sm.dim != 2 || sm.period.len() != 2 || (!patch && sm.period[0] <= 0.0) {
+            return Err("the 2D bridge needs dim = 2 setups (and an x-periodic strip)".into());
         }
         let period = sm.period[0];
         let particles = ParticleSet::new(2, sc.x.clone(), sc.support.clone()).map_err(berr)?;
         let n_particles = particles.len();
-        let table = |x: &[f64]| shape_table_periodic_x(&particles, x, period, false).map_err(berr);
+        let table = |x: &[f64]| {
+            if patch {
+                continuum::ShapeFunctions::evaluate(&particles, x, false).map_err(berr)
+            } else {
+                shape_table_periodic_x(&particles, x, period, false).map_err(berr)
+            }
+        };
         let atoms = table(&sm.x0)?;
         let ghost_table = table(&sm.ghost_x0)?;
         let bx: Vec<f64> = sm
@@ -1112,10 +1405,23 @@ impl Bridge2dProc {
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
                 (l.min(x[1]), h.max(x[1]))
             });
+        let sc2 = &self.scene;
+        let (cols, rows) = ((sc2.md.columns as f64) - 1.0, (sc2.md.rows as f64) - 1.0);
         let projected: Vec<u32> = (0..n_particles)
             .filter(|&i| {
-                let (y, s) = (sc.x[2 * i + 1], sc.support[2 * i + 1]);
-                y - s >= lo && y + s <= hi
+                let (x, y) = (sc.x[2 * i], sc.x[2 * i + 1]);
+                let (sx, sy) = (sc.support[2 * i], sc.support[2 * i + 1]);
+                if patch {
+                    // Support box inside the patch's parallelogram (all four corners).
+                    [[-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]]
+                        .iter()
+                        .all(|c: &[f64; 2]| {
+                            let [u, r] = sc2.sheared([x + c[0] * sx, y + c[1] * sy]);
+                            (0.0..=cols).contains(&u) && (0.0..=rows).contains(&r)
+                        })
+                } else {
+                    y - sy >= lo && y + sy <= hi
+                }
             })
             .map(|i| i as u32)
             .collect();
@@ -1188,18 +1494,25 @@ impl Bridge2dProc {
             .collect();
         coarse_set.sort_unstable();
         coarse_set.dedup();
-        let kernels = match self.kind {
-            Boundary2d::Thk => Some(Self::kernels(s)?),
-            Boundary2d::Fixed => None,
+        let kernels = match (self.kind, patch) {
+            (Boundary2d::Thk, false) => {
+                let (kb, kt) = Self::kernels(s)?;
+                Some(Kernels::Strip(kb, kt))
+            }
+            (Boundary2d::Thk, true) => {
+                let (kb, kt) = Self::kernels(s)?;
+                Some(Kernels::Patch(patch_kernel(s, &kb, &kt, sm)?))
+            }
+            (Boundary2d::Fixed, _) => None,
         };
-        let n = 2 * s.lattice.atoms_per_row;
         let u_b0: Vec<f64> = sm
             .boundary
             .iter()
             .flat_map(|&b| [sm.u0[2 * b as usize], sm.u0[2 * b as usize + 1]])
             .collect();
         let near_field = match &kernels {
-            Some((kb, kt)) => {
+            Some(Kernels::Strip(kb, kt)) => {
+                let n = 2 * s.lattice.atoms_per_row;
                 let mut coeffs = vec![];
                 for k in [kb, kt] {
                     let h = ThkHistory::new(&k.to_dense(), &vec![0.0; n]).map_err(berr)?;
@@ -1210,6 +1523,15 @@ impl Bridge2dProc {
                     n_ghost: n as u32,
                     n_boundary: n as u32,
                     coeffs,
+                }
+            }
+            Some(Kernels::Patch(k)) => {
+                let h = ThkHistory::new(k, &vec![0.0; k.n_boundary]).map_err(berr)?;
+                schemas::NearField {
+                    form: schemas::KernelForm::Displacement,
+                    n_ghost: k.n_ghost as u32,
+                    n_boundary: k.n_boundary as u32,
+                    coeffs: h.near_field(n_sub).coeffs,
                 }
             }
             None => schemas::NearField {
@@ -1437,7 +1759,7 @@ impl Participant for Bridge2dProc {
                 }
                 let nb = c.u_b0.len();
                 let n_sub = c.n_sub;
-                let mut ghost_coarse = vec![0.0; n_sub * nb];
+                let mut ghost_coarse = vec![0.0; n_sub * 2 * c.ghost_field.n_sites()];
                 c.ghost_field
                     .trajectory_into(&c.d, &c.v, &c.a, c.md_dt, n_sub, &mut ghost_coarse)
                     .map_err(berr)?;
@@ -1445,31 +1767,51 @@ impl Participant for Bridge2dProc {
                     .trajectory_into(&c.d, &c.v, &c.a, c.md_dt, n_sub, &mut c.boundary_coarse)
                     .map_err(berr)?;
                 let mut thk_history = vec![];
-                if let Some((kb, kt)) = &c.kernels {
-                    let half = nb / 2;
+                if let Some(kernels) = &c.kernels {
+                    let ngd = ghost_coarse.len() / n_sub;
                     if c.histories.is_empty() {
                         // Fine-scale part of the boundary atoms at t_0.
                         let mut ubar = vec![0.0; nb];
                         c.boundary_table
                             .interpolate(&c.d, 2, &mut ubar)
                             .ok_or("boundary table")?;
-                        for (side, k) in [kb, kt].into_iter().enumerate() {
-                            let r = side * half..(side + 1) * half;
-                            let fine: Vec<f64> = c.u_b0[r.clone()]
-                                .iter()
-                                .zip(&ubar[r])
-                                .map(|(u, b)| u - b)
-                                .collect();
-                            c.histories.push(History2d::new(k, &fine).map_err(berr)?);
+                        let fine0: Vec<f64> =
+                            c.u_b0.iter().zip(&ubar).map(|(u, b)| u - b).collect();
+                        match kernels {
+                            Kernels::Strip(kb, kt) => {
+                                let half = nb / 2;
+                                for (side, k) in [kb, kt].into_iter().enumerate() {
+                                    let r = side * half..(side + 1) * half;
+                                    c.histories.push(Block {
+                                        hist: BlockHist::Row(
+                                            History2d::new(k, &fine0[r.clone()]).map_err(berr)?,
+                                        ),
+                                        ghosts: side * half..(side + 1) * half,
+                                        boundary: r,
+                                    });
+                                }
+                            }
+                            Kernels::Patch(k) => c.histories.push(Block {
+                                hist: BlockHist::Dense(ThkHistory::new(k, &fine0).map_err(berr)?),
+                                ghosts: 0..ngd,
+                                boundary: 0..nb,
+                            }),
                         }
                     }
-                    thk_history = vec![0.0; n_sub * nb];
-                    let mut terms = vec![0.0; n_sub * half];
-                    for (side, h) in c.histories.iter_mut().enumerate() {
-                        h.history_terms_into(n_sub, &mut terms).map_err(berr)?;
+                    thk_history = vec![0.0; n_sub * ngd];
+                    for b in c.histories.iter_mut() {
+                        let gk = b.ghosts.len();
+                        let terms = match &mut b.hist {
+                            BlockHist::Row(h) => {
+                                let mut t = vec![0.0; n_sub * gk];
+                                h.history_terms_into(n_sub, &mut t).map_err(berr)?;
+                                t
+                            }
+                            BlockHist::Dense(h) => h.history_terms(n_sub),
+                        };
                         for s in 0..n_sub {
-                            thk_history[s * nb + side * half..s * nb + (side + 1) * half]
-                                .copy_from_slice(&terms[s * half..(s + 1) * half]);
+                            thk_history[s * ngd + b.ghosts.start..s * ngd + b.ghosts.end]
+                                .copy_from_slice(&terms[s * gk..(s + 1) * gk]);
                         }
                     }
                 }
@@ -1509,17 +1851,22 @@ impl Participant for Bridge2dProc {
                         "md_out: arrays do not match the atoms and boundary of setup/md".into(),
                     );
                 }
-                if !c.histories.is_empty() {
-                    let half = nb / 2;
-                    let mut fine = vec![0.0; half];
-                    for (side, h) in c.histories.iter_mut().enumerate() {
-                        for s in 0..c.n_sub {
-                            for k in 0..half {
-                                let j = s * nb + side * half + k;
-                                fine[k] = m.u_boundary[j] - c.boundary_coarse[j];
-                            }
-                            h.push(&fine).map_err(berr)?;
+                for b in c.histories.iter_mut() {
+                    let bk = b.boundary.len();
+                    let mut fine = vec![0.0; c.n_sub * bk];
+                    for s in 0..c.n_sub {
+                        for k in 0..bk {
+                            let j = s * nb + b.boundary.start + k;
+                            fine[s * bk + k] = m.u_boundary[j] - c.boundary_coarse[j];
                         }
+                    }
+                    match &mut b.hist {
+                        BlockHist::Row(h) => {
+                            for row in fine.chunks_exact(bk) {
+                                h.push(row).map_err(berr)?;
+                            }
+                        }
+                        BlockHist::Dense(h) => h.push(&fine).map_err(berr)?,
                     }
                 }
                 if let Some(t) = c.thermal.as_mut() {

@@ -92,6 +92,13 @@ pub struct PotentialKeys {
 pub struct MdKeys {
     /// Rows of Ω_md (≥ 4). Default 24.
     pub rows: usize,
+    /// 0: Ω_md is a strip across the plate, periodic along x with `lattice.atoms_per_row` atoms per row.
+    /// S > 0: a closed patch of S atoms per row inside a non-periodic plate — a parallelogram with edges
+    /// along the rows and along the 60° lattice direction (atoms (i, r), 0 ≤ i < S, 0 ≤ r < rows, at
+    /// ((i + r/2 + 1/4)·a, r·a√3/2)); its four edges use the strip kernels (the 60° edges rotated by the
+    /// lattice's symmetry), computed with period `lattice.atoms_per_row` ≥ 2S and J = `boundary.neighbours`
+    /// offsets; offsets that run past a corner are lumped onto the edge's end atom. Default 0.
+    pub columns: usize,
     /// MD steps per particle step. Default 5.
     pub n_sub: u32,
     /// Verlet skin, length. Default 0.2.
@@ -119,6 +126,8 @@ pub struct ContinuumKeys {
     pub below: f64,
     /// Plate extent above the top boundary row, length. Default 80.
     pub above: f64,
+    /// Patch scenes: plate extent left of and right of the patch, length. Default 80.
+    pub beside: f64,
     /// Kernel support radius over spacing (cubic B-spline). Default 2.
     pub support_factor: f64,
     /// Gauss points per direction in each cell between particle grid lines. Default 2.
@@ -279,6 +288,7 @@ impl Default for MdKeys {
     fn default() -> Self {
         MdKeys {
             rows: 24,
+            columns: 0,
             n_sub: 5,
             skin: 0.2,
             pad_rows: 0,
@@ -294,6 +304,7 @@ impl Default for ContinuumKeys {
             atoms_per_spacing: 4,
             below: 80.0,
             above: 80.0,
+            beside: 80.0,
             support_factor: 2.0,
             gauss: 2,
             edges: "held".into(),
@@ -382,18 +393,63 @@ impl Lattice2dScene {
         self.lattice.a * 3f64.sqrt() / 2.0
     }
 
-    /// Reference site of atom i of global row r, length (module docs).
-    pub fn site(&self, i: usize, r: i64) -> [f64; 2] {
+    /// Whether Ω_md is a closed patch (`md.columns` > 0).
+    pub fn is_patch(&self) -> bool {
+        self.md.columns > 0
+    }
+
+    /// Reference site of atom i of global row r, length (module docs; wrapped into [0, L) for the strip).
+    pub fn site(&self, i: i64, r: i64) -> [f64; 2] {
         let a = self.lattice.a;
+        let x = (i as f64 + 0.5 * r as f64 + 0.25) * a;
         [
-            ((i as f64 + 0.5 * r as f64 + 0.25) * a).rem_euclid(self.period()),
+            if self.is_patch() {
+                x
+            } else {
+                x.rem_euclid(self.period())
+            },
             r as f64 * self.row_spacing(),
         ]
     }
 
     /// Atom id of atom i of global row r (the same id in the coupled run and in its reference).
-    pub fn atom_id(&self, i: usize, r: i64) -> i64 {
-        (r + 1_000_000) * self.lattice.atoms_per_row as i64 + i as i64 + 1
+    pub fn atom_id(&self, i: i64, r: i64) -> i64 {
+        if self.is_patch() {
+            (r + 1_000_000) * 4_000_000 + i + 2_000_000
+        } else {
+            (r + 1_000_000) * self.lattice.atoms_per_row as i64 + i + 1
+        }
+    }
+
+    /// Patch: whether the lattice point (i, r) is a real atom of Ω_md, and whether it is on its edge.
+    pub fn in_patch(&self, i: i64, r: i64) -> (bool, bool) {
+        let (s, n) = (self.md.columns as i64, self.md.rows as i64);
+        let inside = (0..s).contains(&i) && (0..n).contains(&r);
+        (inside, inside && (i == 0 || i == s - 1 || r == 0 || r == n - 1))
+    }
+
+    /// Patch: sheared coordinates (i, r) of a point x (real-valued; the inverse of [`Self::site`]).
+    pub fn sheared(&self, x: [f64; 2]) -> [f64; 2] {
+        let r = x[1] / self.row_spacing();
+        [x[0] / self.lattice.a - 0.5 * r - 0.25, r]
+    }
+
+    /// Centre of Ω_md, length.
+    pub fn md_centre(&self) -> [f64; 2] {
+        let (rows, h) = (self.md.rows as f64, self.row_spacing());
+        if self.is_patch() {
+            let c = self.md.columns as f64;
+            self.site_f(0.5 * (c - 1.0), 0.5 * (rows - 1.0))
+        } else {
+            [0.5 * self.period(), 0.5 * (rows - 1.0) * h]
+        }
+    }
+
+    fn site_f(&self, i: f64, r: f64) -> [f64; 2] {
+        [
+            (i + 0.5 * r + 0.25) * self.lattice.a,
+            r * self.row_spacing(),
+        ]
     }
 
     /// Longitudinal sound speed of the linearised lattice, length/time: c_l = √(3μ/ρ), μ = √3 k_r/4,
@@ -427,9 +483,17 @@ impl Lattice2dScene {
     }
 
     /// Packet displacement of atom i of global row r, length (zero on the boundary rows and outside Ω_md).
-    pub fn packet(&self, i: usize, r: i64) -> [f64; 2] {
+    pub fn packet(&self, i: i64, r: i64) -> [f64; 2] {
         let p = &self.packet;
-        if p.amplitude == 0.0 || r <= 0 || r >= self.md.rows as i64 - 1 {
+        if p.amplitude == 0.0 {
+            return [0.0; 2];
+        }
+        if self.is_patch() {
+            let (inside, edge) = self.in_patch(i, r);
+            if !inside || edge {
+                return [0.0; 2];
+            }
+        } else if r <= 0 || r >= self.md.rows as i64 - 1 {
             return [0.0; 2];
         }
         let a = self.lattice.a;
@@ -437,12 +501,16 @@ impl Lattice2dScene {
         let [x, y] = self.site(i, r);
         let (xc, yc) = match p.center.as_slice() {
             [x, y] => (*x, *y),
-            _ => (
-                0.5 * l,
-                0.5 * (self.md.rows as f64 - 1.0) * self.row_spacing(),
-            ),
+            _ => {
+                let c = self.md_centre();
+                (c[0], c[1])
+            }
         };
-        let dx = (x - xc + 0.5 * l).rem_euclid(l) - 0.5 * l;
+        let dx = if self.is_patch() {
+            x - xc
+        } else {
+            (x - xc + 0.5 * l).rem_euclid(l) - 0.5 * l
+        };
         let dy = y - yc;
         let rho = (dx * dx + dy * dy).sqrt();
         if rho == 0.0 {
@@ -658,6 +726,34 @@ impl Lattice2dScene {
             return Err(err(format!(
                 "key `strain.gradient` = {g:?}: ∂u/∂x (entries 0 and 2) must be 0: the strip is periodic along x"
             )));
+        }
+        if self.is_patch() {
+            let cols = self.md.columns;
+            if cols < 4 {
+                return Err(err(format!("key `md.columns` = {cols}: a patch needs at least 4")));
+            }
+            if m < 2 * cols {
+                return Err(err(format!(
+                    "keys `lattice.atoms_per_row` = {m} / `md.columns` = {cols}: the patch's edge kernels are computed on a period of at least 2 × columns"
+                )));
+            }
+            match self.neighbours()? {
+                Some(j) if j <= cols.min(self.md.rows) => {}
+                other => {
+                    return Err(err(format!(
+                        "key `boundary.neighbours` = {other:?}: a patch needs an integer J ≤ min(columns, rows) (offsets along a finite edge)"
+                    )))
+                }
+            }
+            if self.thermal.enabled {
+                return Err(err("key `thermal.enabled`: the thermal coupling runs on the strip only (md.columns = 0)"));
+            }
+            if self.strain.gradient.iter().any(|g| *g != 0.0) {
+                return Err(err("key `strain.gradient`: the ghost-force test runs on the strip only (md.columns = 0)"));
+            }
+            if !self.continuum.beside.is_finite() {
+                return Err(err(format!("key `continuum.beside` = {}: must be finite", self.continuum.beside)));
+            }
         }
         // The plate must cover Ω_md and its ghost rows (one line naming the key otherwise).
         crate::physics2d::Geometry::new(self)?;

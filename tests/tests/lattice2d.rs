@@ -224,6 +224,16 @@ fn bad_input_is_one_line_and_writes_nothing() {
         "periodic along x",
     );
     fails_with("lattice2d.toml", &["md.colour=1"], "unknown field `colour`");
+    fails_with(
+        "lattice2d-patch.toml",
+        &["continuum.beside=3.0"],
+        "not covered by particles",
+    );
+    fails_with(
+        "lattice2d-patch.toml",
+        &["boundary.neighbours=\"all\""],
+        "a patch needs an integer J",
+    );
 }
 
 #[test]
@@ -307,4 +317,35 @@ fn a_cut_2d_recording_resumes_to_the_same_bytes() {
     assert!(o.status.success(), "{err}");
     assert!(err.contains("resuming run"), "{err}");
     assert!(data_bodies(&cut.join("run.mcap")) == want, "resumed 2D run differs");
+}
+
+#[test]
+fn closed_patch_with_corners_absorbs() {
+    let dir = TempDir::new("lattice2d-patch");
+    let cache = cache_set(dir.path());
+    let reference = dir.join("ref");
+    run("lattice2d-patch-fullmd.toml", &reference, &[], true);
+    let r = reference.display().to_string();
+    let patch = |name: &str, sets: &[&str], memory: bool| {
+        let mut extra: Vec<String> = vec!["--reference".into(), r.clone()];
+        for s in sets.iter().map(|s| s.to_string()).chain([cache.clone()]) {
+            extra.push("--set".into());
+            extra.push(s);
+        }
+        if memory {
+            extra.push("--memory".into());
+        }
+        let extra: Vec<&str> = extra.iter().map(|s| s.as_str()).collect();
+        run_ok(&scene("lattice2d-patch.toml"), &dir.join(name), &extra)
+    };
+    // Through the Zenoh processes; every role replays identical.
+    let s = patch("thk", &[], false);
+    let e = metric(&s, "spurious_energy_fraction");
+    println!("patch, J = 8, t_c = 5.3: spurious energy fraction {e:.3e}");
+    assert!(e <= 1e-2, "{e}");
+    replay_identical(&dir.join("thk").join("run.mcap"));
+    let s = patch("fixed", &["boundary.type=\"fixed\""], true);
+    let f = metric(&s, "spurious_energy_fraction");
+    println!("patch, fixed (coarse-field) ghosts: {f:.3e}");
+    assert!(f >= 0.5, "{f}");
 }
