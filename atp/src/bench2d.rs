@@ -64,6 +64,34 @@ fn bridge_thk_cost(
     Ok((times[2], lags))
 }
 
+/// THK cost per MD step of a dense kernel (the patch: every ghost × every boundary dof): the bridge's
+/// history terms per particle step and the MD's near field per sub-step, median of 5, seconds; and lags.
+fn dense_thk_cost(k: &bridge::thk::ThkKernel, n_sub: usize) -> Result<(f64, usize), String> {
+    let e = |e: bridge::BridgeError| e.to_string();
+    let (ng, nb) = (k.n_ghost, k.n_boundary);
+    let lags = k.coeffs.len() / (ng * nb);
+    let mut h = ThkHistory::new(k, &row(0, nb)).map_err(e)?;
+    for i in 1..lags + 2 {
+        h.push(&row(i, nb)).map_err(e)?;
+    }
+    let nf = h.near_field(n_sub);
+    let mut times = vec![];
+    for _ in 0..5 {
+        let t0 = std::time::Instant::now();
+        let terms = h.history_terms(n_sub);
+        let current = vec![1e-6; n_sub * nb];
+        let mut out = vec![0.0; ng];
+        for s in 1..=n_sub {
+            nf.ghost_into(s, &current, &terms[(s - 1) * ng..s * ng], &mut out)
+                .map_err(e)?;
+        }
+        std::hint::black_box(&out);
+        times.push(t0.elapsed().as_secs_f64() / n_sub as f64);
+    }
+    times.sort_by(f64::total_cmp);
+    Ok((times[2], lags))
+}
+
 /// A deterministic non-zero boundary row.
 fn row(i: usize, n: usize) -> Vec<f64> {
     (0..n)
@@ -118,7 +146,12 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
     );
     let omega = (base.hex().k_radial / base.lattice.mass).sqrt();
     let mut cells: Vec<(Neighbours, f64)> = vec![];
-    for j in [Neighbours::Count(4), Neighbours::Count(8), Neighbours::Word("all".into())] {
+    let js = if base.is_patch() {
+        vec![Neighbours::Count(4), Neighbours::Count(8), Neighbours::Count(12)]
+    } else {
+        vec![Neighbours::Count(4), Neighbours::Count(8), Neighbours::Word("all".into())]
+    };
+    for j in js {
         for tw in [20.0, 40.0, 80.0] {
             cells.push((j.clone(), tw / omega));
         }
@@ -146,20 +179,31 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
         let e = s["metrics"]["spurious_energy_fraction"]
             .as_f64()
             .unwrap_or(f64::NAN);
+        let corner = s["metrics"]["spurious_energy_corner_fraction"].as_f64();
         let kernels = Bridge2dProc::kernels(&l).map_err(fail)?;
-        let (thk, lags) = bridge_thk_cost(&kernels, l.md.n_sub as usize).map_err(fail)?;
+        let (thk, lags) = if l.is_patch() {
+            let setup = metrics::md_trace(&rec).map_err(fail)?.setup;
+            let k = crate::physics2d::patch_kernel(&l, &kernels.0, &kernels.1, &setup)
+                .map_err(fail)?;
+            dense_thk_cost(&k, l.md.n_sub as usize).map_err(fail)?
+        } else {
+            bridge_thk_cost(&kernels, l.md.n_sub as usize).map_err(fail)?
+        };
         let jl = match j {
             Neighbours::Count(n) => n.to_string(),
             Neighbours::Word(w) => w,
         };
         println!(
-            "{:>6} {:>8.2} {:>10} {:>14.3e} {:>14.3e} {:>10.2}",
+            "{:>6} {:>8.2} {:>10} {:>14.3e} {:>14.3e} {:>10.2}{}",
             jl,
             t_c,
             lags,
             e,
             thk,
-            thk / force
+            thk / force,
+            corner.map_or(String::new(), |c| format!(
+                "   of which within 3a of a corner {c:.3e}"
+            ))
         );
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -216,6 +216,54 @@ fn metrics2d_into(
         let (f, n) = m2::spurious_energy_fraction(trace, &rt, kr, kt)?;
         metrics.insert("spurious_energy_fraction".into(), json!(f));
         metrics.insert("spurious_energy_step".into(), json!(n));
+        if sc.is_patch() {
+            // Where the spurious energy sits: the error field restricted to the atoms within 3a of a
+            // corner (zero elsewhere), over E0, and those atoms' share of the patch.
+            let (c, r) = (sc.md.columns as i64 - 1, sc.md.rows as i64 - 1);
+            let corners: Vec<[f64; 2]> = [(0, 0), (c, 0), (0, r), (c, r)]
+                .iter()
+                .map(|&(i, r)| sc.site(i, r))
+                .collect();
+            let near: Vec<bool> = trace
+                .setup
+                .x0
+                .chunks_exact(2)
+                .map(|x| {
+                    corners.iter().any(|k| {
+                        (x[0] - k[0]).hypot(x[1] - k[1]) <= 3.0 * sc.lattice.a * (1.0 + 1e-9)
+                    })
+                })
+                .collect();
+            let index: BTreeMap<i64, usize> = rt
+                .setup
+                .atom_id
+                .iter()
+                .enumerate()
+                .map(|(k, &id)| (id, k))
+                .collect();
+            let (last, refo) = (&trace.out[n], &rt.out[n]);
+            let mut du = vec![0.0; trace.setup.x0.len()];
+            let mut dv = du.clone();
+            for (k, id) in trace.setup.atom_id.iter().enumerate() {
+                if !near[k] {
+                    continue;
+                }
+                let j = *index.get(id).ok_or("reference lacks a patch atom")?;
+                for d in 0..2 {
+                    du[2 * k + d] = last.u[2 * k + d] - refo.u[2 * j + d];
+                    dv[2 * k + d] = last.v[2 * k + d] - refo.v[2 * j + d];
+                }
+            }
+            let e_corner = m2::linear_energy(&trace.setup, &du, &dv, kr, kt)?;
+            metrics.insert(
+                "spurious_energy_corner_fraction".into(),
+                json!(e_corner / e0),
+            );
+            metrics.insert(
+                "corner_atom_share".into(),
+                json!(near.iter().filter(|&&b| b).count() as f64 / near.len() as f64),
+            );
+        }
     }
     let eps = sc
         .strain

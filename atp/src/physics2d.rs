@@ -1165,7 +1165,7 @@ enum BlockHist {
 /// edge (i = S) the bottom kernel, rotated by −60° (the lattice maps to itself; sheared labels
 /// (i, r) → (i + r, −i)). Offsets that run past an edge's end are lumped onto its end atom, so every
 /// ghost's static gain stays I. Corner ghosts (S, −1) and (−1, rows) belong to the bottom and top edges.
-fn patch_kernel(
+pub(crate) fn patch_kernel(
     s: &Lattice2dScene,
     kb: &ThkKernel2d,
     kt: &ThkKernel2d,
