@@ -64,21 +64,23 @@ fn bridge_thk_cost(
     Ok((times[2], lags))
 }
 
-/// THK cost per MD step of a dense kernel (the patch: every ghost × every boundary dof): the bridge's
-/// history terms per particle step and the MD's near field per sub-step, median of 5, seconds; and lags.
+/// THK cost per MD step of the patch's kernel as the run evaluates it (bridge: sparse history terms of the
+/// kept ghost–boundary pairs per particle step; md: the dense near field per sub-step), median of 5,
+/// seconds; and the lags.
 fn dense_thk_cost(k: &bridge::thk::ThkKernel, n_sub: usize) -> Result<(f64, usize), String> {
     let e = |e: bridge::BridgeError| e.to_string();
     let (ng, nb) = (k.n_ghost, k.n_boundary);
     let lags = k.coeffs.len() / (ng * nb);
-    let mut h = ThkHistory::new(k, &row(0, nb)).map_err(e)?;
+    let mut h = bridge::thk::SparseThkHistory::new(k, &row(0, nb)).map_err(e)?;
     for i in 1..lags + 2 {
         h.push(&row(i, nb)).map_err(e)?;
     }
-    let nf = h.near_field(n_sub);
+    let nf = ThkHistory::new(k, &row(0, nb)).map_err(e)?.near_field(n_sub);
     let mut times = vec![];
+    let mut terms = vec![0.0; n_sub * ng];
     for _ in 0..5 {
         let t0 = std::time::Instant::now();
-        let terms = h.history_terms(n_sub);
+        h.history_terms_into(n_sub, &mut terms).map_err(e)?;
         let current = vec![1e-6; n_sub * nb];
         let mut out = vec![0.0; ng];
         for s in 1..=n_sub {

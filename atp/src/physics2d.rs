@@ -29,7 +29,10 @@ use bridge::ghost::CoarseField;
 use bridge::overlap::OverlapForce;
 use bridge::projection::Projection;
 use bridge::thermal::{CellBinning, StripGrid, StripGridParams, VelocityRescale, KB_LJ};
-use bridge::thk::{NearField, Side, Taper, ThkFourier2d, ThkHistory, ThkHistory2d, ThkKernel, ThkKernel2d};
+use bridge::thk::{
+    NearField, Side, SparseThkHistory, Taper, ThkFourier2d, ThkHistory, ThkHistory2d, ThkKernel,
+    ThkKernel2d,
+};
 use bus::{Outgoing, Participant, ParticipantError};
 use continuum::cauchy_born::{CauchyBornHex, PairLaw};
 use continuum::essential::{Essential, EssentialMethod};
@@ -1156,7 +1159,8 @@ struct Block {
 
 enum BlockHist {
     Row(History2d),
-    Dense(ThkHistory),
+    /// The patch: only the (ghost, boundary) pairs of each ghost's own edge are non-zero.
+    Sparse(SparseThkHistory),
 }
 
 /// The closed patch's THK kernel (displacement form, all ghosts × all boundary atoms, ascending id as in
@@ -1792,7 +1796,9 @@ impl Participant for Bridge2dProc {
                                 }
                             }
                             Kernels::Patch(k) => c.histories.push(Block {
-                                hist: BlockHist::Dense(ThkHistory::new(k, &fine0).map_err(berr)?),
+                                hist: BlockHist::Sparse(
+                                    SparseThkHistory::new(k, &fine0).map_err(berr)?,
+                                ),
                                 ghosts: 0..ngd,
                                 boundary: 0..nb,
                             }),
@@ -1807,7 +1813,11 @@ impl Participant for Bridge2dProc {
                                 h.history_terms_into(n_sub, &mut t).map_err(berr)?;
                                 t
                             }
-                            BlockHist::Dense(h) => h.history_terms(n_sub),
+                            BlockHist::Sparse(h) => {
+                                let mut t = vec![0.0; n_sub * gk];
+                                h.history_terms_into(n_sub, &mut t).map_err(berr)?;
+                                t
+                            }
                         };
                         for s in 0..n_sub {
                             thk_history[s * ngd + b.ghosts.start..s * ngd + b.ghosts.end]
@@ -1866,7 +1876,7 @@ impl Participant for Bridge2dProc {
                                 h.push(row).map_err(berr)?;
                             }
                         }
-                        BlockHist::Dense(h) => h.push(&fine).map_err(berr)?,
+                        BlockHist::Sparse(h) => h.push(&fine).map_err(berr)?,
                     }
                 }
                 if let Some(t) = c.thermal.as_mut() {
