@@ -16,7 +16,7 @@ pub struct SparseThkHistory {
     row_off: Vec<usize>,
     /// Boundary dof of each entry.
     col: Vec<u32>,
-    /// E_k of each entry, `[entry][lag]` (dimensionless).
+    /// E_k of each entry, `[lag][entry]` (dimensionless).
     coef: Vec<f64>,
     /// Last `lags` boundary vectors (length); slot (pushed − 1) mod lags is the newest.
     ring: Vec<f64>,
@@ -39,16 +39,20 @@ impl SparseThkHistory {
         }
         let eff = kernel.effective_displacement();
         let lags = eff.len() / (ng * nb);
-        let (mut row_off, mut col, mut coef) = (vec![0], vec![], vec![]);
+        let (mut row_off, mut col, mut pairs) = (vec![0], vec![], vec![]);
         for g in 0..ng {
             for b in 0..nb {
                 if (0..lags).any(|k| eff[k * ng * nb + g * nb + b] != 0.0) {
                     col.push(b as u32);
-                    coef.extend((0..lags).map(|k| eff[k * ng * nb + g * nb + b]));
+                    pairs.push(g * nb + b);
                 }
             }
             row_off.push(col.len());
         }
+        let coef: Vec<f64> = (0..lags)
+            .flat_map(|k| pairs.iter().map(move |&p| (k, p)))
+            .map(|(k, p)| eff[k * ng * nb + p])
+            .collect();
         let mut h = Self {
             n_ghost: ng,
             n_boundary: nb,
@@ -89,8 +93,8 @@ impl SparseThkHistory {
     }
 
     /// History terms h_s = Σ_{k=s}^{L−1} E_k u_b^{m0+s−k}, s = 1..=n_sub, m0 the newest step pushed, flat
-    /// [s−1][ghost dof] (length); steps before 0 are zero. Sums per ghost dof in ascending entry, then lag
-    /// (fixed order). Allocation-free.
+    /// [s−1][ghost dof] (length); steps before 0 are zero. Sums in ascending lag, then entry (fixed
+    /// order). Allocation-free.
     pub fn history_terms_into(&self, n_sub: usize, out: &mut [f64]) -> Result<(), BridgeError> {
         let (ng, nb, l) = (self.n_ghost, self.n_boundary, self.lags);
         if out.len() != n_sub * ng {
@@ -100,23 +104,25 @@ impl SparseThkHistory {
                 got: out.len(),
             });
         }
-        let cap = l.max(1);
+        out.iter_mut().for_each(|x| *x = 0.0);
+        let (cap, nnz) = (l.max(1), self.col.len());
         for s in 1..=n_sub {
-            for g in 0..ng {
-                let mut acc = 0.0;
-                for e in self.row_off[g]..self.row_off[g + 1] {
-                    let b = self.col[e] as usize;
-                    let c = &self.coef[e * l..(e + 1) * l];
-                    for (k, ck) in c.iter().enumerate().skip(s) {
-                        let j = k - s;
-                        if j >= self.pushed {
-                            break;
-                        }
-                        let slot = (self.pushed - 1 - j) % cap;
-                        acc += ck * self.ring[slot * nb + b];
-                    }
+            let h = &mut out[(s - 1) * ng..s * ng];
+            for k in s..l {
+                let j = k - s;
+                if j >= self.pushed {
+                    break;
                 }
-                out[(s - 1) * ng + g] = acc;
+                let slot = (self.pushed - 1 - j) % cap;
+                let row = &self.ring[slot * nb..(slot + 1) * nb];
+                let c = &self.coef[k * nnz..(k + 1) * nnz];
+                for (g, hg) in h.iter_mut().enumerate() {
+                    let mut acc = 0.0;
+                    for e in self.row_off[g]..self.row_off[g + 1] {
+                        acc += c[e] * row[self.col[e] as usize];
+                    }
+                    *hg += acc;
+                }
             }
         }
         Ok(())
