@@ -12,6 +12,9 @@ use crate::scene2d::{Lattice2dScene, Neighbours};
 use bridge::thk::{ThkFourier2d, ThkHistory, ThkHistory2d, ThkKernel2d};
 use std::path::Path;
 
+/// History-term evaluation of one interface: writes h_s for s = 1..=n_sub.
+type Terms = Box<dyn FnMut(&mut [f64]) -> Result<(), bridge::BridgeError>>;
+
 /// THK cost per MD step as the coupled run evaluates it (bridge: history terms of both interfaces once
 /// per particle step — kept offsets in real space, all offsets per Fourier mode; md: the dense near field
 /// per sub-step), median of 5 timed particle steps after a filled history, seconds; and the kernel's lags.
@@ -25,20 +28,19 @@ fn bridge_thk_cost(
     for k in [&kernels.0, &kernels.1] {
         let n = 2 * k.atoms_per_row;
         lags = k.lags();
-        let mut h: Box<dyn FnMut(&mut [f64]) -> Result<(), bridge::BridgeError>> =
-            if k.n_offsets() == k.atoms_per_row {
-                let mut f = ThkFourier2d::new(k).map_err(e)?;
-                for i in 0..lags + 2 {
-                    f.push(&row(i, n)).map_err(e)?;
-                }
-                Box::new(move |out| f.history_terms_into(n_sub, out))
-            } else {
-                let mut r = ThkHistory2d::new(k).map_err(e)?;
-                for i in 0..lags + 2 {
-                    r.push(&row(i, n)).map_err(e)?;
-                }
-                Box::new(move |out| r.history_terms_into(n_sub, out))
-            };
+        let mut h: Terms = if k.n_offsets() == k.atoms_per_row {
+            let mut f = ThkFourier2d::new(k).map_err(e)?;
+            for i in 0..lags + 2 {
+                f.push(&row(i, n)).map_err(e)?;
+            }
+            Box::new(move |out| f.history_terms_into(n_sub, out))
+        } else {
+            let mut r = ThkHistory2d::new(k).map_err(e)?;
+            for i in 0..lags + 2 {
+                r.push(&row(i, n)).map_err(e)?;
+            }
+            Box::new(move |out| r.history_terms_into(n_sub, out))
+        };
         let dense = ThkHistory::new(&k.to_dense(), &vec![0.0; n]).map_err(e)?;
         let nf = dense.near_field(n_sub);
         let mut terms = vec![0.0; n_sub * n];
@@ -75,7 +77,9 @@ fn dense_thk_cost(k: &bridge::thk::ThkKernel, n_sub: usize) -> Result<(f64, usiz
     for i in 1..lags + 2 {
         h.push(&row(i, nb)).map_err(e)?;
     }
-    let nf = ThkHistory::new(k, &row(0, nb)).map_err(e)?.near_field(n_sub);
+    let nf = ThkHistory::new(k, &row(0, nb))
+        .map_err(e)?
+        .near_field(n_sub);
     let mut times = vec![];
     let mut terms = vec![0.0; n_sub * ng];
     for _ in 0..5 {
@@ -141,7 +145,10 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
     );
     let mut md = Md2dProc::new(&base, "bench").map_err(|e| (e.0, 2))?;
     let force = md.force_seconds(200);
-    println!("strip force computation: {:.3e} s per MD step (median of 200)", force);
+    println!(
+        "strip force computation: {:.3e} s per MD step (median of 200)",
+        force
+    );
     println!(
         "{:>6} {:>8} {:>10} {:>14} {:>14} {:>10}",
         "J", "t_c", "lags", "spurious E", "THK s/step", "THK/force"
@@ -149,9 +156,17 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
     let omega = (base.hex().k_radial / base.lattice.mass).sqrt();
     let mut cells: Vec<(Neighbours, f64)> = vec![];
     let js = if base.is_patch() {
-        vec![Neighbours::Count(4), Neighbours::Count(8), Neighbours::Count(12)]
+        vec![
+            Neighbours::Count(4),
+            Neighbours::Count(8),
+            Neighbours::Count(12),
+        ]
     } else {
-        vec![Neighbours::Count(4), Neighbours::Count(8), Neighbours::Word("all".into())]
+        vec![
+            Neighbours::Count(4),
+            Neighbours::Count(8),
+            Neighbours::Word("all".into()),
+        ]
     };
     for j in js {
         for tw in [20.0, 40.0, 80.0] {
@@ -168,7 +183,9 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
         "fixed",
         "-",
         "-",
-        s["metrics"]["spurious_energy_fraction"].as_f64().unwrap_or(f64::NAN),
+        s["metrics"]["spurious_energy_fraction"]
+            .as_f64()
+            .unwrap_or(f64::NAN),
         "-",
         "-"
     );
@@ -185,8 +202,8 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
         let kernels = Bridge2dProc::kernels(&l).map_err(fail)?;
         let (thk, lags) = if l.is_patch() {
             let setup = metrics::md_trace(&rec).map_err(fail)?.setup;
-            let k = crate::physics2d::patch_kernel(&l, &kernels.0, &kernels.1, &setup)
-                .map_err(fail)?;
+            let k =
+                crate::physics2d::patch_kernel(&l, &kernels.0, &kernels.1, &setup).map_err(fail)?;
             dense_thk_cost(&k, l.md.n_sub as usize).map_err(fail)?
         } else {
             bridge_thk_cost(&kernels, l.md.n_sub as usize).map_err(fail)?

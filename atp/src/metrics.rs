@@ -197,13 +197,7 @@ fn metrics2d_into(
         crate::scene::load_typed(&text, "scene attachment", &[]).map_err(|e| e.0)?;
     let hex = sc.hex();
     let (kr, kt) = (hex.k_radial, hex.k_transverse);
-    let e0 = m2::linear_energy(
-        &trace.setup,
-        &trace.setup.u0,
-        &trace.setup.v0,
-        kr,
-        kt,
-    )?;
+    let e0 = m2::linear_energy(&trace.setup, &trace.setup.u0, &trace.setup.v0, kr, kt)?;
     if let Some(last) = trace.out.last() {
         if e0 > 0.0 {
             let left = m2::linear_energy(&trace.setup, &last.u, &last.v, kr, kt)?;
@@ -290,7 +284,10 @@ fn metrics2d_into(
         let bcs: Vec<MdBc> = bcs.into_values().collect();
         let l = m2::thermal_ledger(&bcs, &trace.out);
         metrics.insert("thermal_ledger_rel_error".into(), json!(l.rel_error_max));
-        metrics.insert("cell_momentum_change_max".into(), json!(l.momentum_change_max));
+        metrics.insert(
+            "cell_momentum_change_max".into(),
+            json!(l.momentum_change_max),
+        );
         metrics.insert("thermal_heat_in_total".into(), json!(l.heat_total));
         metrics.insert("thermal_rescaled_total".into(), json!(l.rescaled_total));
         let from = bcs.len() / 2;
@@ -318,7 +315,10 @@ fn metrics2d_into(
             "cell_temperature_grid_mean".into(),
             json!(tg.iter().map(|t| t / k).collect::<Vec<f64>>()),
         );
-        metrics.insert("cell_temperature_window_steps".into(), json!([from.max(1), from.max(1) + count]));
+        metrics.insert(
+            "cell_temperature_window_steps".into(),
+            json!([from.max(1), from.max(1) + count]),
+        );
         metrics.insert(
             "cell_temperature_rel_error".into(),
             json!(m2::cell_temperature_rel_error(&bcs, &trace.out, from)?),

@@ -534,7 +534,9 @@ impl MdProc {
             accel_max: self
                 .real
                 .clone()
-                .map(|i| (self.forces.all[i] / self.sys.mass[i] * self.units.force_to_accel()).abs())
+                .map(|i| {
+                    (self.forces.all[i] / self.sys.mass[i] * self.units.force_to_accel()).abs()
+                })
                 .fold(0.0, f64::max),
             rescale_kinetic: 0.0,
             rescale_momentum_change: 0.0,

@@ -97,10 +97,17 @@ impl Geometry {
             // The patch's corners, the ghost columns one spacing beyond them, and a support radius.
             let c = s.md.columns as i64;
             let r = rows as i64;
-            let xs = [s.site(0, 0)[0], s.site(0, r - 1)[0], s.site(c - 1, 0)[0], s.site(c - 1, r - 1)[0]];
+            let xs = [
+                s.site(0, 0)[0],
+                s.site(0, r - 1)[0],
+                s.site(c - 1, 0)[0],
+                s.site(c - 1, r - 1)[0],
+            ];
             let (lo, hi) = xs
                 .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                    (l.min(x), h.max(x))
+                });
             let beside = s.continuum.beside;
             let need = s.lattice.a + s.continuum.support_factor * hx;
             if beside < need {
@@ -126,8 +133,13 @@ impl Geometry {
 
     /// The particle set (x fastest).
     pub fn particles(&self, support_factor: f64) -> Result<ParticleSet, SceneError> {
-        ParticleSet::grid_2d([self.x_min, self.y_min], self.counts, self.h, support_factor)
-            .map_err(|e| SceneError(format!("key `continuum`: {e}")))
+        ParticleSet::grid_2d(
+            [self.x_min, self.y_min],
+            self.counts,
+            self.h,
+            support_factor,
+        )
+        .map_err(|e| SceneError(format!("key `continuum`: {e}")))
     }
 }
 
@@ -198,7 +210,11 @@ impl Continuum2dProc {
             }
             continuum::scni::gauss(
                 &particles,
-                continuum::Quadrature { points, weights, dim: 2 },
+                continuum::Quadrature {
+                    points,
+                    weights,
+                    dim: 2,
+                },
                 &continuum::ShapeOptions::default(),
             )
             .map_err(|e| scene_err("continuum", e))?
@@ -309,7 +325,10 @@ impl Continuum2dProc {
     }
 
     fn correction(&mut self, c: Correction) -> PResult<Vec<Outgoing>> {
-        let s = self.setup.as_ref().ok_or("correction before setup/bridge")?;
+        let s = self
+            .setup
+            .as_ref()
+            .ok_or("correction before setup/bridge")?;
         let (np, nf) = (s.projected_set.len(), s.force_set.len());
         if c.d.len() != 2 * np || c.v.len() != 2 * np || c.force.len() != 2 * nf {
             return Err("correction: array lengths do not match setup/bridge".into());
@@ -596,7 +615,11 @@ impl Md2dProc {
             x0.extend_from_slice(&site);
             let xx = site[0] + e[0] + p[0];
             x.extend_from_slice(&[
-                if periodic { xx.rem_euclid(s.period()) } else { xx },
+                if periodic {
+                    xx.rem_euclid(s.period())
+                } else {
+                    xx
+                },
                 site[1] + e[1] + p[1],
             ]);
             for d in 0..2 {
@@ -645,16 +668,8 @@ impl Md2dProc {
             ids.clone(),
         )
         .map_err(e)?;
-        let mut md_ref = Md::new(
-            reference,
-            bx.clone(),
-            Units::Lj,
-            pot()?,
-            s.md.skin,
-            s.md_dt(),
-            1,
-        )
-        .map_err(e)?;
+        let mut md_ref =
+            Md::new(reference, bx, Units::Lj, pot()?, s.md.skin, s.md_dt(), 1).map_err(e)?;
         md_ref.forces(true);
         let pe_ref = md_ref.pe;
         let mut sys = System::new(2, x0, vec![s.lattice.mass; n], group.clone(), ids).map_err(e)?;
@@ -874,7 +889,8 @@ impl Md2dProc {
                     for (k, nf) in near.iter().enumerate() {
                         let (gk, bk) = (nf.n_ghost, nf.n_boundary);
                         let br = k * bk..(k + 1) * bk;
-                        let cb = &bc.boundary_coarse[(s - 1) * nb + br.start..(s - 1) * nb + br.end];
+                        let cb =
+                            &bc.boundary_coarse[(s - 1) * nb + br.start..(s - 1) * nb + br.end];
                         let c = &mut cur[k][(s - 1) * bk..s * bk];
                         for ((f, u), cb) in c.iter_mut().zip(&row[br.clone()]).zip(cb) {
                             *f = u - cb;
@@ -1029,7 +1045,7 @@ impl Participant for Md2dProc {
                     let nf = &s.near_field;
                     let (gk, bk) = (nf.n_ghost as usize, nf.n_boundary as usize);
                     let block = self.n_sub * gk * bk;
-                    let blocks = if block == 0 { 0 } else { nf.coeffs.len() / block };
+                    let blocks = nf.coeffs.len().checked_div(block).unwrap_or(0);
                     if block == 0
                         || blocks * block != nf.coeffs.len()
                         || blocks * gk != self.g_sites.len()
@@ -1056,7 +1072,9 @@ impl Participant for Md2dProc {
                 if !s.thermal_grid.is_empty() {
                     let g = &s.thermal_grid;
                     if g.len() != 6 || g[4] < 1.0 || g[5] < 1.0 {
-                        return Err("setup/bridge: thermal_grid must be [x0, y0, lx, ly, nx, ny]".into());
+                        return Err(
+                            "setup/bridge: thermal_grid must be [x0, y0, lx, ly, nx, ny]".into(),
+                        );
                     }
                     self.cells = Some(VelocityRescale {
                         cells: CellBinning {
@@ -1134,7 +1152,11 @@ impl History2d {
             History2d::Fourier(h) => h.push(row),
         }
     }
-    fn history_terms_into(&mut self, n_sub: usize, out: &mut [f64]) -> Result<(), bridge::BridgeError> {
+    fn history_terms_into(
+        &mut self,
+        n_sub: usize,
+        out: &mut [f64],
+    ) -> Result<(), bridge::BridgeError> {
         match self {
             History2d::Real(h) => h.history_terms_into(n_sub, out),
             History2d::Fourier(h) => h.history_terms_into(n_sub, out),
@@ -1251,7 +1273,11 @@ pub(crate) fn patch_kernel(
                 .ok_or_else(|| format!("patch kernel: no boundary atom at {:?}", atom(t)))?;
             for lag in 0..lags {
                 let blk = &e[(lag * no + oi) * 4..(lag * no + oi) * 4 + 4];
-                let b4 = if rot { rotate(blk) } else { [blk[0], blk[1], blk[2], blk[3]] };
+                let b4 = if rot {
+                    rotate(blk)
+                } else {
+                    [blk[0], blk[1], blk[2], blk[3]]
+                };
                 let base = lag * ng * nb;
                 for a in 0..2 {
                     for d in 0..2 {
@@ -1573,8 +1599,7 @@ impl Bridge2dProc {
             coarse_set,
             projected,
             ghost_field: CoarseField::new(ghost_table, n_particles).map_err(berr)?,
-            boundary_field: CoarseField::new(boundary_table.clone(), n_particles)
-                .map_err(berr)?,
+            boundary_field: CoarseField::new(boundary_table.clone(), n_particles).map_err(berr)?,
             boundary_table,
             projection,
             overlap,

@@ -425,7 +425,10 @@ impl Lattice2dScene {
     pub fn in_patch(&self, i: i64, r: i64) -> (bool, bool) {
         let (s, n) = (self.md.columns as i64, self.md.rows as i64);
         let inside = (0..s).contains(&i) && (0..n).contains(&r);
-        (inside, inside && (i == 0 || i == s - 1 || r == 0 || r == n - 1))
+        (
+            inside,
+            inside && (i == 0 || i == s - 1 || r == 0 || r == n - 1),
+        )
     }
 
     /// Patch: sheared coordinates (i, r) of a point x (real-valued; the inverse of [`Self::site`]).
@@ -730,7 +733,9 @@ impl Lattice2dScene {
         if self.is_patch() {
             let cols = self.md.columns;
             if cols < 4 {
-                return Err(err(format!("key `md.columns` = {cols}: a patch needs at least 4")));
+                return Err(err(format!(
+                    "key `md.columns` = {cols}: a patch needs at least 4"
+                )));
             }
             if m < 2 * cols {
                 return Err(err(format!(
@@ -752,7 +757,10 @@ impl Lattice2dScene {
                 return Err(err("key `strain.gradient`: the ghost-force test runs on the strip only (md.columns = 0)"));
             }
             if !self.continuum.beside.is_finite() {
-                return Err(err(format!("key `continuum.beside` = {}: must be finite", self.continuum.beside)));
+                return Err(err(format!(
+                    "key `continuum.beside` = {}: must be finite",
+                    self.continuum.beside
+                )));
             }
         }
         // The plate must cover Ω_md and its ghost rows (one line naming the key otherwise).
@@ -787,8 +795,7 @@ impl Lattice2dScene {
                     )));
                 }
             }
-            let atoms_per_cell =
-                (m * self.md.rows) as f64 / (t.cells[0] * t.cells[1]) as f64;
+            let atoms_per_cell = (m * self.md.rows) as f64 / (t.cells[0] * t.cells[1]) as f64;
             if atoms_per_cell < 8.0 {
                 return Err(err(format!(
                     "key `thermal.cells` = {:?}: a rescaling cell would hold about {atoms_per_cell:.1} atoms; the lattice allows at most {} cells (≥ 8 atoms each)",

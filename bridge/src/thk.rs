@@ -16,7 +16,6 @@
 //! periodic interface (all offsets at the cost of a few).
 
 pub mod cache;
-mod sparse;
 pub(crate) mod fourier;
 mod half_lattice;
 mod hex;
@@ -25,6 +24,7 @@ mod kernel;
 mod kernel2d;
 mod probe;
 mod report;
+mod sparse;
 mod statics;
 
 pub use cache::{CacheProblem, CacheStatus, CachedKernel2d, KernelCache, KernelKey};
@@ -36,6 +36,6 @@ pub(crate) use kernel::positive as positive_param;
 pub use kernel::{KernelForm, ThkKernel, GAIN_TOLERANCE};
 pub use kernel2d::{Taper, ThkHistory2d, ThkKernel2d};
 pub use probe::{stability_probe, ProbeResult};
-pub use sparse::SparseThkHistory;
 pub use report::{kernel_report, KernelKind, KernelReport, KernelSpec, SideReport};
+pub use sparse::SparseThkHistory;
 pub use statics::static_response;

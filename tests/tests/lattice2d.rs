@@ -62,7 +62,11 @@ fn strip_full_kernels_absorb_fixed_reflect_and_replay_is_identical() {
     let r = format!("{}", reference.display());
     let with_ref = |out: &Path, sets: &[&str], memory: bool| {
         let mut extra: Vec<&str> = vec!["--reference", &r];
-        let owned: Vec<String> = sets.iter().map(|s| s.to_string()).chain([cache.clone()]).collect();
+        let owned: Vec<String> = sets
+            .iter()
+            .map(|s| s.to_string())
+            .chain([cache.clone()])
+            .collect();
         for s in &owned {
             extra.push("--set");
             extra.push(s);
@@ -174,7 +178,11 @@ fn one_and_two_threads_give_identical_bytes() {
         run(
             "lattice2d.toml",
             &out,
-            &[format!("threads={t}"), "time.steps=30".into(), cache.clone()],
+            &[
+                format!("threads={t}"),
+                "time.steps=30".into(),
+                cache.clone(),
+            ],
             true,
         );
         bodies.push(data_bodies(&out.join("run.mcap")));
@@ -201,12 +209,19 @@ fn fails_with(scene_name: &str, sets: &[&str], want: &str) {
     assert_eq!(o.status.code(), Some(2), "{sets:?}: {err}");
     assert_eq!(err.trim().lines().count(), 1, "{sets:?}: {err}");
     assert!(err.contains(want), "{sets:?}: {err}");
-    assert!(!dir.join("o").join("run.mcap").exists(), "{sets:?} wrote a recording");
+    assert!(
+        !dir.join("o").join("run.mcap").exists(),
+        "{sets:?} wrote a recording"
+    );
 }
 
 #[test]
 fn bad_input_is_one_line_and_writes_nothing() {
-    fails_with("lattice2d.toml", &["continuum.below=5.0"], "not covered by particles");
+    fails_with(
+        "lattice2d.toml",
+        &["continuum.below=5.0"],
+        "not covered by particles",
+    );
     fails_with(
         "lattice2d-thermal.toml",
         &["thermal.cells=[32, 24]"],
@@ -217,7 +232,11 @@ fn bad_input_is_one_line_and_writes_nothing() {
         &["thermal.nodes_per_cell=[16, 16]"],
         "finer than the lattice spacing",
     );
-    fails_with("lattice2d.toml", &["potential.cutoff=2.5"], "key `potential.cutoff`");
+    fails_with(
+        "lattice2d.toml",
+        &["potential.cutoff=2.5"],
+        "key `potential.cutoff`",
+    );
     fails_with(
         "lattice2d.toml",
         &["strain.gradient=[1e-3, 0.0, 0.0, 0.0]"],
@@ -278,13 +297,20 @@ fn corrupt_or_foreign_kernel_cache_is_recomputed_not_trusted() {
     println!("corrupt: {err}");
     let lines: Vec<&str> = err.lines().filter(|l| l.contains("kernel cache")).collect();
     assert_eq!(lines.len(), 1, "{err}");
-    assert!(again == fresh, "a recomputed kernel must give the same bytes");
+    assert!(
+        again == fresh,
+        "a recomputed kernel must give the same bytes"
+    );
     // A file from the other side (another kernel) under this name.
     let other = std::fs::read(&files[1]).expect("read");
     std::fs::write(&files[0], &other).expect("write");
     let (err, again) = run_once("c");
     println!("foreign: {err}");
-    assert_eq!(err.lines().filter(|l| l.contains("kernel cache")).count(), 1, "{err}");
+    assert_eq!(
+        err.lines().filter(|l| l.contains("kernel cache")).count(),
+        1,
+        "{err}"
+    );
     assert!(again == fresh);
     // Now the cache is whole again: a hit, nothing reported.
     let (err, again) = run_once("d");
@@ -316,7 +342,10 @@ fn a_cut_2d_recording_resumes_to_the_same_bytes() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("resuming run"), "{err}");
-    assert!(data_bodies(&cut.join("run.mcap")) == want, "resumed 2D run differs");
+    assert!(
+        data_bodies(&cut.join("run.mcap")) == want,
+        "resumed 2D run differs"
+    );
 }
 
 #[test]
