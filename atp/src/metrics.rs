@@ -55,14 +55,9 @@ pub fn md_trace(rec: &Recording) -> Result<MdTrace, String> {
     })
 }
 
-/// Relative space–time L2 difference of the coupled run's MD displacements against the reference's, on
-/// the atoms of the coupled run, over the steps while the packet crosses Γ_md: from the first step at
-/// which the reference's Σu² over those atoms has fallen below 95 % of its initial value to the last at
-/// which it is still above 5 %. Returns (error, first step, last step).
-pub fn displacement_rel_l2(
-    run: &MdTrace,
-    reference: &MdTrace,
-) -> Result<(f64, usize, usize), String> {
+/// For every atom of `run` (setup order) its index in `reference`, matched by atom id; the first id the
+/// reference lacks is named.
+pub fn atom_map(run: &MdTrace, reference: &MdTrace) -> Result<Vec<usize>, String> {
     let index: BTreeMap<i64, usize> = reference
         .setup
         .atom_id
@@ -70,8 +65,7 @@ pub fn displacement_rel_l2(
         .enumerate()
         .map(|(i, &id)| (id, i))
         .collect();
-    let map: Vec<usize> = run
-        .setup
+    run.setup
         .atom_id
         .iter()
         .map(|id| {
@@ -80,7 +74,18 @@ pub fn displacement_rel_l2(
                 .copied()
                 .ok_or(format!("reference has no atom {id}"))
         })
-        .collect::<Result<_, _>>()?;
+        .collect()
+}
+
+/// Relative space–time L2 difference of the coupled run's MD displacements against the reference's, on
+/// the atoms of the coupled run, over the steps while the packet crosses Γ_md: from the first step at
+/// which the reference's Σu² over those atoms has fallen below 95 % of its initial value to the last at
+/// which it is still above 5 %. Returns (error, first step, last step).
+pub fn displacement_rel_l2(
+    run: &MdTrace,
+    reference: &MdTrace,
+) -> Result<(f64, usize, usize), String> {
+    let map = atom_map(run, reference)?;
     let s = |u: &[f64]| map.iter().map(|&j| u[j] * u[j]).sum::<f64>();
     let s0 = s(&reference.setup.u0);
     let n = run.out.len().min(reference.out.len());
@@ -228,21 +233,14 @@ fn metrics2d_into(
                     })
                 })
                 .collect();
-            let index: BTreeMap<i64, usize> = rt
-                .setup
-                .atom_id
-                .iter()
-                .enumerate()
-                .map(|(k, &id)| (id, k))
-                .collect();
+            let map = atom_map(trace, &rt)?;
             let (last, refo) = (&trace.out[n], &rt.out[n]);
             let mut du = vec![0.0; trace.setup.x0.len()];
             let mut dv = du.clone();
-            for (k, id) in trace.setup.atom_id.iter().enumerate() {
+            for (k, &j) in map.iter().enumerate() {
                 if !near[k] {
                     continue;
                 }
-                let j = *index.get(id).ok_or("reference lacks a patch atom")?;
                 for d in 0..2 {
                     du[2 * k + d] = last.u[2 * k + d] - refo.u[2 * j + d];
                     dv[2 * k + d] = last.v[2 * k + d] - refo.v[2 * j + d];

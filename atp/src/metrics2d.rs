@@ -12,7 +12,7 @@
 
 use crate::metrics::MdTrace;
 use schemas::{MdBc, MdOut, SetupMd};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 
 /// A nearest-neighbour bond of the reference lattice.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -228,24 +228,7 @@ pub fn spurious_energy_fraction(
         ));
     }
     let d = run.setup.dim as usize;
-    let index: BTreeMap<i64, usize> = reference
-        .setup
-        .atom_id
-        .iter()
-        .enumerate()
-        .map(|(i, &id)| (id, i))
-        .collect();
-    let map: Vec<usize> = run
-        .setup
-        .atom_id
-        .iter()
-        .map(|id| {
-            index
-                .get(id)
-                .copied()
-                .ok_or(format!("reference has no atom {id}"))
-        })
-        .collect::<Result<_, _>>()?;
+    let map = crate::metrics::atom_map(run, reference)?;
     let na = map.len();
     for (what, len, want) in [
         ("run md_out u", out.u.len(), na * d),

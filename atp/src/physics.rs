@@ -667,14 +667,11 @@ impl Participant for MdProc {
 // bridge
 
 struct Coupling {
-    n_particles: usize,
     coarse_set: Vec<u32>,
-    projected: Vec<u32>,
     ghost_field: CoarseField,
     boundary_field: CoarseField,
     boundary_table: ShapeTable,
-    projection: Projection,
-    overlap: OverlapForce,
+    a2p: AtomsToParticles,
     histories: Vec<ThkHistory>,
     n_sub: usize,
     md_dt: f64,
@@ -685,7 +682,6 @@ struct Coupling {
     a: Vec<f64>,
     u_b0: Vec<f64>,
     boundary_coarse: Vec<f64>,
-    scratch_r: Vec<f64>,
 }
 
 /// The `bridge` process.
@@ -799,14 +795,11 @@ impl BridgeProc {
         let u_b0 = sm.boundary.iter().map(|&b| sm.u0[b as usize]).collect();
         let nb = sm.boundary.len();
         let mut c = Coupling {
-            n_particles,
             coarse_set,
-            projected,
             ghost_field: CoarseField::new(ghost_table, n_particles).map_err(berr)?,
             boundary_field: CoarseField::new(boundary_table.clone(), n_particles).map_err(berr)?,
             boundary_table,
-            projection,
-            overlap,
+            a2p: AtomsToParticles::new(projection, overlap, 1, sm.x0.len()),
             histories: vec![],
             n_sub,
             md_dt: sm.dt,
@@ -817,7 +810,6 @@ impl BridgeProc {
             a: vec![0.0; n_particles],
             u_b0,
             boundary_coarse: vec![0.0; n_sub * nb],
-            scratch_r: vec![0.0; sm.x0.len()],
         };
         let (u0, v0, f0) = (sm.u0.clone(), sm.v0.clone(), sm.f0_interior.clone());
         let corr = c.correction(&u0, &v0, &f0, false)?;
@@ -846,41 +838,8 @@ impl Coupling {
         f: &[f64],
         advance: bool,
     ) -> PResult<Correction> {
-        let dt = self.dt;
-        let (d_pred, v_pred): (Vec<f64>, Vec<f64>) = if advance {
-            (0..self.n_particles)
-                .map(|i| {
-                    (
-                        self.d[i] + dt * self.v[i] + 0.5 * dt * dt * self.a[i],
-                        self.v[i] + dt * self.a[i],
-                    )
-                })
-                .unzip()
-        } else {
-            (self.d.clone(), self.v.clone())
-        };
-        let np = self.projected.len();
-        let mut wd = vec![0.0; np];
-        let mut wv = vec![0.0; np];
-        self.projection
-            .unprojected(&d_pred, &mut self.scratch_r)
-            .map_err(berr)?;
-        self.projection
-            .project(u, &self.scratch_r, &mut wd)
-            .map_err(berr)?;
-        self.projection
-            .unprojected(&v_pred, &mut self.scratch_r)
-            .map_err(berr)?;
-        self.projection
-            .project(v, &self.scratch_r, &mut wv)
-            .map_err(berr)?;
-        let mut force = vec![0.0; self.overlap.particles().len()];
-        self.overlap.apply(f, &mut force).map_err(berr)?;
-        Ok(Correction {
-            d: wd,
-            v: wv,
-            force,
-        })
+        self.a2p
+            .correction((&self.d, &self.v, &self.a), self.dt, u, v, f, advance)
     }
 }
 
@@ -1026,6 +985,76 @@ impl Participant for BridgeProc {
     }
     fn steps_done(&self) -> u64 {
         self.next_out
+    }
+}
+
+/// What the atoms say about the particles, shared by the 1D and 2D bridges: the mass-weighted projection
+/// of the atoms' displacements and velocities onto the projected set and the overlap force.
+pub(crate) struct AtomsToParticles {
+    pub(crate) projection: Projection,
+    pub(crate) overlap: OverlapForce,
+    dim: usize,
+    scratch_r: Vec<f64>,
+}
+
+impl AtomsToParticles {
+    /// `atom_dofs` = atoms × dim.
+    pub(crate) fn new(
+        projection: Projection,
+        overlap: OverlapForce,
+        dim: usize,
+        atom_dofs: usize,
+    ) -> Self {
+        AtomsToParticles {
+            projection,
+            overlap,
+            dim,
+            scratch_r: vec![0.0; atom_dofs],
+        }
+    }
+
+    /// `correction`: projection of the atoms (u, v_atoms, flat [atom][dim]) onto the projected set and the
+    /// overlap force from their interior forces `f`, the other particles' coefficients (d, v, a, all dofs)
+    /// predicted to the end of the step by Δt = `dt` (`advance`) or taken as they are.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn correction(
+        &mut self,
+        (d, v, a): (&[f64], &[f64], &[f64]),
+        dt: f64,
+        u: &[f64],
+        v_atoms: &[f64],
+        f: &[f64],
+        advance: bool,
+    ) -> PResult<Correction> {
+        let (d_pred, v_pred): (Vec<f64>, Vec<f64>) = if advance {
+            (0..d.len())
+                .map(|i| (d[i] + dt * v[i] + 0.5 * dt * dt * a[i], v[i] + dt * a[i]))
+                .unzip()
+        } else {
+            (d.to_vec(), v.to_vec())
+        };
+        let np = self.dim * self.projection.particles().len();
+        let mut wd = vec![0.0; np];
+        let mut wv = vec![0.0; np];
+        self.projection
+            .unprojected(&d_pred, &mut self.scratch_r)
+            .map_err(berr)?;
+        self.projection
+            .project(u, &self.scratch_r, &mut wd)
+            .map_err(berr)?;
+        self.projection
+            .unprojected(&v_pred, &mut self.scratch_r)
+            .map_err(berr)?;
+        self.projection
+            .project(v_atoms, &self.scratch_r, &mut wv)
+            .map_err(berr)?;
+        let mut force = vec![0.0; self.dim * self.overlap.particles().len()];
+        self.overlap.apply(f, &mut force).map_err(berr)?;
+        Ok(Correction {
+            d: wd,
+            v: wv,
+            force,
+        })
     }
 }
 

@@ -21,7 +21,7 @@
 //! atom order). Near field: `coeffs` holds for the bottom side then the top side n_sub blocks of
 //! (2M × 2M) dofs ([x, y] per atom), lag 0 first.
 
-use crate::physics::{berr, msg, role_outputs};
+use crate::physics::{berr, msg, role_outputs, AtomsToParticles};
 use crate::scene::{Mode, SceneError};
 use crate::scene2d::{Boundary2d, Lattice2dScene};
 use atomistic::{Group, LjCut, ManyBody, Md, SimBox, System, Units};
@@ -1312,14 +1312,11 @@ struct Thermal {
 }
 
 struct Coupling2d {
-    n_particles: usize,
     coarse_set: Vec<u32>,
-    projected: Vec<u32>,
     ghost_field: CoarseField,
     boundary_field: CoarseField,
     boundary_table: ShapeTable,
-    projection: Projection,
-    overlap: OverlapForce,
+    a2p: AtomsToParticles,
     histories: Vec<Block>,
     kernels: Option<Kernels>,
     thermal: Option<Thermal>,
@@ -1336,7 +1333,6 @@ struct Coupling2d {
     temperature: Vec<f64>,
     u_b0: Vec<f64>,
     boundary_coarse: Vec<f64>,
-    scratch_r: Vec<f64>,
 }
 
 /// The `bridge` process of a 2D scene.
@@ -1595,14 +1591,11 @@ impl Bridge2dProc {
         };
         let nb = u_b0.len();
         let mut c = Coupling2d {
-            n_particles,
             coarse_set,
-            projected,
             ghost_field: CoarseField::new(ghost_table, n_particles).map_err(berr)?,
             boundary_field: CoarseField::new(boundary_table.clone(), n_particles).map_err(berr)?,
             boundary_table,
-            projection,
-            overlap,
+            a2p: AtomsToParticles::new(projection, overlap, 2, sm.x0.len()),
             histories: vec![],
             kernels,
             thermal,
@@ -1619,7 +1612,6 @@ impl Bridge2dProc {
             temperature: vec![0.0; n_particles],
             u_b0,
             boundary_coarse: vec![0.0; n_sub * nb],
-            scratch_r: vec![0.0; sm.x0.len()],
         };
         let (u0, v0, f0) = (sm.u0.clone(), sm.v0.clone(), sm.f0_interior.clone());
         let corr = c.correction(&u0, &v0, &f0, false)?;
@@ -1648,42 +1640,8 @@ impl Coupling2d {
         f: &[f64],
         advance: bool,
     ) -> PResult<Correction> {
-        let dt = self.dt;
-        let nd = 2 * self.n_particles;
-        let (d_pred, v_pred): (Vec<f64>, Vec<f64>) = if advance {
-            (0..nd)
-                .map(|i| {
-                    (
-                        self.d[i] + dt * self.v[i] + 0.5 * dt * dt * self.a[i],
-                        self.v[i] + dt * self.a[i],
-                    )
-                })
-                .unzip()
-        } else {
-            (self.d.clone(), self.v.clone())
-        };
-        let np = 2 * self.projected.len();
-        let mut wd = vec![0.0; np];
-        let mut wv = vec![0.0; np];
-        self.projection
-            .unprojected(&d_pred, &mut self.scratch_r)
-            .map_err(berr)?;
-        self.projection
-            .project(u, &self.scratch_r, &mut wd)
-            .map_err(berr)?;
-        self.projection
-            .unprojected(&v_pred, &mut self.scratch_r)
-            .map_err(berr)?;
-        self.projection
-            .project(v, &self.scratch_r, &mut wv)
-            .map_err(berr)?;
-        let mut force = vec![0.0; 2 * self.overlap.particles().len()];
-        self.overlap.apply(f, &mut force).map_err(berr)?;
-        Ok(Correction {
-            d: wd,
-            v: wv,
-            force,
-        })
+        self.a2p
+            .correction((&self.d, &self.v, &self.a), self.dt, u, v, f, advance)
     }
 
     /// The thermal grid over the particle step starting at t_n: boundary temperatures from the plate,

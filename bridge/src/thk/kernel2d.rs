@@ -597,7 +597,7 @@ impl ThkHistory2d {
     /// Ghost row u_g^m (2M values [length]) for the newest step pushed: Σ_{k} Σ_j E_{k,j} u_b^{m−k}[g−j],
     /// summed in ascending k, then ascending offset index, for each ghost dof (fixed order).
     pub fn ghost_into(&self, out: &mut [f64]) -> Result<(), BridgeError> {
-        let (m, n) = (self.m, 2 * self.m);
+        let n = 2 * self.m;
         if out.len() != n {
             return Err(BridgeError::LengthMismatch {
                 what: "2D THK ghost row",
@@ -606,21 +606,28 @@ impl ThkHistory2d {
             });
         }
         out.iter_mut().for_each(|x| *x = 0.0);
-        let no = self.residues.len();
         for k in 0..self.lags.min(self.pushed) {
-            let slot = (self.pushed - 1 - k) % self.lags;
-            let row = &self.ring[slot * n..(slot + 1) * n];
-            for (oi, &res) in self.residues.iter().enumerate() {
-                let e = &self.eff[(k * no + oi) * 4..(k * no + oi) * 4 + 4];
-                for g in 0..m {
-                    let b = if g >= res { g - res } else { g + m - res };
-                    let (ux, uy) = (row[2 * b], row[2 * b + 1]);
-                    out[2 * g] += e[0] * ux + e[1] * uy;
-                    out[2 * g + 1] += e[2] * ux + e[3] * uy;
-                }
-            }
+            self.add_lag(k, k, out);
         }
         Ok(())
+    }
+
+    /// out[g] += Σ_j E_{k,j} u_b[g − j] for the row `back` rows before the newest one (circulant along
+    /// the row, offsets in ascending index).
+    fn add_lag(&self, k: usize, back: usize, out: &mut [f64]) {
+        let (m, n) = (self.m, 2 * self.m);
+        let no = self.residues.len();
+        let slot = (self.pushed - 1 - back) % self.lags;
+        let row = &self.ring[slot * n..(slot + 1) * n];
+        for (oi, &res) in self.residues.iter().enumerate() {
+            let e = &self.eff[(k * no + oi) * 4..(k * no + oi) * 4 + 4];
+            for g in 0..m {
+                let b = if g >= res { g - res } else { g + m - res };
+                let (ux, uy) = (row[2 * b], row[2 * b + 1]);
+                out[2 * g] += e[0] * ux + e[1] * uy;
+                out[2 * g + 1] += e[2] * ux + e[3] * uy;
+            }
+        }
     }
 
     /// History terms of the lock-step split ([`crate::thk::history`]) after the newest row pushed (MD step
@@ -629,7 +636,7 @@ impl ThkHistory2d {
     /// the near field Σ_{k<s} of the current step ([`ThkKernel2d::to_dense`] → [`super::NearField`]). Summed
     /// in ascending k, then offset index (fixed order); cost n_sub·8·L·|𝒥|·M flops, allocation-free.
     pub fn history_terms_into(&self, n_sub: usize, out: &mut [f64]) -> Result<(), BridgeError> {
-        let (m, n) = (self.m, 2 * self.m);
+        let n = 2 * self.m;
         if out.len() != n_sub * n {
             return Err(BridgeError::LengthMismatch {
                 what: "2D THK history terms",
@@ -638,7 +645,6 @@ impl ThkHistory2d {
             });
         }
         out.iter_mut().for_each(|x| *x = 0.0);
-        let no = self.residues.len();
         for s in 1..=n_sub {
             let h = &mut out[(s - 1) * n..s * n];
             for k in s..self.lags {
@@ -647,17 +653,7 @@ impl ThkHistory2d {
                 if j >= self.pushed {
                     break;
                 }
-                let slot = (self.pushed - 1 - j) % self.lags;
-                let row = &self.ring[slot * n..(slot + 1) * n];
-                for (oi, &res) in self.residues.iter().enumerate() {
-                    let e = &self.eff[(k * no + oi) * 4..(k * no + oi) * 4 + 4];
-                    for g in 0..m {
-                        let b = if g >= res { g - res } else { g + m - res };
-                        let (ux, uy) = (row[2 * b], row[2 * b + 1]);
-                        h[2 * g] += e[0] * ux + e[1] * uy;
-                        h[2 * g + 1] += e[2] * ux + e[3] * uy;
-                    }
-                }
+                self.add_lag(k, j, h);
             }
         }
         Ok(())
