@@ -776,25 +776,31 @@ impl Md2dProc {
     /// (u, v, wrapped positions) of the real atoms, ascending id.
     fn real_state(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
         let groups = self.md.groups_by_id();
-        let (u_all, v_all, x_all) = (
-            self.md.displacements_by_id(),
-            self.md.velocities_by_id(),
-            self.md.positions_by_id(),
-        );
-        let (mut u, mut v, mut x) = (vec![], vec![], vec![]);
+        let (u_all, v_all) = (self.md.displacements_by_id(), self.md.velocities_by_id());
+        let (mut u, mut v) = (vec![], vec![]);
         for (k, g) in groups.iter().enumerate() {
             if *g == Group::Ghost {
                 continue;
             }
             u.extend_from_slice(&u_all[2 * k..2 * k + 2]);
             v.extend_from_slice(&v_all[2 * k..2 * k + 2]);
-            let xw = if self.period > 0.0 {
-                x_all[2 * k].rem_euclid(self.period)
-            } else {
-                x_all[2 * k]
-            };
-            x.extend_from_slice(&[xw, x_all[2 * k + 1]]);
         }
+        // Positions as the bridge forms them from setup/md and md_out (x0 + u, wrapped), so that both
+        // processes bin every atom into the same rescaling cell, bit for bit.
+        let x = self
+            .x0
+            .iter()
+            .zip(&u)
+            .enumerate()
+            .map(|(k, (x0, u))| {
+                let p = x0 + u;
+                if k % 2 == 0 && self.period > 0.0 {
+                    p.rem_euclid(self.period)
+                } else {
+                    p
+                }
+            })
+            .collect();
         (u, v, x)
     }
 
