@@ -603,7 +603,6 @@ impl Md2dProc {
     /// The strip of the scene with the packet (and strain) as initial displacement.
     pub fn new(s: &Lattice2dScene, run_id: &str) -> Result<Md2dProc, SceneError> {
         let fullmd = s.mode == Mode::Fullmd;
-        let rows = s.md.rows as i64;
         let pts = layout(s);
         let periodic = !s.is_patch();
         let (mut x0, mut x, mut group, mut ids) = (vec![], vec![], vec![], vec![]);
@@ -729,7 +728,6 @@ impl Md2dProc {
             };
             (sorted(Group::Boundary), sorted(Group::Ghost))
         };
-        let _ = rows;
         let nr = real_ids.len();
         Ok(Md2dProc {
             run_id: run_id.into(),
