@@ -9,11 +9,8 @@ use crate::physics2d::{Bridge2dProc, Md2dProc};
 use crate::runner::run_in_memory;
 use crate::scene::{self, Mode, Scene};
 use crate::scene2d::{Lattice2dScene, Neighbours};
-use bridge::thk::{ThkFourier2d, ThkHistory, ThkHistory2d, ThkKernel2d};
+use bridge::thk::{RowThk, ThkHistory, ThkKernel2d};
 use std::path::Path;
-
-/// History-term evaluation of one interface: writes h_s for s = 1..=n_sub.
-type Terms = Box<dyn FnMut(&mut [f64]) -> Result<(), bridge::BridgeError>>;
 
 /// THK cost per MD step as the coupled run evaluates it (bridge: history terms of both interfaces once
 /// per particle step — kept offsets in real space, all offsets per Fourier mode; md: the dense near field
@@ -28,30 +25,21 @@ fn bridge_thk_cost(
     for k in [&kernels.0, &kernels.1] {
         let n = 2 * k.atoms_per_row;
         lags = k.lags();
-        let mut h: Terms = if k.n_offsets() == k.atoms_per_row {
-            let mut f = ThkFourier2d::new(k).map_err(e)?;
-            for i in 0..lags + 2 {
-                f.push(&row(i, n)).map_err(e)?;
-            }
-            Box::new(move |out| f.history_terms_into(n_sub, out))
-        } else {
-            let mut r = ThkHistory2d::new(k).map_err(e)?;
-            for i in 0..lags + 2 {
-                r.push(&row(i, n)).map_err(e)?;
-            }
-            Box::new(move |out| r.history_terms_into(n_sub, out))
-        };
+        let mut h = RowThk::new(k).map_err(e)?;
+        for i in 0..lags + 2 {
+            h.push(&row(i, n)).map_err(e)?;
+        }
         let dense = ThkHistory::new(&k.to_dense(), &vec![0.0; n]).map_err(e)?;
         let nf = dense.near_field(n_sub);
         let mut terms = vec![0.0; n_sub * n];
-        h(&mut terms).map_err(e)?;
+        h.history_terms_into(n_sub, &mut terms).map_err(e)?;
         sides.push((h, nf, n, terms));
     }
     let mut times = vec![];
     for _ in 0..5 {
         let t0 = std::time::Instant::now();
         for (h, nf, n, terms) in sides.iter_mut() {
-            h(terms).map_err(e)?;
+            h.history_terms_into(n_sub, terms).map_err(e)?;
             let current = vec![1e-6; n_sub * *n];
             let mut out = vec![0.0; *n];
             for s in 1..=n_sub {

@@ -29,10 +29,7 @@ use bridge::ghost::CoarseField;
 use bridge::overlap::OverlapForce;
 use bridge::projection::Projection;
 use bridge::thermal::{CellBinning, StripGrid, StripGridParams, VelocityRescale, KB_LJ};
-use bridge::thk::{
-    NearField, Side, SparseThkHistory, Taper, ThkFourier2d, ThkHistory, ThkHistory2d, ThkKernel,
-    ThkKernel2d,
-};
+use bridge::thk::{NearField, RowThk, Side, SparseThkHistory, ThkHistory, ThkKernel, ThkKernel2d};
 use bus::{Outgoing, Participant, ParticipantError};
 use continuum::cauchy_born::{CauchyBornHex, PairLaw};
 use continuum::essential::{Essential, EssentialMethod};
@@ -1133,41 +1130,6 @@ impl Participant for Md2dProc {
 // ---------------------------------------------------------------------------------------------------
 // bridge
 
-/// The THK history of one interface in the bridge: kept offsets in real space, or all offsets per
-/// Fourier mode along the row (the cheaper evaluation of the same kernel).
-enum History2d {
-    Real(ThkHistory2d),
-    Fourier(ThkFourier2d),
-}
-
-impl History2d {
-    fn new(k: &ThkKernel2d, initial: &[f64]) -> Result<History2d, bridge::BridgeError> {
-        let mut h = if k.n_offsets() == k.atoms_per_row {
-            History2d::Fourier(ThkFourier2d::new(k)?)
-        } else {
-            History2d::Real(ThkHistory2d::new(k)?)
-        };
-        h.push(initial)?;
-        Ok(h)
-    }
-    fn push(&mut self, row: &[f64]) -> Result<(), bridge::BridgeError> {
-        match self {
-            History2d::Real(h) => h.push(row),
-            History2d::Fourier(h) => h.push(row),
-        }
-    }
-    fn history_terms_into(
-        &mut self,
-        n_sub: usize,
-        out: &mut [f64],
-    ) -> Result<(), bridge::BridgeError> {
-        match self {
-            History2d::Real(h) => h.history_terms_into(n_sub, out),
-            History2d::Fourier(h) => h.history_terms_into(n_sub, out),
-        }
-    }
-}
-
 /// The kernels of the scene's boundary.
 enum Kernels {
     /// Strip: bottom and top interfaces, periodic rows.
@@ -1184,7 +1146,7 @@ struct Block {
 }
 
 enum BlockHist {
-    Row(History2d),
+    Row(RowThk),
     /// The patch: only the (ghost, boundary) pairs of each ghost's own edge are non-zero.
     Sparse(SparseThkHistory),
 }
@@ -1382,23 +1344,11 @@ impl Bridge2dProc {
                     s.boundary.kernel
                 ));
             }
-            let got = ThkKernel2d::cached_split(
-                dir,
-                &spec.lattice,
-                side,
-                spec.dt,
-                spec.t_c,
-                spec.neighbours,
-            )
-            .map_err(|e| e.to_string())?;
+            let got = spec.cached(side, dir).map_err(|e| e.to_string())?;
             if !matches!(got.status, bridge::thk::CacheStatus::Hit) {
                 eprintln!("atp bridge: {got}");
             }
-            if spec.taper == Taper::Abrupt {
-                Ok(got.kernel)
-            } else {
-                got.kernel.tapered(spec.taper).map_err(|e| e.to_string())
-            }
+            Ok(got.kernel)
         };
         Ok((one(Side::Bottom)?, one(Side::Top)?))
     }
@@ -1774,9 +1724,11 @@ impl Participant for Bridge2dProc {
                                 for (side, k) in [kb, kt].into_iter().enumerate() {
                                     let r = side * half..(side + 1) * half;
                                     c.histories.push(Block {
-                                        hist: BlockHist::Row(
-                                            History2d::new(k, &fine0[r.clone()]).map_err(berr)?,
-                                        ),
+                                        hist: BlockHist::Row({
+                                            let mut h = RowThk::new(k).map_err(berr)?;
+                                            h.push(&fine0[r.clone()]).map_err(berr)?;
+                                            h
+                                        }),
                                         ghosts: side * half..(side + 1) * half,
                                         boundary: r,
                                     });

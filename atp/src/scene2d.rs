@@ -400,16 +400,12 @@ impl Lattice2dScene {
 
     /// Reference site of atom i of global row r, length (module docs; wrapped into [0, L) for the strip).
     pub fn site(&self, i: i64, r: i64) -> [f64; 2] {
-        let a = self.lattice.a;
-        let x = (i as f64 + 0.5 * r as f64 + 0.25) * a;
-        [
-            if self.is_patch() {
-                x
-            } else {
-                x.rem_euclid(self.period())
-            },
-            r as f64 * self.row_spacing(),
-        ]
+        let [x, y] = self.site_f(i as f64, r as f64);
+        if self.is_patch() {
+            [x, y]
+        } else {
+            [x.rem_euclid(self.period()), y]
+        }
     }
 
     /// Atom id of atom i of global row r (the same id in the coupled run and in its reference).
@@ -448,6 +444,7 @@ impl Lattice2dScene {
         }
     }
 
+    /// The unwrapped site of real-valued sheared coordinates (i, r), length.
     fn site_f(&self, i: f64, r: f64) -> [f64; 2] {
         [
             (i + 0.5 * r + 0.25) * self.lattice.a,

@@ -28,7 +28,7 @@ mod sparse;
 mod statics;
 
 pub use cache::{CacheProblem, CacheStatus, CachedKernel2d, KernelCache, KernelKey};
-pub use fourier::ThkFourier2d;
+pub use fourier::{RowThk, ThkFourier2d};
 pub use half_lattice::{HalfLattice, LayerCoupling};
 pub use hex::{HexLattice, Side};
 pub use history::{NearField, ThkHistory};

@@ -194,7 +194,7 @@ impl ThkFourier2d {
 /// One boundary row's THK evaluation: per Fourier mode when the kernel keeps all offsets (cheaper), else
 /// in real space.
 #[derive(Debug, Clone)]
-pub(crate) enum RowThk {
+pub enum RowThk {
     /// Real space, kept offsets ([`super::ThkHistory2d`]).
     Real(super::ThkHistory2d),
     /// All offsets, per Fourier mode.
@@ -203,7 +203,7 @@ pub(crate) enum RowThk {
 
 impl RowThk {
     /// The cheaper evaluation of `k` (validated).
-    pub(crate) fn new(k: &ThkKernel2d) -> Result<Self, BridgeError> {
+    pub fn new(k: &ThkKernel2d) -> Result<Self, BridgeError> {
         if k.n_offsets() == k.atoms_per_row && k.atoms_per_row > 1 {
             Ok(RowThk::Fourier(ThkFourier2d::new(k)?))
         } else {
@@ -212,7 +212,7 @@ impl RowThk {
     }
 
     /// Appends the boundary row of the next MD step.
-    pub(crate) fn push(&mut self, u: &[f64]) -> Result<(), BridgeError> {
+    pub fn push(&mut self, u: &[f64]) -> Result<(), BridgeError> {
         match self {
             RowThk::Real(h) => h.push(u),
             RowThk::Fourier(h) => h.push(u),
@@ -220,10 +220,19 @@ impl RowThk {
     }
 
     /// Ghost row for the newest step pushed.
-    pub(crate) fn ghost_into(&mut self, out: &mut [f64]) -> Result<(), BridgeError> {
+    pub fn ghost_into(&mut self, out: &mut [f64]) -> Result<(), BridgeError> {
         match self {
             RowThk::Real(h) => h.ghost_into(out),
             RowThk::Fourier(h) => h.ghost_into(out),
+        }
+    }
+
+    /// History terms of the lock-step split after the newest row pushed
+    /// ([`super::ThkHistory2d::history_terms_into`], [`ThkFourier2d::history_terms_into`]).
+    pub fn history_terms_into(&mut self, n_sub: usize, out: &mut [f64]) -> Result<(), BridgeError> {
+        match self {
+            RowThk::Real(h) => h.history_terms_into(n_sub, out),
+            RowThk::Fourier(h) => h.history_terms_into(n_sub, out),
         }
     }
 }

@@ -5,6 +5,7 @@ use std::fmt;
 use std::path::Path;
 use std::time::Instant;
 
+use super::cache::CachedKernel2d;
 use super::hex::{HexLattice, Side};
 use super::kernel::KernelForm;
 use super::kernel2d::{Taper, ThkKernel2d};
@@ -124,56 +125,66 @@ fn side_report(
 ) -> Result<(SideReport, ThkKernel2d), BridgeError> {
     let t0 = Instant::now();
     let (kernel, cache) = side_kernel(spec, side, cache_dir)?;
-    let kernel = if spec.taper == Taper::Abrupt {
-        kernel
-    } else {
-        kernel.tapered(spec.taper)?
-    };
     let seconds = t0.elapsed().as_secs_f64();
     side_summary(side, kernel, cache, seconds)
 }
 
-/// The kernel of one side (through the cache if given) and the cache line.
+impl KernelSpec {
+    /// The kernel of `side` through the disk cache in `dir` ([`ThkKernel2d::cached`] or
+    /// [`ThkKernel2d::cached_split`] as `kind`), with the spec's taper applied.
+    pub fn cached(&self, side: Side, dir: &Path) -> Result<CachedKernel2d, BridgeError> {
+        let mut c = match self.kind {
+            KernelKind::Plain(form) => ThkKernel2d::cached(
+                dir,
+                &self.lattice,
+                side,
+                self.dt,
+                self.t_c,
+                self.neighbours,
+                form,
+            ),
+            KernelKind::StaticSplit => ThkKernel2d::cached_split(
+                dir,
+                &self.lattice,
+                side,
+                self.dt,
+                self.t_c,
+                self.neighbours,
+            ),
+        }?;
+        c.kernel = self.tapered(c.kernel)?;
+        Ok(c)
+    }
+
+    fn tapered(&self, k: ThkKernel2d) -> Result<ThkKernel2d, BridgeError> {
+        if self.taper == Taper::Abrupt {
+            Ok(k)
+        } else {
+            k.tapered(self.taper)
+        }
+    }
+}
+
+/// The kernel of one side, tapered (through the cache if given), and the cache line.
 fn side_kernel(
     spec: &KernelSpec,
     side: Side,
     cache_dir: Option<&Path>,
 ) -> Result<(ThkKernel2d, Option<String>), BridgeError> {
     Ok(match cache_dir {
-        None => (compute(spec, side)?, None),
-        Some(dir) => {
-            let c = match spec.kind {
-                KernelKind::Plain(form) => ThkKernel2d::cached(
-                    dir,
-                    &spec.lattice,
-                    side,
-                    spec.dt,
-                    spec.t_c,
-                    spec.neighbours,
-                    form,
-                ),
-                KernelKind::StaticSplit => ThkKernel2d::cached_split(
-                    dir,
-                    &spec.lattice,
-                    side,
-                    spec.dt,
-                    spec.t_c,
-                    spec.neighbours,
-                ),
-            };
-            match c {
-                Ok(c) => {
-                    let line = c.to_string();
-                    (c.kernel, Some(line))
-                }
-                // The cache path refuses a kernel that fails the gain check; report it all the same.
-                Err(BridgeError::UnstableKernel { .. }) => (
-                    compute(spec, side)?,
-                    Some("kernel cache: not used (kernel refused by the gain check)".into()),
-                ),
-                Err(e) => return Err(e),
+        None => (spec.tapered(compute(spec, side)?)?, None),
+        Some(dir) => match spec.cached(side, dir) {
+            Ok(c) => {
+                let line = c.to_string();
+                (c.kernel, Some(line))
             }
-        }
+            // The cache path refuses a kernel that fails the gain check; report it all the same.
+            Err(BridgeError::UnstableKernel { .. }) => (
+                spec.tapered(compute(spec, side)?)?,
+                Some("kernel cache: not used (kernel refused by the gain check)".into()),
+            ),
+            Err(e) => return Err(e),
+        },
     })
 }
 
