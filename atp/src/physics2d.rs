@@ -160,7 +160,8 @@ pub struct Continuum2dProc {
     next: u64,
     done: bool,
     thermal: bool,
-    threads: usize,
+    /// Worker threads of the stress update and conduction, built once.
+    pool: continuum::Threads,
 }
 
 /// The Cauchy–Born material of the scene's lattice and potential.
@@ -317,7 +318,7 @@ impl Continuum2dProc {
             next: 0,
             done: false,
             thermal: s.thermal.enabled,
-            threads: s.threads,
+            pool: continuum::Threads::new(s.threads).map_err(|e| scene_err("threads", e))?,
         })
     }
 
@@ -345,8 +346,8 @@ impl Continuum2dProc {
         let half = 0.5 * dt;
         let mut a = std::mem::take(&mut self.state.a);
         let (model, d) = (&mut self.model, &self.state.d);
-        continuum::with_threads(self.threads, || model.internal_force(d, dt, n, &mut a))
-            .map_err(berr)?
+        self.pool
+            .install(|| model.internal_force(d, dt, n, &mut a))
             .map_err(berr)?;
         let mass = self.model.lumped_mass();
         for (k, ak) in a.iter_mut().enumerate() {
@@ -415,12 +416,11 @@ impl Continuum2dProc {
             // Explicit conduction, sub-cycled below its stable step.
             let model = &mut self.model;
             let sub = (dt / (0.9 * model.conduction_dt())).ceil().max(1.0) as usize;
-            continuum::with_threads(self.threads, || {
+            self.pool.install(|| {
                 for _ in 0..sub {
                     model.conduct(dt / sub as f64);
                 }
-            })
-            .map_err(berr)?;
+            });
         }
         self.next += 1;
         Ok(vec![out])

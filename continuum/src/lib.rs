@@ -62,9 +62,26 @@ pub use table::ShapeTable;
 /// Runs `f` on a dedicated rayon pool of `threads` threads (results are the same for any count; this is
 /// for measuring speed). Errors if the pool cannot be built.
 pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> Result<R, String> {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map(|p| p.install(f))
-        .map_err(|e| e.to_string())
+    Threads::new(threads).map(|p| p.install(f))
+}
+
+/// A dedicated pool of worker threads, built once and reused (e.g. by a process that steps the model
+/// many times); results do not depend on the count.
+#[derive(Debug)]
+pub struct Threads(rayon::ThreadPool);
+
+impl Threads {
+    /// A pool of `threads` threads. Errors if it cannot be built.
+    pub fn new(threads: usize) -> Result<Threads, String> {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map(Threads)
+            .map_err(|e| e.to_string())
+    }
+
+    /// Runs `f` on the pool.
+    pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        self.0.install(f)
+    }
 }
