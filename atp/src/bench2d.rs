@@ -5,10 +5,11 @@
 //! same process. Timings are medians; the ratio is what to compare across machines.
 
 use crate::metrics;
-use crate::physics2d::{Bridge2dProc, Md2dProc};
+use crate::components::engine::HexEngine;
+use crate::components::kernels::{hex_kernels, patch_kernel};
+use crate::components::region::Hex;
 use crate::runner::run_in_memory;
-use crate::scene::{self, Mode, Scene};
-use crate::scene2d::{Lattice2dScene, Neighbours};
+use crate::scene::{self, Neighbours, Scene};
 use bridge::thk::{RowThk, ThkHistory, ThkKernel2d};
 use std::path::Path;
 
@@ -97,11 +98,10 @@ fn fail(e: impl std::fmt::Display) -> (String, u8) {
     (e.to_string(), 1)
 }
 
-fn run(l: &Lattice2dScene, out: &Path) -> Result<bus::recorder::Recording, (String, u8)> {
-    let sc = Scene::from_2d(l.clone());
+fn run(sc: &Scene, out: &Path) -> Result<bus::recorder::Recording, (String, u8)> {
     std::fs::create_dir_all(out).map_err(fail)?;
     let path = out.join("run.mcap");
-    run_in_memory(&sc, &scene::to_toml(&sc), "bench", &path, None).map_err(fail)?;
+    run_in_memory(sc, &scene::to_toml(sc), "bench", &path, None).map_err(fail)?;
     bus::recorder::read_recording(&path).map_err(fail)
 }
 
@@ -111,28 +111,29 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
         .first()
         .cloned()
         .unwrap_or_else(|| "scenes/lattice2d.toml".into());
-    let sc = scene::load(Path::new(&path), &[]).map_err(|e| (e.0, 2))?;
-    let Some(base) = sc.lattice2d.as_deref() else {
-        return Err((format!("{path}: not a 2D lattice scene"), 2));
-    };
+    let base = scene::load(Path::new(&path), &[]).map_err(|e| (e.0, 2))?;
+    if base.lattice().map_err(|e| (e.0, 2))? != scene::Lattice::Hex || !base.coupled() {
+        return Err((format!("{path}: not a coupled hex-lattice scene"), 2));
+    }
     let dir = std::env::temp_dir().join(format!("atp-bench-thk2d-{}", std::process::id()));
-    let mut base = base.clone();
+    let mut base = base;
     base.boundary.cache_dir = dir.join("kernels");
     let mut reference = base.clone();
-    reference.mode = Mode::Fullmd;
+    reference.continuum = None;
     let t0 = std::time::Instant::now();
     let rref = run(&reference, &dir.join("ref"))?;
     let t_run = base.time.dt * base.time.steps as f64;
     println!(
         "atp bench thk2d: {path}: {} atoms per row, {} rows, δt = {:.4}, n_sub = {}, T = {t_run:.2}; reference {:.1} s",
-        base.lattice.atoms_per_row,
-        base.md.rows,
+        base.md().lattice.atoms_per_row,
+        base.md().rows,
         base.md_dt(),
-        base.md.n_sub,
+        base.md().n_sub,
         t0.elapsed().as_secs_f64()
     );
-    let mut md = Md2dProc::new(&base, "bench").map_err(|e| (e.0, 2))?;
+    let (mut md, _) = HexEngine::new(&base).map_err(|e| (e.0, 2))?;
     let force = md.force_seconds(200);
+    let hx = Hex::new(&base);
     println!(
         "strip force computation: {:.3e} s per MD step (median of 200)",
         force
@@ -141,9 +142,9 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
         "{:>6} {:>8} {:>10} {:>14} {:>14} {:>10}",
         "J", "t_c", "lags", "spurious E", "THK s/step", "THK/force"
     );
-    let omega = (base.hex().k_radial / base.lattice.mass).sqrt();
+    let omega = (hx.lattice().k_radial / hx.mass).sqrt();
     let mut cells: Vec<(Neighbours, f64)> = vec![];
-    let js = if base.is_patch() {
+    let js = if hx.is_patch() {
         vec![
             Neighbours::Count(4),
             Neighbours::Count(8),
@@ -163,7 +164,7 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
         cells.push((j, t_run));
     }
     let mut fixed = base.clone();
-    fixed.boundary.kind = "fixed".into();
+    fixed.boundary.kind = "coarse".into();
     let rf = run(&fixed, &dir.join("fixed"))?;
     let s = metrics::summary(&rf, Some(&rref), base.time.steps).map_err(fail)?;
     println!(
@@ -187,14 +188,14 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
             .as_f64()
             .unwrap_or(f64::NAN);
         let corner = s["metrics"]["spurious_energy_corner_fraction"].as_f64();
-        let kernels = Bridge2dProc::kernels(&l).map_err(fail)?;
-        let (thk, lags) = if l.is_patch() {
+        let kernels = hex_kernels(&l).map_err(fail)?;
+        let n_sub = l.md().n_sub as usize;
+        let (thk, lags) = if hx.is_patch() {
             let setup = metrics::md_trace(&rec).map_err(fail)?.setup;
-            let k =
-                crate::physics2d::patch_kernel(&l, &kernels.0, &kernels.1, &setup).map_err(fail)?;
-            dense_thk_cost(&k, l.md.n_sub as usize).map_err(fail)?
+            let k = patch_kernel(&hx, &kernels.0, &kernels.1, &setup).map_err(fail)?;
+            dense_thk_cost(&k, n_sub).map_err(fail)?
         } else {
-            bridge_thk_cost(&kernels, l.md.n_sub as usize).map_err(fail)?
+            bridge_thk_cost(&kernels, n_sub).map_err(fail)?
         };
         let jl = match j {
             Neighbours::Count(n) => n.to_string(),

@@ -1,12 +1,12 @@
 //! `atp kernel SCENE`: computes (or loads from the on-disk cache) the 2D time-history kernels of a
 //! hexagonal-lattice scene and reports their static gain, decay, cost, stability and the time taken
-//! (issue 5). Reads a 2D lattice scene ([`crate::scene2d`], e.g. `scenes/lattice2d.toml`): the kernels follow
-//! from `[lattice]`, `[potential]`, `[time]`/`[md]` (δt = Δt/n_sub) and `[boundary]`.
+//! (issue 5). Reads a hex-lattice scene of the one scene language (e.g. `scenes/lattice2d.toml`): the
+//! kernels follow from `[md.lattice]`, `[md.potential]`, `[time]`/`[md]` (δt = Δt/n_sub) and `[boundary]`.
 //!
 //! Units: `lj` (reduced: length σ, energy ε, mass m, time σ√(m/ε)).
 
-use crate::scene::load_typed;
-use crate::scene2d::Lattice2dScene;
+use crate::components::kernels::hex_spec;
+use crate::scene::{self, Lattice};
 use bridge::thk::kernel_report;
 use std::path::Path;
 
@@ -17,9 +17,11 @@ pub fn cli(positional: &[String], sets: &[String]) -> Result<(), (String, u8)> {
         return Err(("atp kernel: expected exactly one SCENE".into(), 2));
     };
     let text = std::fs::read_to_string(path).map_err(|e| (format!("{path}: {e}"), 2))?;
-    let sc: Lattice2dScene = load_typed(&text, path, sets).map_err(|e| (e.0, 2))?;
-    sc.validate().map_err(|e| (format!("{path}: {}", e.0), 2))?;
-    let spec = sc.spec().map_err(|e| (format!("{path}: {}", e.0), 2))?;
+    let sc = scene::load_str(&text, path, sets).map_err(|e| (e.0, 2))?;
+    if sc.lattice().map_err(|e| (e.0, 2))? != Lattice::Hex {
+        return Err((format!("{path}: `atp kernel` reports the hex lattice's kernels (md.lattice.style = \"hex\")"), 2));
+    }
+    let spec = hex_spec(&sc).map_err(|e| (format!("{path}: {}", e.0), 2))?;
     let dir: &Path = &sc.boundary.cache_dir;
     std::fs::create_dir_all(dir).map_err(|e| {
         (

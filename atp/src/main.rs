@@ -1,16 +1,15 @@
 //! `atp`: the one binary. See README.md for the commands.
 
 mod bench2d;
+mod components;
 mod continuum_run;
 mod kernel;
 mod md_run;
 mod metrics;
 mod metrics2d;
-mod physics;
-mod physics2d;
+mod roles;
 mod runner;
 mod scene;
-mod scene2d;
 
 use schemas::Role;
 use std::io::{BufRead, BufReader, IsTerminal, Write};
@@ -33,6 +32,7 @@ const USAGE: &str = "usage:
   atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--out FILE] [--resume RECORDING]
   atp replay RECORDING --role continuum|md|bridge [--set key=value ...]
   atp summary RECORDING [--reference DIR]
+  atp check SCENE [--set key=value ...]
   atp continuum-run SCENE.toml [--out DIR] [--set key=value ...]
   atp kernel SCENE [--set key=value ...]
   atp bench continuum [PARTICLES] [JITTER]
@@ -408,6 +408,13 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
         resume_run(a, Path::new(dir))?
     } else {
         let path = one_positional(a, "SCENE")?;
+        // A continuum-only body runs without the bus (`atp continuum-run`).
+        if let Ok(t) = std::fs::read_to_string(&path) {
+            if scene::parse_table(&t, &path).is_ok_and(|t| scene::continuum_only(&t)) {
+                return continuum_run::cli(&[path], a.out.as_deref(), &a.sets)
+                    .map_err(|e| Fail(e.0, e.1));
+            }
+        }
         let (sc, text) = load_scene(&path, &a.sets)?;
         let out = PathBuf::from(a.out.clone().unwrap_or_else(|| "out".into()));
         std::fs::create_dir_all(&out).map_err(|e| bad(format!("--out {}: {e}", out.display())))?;
@@ -617,7 +624,7 @@ fn cmd_replay(a: &Args) -> Result<(), Fail> {
             "--role {role}: this recording's scene has no {role}"
         )));
     }
-    let mut p = physics::participant(&sc, role, &run_id).map_err(|e| bad(e.0))?;
+    let mut p = roles::participant(&sc, role, &run_id).map_err(|e| bad(e.0))?;
     match bus::replay::replay(p.as_mut(), &rec.messages, rec.truncated.is_some()).map_err(failed)? {
         bus::replay::ReplayOutcome::Identical { compared } => {
             out!("identical ({compared} messages of {role})");
@@ -632,6 +639,39 @@ fn cmd_replay(a: &Args) -> Result<(), Fail> {
             "differs: topic {topic}, step {step}, byte offset {offset} ({detail})"
         ))),
     }
+}
+
+/// `atp check SCENE`: the resolved scene (every key, its value, unit, and whether it is the default) and
+/// the components it composes, or one line naming what is wrong (exit 2).
+fn cmd_check(a: &Args) -> Result<(), Fail> {
+    let path = one_positional(a, "SCENE")?;
+    let text = std::fs::read_to_string(&path).map_err(|e| bad(format!("{path}: {e}")))?;
+    let table = scene::parse_table(&text, &path).map_err(|e| bad(e.0))?;
+    if scene::continuum_only(&table) {
+        return check_continuum_only(&path, &a.sets);
+    }
+    let sc = scene::load_str(&text, &path, &a.sets).map_err(|e| bad(e.0))?;
+    let resolved: toml::Table = scene::to_toml(&sc).parse().map_err(|e| failed(format!("{e}")))?;
+    let defaults: toml::Table = scene::to_toml(&scene::Scene {
+        md: Some(Default::default()),
+        continuum: Some(Default::default()),
+        ..Default::default()
+    })
+    .parse()
+    .map_err(|e| failed(format!("{e}")))?;
+    out!("{path}: scene resolved");
+    for line in components::describe(&sc).map_err(|e| bad(e.0))? {
+        out!("{line}");
+    }
+    // Keys of components the scene does not use are listed too: they keep their defaults.
+    let listing = scene::keys::listing(&resolved, &defaults, scene::keys::KEY_DOCS).map_err(failed)?;
+    out!("\n{listing}");
+    Ok(())
+}
+
+/// `atp check` of a continuum-only scene (`atp continuum-run`).
+fn check_continuum_only(path: &str, _sets: &[String]) -> Result<(), Fail> {
+    Err(bad(format!("{path}: TODO continuum-only check")))
 }
 
 fn cmd_summary(a: &Args) -> Result<(), Fail> {
@@ -724,6 +764,7 @@ fn main() -> ExitCode {
     };
     let result = parse_args(&args[1..]).and_then(|a| match cmd.as_str() {
         "run" => cmd_run(&a),
+        "check" => cmd_check(&a),
         "replay" => cmd_replay(&a),
         "summary" => cmd_summary(&a),
         "bench" => cmd_bench(&a),

@@ -198,9 +198,9 @@ fn metrics2d_into(
 ) -> Result<(), String> {
     use crate::metrics2d as m2;
     let text = rec.scene().ok_or("recording has no scene attachment")?;
-    let sc: crate::scene2d::Lattice2dScene =
-        crate::scene::load_typed(&text, "scene attachment", &[]).map_err(|e| e.0)?;
-    let hex = sc.hex();
+    let sc = crate::scene::parse_str(&text, "scene attachment", &[]).map_err(|e| e.0)?;
+    let hx = crate::components::region::Hex::new(&sc);
+    let hex = hx.lattice();
     let (kr, kt) = (hex.k_radial, hex.k_transverse);
     let e0 = m2::linear_energy(&trace.setup, &trace.setup.u0, &trace.setup.v0, kr, kt)?;
     if let Some(last) = trace.out.last() {
@@ -215,13 +215,13 @@ fn metrics2d_into(
         let (f, n) = m2::spurious_energy_fraction(trace, &rt, kr, kt)?;
         metrics.insert("spurious_energy_fraction".into(), json!(f));
         metrics.insert("spurious_energy_step".into(), json!(n));
-        if sc.is_patch() {
+        if hx.is_patch() {
             // Where the spurious energy sits: the error field restricted to the atoms within 3a of a
             // corner (zero elsewhere), over E0, and those atoms' share of the patch.
-            let (c, r) = (sc.md.columns as i64 - 1, sc.md.rows as i64 - 1);
+            let (c, r) = (hx.columns as i64 - 1, hx.rows as i64 - 1);
             let corners: Vec<[f64; 2]> = [(0, 0), (c, 0), (0, r), (c, r)]
                 .iter()
-                .map(|&(i, r)| sc.site(i, r))
+                .map(|&(i, r)| hx.site(i, r))
                 .collect();
             let near: Vec<bool> = trace
                 .setup
@@ -229,7 +229,7 @@ fn metrics2d_into(
                 .chunks_exact(2)
                 .map(|x| {
                     corners.iter().any(|k| {
-                        (x[0] - k[0]).hypot(x[1] - k[1]) <= 3.0 * sc.lattice.a * (1.0 + 1e-9)
+                        (x[0] - k[0]).hypot(x[1] - k[1]) <= 3.0 * hx.a * (1.0 + 1e-9)
                     })
                 })
                 .collect();
@@ -264,7 +264,7 @@ fn metrics2d_into(
         .fold(0.0_f64, |m, e| m.max(e.abs()));
     if eps > 0.0 {
         // A single bond's force scale as an acceleration: k_r a |ε| / m.
-        let scale = kr * sc.lattice.a * eps / sc.lattice.mass;
+        let scale = kr * hx.a * eps / hx.mass;
         metrics.insert(
             "ghost_force_rel_accel".into(),
             json!(m2::ghost_force_rel_accel(trace, scale)?),

@@ -1,7 +1,7 @@
 //! Runs participants: one role over Zenoh (a process), or every role in one process over the in-memory
 //! transport (tests, benchmarks).
 
-use crate::physics::{participant, role_outputs};
+use crate::roles::{participant, role_outputs};
 use crate::scene::Scene;
 use bus::memory::MemoryBus;
 use bus::recorder::{RecordedMessage, Recorder, RecorderConfig};

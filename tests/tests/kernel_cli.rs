@@ -99,8 +99,8 @@ fn unusable_kernels_and_bad_keys_exit_2_with_one_line() {
         (vec!["md.n_sub=0"], "key `md.n_sub`"),
         (vec!["time.dt=-0.1"], "key `time.dt`"),
         (
-            vec!["lattice.atoms_per_row=7"],
-            "key `lattice.atoms_per_row`",
+            vec!["md.lattice.atoms_per_row=7"],
+            "key `md.lattice.atoms_per_row`",
         ),
         (
             vec!["boundary.taper=bartlett", "boundary.kernel=displacement"],

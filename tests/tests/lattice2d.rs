@@ -1,7 +1,7 @@
 //! Issue 5 through the three processes: the 2D hexagonal-lattice scenes (`scenes/lattice2d*.toml`).
 //!
 //! * Strip: the full static-split kernels (all offsets, t_c = T) leave spurious energy ≤ 1e-3 against the
-//!   all-atom reference; ghosts that carry only the coarse field (`boundary.type = "fixed"`) ≥ 0.5; the
+//!   all-atom reference; ghosts that carry only the coarse field (`boundary.type = "coarse"`) ≥ 0.5; the
 //!   default truncation (J = 8, t_c ≈ 40/ω) in between. Over Zenoh processes, with `atp replay` of every
 //!   role `identical`.
 //! * Ghost-force test: a uniform static strain through the plate leaves the atoms at rest after one
@@ -88,7 +88,7 @@ fn strip_full_kernels_absorb_fixed_reflect_and_replay_is_identical() {
     assert!(e_full <= 1e-3, "{e_full}");
     replay_identical(&full.join("run.mcap"));
     // Ghosts at the coarse field only reflect the fine waves.
-    let s = with_ref(&dir.join("fixed"), &["boundary.type=\"fixed\""], true);
+    let s = with_ref(&dir.join("fixed"), &["boundary.type=\"coarse\""], true);
     let e_fixed = metric(&s, "spurious_energy_fraction");
     println!("fixed (coarse-field) ghosts: {e_fixed:.3e}");
     assert!(e_fixed >= 0.5, "{e_fixed}");
@@ -234,8 +234,8 @@ fn bad_input_is_one_line_and_writes_nothing() {
     );
     fails_with(
         "lattice2d.toml",
-        &["potential.cutoff=2.5"],
-        "key `potential.cutoff`",
+        &["md.potential.cutoff=2.5"],
+        "key `md.potential.cutoff`",
     );
     fails_with(
         "lattice2d.toml",
@@ -373,7 +373,7 @@ fn closed_patch_with_corners_absorbs() {
     println!("patch, J = 8, t_c = 5.3: spurious energy fraction {e:.3e}");
     assert!(e <= 1e-2, "{e}");
     replay_identical(&dir.join("thk").join("run.mcap"));
-    let s = patch("fixed", &["boundary.type=\"fixed\""], true);
+    let s = patch("fixed", &["boundary.type=\"coarse\""], true);
     let f = metric(&s, "spurious_energy_fraction");
     println!("patch, fixed (coarse-field) ghosts: {f:.3e}");
     assert!(f >= 0.5, "{f}");

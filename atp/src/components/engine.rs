@@ -1,0 +1,567 @@
+//! MD engines behind the md role's seam ([`crate::roles::md::MdEngine`]) and their builders: the chain's
+//! bond engine (`atomistic::bonds` + velocity Verlet, harmonic/LJ/Morse nearest-neighbour bonds) and
+//! `atomistic::Md` (neighbour lists, `lj/cut`) for the hex lattice. Each builder also lays the atoms out
+//! ([`Layout`]): the real atoms, the boundary atoms next to Γ_md and the ghosts beyond it.
+
+use super::region::{chain_packet, Hex};
+use crate::roles::md::{GhostHook, GhostUpdate, Layout, MdEngine};
+use crate::roles::PResult;
+use crate::scene::{Lattice, Scene, SceneError};
+use atomistic::bonds::{BondList, Evaluate, Forces};
+use atomistic::integrate::{kinetic_energy, VelocityVerlet};
+use atomistic::potential::{Harmonic, LennardJones, Morse, PairPotential, PairStyle};
+use atomistic::system::ChainSpec;
+use atomistic::{Group, LjCut, ManyBody, Md, SimBox, System, Units};
+use bridge::thermal::KB_LJ;
+use schemas::MdEnergy;
+
+/// Heat capacity of the classical 2D lattice: 2 k_B per atom (kinetic + potential, two dofs), energy per
+/// temperature.
+pub const HEAT_CAPACITY_PER_ATOM: f64 = 2.0 * KB_LJ;
+
+fn atomistic_units(s: &Scene) -> Units {
+    match s.units {
+        crate::scene::UnitsKey::Lj => Units::Lj,
+        crate::scene::UnitsKey::Metal => Units::Metal,
+    }
+}
+
+/// The engine and layout of a scene's `[md]`.
+pub fn build(s: &Scene) -> Result<(Box<dyn MdEngine>, Layout), SceneError> {
+    match s.lattice()? {
+        Lattice::Chain => {
+            let (e, l) = ChainEngine::new(s)?;
+            Ok((Box::new(e), l))
+        }
+        Lattice::Hex => {
+            let (e, l) = HexEngine::new(s)?;
+            Ok((Box::new(e), l))
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// chain
+
+/// The chain's nearest-neighbour pair potential (`md.potential`).
+pub fn chain_potential(s: &Scene) -> Result<PairStyle, SceneError> {
+    let p = &s.md().potential;
+    let e = |e: atomistic::AtomisticError| SceneError(format!("key `md.potential`: {e}"));
+    Ok(match p.style.as_str() {
+        "harmonic" => PairStyle::Harmonic(Harmonic::new(p.k, p.r0).map_err(e)?),
+        "lj" => PairStyle::LennardJones(LennardJones::new(p.epsilon, p.sigma).map_err(e)?),
+        "morse" => PairStyle::Morse(Morse::new(p.d0, p.alpha, p.r0).map_err(e)?),
+        other => {
+            return Err(SceneError(format!(
+                "key `md.potential.style` = {other:?}: the chain takes \"harmonic\", \"lj\" or \"morse\""
+            )))
+        }
+    })
+}
+
+/// Linearised nearest-neighbour force constant φ''(a) of the chain, energy/length².
+pub fn chain_linear_k(s: &Scene) -> Result<f64, SceneError> {
+    Ok(chain_potential(s)?.curvature(s.lattice_constant()))
+}
+
+/// The chain of Ω_md (coupled) or of the whole body: System + bond list + velocity Verlet.
+pub struct ChainEngine {
+    units: Units,
+    sys: System,
+    bonds: BondList<PairStyle>,
+    forces: Forces,
+    vv: VelocityVerlet,
+    /// Atom indices of the real atoms (contiguous).
+    real: std::ops::Range<usize>,
+    ghost: Vec<usize>,
+    boundary: Vec<usize>,
+    /// φ(a): energy of one bond of the perfect lattice, energy.
+    phi_a: f64,
+}
+
+impl ChainEngine {
+    /// The chain of the scene with the packet as initial displacement; ghosts at both ends unless
+    /// `boundary.type = "free"` (an all-atom chain keeps them, held).
+    pub fn new(s: &Scene) -> Result<(ChainEngine, Layout), SceneError> {
+        let md = s.md();
+        let a = s.lattice_constant();
+        let ng = if s.coupled() && s.boundary.kind == "free" { 0 } else { 1 };
+        let e = |x: atomistic::AtomisticError| SceneError(format!("key `md`: {x}"));
+        let mut sys = System::chain_1d(&ChainSpec {
+            i_min: md.first,
+            i_max: md.last,
+            a,
+            mass: md.lattice.mass,
+            ghosts_left: ng,
+            ghosts_right: ng,
+        })
+        .map_err(e)?;
+        let n_real = (md.last - md.first + 1) as usize;
+        let real = ng..ng + n_real;
+        for i in real.clone() {
+            let u = chain_packet(s, sys.x0[i]);
+            sys.x[i] = sys.x0[i] + u;
+        }
+        let (ghost, boundary) = if ng == 1 {
+            (vec![0, n_real + 1], vec![1, n_real])
+        } else {
+            (vec![], vec![])
+        };
+        let pot = chain_potential(s)?;
+        let bonds = BondList::nearest_neighbour_chain(&sys, pot.clone()).map_err(e)?;
+        let mut forces = Forces::new(&sys);
+        let units = atomistic_units(s);
+        let vv = VelocityVerlet::new(s.md_dt(), units).map_err(e)?;
+        vv.init_forces(&mut sys, &bonds, Evaluate::ForcesAndEnergy, &mut forces)
+            .map_err(e)?;
+        let flat = |f: &dyn Fn(usize) -> f64| real.clone().map(f).collect::<Vec<f64>>();
+        let layout = Layout {
+            dim: 1,
+            a,
+            ids: real.clone().map(|i| sys.id[i]).collect(),
+            x0: flat(&|i| sys.x0[i]),
+            masses: flat(&|i| sys.mass[i]),
+            boundary: boundary.iter().map(|&b| (b - real.start) as u32).collect(),
+            b_sites: boundary.iter().map(|&b| sys.x0[b]).collect(),
+            g_sites: ghost.iter().map(|&g| sys.x0[g]).collect(),
+            period: vec![0.0],
+            linear_k: pot.curvature(a),
+        };
+        Ok((
+            ChainEngine {
+                units,
+                sys,
+                bonds,
+                forces,
+                vv,
+                real,
+                ghost,
+                boundary,
+                phi_a: pot.energy_force(a).0,
+            },
+            layout,
+        ))
+    }
+
+    fn flat(&self, f: impl Fn(usize) -> f64) -> Vec<f64> {
+        self.real.clone().map(f).collect()
+    }
+}
+
+impl MdEngine for ChainEngine {
+    fn dt(&self) -> f64 {
+        self.vv.dt
+    }
+    fn step(&mut self, s: usize, energy: bool, hook: &mut GhostHook) -> PResult<()> {
+        let eval = if energy {
+            Evaluate::ForcesAndEnergy
+        } else {
+            Evaluate::Forces
+        };
+        let (ghost, boundary) = (&self.ghost, &self.boundary);
+        let mut failure: Option<String> = None;
+        let mut xb = vec![0.0; boundary.len()];
+        let mut upd = GhostUpdate::default();
+        self.vv
+            .step(&mut self.sys, &self.bonds, &mut self.forces, eval, s, |_, sys| {
+                for (x, &b) in xb.iter_mut().zip(boundary) {
+                    *x = sys.x[b];
+                }
+                if let Err(e) = hook(&xb, &mut upd) {
+                    failure = Some(e);
+                    return;
+                }
+                if upd.set {
+                    for (i, &g) in ghost.iter().enumerate() {
+                        let u_g = if upd.has_fine {
+                            upd.coarse[i] + upd.fine[i]
+                        } else {
+                            upd.coarse[i]
+                        };
+                        sys.x[g] = sys.x0[g] + u_g;
+                    }
+                }
+            })
+            .map_err(|e| e.to_string())?;
+        match failure {
+            Some(f) => Err(f.into()),
+            None => Ok(()),
+        }
+    }
+    fn state(&self) -> (Vec<f64>, Vec<f64>) {
+        (
+            self.flat(|i| self.sys.x[i] - self.sys.x0[i]),
+            self.flat(|i| self.sys.v[i]),
+        )
+    }
+    fn set_velocities(&mut self, v: &[f64]) -> PResult<()> {
+        for (k, i) in self.real.clone().enumerate() {
+            self.sys.v[i] = v[k];
+        }
+        Ok(())
+    }
+    fn interior_forces(&self) -> Vec<f64> {
+        self.flat(|i| self.forces.interior[i])
+    }
+    fn accel_max(&self) -> f64 {
+        self.real
+            .clone()
+            .map(|i| (self.forces.all[i] / self.sys.mass[i] * self.units.force_to_accel()).abs())
+            .fold(0.0, f64::max)
+    }
+    /// Potential energies are measured from the perfect lattice at rest (φ(a) per bond subtracted), so
+    /// that an anharmonic chain's binding energy does not swamp the wave.
+    fn energy(&self) -> MdEnergy {
+        let n_interior = (self.real.len() - 1) as f64;
+        let n_boundary = self.ghost.len() as f64;
+        MdEnergy {
+            kinetic: kinetic_energy(&self.sys, self.units),
+            potential_interior: self.forces.pe_interior - n_interior * self.phi_a,
+            potential_boundary: self.forces.pe_boundary - n_boundary * self.phi_a,
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// hex
+
+/// The lattice points (i, r) of the hex Ω_md and their groups: the strip (rows −1..=rows, ghosts at the
+/// ends) or the patch (its atoms and the ring of ghosts around it), or in an all-atom run the padded
+/// region with a held outer ring.
+pub fn hex_layout(h: &Hex, alone: bool) -> Vec<(i64, i64, Group)> {
+    let rows = h.rows as i64;
+    let p = if alone { h.pad_rows() as i64 } else { 0 };
+    let mut pts = vec![];
+    if h.is_patch() {
+        let c = h.columns as i64;
+        if alone {
+            for r in -p - 1..=rows + p {
+                for i in -p - 1..=c + p {
+                    let ring = r == -p - 1 || r == rows + p || i == -p - 1 || i == c + p;
+                    pts.push((i, r, if ring { Group::Ghost } else { Group::Real }));
+                }
+            }
+        } else {
+            for r in 0..rows {
+                for i in 0..c {
+                    let (_, edge) = h.in_patch(i, r);
+                    pts.push((i, r, if edge { Group::Boundary } else { Group::Real }));
+                }
+            }
+            // Ghosts: every outside site within a bond of an atom (NN bonds (±1, 0), (0, ±1), (−1, 1),
+            // (1, −1) in the sheared labelling).
+            for i in 0..=c {
+                pts.push((i, -1, Group::Ghost));
+            }
+            for i in -1..c {
+                pts.push((i, rows, Group::Ghost));
+            }
+            for r in 0..rows {
+                pts.push((-1, r, Group::Ghost));
+                pts.push((c, r, Group::Ghost));
+            }
+        }
+    } else {
+        let m = h.atoms_per_row as i64;
+        let (r_lo, r_hi) = (-p - 1, rows + p);
+        for r in r_lo..=r_hi {
+            let g = if r == r_lo || r == r_hi {
+                Group::Ghost
+            } else if !alone && (r == 0 || r == rows - 1) {
+                Group::Boundary
+            } else {
+                Group::Real
+            };
+            for i in 0..m {
+                pts.push((i, r, g));
+            }
+        }
+    }
+    pts
+}
+
+fn lj_pair_force(eps: f64, sigma: f64, d: [f64; 2]) -> [f64; 2] {
+    let r2 = d[0] * d[0] + d[1] * d[1];
+    let s6 = (sigma * sigma / r2).powi(3);
+    // f on the first atom of d = x_1 − x_2: 24ε(2s¹² − s⁶)/r² · d.
+    let f = 24.0 * eps * (2.0 * s6 * s6 - s6) / r2;
+    [f * d[0], f * d[1]]
+}
+
+/// The hex Ω_md on `atomistic::Md` (`lj/cut`, neighbour lists, threads).
+pub struct HexEngine {
+    md: Md,
+    period: f64,
+    alone: bool,
+    masses: Vec<f64>,
+    g_sites: Vec<f64>,
+    pe_ref: f64,
+    eps: f64,
+    sigma: f64,
+    rc: f64,
+}
+
+impl HexEngine {
+    /// The strip or patch of the scene with the packet (and strain) as initial displacement.
+    pub fn new(s: &Scene) -> Result<(HexEngine, Layout), SceneError> {
+        let h = Hex::new(s);
+        let md_keys = s.md();
+        let alone = !s.coupled();
+        let pts = hex_layout(&h, alone);
+        let periodic = !h.is_patch();
+        let (mut x0, mut x, mut group, mut ids) = (vec![], vec![], vec![], vec![]);
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for &(i, r, g) in &pts {
+            let site = h.site(i, r);
+            let e = h.strained(site);
+            let p = h.packet(i, r);
+            x0.extend_from_slice(&site);
+            let xx = site[0] + e[0] + p[0];
+            x.extend_from_slice(&[
+                if periodic { xx.rem_euclid(h.period()) } else { xx },
+                site[1] + e[1] + p[1],
+            ]);
+            for d in 0..2 {
+                lo[d] = lo[d].min(site[d]);
+                hi[d] = hi[d].max(site[d]);
+            }
+            group.push(g);
+            ids.push(h.atom_id(i, r));
+        }
+        let n = group.len();
+        let e = |x: atomistic::AtomisticError| SceneError(format!("key `md`: {x}"));
+        let bx = if periodic {
+            SimBox::new(2, [0.0, lo[1] - 2.0, -0.5], [h.period(), hi[1] + 2.0, 0.5], [true, false, true])
+        } else {
+            SimBox::new(
+                2,
+                [lo[0] - 2.0, lo[1] - 2.0, -0.5],
+                [hi[0] + 2.0, hi[1] + 2.0, 0.5],
+                [false, false, true],
+            )
+        }
+        .map_err(e)?;
+        let pot = || -> Result<ManyBody, SceneError> {
+            Ok(ManyBody::LjCut(LjCut::new(1, h.epsilon, h.sigma, h.cutoff, false).map_err(e)?))
+        };
+        let units = atomistic_units(s);
+        // Energy of the perfect lattice (the zero of the potential energies reported).
+        let reference = System::new(2, x0.clone(), vec![h.mass; n], vec![Group::Real; n], ids.clone())
+            .map_err(e)?;
+        let mut md_ref = Md::new(reference, bx, units, pot()?, md_keys.skin, s.md_dt(), 1).map_err(e)?;
+        md_ref.forces(true);
+        let pe_ref = md_ref.pe;
+        let mut sys = System::new(2, x0, vec![h.mass; n], group.clone(), ids).map_err(e)?;
+        sys.x = x;
+        if md_keys.temperature > 0.0 {
+            // Velocities at 2T (equipartition with the potential energy brings the lattice near T), drawn
+            // over the integrated atoms only.
+            let real: Vec<usize> = (0..n).filter(|&i| group[i] != Group::Ghost).collect();
+            let mut sub = System::new(
+                2,
+                real.iter().flat_map(|&i| [sys.x0[2 * i], sys.x0[2 * i + 1]]).collect(),
+                vec![h.mass; real.len()],
+                vec![Group::Real; real.len()],
+                real.iter().map(|&i| sys.id[i]).collect(),
+            )
+            .map_err(e)?;
+            atomistic::create_velocities(&mut sub, units, 2.0 * md_keys.temperature, md_keys.seed);
+            for (k, &i) in real.iter().enumerate() {
+                sys.v[2 * i] = sub.v[2 * k];
+                sys.v[2 * i + 1] = sub.v[2 * k + 1];
+            }
+        }
+        let md = Md::new(sys, bx, units, pot()?, md_keys.skin, s.md_dt(), s.threads).map_err(e)?;
+        let groups = md.groups_by_id();
+        let all_ids = md.ids();
+        let mut real_ids = vec![];
+        let mut x0r = vec![];
+        let x0_all: Vec<f64> = {
+            let pos = md.positions_by_id();
+            let u = md.displacements_by_id();
+            pos.iter().zip(&u).map(|(p, u)| p - u).collect()
+        };
+        let mut boundary = vec![];
+        for (k, g) in groups.iter().enumerate() {
+            if *g == Group::Ghost {
+                continue;
+            }
+            if *g == Group::Boundary {
+                boundary.push(real_ids.len() as u32);
+            }
+            real_ids.push(all_ids[k]);
+            x0r.extend_from_slice(&x0_all[2 * k..2 * k + 2]);
+        }
+        let (b_sites, g_sites) = if alone {
+            (vec![], vec![])
+        } else {
+            let sorted = |want: Group| {
+                let mut v: Vec<(i64, [f64; 2])> = pts
+                    .iter()
+                    .filter(|p| p.2 == want)
+                    .map(|&(i, r, _)| (h.atom_id(i, r), h.site(i, r)))
+                    .collect();
+                v.sort_by_key(|p| p.0);
+                v.into_iter().flat_map(|p| p.1).collect::<Vec<f64>>()
+            };
+            (sorted(Group::Boundary), sorted(Group::Ghost))
+        };
+        let nr = real_ids.len();
+        let period = if periodic { h.period() } else { 0.0 };
+        let layout = Layout {
+            dim: 2,
+            a: h.a,
+            ids: real_ids,
+            x0: x0r,
+            masses: vec![h.mass; nr],
+            boundary,
+            b_sites,
+            g_sites: g_sites.clone(),
+            period: vec![period, 0.0],
+            linear_k: 0.0,
+        };
+        Ok((
+            HexEngine {
+                md,
+                period,
+                alone,
+                masses: vec![h.mass; nr],
+                g_sites,
+                pe_ref,
+                eps: h.epsilon,
+                sigma: h.sigma,
+                rc: h.cutoff,
+            },
+            layout,
+        ))
+    }
+
+    /// Median wall time of one force computation over `repeats` evaluations, seconds (for `atp bench
+    /// thk2d`: the cost the THK is compared with).
+    pub fn force_seconds(&mut self, repeats: usize) -> f64 {
+        let mut t: Vec<f64> = (0..repeats.max(1))
+            .map(|_| {
+                let t0 = std::time::Instant::now();
+                self.md.forces(false);
+                t0.elapsed().as_secs_f64()
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    }
+
+    /// Total forces on the real atoms and the real–real part (total minus the pair forces from ghosts),
+    /// ascending id, force.
+    fn real_forces(&self) -> (Vec<f64>, Vec<f64>) {
+        let groups = self.md.groups_by_id();
+        let f_all = self.md.forces_by_id();
+        let x_all = self.md.positions_by_id();
+        let ghosts: Vec<usize> = (0..groups.len()).filter(|&k| groups[k] == Group::Ghost).collect();
+        let (mut total, mut interior) = (vec![], vec![]);
+        let (l, rc2) = (self.period, self.rc * self.rc);
+        for (k, g) in groups.iter().enumerate() {
+            if *g == Group::Ghost {
+                continue;
+            }
+            let f = [f_all[2 * k], f_all[2 * k + 1]];
+            total.extend_from_slice(&f);
+            let mut fi = f;
+            if *g == Group::Boundary || self.alone {
+                for &q in &ghosts {
+                    let mut d = [x_all[2 * k] - x_all[2 * q], x_all[2 * k + 1] - x_all[2 * q + 1]];
+                    if l > 0.0 {
+                        d[0] -= l * (d[0] / l).round();
+                    }
+                    if d[0] * d[0] + d[1] * d[1] < rc2 {
+                        let p = lj_pair_force(self.eps, self.sigma, d);
+                        fi[0] -= p[0];
+                        fi[1] -= p[1];
+                    }
+                }
+            }
+            interior.extend_from_slice(&fi);
+        }
+        (total, interior)
+    }
+}
+
+impl MdEngine for HexEngine {
+    fn dt(&self) -> f64 {
+        self.md.dt
+    }
+    fn step(&mut self, _s: usize, energy: bool, hook: &mut GhostHook) -> PResult<()> {
+        let g_sites = &self.g_sites;
+        let mut upd = GhostUpdate::default();
+        let mut gx = vec![0.0; g_sites.len()];
+        let result = self.md.step_with(energy, |md| {
+            let (xb, _) = md.state_in_group(Group::Boundary);
+            hook(&xb, &mut upd).map_err(atomistic::AtomisticError::Unsupported)?;
+            if !upd.set {
+                return Ok(());
+            }
+            for ((o, s0), c) in gx.iter_mut().zip(g_sites).zip(&upd.coarse) {
+                *o = s0 + c;
+            }
+            if upd.has_fine {
+                for (o, f) in gx.iter_mut().zip(&upd.fine) {
+                    *o += f;
+                }
+            }
+            md.set_ghost_positions(&gx, None)
+        });
+        result.map_err(|e| e.to_string().into())
+    }
+    fn state(&self) -> (Vec<f64>, Vec<f64>) {
+        let groups = self.md.groups_by_id();
+        let (u_all, v_all) = (self.md.displacements_by_id(), self.md.velocities_by_id());
+        let (mut u, mut v) = (vec![], vec![]);
+        for (k, g) in groups.iter().enumerate() {
+            if *g == Group::Ghost {
+                continue;
+            }
+            u.extend_from_slice(&u_all[2 * k..2 * k + 2]);
+            v.extend_from_slice(&v_all[2 * k..2 * k + 2]);
+        }
+        (u, v)
+    }
+    fn set_velocities(&mut self, v: &[f64]) -> PResult<()> {
+        // Ascending id → internal index.
+        let groups = self.md.groups_by_id();
+        let by_id = self.md.index_by_id().to_vec();
+        let mut k = 0;
+        for (j, g) in groups.iter().enumerate() {
+            if *g == Group::Ghost {
+                continue;
+            }
+            let i = by_id[j];
+            self.md.sys.v[2 * i] = v[2 * k];
+            self.md.sys.v[2 * i + 1] = v[2 * k + 1];
+            k += 1;
+        }
+        Ok(())
+    }
+    fn interior_forces(&self) -> Vec<f64> {
+        self.real_forces().1
+    }
+    fn accel_max(&self) -> f64 {
+        self.real_forces()
+            .0
+            .chunks_exact(2)
+            .zip(&self.masses)
+            .map(|(f, m)| (f[0] * f[0] + f[1] * f[1]).sqrt() / m)
+            .fold(0.0, f64::max)
+    }
+    fn energy(&self) -> MdEnergy {
+        let (_, v) = self.state();
+        let kinetic = 0.5
+            * v.chunks_exact(2)
+                .zip(&self.masses)
+                .map(|(v, m)| m * (v[0] * v[0] + v[1] * v[1]))
+                .sum::<f64>();
+        MdEnergy {
+            kinetic,
+            potential_interior: self.md.pe - self.pe_ref,
+            potential_boundary: 0.0,
+        }
+    }
+}

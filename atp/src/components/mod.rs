@@ -1,0 +1,446 @@
+//! The components the roles are composed from, each selected by the scene: the continuum model
+//! ([`model`]: bar, plate), the MD engine and its atom layout ([`engine`]: the chain's bond engine,
+//! `atomistic::Md`), the geometry of Ω_md ([`region`]: chain, strip, patch), the boundary ([`kernels`]:
+//! THK families, coarse-only, fixed, free) and the thermal coupling ([`thermal`]). Dimension-specific
+//! numerics live in the numerical crates; these modules only build and join them.
+
+pub mod engine;
+pub mod kernels;
+pub mod model;
+pub mod region;
+pub mod thermal;
+
+use crate::scene::{positive_key, Lattice, Scene, SceneError, UnitsKey};
+use region::Hex;
+
+fn err(s: impl Into<String>) -> SceneError {
+    SceneError(s.into())
+}
+
+/// Boltzmann's constant in the scene's units, energy/temperature.
+pub fn kb(s: &Scene) -> f64 {
+    match s.units {
+        UnitsKey::Lj => bridge::thermal::KB_LJ,
+        UnitsKey::Metal => bridge::thermal::KB_METAL,
+    }
+}
+
+/// What the scene models, one line per role and component (`atp check`).
+pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
+    let mut out = vec![];
+    let roles: Vec<String> = s.roles().iter().map(|r| r.to_string()).collect();
+    out.push(format!("roles: {}", roles.join(", ")));
+    let md = s.md();
+    let lattice = s.lattice()?;
+    let region = match (lattice, md.columns) {
+        (Lattice::Chain, _) => format!(
+            "chain, atoms {}..={} ({} atoms), a = {}",
+            md.first,
+            md.last,
+            md.last - md.first + 1,
+            s.lattice_constant()
+        ),
+        (Lattice::Hex, 0) => format!(
+            "hex strip, {} atoms per row × {} rows, periodic along x (L = {:.4}), a = {}",
+            md.lattice.atoms_per_row,
+            md.rows,
+            Hex::new(s).period(),
+            s.lattice_constant()
+        ),
+        (Lattice::Hex, c) => format!(
+            "hex closed patch, {c} atoms per row × {} rows (four edges, four corners), a = {}",
+            md.rows,
+            s.lattice_constant()
+        ),
+    };
+    let engine = match lattice {
+        Lattice::Chain => "atp chain bonds + velocity Verlet",
+        Lattice::Hex => "atp atomistic::Md (neighbour lists, lj/cut)",
+    };
+    out.push(format!(
+        "md: engine {engine}; potential {}; Ω_md {region}; δt = {} ({} sub-steps)",
+        md.potential.style,
+        s.md_dt(),
+        md.n_sub
+    ));
+    if !s.coupled() {
+        out.push(match lattice {
+            Lattice::Chain => "all-atom run: ghosts at both ends held".into(),
+            Lattice::Hex => format!(
+                "all-atom run: Ω_md padded by {} rows, outer ring held",
+                Hex::new(s).pad_rows()
+            ),
+        });
+        return Ok(out);
+    }
+    let c = s.continuum();
+    out.push(match c.model.as_str() {
+        "bar" => format!(
+            "continuum: 1D RKPM bar [{}, {}], h = {}, Cauchy–Born modulus φ''(a)·a = {:.6}, stiffness off inside Ω_md",
+            c.x_min,
+            c.x_max,
+            c.spacing,
+            engine::chain_linear_k(s)? * s.lattice_constant()
+        ),
+        _ => {
+            let g = model::PlateGeometry::new(s)?;
+            format!(
+                "continuum: plane-strain RKPM plate, {} × {} particles (h = {:.4} × {:.4}){}, Cauchy–Born of the LJ potential, Gauss {}², edges {}, stiffness off inside Ω_md{}",
+                g.counts[0],
+                g.counts[1],
+                g.h[0],
+                g.h[1],
+                if g.period > 0.0 { ", periodic along x" } else { "" },
+                c.gauss,
+                c.edges,
+                if s.thermal.enabled { ", conduction" } else { "" }
+            )
+        }
+    });
+    let b = &s.boundary;
+    let boundary = match b.kind.as_str() {
+        "thk" => match lattice {
+            Lattice::Chain => format!(
+                "THK {} kernel, {} form, t_c = {}",
+                if b.kernel == "numeric" { "numeric" } else { "exact" },
+                b.form,
+                s.t_c()
+            ),
+            Lattice::Hex => format!(
+                "THK static-split kernels, t_c = {}, neighbours {}, taper {}{}",
+                s.t_c(),
+                match kernels::neighbours(s)? {
+                    Some(j) => j.to_string(),
+                    None => "all (per Fourier mode)".into(),
+                },
+                b.taper,
+                if md.columns > 0 {
+                    ", one dense patch kernel (edges from the strip kernels)"
+                } else {
+                    ", one per interface"
+                }
+            ),
+        },
+        "coarse" => "ghosts follow the coarse field (no fine part: reflecting)".into(),
+        "fixed" => "ghosts held (reflecting)".into(),
+        _ => "no ghosts (free ends)".into(),
+    };
+    out.push(format!(
+        "bridge: ghost atoms from the particles' field; boundary {boundary}; projection + overlap force"
+    ));
+    out.push(if s.thermal.enabled {
+        format!(
+            "thermal: grid {}×{} cells over Ω_md, {}×{} rescaling cells, velocity increments",
+            s.thermal.cells[0] * s.thermal.nodes_per_cell[0],
+            s.thermal.cells[1] * s.thermal.nodes_per_cell[1],
+            s.thermal.cells[0],
+            s.thermal.cells[1]
+        )
+    } else {
+        "thermal: off".into()
+    });
+    Ok(out)
+}
+
+/// Checks of the scene's components: one line naming the key on error.
+pub fn check(s: &Scene) -> Result<(), SceneError> {
+    match s.lattice()? {
+        Lattice::Chain => check_chain(s),
+        Lattice::Hex => check_hex(s),
+    }
+}
+
+fn check_chain(s: &Scene) -> Result<(), SceneError> {
+    let md = s.md();
+    let pos = |name: &str, v: f64| positive_key(name, v).map(|_| ());
+    let p = &md.potential;
+    match p.style.as_str() {
+        "harmonic" => {
+            pos("md.potential.k", p.k)?;
+            pos("md.potential.r0", p.r0)?;
+        }
+        "lj" => {
+            pos("md.potential.epsilon", p.epsilon)?;
+            pos("md.potential.sigma", p.sigma)?;
+        }
+        "morse" => {
+            pos("md.potential.d0", p.d0)?;
+            pos("md.potential.alpha", p.alpha)?;
+            pos("md.potential.r0", p.r0)?;
+        }
+        other => {
+            return Err(err(format!(
+                "key `md.potential.style` = {other:?}: the chain takes \"harmonic\", \"lj\" or \"morse\""
+            )))
+        }
+    }
+    if md.last <= md.first {
+        return Err(err(format!(
+            "keys `md.first` = {} and `md.last` = {}: need first < last",
+            md.first, md.last
+        )));
+    }
+    if s.strain.gradient.iter().any(|g| *g != 0.0) {
+        return Err(err("key `strain.gradient`: the ghost-force test runs on the hex strip"));
+    }
+    if s.thermal.enabled {
+        return Err(err("key `thermal.enabled`: the thermal coupling runs on the hex lattice"));
+    }
+    let a = s.lattice_constant();
+    let (lo, hi) = (md.first as f64 * a, md.last as f64 * a);
+    if s.packet.amplitude > 0.0 {
+        if !(s.packet.center.is_empty() || s.packet.center.len() == 1) {
+            return Err(err(format!(
+                "key `packet.center`: {} values, the chain takes 1 ([x]) or none",
+                s.packet.center.len()
+            )));
+        }
+        let c = region::chain_centre(s);
+        let (plo, phi) = (
+            c - 5.0 * s.packet.sigma * a,
+            c + 5.0 * s.packet.sigma * a,
+        );
+        if plo < lo || phi > hi {
+            return Err(err(format!(
+                "keys `packet.center`/`packet.sigma`: the packet spans [{plo}, {phi}], outside Ω_md = [{lo}, {hi}]"
+            )));
+        }
+    }
+    let k = engine::chain_linear_k(s)?;
+    if !(k.is_finite() && k > 0.0) {
+        return Err(err(format!(
+            "key `md.potential`: φ''(a) = {k}: the chain is not stable at a"
+        )));
+    }
+    let md_limit = atomistic::linear::stable_dt(k, md.lattice.mass)
+        .map_err(|e| err(format!("key `md`: {e}")))?;
+    if s.md_dt() >= md_limit {
+        return Err(err(format!(
+            "key `md.n_sub` = {}: MD step δt = Δt/n_sub = {:.4} is not below the velocity-Verlet limit {:.4} (2/ω_max)",
+            md.n_sub,
+            s.md_dt(),
+            md_limit
+        )));
+    }
+    if let Some(c) = &s.continuum {
+        if c.model != "bar" {
+            return Err(err(format!(
+                "key `continuum.model` = {:?}: a chain couples to the \"bar\"",
+                c.model
+            )));
+        }
+        pos("continuum.spacing", c.spacing)?;
+        if c.x_max <= c.x_min {
+            return Err(err("keys `continuum.x_min`/`continuum.x_max`: need x_min < x_max"));
+        }
+        let on_grid = |x: f64| {
+            ((x - c.x_min) / c.spacing - ((x - c.x_min) / c.spacing).round()).abs() < 1e-9
+        };
+        if !on_grid(lo) || !on_grid(hi) || lo - a < c.x_min || hi + a > c.x_max {
+            return Err(err(format!(
+                "keys `md.first`/`md.last`: the ends of Ω_md ({lo}, {hi}) must lie on particles of the bar \
+                 (x_min + j·spacing) inside [{}, {}]",
+                c.x_min, c.x_max
+            )));
+        }
+        let bar = model::build_bar(s, false)?;
+        let limit = bar.stable_dt();
+        if s.time.dt > limit {
+            return Err(err(format!(
+                "key `time.dt` = {}: above the stable limit {:.4} of the particle bar (central difference, 2/ω_max)",
+                s.time.dt, limit
+            )));
+        }
+        // A velocity-form kernel has static gain 1 by construction; a displacement-form one must be
+        // checked (the bridge builds the kernel it uses itself).
+        if s.boundary.kind == "thk" {
+            kernels::chain_kernel(s)?;
+        }
+    }
+    Ok(())
+}
+
+fn check_hex(s: &Scene) -> Result<(), SceneError> {
+    let md = s.md();
+    let pos = |name: &str, v: f64| positive_key(name, v).map(|_| ());
+    if s.units != UnitsKey::Lj {
+        return Err(err(format!(
+            "key `units` = {:?}: the hex lattice scenes support \"lj\" only",
+            s.units
+        )));
+    }
+    if md.potential.style != "lj" {
+        return Err(err(format!(
+            "key `md.potential.style` = {:?}: the hex lattice takes \"lj\"",
+            md.potential.style
+        )));
+    }
+    let h = Hex::new(s);
+    let a = h.a;
+    pos("md.potential.epsilon", h.epsilon)?;
+    pos("md.potential.sigma", h.sigma)?;
+    let rc = h.cutoff;
+    if !(rc > a && rc < 3f64.sqrt() * a) {
+        return Err(err(format!(
+            "key `md.potential.cutoff` = {rc}: must lie between a = {a:.4} and √3·a = {:.4} (nearest neighbours only)",
+            3f64.sqrt() * a
+        )));
+    }
+    let m = h.atoms_per_row;
+    if m < 2 || !m.is_multiple_of(2) {
+        return Err(err(format!(
+            "key `md.lattice.atoms_per_row` = {m}: must be even and ≥ 2"
+        )));
+    }
+    if md.rows < 4 {
+        return Err(err(format!("key `md.rows` = {}: must be at least 4", md.rows)));
+    }
+    pos("md.skin", md.skin)?;
+    let w = (h.lattice().k_radial / h.mass).sqrt();
+    // Velocity Verlet on the hex lattice: ω_max ≤ 2√2·ω (≈ 3ω); δt·ω_max < 2.
+    if s.md_dt() * w * 3.0 >= 2.0 {
+        return Err(err(format!(
+            "keys `time.dt`/`md.n_sub`: MD step δt = {:.4} is too large for the lattice (δt·√(k_r/m) = {:.3} must stay below 2/3)",
+            s.md_dt(),
+            s.md_dt() * w
+        )));
+    }
+    if !(md.temperature.is_finite() && md.temperature >= 0.0) {
+        return Err(err(format!(
+            "key `md.temperature` = {}: must be ≥ 0",
+            md.temperature
+        )));
+    }
+    let p = &s.packet;
+    if p.amplitude >= 0.1 {
+        return Err(err(format!(
+            "key `packet.amplitude` = {}: must be in [0, 0.1) lattice spacings",
+            p.amplitude
+        )));
+    }
+    if !(p.center.is_empty() || p.center.len() == 2) {
+        return Err(err(format!(
+            "key `packet.center`: {} values, expected 2 ([x, y]) or none",
+            p.center.len()
+        )));
+    }
+    let g = &s.strain.gradient;
+    if g.iter().any(|x| !x.is_finite() || x.abs() > 0.05) {
+        return Err(err(format!(
+            "key `strain.gradient` = {g:?}: entries must be finite and at most 0.05 in magnitude"
+        )));
+    }
+    if g[0] != 0.0 || g[2] != 0.0 {
+        return Err(err(format!(
+            "key `strain.gradient` = {g:?}: ∂u/∂x (entries 0 and 2) must be 0: the strip is periodic along x"
+        )));
+    }
+    if h.is_patch() {
+        let cols = h.columns;
+        if cols < 4 {
+            return Err(err(format!("key `md.columns` = {cols}: a patch needs at least 4")));
+        }
+        if m < 2 * cols {
+            return Err(err(format!(
+                "keys `md.lattice.atoms_per_row` = {m} / `md.columns` = {cols}: the patch's edge kernels are computed on a period of at least 2 × columns"
+            )));
+        }
+        if s.strain.gradient.iter().any(|g| *g != 0.0) {
+            return Err(err(
+                "key `strain.gradient`: the ghost-force test runs on the strip only (md.columns = 0)",
+            ));
+        }
+    }
+    if !s.coupled() {
+        return Ok(());
+    }
+    let c = s.continuum();
+    if c.model != "plate" {
+        return Err(err(format!(
+            "key `continuum.model` = {:?}: a hex Ω_md couples to the \"plate\"",
+            c.model
+        )));
+    }
+    let n = c.atoms_per_spacing;
+    if n == 0 || !m.is_multiple_of(n) || m / n < 4 {
+        return Err(err(format!(
+            "key `continuum.atoms_per_spacing` = {n}: must divide md.lattice.atoms_per_row = {m} and leave at least 4 particles per period"
+        )));
+    }
+    if c.edges != "held" && c.edges != "free" {
+        return Err(err(format!(
+            "key `continuum.edges` = {:?}: expected \"held\" or \"free\"",
+            c.edges
+        )));
+    }
+    pos("continuum.dt_safety", c.dt_safety)?;
+    for (k, v) in [
+        ("continuum.below", c.below),
+        ("continuum.above", c.above),
+        ("continuum.beside", c.beside),
+    ] {
+        if !v.is_finite() {
+            return Err(err(format!("key `{k}` = {v}: must be finite")));
+        }
+    }
+    let b = &s.boundary;
+    if b.kind == "free" {
+        return Err(err(
+            "key `boundary.type` = \"free\": the hex lattice needs ghosts (\"thk\", \"coarse\" or \"fixed\")",
+        ));
+    }
+    if b.kind == "thk" {
+        kernels::hex_spec(s)?;
+        if s.t_c() < s.md_dt() {
+            return Err(err(format!(
+                "key `boundary.t_c` = {}: shorter than one MD step δt = {:.4}",
+                b.t_c,
+                s.md_dt()
+            )));
+        }
+        if h.is_patch() {
+            match kernels::neighbours(s)? {
+                Some(j) if j <= h.columns.min(h.rows) => {}
+                other => {
+                    return Err(err(format!(
+                        "key `boundary.neighbours` = {other:?}: a patch needs an integer J ≤ min(columns, rows) (offsets along a finite edge)"
+                    )))
+                }
+            }
+        }
+    }
+    // The plate must cover Ω_md and its ghost rows (one line naming the key otherwise).
+    model::PlateGeometry::new(s)?;
+    let t = &s.thermal;
+    if t.enabled {
+        pos("thermal.kappa", t.kappa)?;
+        if !(t.grid_kappa.is_finite() && t.grid_kappa >= 0.0) {
+            return Err(err(format!(
+                "key `thermal.grid_kappa` = {}: must be ≥ 0 (0 = thermal.kappa)",
+                t.grid_kappa
+            )));
+        }
+        pos("thermal.hot_temperature", t.hot_temperature)?;
+        if t.hot_edges != "both" && t.hot_edges != "bottom" {
+            return Err(err(format!(
+                "key `thermal.hot_edges` = {:?}: expected \"both\" or \"bottom\"",
+                t.hot_edges
+            )));
+        }
+        for d in 0..2 {
+            if t.cells[d] == 0 || t.nodes_per_cell[d] == 0 {
+                return Err(err(format!(
+                    "key `thermal.cells`/`thermal.nodes_per_cell` = {:?}/{:?}: entries must be ≥ 1",
+                    t.cells, t.nodes_per_cell
+                )));
+            }
+        }
+        thermal::check_cells(s, &h)?;
+        if md.temperature <= 0.0 {
+            return Err(err(
+                "key `md.temperature` = 0: the thermal coupling rescales peculiar velocities, which needs atoms with thermal motion (> 0)",
+            ));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,380 @@
+//! Continuum models the continuum role integrates ([`crate::roles::continuum::ContinuumModel`]): the 1D
+//! RKPM bar around a chain and the plane-strain RKPM plate around a hex Ω_md. Both take their material
+//! from the MD potential (Cauchy–Born) and switch their stiffness off inside Ω_md, where the atoms supply
+//! the internal force (overlap force); the mass stays everywhere.
+
+use super::engine::{chain_linear_k, HEAT_CAPACITY_PER_ATOM};
+use super::region::Hex;
+use crate::roles::continuum::ContinuumModel;
+use crate::roles::{berr, PResult};
+use crate::scene::{Scene, SceneError};
+use continuum::cauchy_born::{CauchyBornHex, PairLaw};
+use continuum::essential::{Essential, EssentialMethod};
+use continuum::integrate::{accelerations, ContinuumState};
+use continuum::material2d::PlaneMaterial;
+use continuum::{
+    gauss_periodic_x, Constraint, GaussQuadrature, LinearElastic1d, ParticleSet, PlaneModel, RkpmBar,
+};
+
+fn scene_err(key: &str, e: impl std::fmt::Display) -> SceneError {
+    SceneError(format!("key `{key}`: {e}"))
+}
+
+/// The continuum model of a scene (`continuum.model`).
+pub fn build(s: &Scene) -> Result<Box<dyn ContinuumModel>, SceneError> {
+    match s.continuum().model.as_str() {
+        "bar" => Ok(Box::new(Bar {
+            bar: build_bar(s, true)?,
+        })),
+        "plate" => Ok(Box::new(Plate::new(s)?)),
+        m => Err(SceneError(format!(
+            "key `continuum.model` = {m:?}: expected \"bar\" or \"plate\""
+        ))),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// bar
+
+/// The particle bar: Cauchy–Born (linearised) modulus E = φ''(a)·a and density ρ = m/a from the chain,
+/// stiffness quadrature outside Ω_md (`exclude_md`), mass over the whole bar.
+pub fn build_bar(s: &Scene, exclude_md: bool) -> Result<RkpmBar<LinearElastic1d>, SceneError> {
+    let c = s.continuum();
+    let md = s.md();
+    let a = s.lattice_constant();
+    let e = |k: &str, e: &dyn std::fmt::Display| SceneError(format!("key `{k}`: {e}"));
+    let particles = ParticleSet::uniform_1d(c.x_min, c.x_max, c.spacing, c.support_factor)
+        .map_err(|x| e("continuum.spacing", &x))?;
+    let (lo, hi) = (md.first as f64 * a, md.last as f64 * a);
+    let breaks: Vec<f64> = (0..particles.len()).map(|i| particles.position(i)[0]).collect();
+    let radius = c.support_factor * c.spacing;
+    let breaks = GaussQuadrature::refine_near(&breaks, &[c.x_min, c.x_max, lo, hi], radius, 4);
+    let exclude = if exclude_md { vec![(lo, hi)] } else { vec![] };
+    let stiff =
+        GaussQuadrature::cells_1d(&breaks, c.gauss, &exclude).map_err(|x| e("continuum.gauss", &x))?;
+    let mass = GaussQuadrature::cells_1d(&breaks, c.gauss, &[]).map_err(|x| e("continuum.gauss", &x))?;
+    let k = chain_linear_k(s)?;
+    let material = LinearElastic1d::new(k * a).map_err(|x| e("md.potential", &x))?;
+    RkpmBar::new(particles, stiff, &mass, md.lattice.mass / a, material).map_err(|x| e("continuum", &x))
+}
+
+struct Bar {
+    bar: RkpmBar<LinearElastic1d>,
+}
+
+impl ContinuumModel for Bar {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn particles(&self) -> &ParticleSet {
+        self.bar.particles()
+    }
+    fn initial_state(&self) -> ContinuumState {
+        ContinuumState::at_rest(self.bar.len())
+    }
+    fn accelerations(&mut self, d: &[f64], f_ext: &[f64], _dt: f64, _n: u64, a: &mut Vec<f64>) -> PResult<()> {
+        accelerations(&self.bar, d, f_ext, a).map_err(berr)
+    }
+    fn energies(&self, d: &[f64], vn: &[f64]) -> PResult<(f64, f64)> {
+        Ok((
+            self.bar.kinetic_energy(vn).map_err(berr)?,
+            self.bar.strain_energy(d).map_err(berr)?,
+        ))
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// plate
+
+/// The plate's layout around a hex Ω_md.
+#[derive(Debug, Clone)]
+pub struct PlateGeometry {
+    /// Period L, length (0 around a patch).
+    pub period: f64,
+    /// y of the top boundary row (the bottom one is at 0), length.
+    pub y_top: f64,
+    /// Particle spacings [h_x, h_y], length.
+    pub h: [f64; 2],
+    /// Particle columns (one period) and rows.
+    pub counts: [usize; 2],
+    /// y of the lowest particle row, length.
+    pub y_min: f64,
+    /// x of the first particle column, length (0 for the strip).
+    pub x_min: f64,
+}
+
+impl PlateGeometry {
+    /// The plate of a scene; errors name the key (an MD region the plate does not cover).
+    pub fn new(s: &Scene) -> Result<PlateGeometry, SceneError> {
+        let hx_ = Hex::new(s);
+        let c = s.continuum();
+        let rows = hx_.rows;
+        let h_r = hx_.row_spacing();
+        let y_top = (rows - 1) as f64 * h_r;
+        let n = c.atoms_per_spacing;
+        let hx = n as f64 * hx_.a;
+        let k = (y_top / hx).round().max(1.0);
+        let hy = y_top / k;
+        let support = c.support_factor * hy;
+        let (below, above) = (c.below, c.above);
+        // The ghost rows and a support radius around them must lie inside the plate.
+        let need = h_r + support;
+        for (key, v) in [("continuum.below", below), ("continuum.above", above)] {
+            if v < need {
+                return Err(SceneError(format!(
+                    "key `{key}` = {v}: Ω_md is not covered by particles: the plate must reach at least {need:.3} beyond the boundary row (ghost row {h_r:.3} + one support radius {support:.3})"
+                )));
+            }
+        }
+        let j_lo = (below / hy).ceil() as usize;
+        let j_hi = (above / hy).ceil() as usize;
+        let (x_min, nx) = if hx_.is_patch() {
+            // The patch's corners, the ghost columns one spacing beyond them, and a support radius.
+            let cc = hx_.columns as i64;
+            let r = rows as i64;
+            let xs = [
+                hx_.site(0, 0)[0],
+                hx_.site(0, r - 1)[0],
+                hx_.site(cc - 1, 0)[0],
+                hx_.site(cc - 1, r - 1)[0],
+            ];
+            let (lo, hi) = xs
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
+            let beside = c.beside;
+            let need = hx_.a + c.support_factor * hx;
+            if beside < need {
+                return Err(SceneError(format!(
+                    "key `continuum.beside` = {beside}: Ω_md is not covered by particles: the plate must reach at least {need:.3} beyond the patch (ghost column + one support radius)"
+                )));
+            }
+            let i_lo = ((lo - beside) / hx).floor();
+            let i_hi = ((hi + beside) / hx).ceil();
+            (i_lo * hx, (i_hi - i_lo) as usize + 1)
+        } else {
+            (0.0, hx_.atoms_per_row / n)
+        };
+        Ok(PlateGeometry {
+            period: if hx_.is_patch() { 0.0 } else { hx_.period() },
+            y_top,
+            h: [hx, hy],
+            counts: [nx, j_lo + k as usize + j_hi + 1],
+            y_min: -(j_lo as f64) * hy,
+            x_min,
+        })
+    }
+
+    /// The particle set (x fastest).
+    pub fn particles(&self, support_factor: f64) -> Result<ParticleSet, SceneError> {
+        ParticleSet::grid_2d([self.x_min, self.y_min], self.counts, self.h, support_factor)
+            .map_err(|e| SceneError(format!("key `continuum`: {e}")))
+    }
+}
+
+/// The Cauchy–Born material of the scene's hex lattice and potential.
+pub fn cauchy_born(s: &Scene) -> Result<CauchyBornHex, SceneError> {
+    let h = Hex::new(s);
+    CauchyBornHex::new(
+        h.a,
+        PairLaw::Lj {
+            epsilon: h.epsilon,
+            sigma: h.sigma,
+            cutoff: h.cutoff,
+        },
+    )
+    .map_err(|e| scene_err("md.potential", e))
+}
+
+/// The plane-strain plate: Cauchy–Born of the potential, stiffness off inside Ω_md, held or free outer
+/// edges, optional conduction from held hot edges (thermal coupling).
+struct Plate {
+    model: PlateModelBox,
+    bc: Essential,
+    thermal: bool,
+    initial: Vec<f64>,
+    /// Worker threads of the stress update and conduction, built once.
+    pool: continuum::Threads,
+}
+
+type PlateModelBox = PlaneModel;
+
+impl Plate {
+    fn new(s: &Scene) -> Result<Plate, SceneError> {
+        let g = PlateGeometry::new(s)?;
+        let hex = Hex::new(s);
+        let c = s.continuum();
+        let particles = g.particles(c.support_factor)?;
+        let yb: Vec<f64> = (0..g.counts[1]).map(|j| g.y_min + j as f64 * g.h[1]).collect();
+        let integration = if hex.is_patch() {
+            // Tensor Gauss cells between the grid lines of the (non-periodic) plate.
+            let xb: Vec<f64> = (0..g.counts[0]).map(|i| g.x_min + i as f64 * g.h[0]).collect();
+            let (xi, wi) =
+                GaussQuadrature::legendre(c.gauss).map_err(|e| scene_err("continuum.gauss", e))?;
+            let (mut points, mut weights) = (vec![], vec![]);
+            for y in yb.windows(2) {
+                for x in xb.windows(2) {
+                    let (hx, hy) = (x[1] - x[0], y[1] - y[0]);
+                    for (py, wy) in xi.iter().zip(&wi) {
+                        for (px, wx) in xi.iter().zip(&wi) {
+                            points.push(x[0] + 0.5 * hx * (px + 1.0));
+                            points.push(y[0] + 0.5 * hy * (py + 1.0));
+                            weights.push(0.25 * hx * hy * wx * wy);
+                        }
+                    }
+                }
+            }
+            continuum::scni::gauss(
+                &particles,
+                continuum::Quadrature {
+                    points,
+                    weights,
+                    dim: 2,
+                },
+                &continuum::ShapeOptions::default(),
+            )
+            .map_err(|e| scene_err("continuum", e))?
+        } else {
+            let xb: Vec<f64> = (0..=g.counts[0]).map(|i| i as f64 * g.h[0]).collect();
+            gauss_periodic_x(&particles, &xb, &yb, c.gauss, g.period)
+                .map_err(|e| scene_err("continuum", e))?
+        };
+        let cb = cauchy_born(s)?;
+        let a = hex.a;
+        let density = hex.mass / (a * a * 3f64.sqrt() / 2.0);
+        let t0 = if s.thermal.enabled { s.md().temperature } else { 0.0 };
+        let mut model = PlaneModel::new(
+            particles,
+            integration,
+            PlaneMaterial::CauchyBorn(cb),
+            density,
+            g.h[0].min(g.h[1]),
+            None,
+            t0,
+        )
+        .map_err(|e| scene_err("continuum", e))?;
+        let y_top = g.y_top;
+        if hex.is_patch() {
+            let (cols, rows) = ((hex.columns - 1) as f64, (hex.rows - 1) as f64);
+            model.exclude_stiffness(|x| {
+                let [i, r] = hex.sheared(x);
+                i > 0.0 && i < cols && r > 0.0 && r < rows
+            });
+        } else {
+            model.exclude_stiffness(|x| x[1] > 0.0 && x[1] < y_top);
+        }
+        let np = model.particles().len();
+        let nx = g.counts[0];
+        let bottom: Vec<usize> = (0..nx).collect();
+        let top: Vec<usize> = (np - nx..np).collect();
+        let sides: Vec<usize> = if hex.is_patch() {
+            (1..g.counts[1] - 1).flat_map(|j| [j * nx, j * nx + nx - 1]).collect()
+        } else {
+            vec![]
+        };
+        if s.thermal.enabled {
+            model
+                .set_conduction(s.thermal.kappa, HEAT_CAPACITY_PER_ATOM / hex.mass)
+                .map_err(|e| scene_err("thermal.kappa", e))?;
+            let mut hot = bottom.clone();
+            if s.thermal.hot_edges == "both" {
+                hot.extend_from_slice(&top);
+                hot.extend_from_slice(&sides);
+            }
+            model
+                .hold_temperature(&hot, s.thermal.hot_temperature)
+                .map_err(|e| scene_err("thermal.hot_temperature", e))?;
+        }
+        let constraints: Vec<Constraint> = if c.edges == "held" {
+            bottom
+                .iter()
+                .chain(&top)
+                .chain(&sides)
+                .flat_map(|&p| {
+                    (0..2).map(move |k| Constraint {
+                        dof: 2 * p + k,
+                        velocity: 0.0,
+                        ramp: 0.0,
+                    })
+                })
+                .collect()
+        } else {
+            vec![]
+        };
+        // Velocity 0 is constant data: the coefficient method is exact for it (and needs no
+        // non-periodic shape evaluation at the edges).
+        let bc = Essential::new(&model, &constraints, EssentialMethod::Coefficient)
+            .map_err(|e| scene_err("continuum.edges", e))?;
+        let limit = model.stable_dt(&bc);
+        if s.time.dt > c.dt_safety * limit {
+            return Err(SceneError(format!(
+                "key `time.dt` = {}: above the plate's stable step {:.4} (× continuum.dt_safety = {})",
+                s.time.dt, limit, c.dt_safety
+            )));
+        }
+        let mut initial = vec![0.0; 2 * np];
+        for p in 0..np {
+            let x = model.particles().position(p);
+            let u = hex.strained([x[0], x[1]]);
+            initial[2 * p] = u[0];
+            initial[2 * p + 1] = u[1];
+        }
+        Ok(Plate {
+            model,
+            bc,
+            thermal: s.thermal.enabled,
+            initial,
+            pool: continuum::Threads::new(s.threads).map_err(|e| scene_err("threads", e))?,
+        })
+    }
+}
+
+impl ContinuumModel for Plate {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn particles(&self) -> &ParticleSet {
+        self.model.particles()
+    }
+    fn initial_state(&self) -> ContinuumState {
+        let mut s = ContinuumState::at_rest(self.initial.len());
+        s.d.copy_from_slice(&self.initial);
+        s
+    }
+    fn accelerations(&mut self, d: &[f64], f_ext: &[f64], dt: f64, n: u64, a: &mut Vec<f64>) -> PResult<()> {
+        let model = &mut self.model;
+        self.pool
+            .install(|| model.internal_force(d, dt, n, a))
+            .map_err(berr)?;
+        let mass = self.model.lumped_mass();
+        for (k, ak) in a.iter_mut().enumerate() {
+            *ak = (*ak + f_ext[k]) / mass[k / 2];
+        }
+        Ok(())
+    }
+    fn start(&self, v_half: &mut [f64]) {
+        for c in self.bc.constraints() {
+            v_half[c.dof] = 0.0;
+        }
+    }
+    fn constrain(&self, a: &mut [f64], v_half: &[f64], t: f64, dt: f64) {
+        self.bc.apply(a, v_half, t, dt);
+    }
+    fn temperatures(&self) -> Option<Vec<f64>> {
+        self.thermal.then(|| self.model.particle_temperatures().to_vec())
+    }
+    fn energies(&self, _d: &[f64], vn: &[f64]) -> PResult<(f64, f64)> {
+        Ok((self.model.kinetic_energy(vn), self.model.stress_work()))
+    }
+    fn after_step(&mut self, dt: f64) {
+        if self.thermal {
+            // Explicit conduction, sub-cycled below its stable step.
+            let model = &mut self.model;
+            let sub = (dt / (0.9 * model.conduction_dt())).ceil().max(1.0) as usize;
+            self.pool.install(|| {
+                for _ in 0..sub {
+                    model.conduct(dt / sub as f64);
+                }
+            });
+        }
+    }
+}

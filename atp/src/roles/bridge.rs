@@ -1,0 +1,406 @@
+//! The `bridge` role: everything between the particles and the atoms, composed from the scene's
+//! components — the geometry of Ω_md ([`Region`]: shape tables, the projected set), the boundary
+//! ([`Kernels`]: THK histories and the near field), the thermal coupling ([`Thermal`]). Per particle step:
+//! `coarse(n)` → ghost and boundary coarse trajectories by the constant-acceleration predictor, THK
+//! history terms, thermal grid step and velocity increments → `md_bc(n)`; `md_out(n)` → history push,
+//! projection of the atoms onto the projected set, overlap force → `correction(n+1)`. `correction(0)` is
+//! built from the initial atoms in `setup/md`.
+
+use super::{berr, msg, PResult};
+use crate::components::kernels::{Block, Kernels};
+use crate::components::region::Region;
+use crate::components::thermal::Thermal;
+use crate::scene::Scene;
+use bridge::ghost::CoarseField;
+use bridge::overlap::OverlapForce;
+use bridge::projection::Projection;
+use bus::{Outgoing, Participant};
+use continuum::{ParticleSet, ShapeTable};
+use schemas::{
+    decode, BoundaryKind, Coarse, Correction, Envelope, MdBc, MdOut, Role, SetupBridge, SetupContinuum,
+    SetupMd, Topic,
+};
+
+struct Coupling {
+    dim: usize,
+    coarse_set: Vec<u32>,
+    ghost_field: CoarseField,
+    boundary_field: CoarseField,
+    boundary_table: ShapeTable,
+    a2p: AtomsToParticles,
+    histories: Vec<Block>,
+    kernels: Option<Kernels>,
+    thermal: Option<Thermal>,
+    masses: Vec<f64>,
+    x0: Vec<f64>,
+    period: f64,
+    n_sub: usize,
+    md_dt: f64,
+    dt: f64,
+    steps: u64,
+    d: Vec<f64>,
+    v: Vec<f64>,
+    a: Vec<f64>,
+    temperature: Vec<f64>,
+    u_b0: Vec<f64>,
+    boundary_coarse: Vec<f64>,
+}
+
+/// The `bridge` process.
+pub struct BridgeRole {
+    run_id: String,
+    scene: Scene,
+    region: Region,
+    setup_c: Option<SetupContinuum>,
+    setup_m: Option<SetupMd>,
+    c: Option<Coupling>,
+    next_coarse: u64,
+    next_out: u64,
+    done: bool,
+}
+
+impl BridgeRole {
+    /// A bridge for the scene; its kernels are built (or checked) now, its tables when both setups are in.
+    pub fn new(scene: &Scene, run_id: &str) -> Result<BridgeRole, crate::scene::SceneError> {
+        let region = Region::new(scene)?;
+        crate::components::kernels::check(scene, &region)?;
+        Ok(BridgeRole {
+            run_id: run_id.into(),
+            scene: scene.clone(),
+            region,
+            setup_c: None,
+            setup_m: None,
+            c: None,
+            next_coarse: 0,
+            next_out: 0,
+            done: false,
+        })
+    }
+
+    fn build(&mut self) -> PResult<Vec<Outgoing>> {
+        let (Some(sc), Some(sm)) = (self.setup_c.as_ref(), self.setup_m.as_ref()) else {
+            return Ok(vec![]);
+        };
+        let dim = self.region.dim();
+        if sc.dim as usize != dim || sm.dim as usize != dim {
+            return Err(format!(
+                "the bridge of this scene needs dim = {dim} setups (got continuum {}, md {})",
+                sc.dim, sm.dim
+            )
+            .into());
+        }
+        let period = sm.period.first().copied().unwrap_or(0.0);
+        let particles = ParticleSet::new(dim, sc.x.clone(), sc.support.clone()).map_err(berr)?;
+        let n_particles = particles.len();
+        let table = |x: &[f64]| self.region.table(&particles, x, period);
+        let atoms = table(&sm.x0)?;
+        let ghost_table = table(&sm.ghost_x0)?;
+        let bx: Vec<f64> = sm
+            .boundary
+            .iter()
+            .flat_map(|&b| (0..dim).map(move |d| sm.x0[dim * b as usize + d]))
+            .collect();
+        let boundary_table = table(&bx)?;
+        let projected = self.region.projected(sc, sm);
+        let projection =
+            Projection::new(atoms.clone(), &sm.mass, &projected, n_particles).map_err(berr)?;
+        let overlap = OverlapForce::new(atoms.clone()).map_err(berr)?;
+        let n_sub = sm.n_sub as usize;
+        let s = &self.scene;
+        let thermal = Thermal::new(s, &self.region, sm, &table)?;
+        let coarse_extra: &[u32] = thermal.as_ref().map(|t| t.coarse_particles()).unwrap_or(&[]);
+        let mut coarse_set: Vec<u32> = atoms
+            .index
+            .iter()
+            .chain(&ghost_table.index)
+            .chain(&boundary_table.index)
+            .chain(coarse_extra)
+            .copied()
+            .collect();
+        coarse_set.sort_unstable();
+        coarse_set.dedup();
+        let kernels = Kernels::build(s, &self.region, sm).map_err(berr)?;
+        let u_b0: Vec<f64> = sm
+            .boundary
+            .iter()
+            .flat_map(|&b| (0..dim).map(move |d| sm.u0[dim * b as usize + d]))
+            .collect();
+        let near_field = Kernels::near_field(kernels.as_ref(), &self.region, n_sub)?;
+        let setup = SetupBridge {
+            coarse_set: coarse_set.clone(),
+            projected_set: projected.clone(),
+            force_set: overlap.particles().to_vec(),
+            boundary: match s.boundary.kind.as_str() {
+                "thk" => BoundaryKind::Thk,
+                "free" => BoundaryKind::Free,
+                // "coarse" and "fixed": no fine part on the wire.
+                _ => BoundaryKind::Fixed,
+            },
+            near_field,
+            thermal_grid: thermal.as_ref().map(|t| t.grid_message()).unwrap_or_default(),
+        };
+        let nb = u_b0.len();
+        let mut c = Coupling {
+            dim,
+            coarse_set,
+            ghost_field: CoarseField::new(ghost_table, n_particles).map_err(berr)?,
+            boundary_field: CoarseField::new(boundary_table.clone(), n_particles).map_err(berr)?,
+            boundary_table,
+            a2p: AtomsToParticles::new(projection, overlap, dim, sm.x0.len()),
+            histories: vec![],
+            kernels,
+            thermal,
+            masses: sm.mass.clone(),
+            x0: sm.x0.clone(),
+            period,
+            n_sub,
+            md_dt: sm.dt,
+            dt: sc.dt,
+            steps: sc.steps,
+            d: vec![0.0; dim * n_particles],
+            v: vec![0.0; dim * n_particles],
+            a: vec![0.0; dim * n_particles],
+            temperature: vec![0.0; n_particles],
+            u_b0,
+            boundary_coarse: vec![0.0; n_sub * nb],
+        };
+        let (u0, v0, f0) = (sm.u0.clone(), sm.v0.clone(), sm.f0_interior.clone());
+        let corr = c.correction(&u0, &v0, &f0, false)?;
+        self.c = Some(c);
+        Ok(vec![
+            msg(Topic::SetupBridge, &self.run_id, Role::Bridge, 0, 0.0, &setup)?,
+            msg(Topic::Correction, &self.run_id, Role::Bridge, 0, 0.0, &corr)?,
+        ])
+    }
+}
+
+impl Coupling {
+    /// Projection of the atoms onto the projected set and the overlap force, the other particles'
+    /// coefficients predicted to the end of the step (`advance`) or as they are.
+    fn correction(&mut self, u: &[f64], v: &[f64], f: &[f64], advance: bool) -> PResult<Correction> {
+        self.a2p
+            .correction((&self.d, &self.v, &self.a), self.dt, u, v, f, advance)
+    }
+
+    fn coarse(&mut self, m: Coarse) -> PResult<MdBc> {
+        let (n, dim) = (self.coarse_set.len(), self.dim);
+        let thermal = self.thermal.is_some();
+        if m.d.len() != dim * n
+            || m.v.len() != dim * n
+            || m.a.len() != dim * n
+            || (thermal && m.temperature.len() != n)
+        {
+            return Err(format!("coarse: arrays must hold the {n} particles of the coarse set").into());
+        }
+        for (k, &i) in self.coarse_set.iter().enumerate() {
+            let i = i as usize;
+            for d in 0..dim {
+                self.d[dim * i + d] = m.d[dim * k + d];
+                self.v[dim * i + d] = m.v[dim * k + d];
+                self.a[dim * i + d] = m.a[dim * k + d];
+            }
+            if thermal {
+                self.temperature[i] = m.temperature[k];
+            }
+        }
+        let nb = self.u_b0.len();
+        let n_sub = self.n_sub;
+        let mut ghost_coarse = vec![0.0; n_sub * dim * self.ghost_field.n_sites()];
+        self.ghost_field
+            .trajectory_into(&self.d, &self.v, &self.a, self.md_dt, n_sub, &mut ghost_coarse)
+            .map_err(berr)?;
+        self.boundary_field
+            .trajectory_into(&self.d, &self.v, &self.a, self.md_dt, n_sub, &mut self.boundary_coarse)
+            .map_err(berr)?;
+        let mut thk_history = vec![];
+        if let Some(kernels) = &self.kernels {
+            let ngd = ghost_coarse.len() / n_sub;
+            if self.histories.is_empty() {
+                // Fine-scale part of the boundary atoms at t_0.
+                let mut ubar = vec![0.0; nb];
+                self.boundary_table
+                    .interpolate(&self.d, dim, &mut ubar)
+                    .ok_or("boundary table")?;
+                let fine0: Vec<f64> = self.u_b0.iter().zip(&ubar).map(|(u, b)| u - b).collect();
+                self.histories = kernels.histories(&fine0, ngd).map_err(berr)?;
+            }
+            thk_history = vec![0.0; n_sub * ngd];
+            for b in self.histories.iter_mut() {
+                let gk = b.ghosts.len();
+                let terms = b.terms(n_sub).map_err(berr)?;
+                for s in 0..n_sub {
+                    thk_history[s * ngd + b.ghosts.start..s * ngd + b.ghosts.end]
+                        .copy_from_slice(&terms[s * gk..(s + 1) * gk]);
+                }
+            }
+        }
+        let (lambda, heat_in, grid_cell_temperature) = match self.thermal.as_mut() {
+            Some(t) => t.step(&self.temperature, &self.masses, self.dt)?,
+            None => (vec![], 0.0, vec![]),
+        };
+        Ok(MdBc {
+            ghost_coarse,
+            boundary_coarse: self.boundary_coarse.clone(),
+            thk_history,
+            lambda,
+            heat_in,
+            grid_cell_temperature,
+        })
+    }
+
+    fn md_out(&mut self, m: MdOut) -> PResult<Correction> {
+        let nb = self.u_b0.len();
+        let na = self.masses.len() * self.dim;
+        if m.u_boundary.len() != self.n_sub * nb
+            || m.u.len() != na
+            || m.v.len() != na
+            || m.f_interior.len() != na
+        {
+            return Err("md_out: arrays do not match the atoms and boundary of setup/md".into());
+        }
+        for b in self.histories.iter_mut() {
+            let bk = b.boundary.len();
+            let mut fine = vec![0.0; self.n_sub * bk];
+            for s in 0..self.n_sub {
+                for k in 0..bk {
+                    let j = s * nb + b.boundary.start + k;
+                    fine[s * bk + k] = m.u_boundary[j] - self.boundary_coarse[j];
+                }
+            }
+            b.push(&fine).map_err(berr)?;
+        }
+        if let Some(t) = self.thermal.as_mut() {
+            t.atoms_moved(&self.x0, &m.u, &m.v, self.period);
+        }
+        self.correction(&m.u, &m.v, &m.f_interior, true)
+    }
+}
+
+impl Participant for BridgeRole {
+    fn role(&self) -> Role {
+        Role::Bridge
+    }
+    fn inputs(&self) -> Option<Vec<Topic>> {
+        Some(vec![Topic::SetupContinuum, Topic::SetupMd, Topic::Coarse, Topic::MdOut])
+    }
+    fn outputs(&self) -> Vec<Topic> {
+        super::role_outputs(Role::Bridge)
+    }
+    fn start(&mut self) -> PResult<Vec<Outgoing>> {
+        Ok(vec![])
+    }
+    fn handle(&mut self, topic: Topic, bytes: &[u8]) -> PResult<Vec<Outgoing>> {
+        match topic {
+            Topic::SetupContinuum => {
+                let (_, s): (Envelope, SetupContinuum) = decode(topic, &self.run_id, bytes)?;
+                self.setup_c = Some(s);
+                self.build()
+            }
+            Topic::SetupMd => {
+                let (_, s): (Envelope, SetupMd) = decode(topic, &self.run_id, bytes)?;
+                self.setup_m = Some(s);
+                self.build()
+            }
+            Topic::Coarse => {
+                let (env, m): (Envelope, Coarse) = decode(topic, &self.run_id, bytes)?;
+                let c = self.c.as_mut().ok_or("coarse before both setups")?;
+                if env.step != self.next_coarse {
+                    return Err(format!(
+                        "coarse for step {} while at step {}",
+                        env.step, self.next_coarse
+                    )
+                    .into());
+                }
+                let body = c.coarse(m)?;
+                self.next_coarse += 1;
+                Ok(vec![msg(Topic::MdBc, &self.run_id, Role::Bridge, env.step, env.time, &body)?])
+            }
+            Topic::MdOut => {
+                let (env, m): (Envelope, MdOut) = decode(topic, &self.run_id, bytes)?;
+                let c = self.c.as_mut().ok_or("md_out before both setups")?;
+                if env.step != self.next_out || self.next_out >= self.next_coarse {
+                    return Err(format!("md_out for step {} out of order", env.step).into());
+                }
+                let corr = c.md_out(m)?;
+                self.next_out += 1;
+                if self.next_out >= c.steps {
+                    self.done = true;
+                }
+                let n = self.next_out;
+                Ok(vec![msg(Topic::Correction, &self.run_id, Role::Bridge, n, n as f64 * c.dt, &corr)?])
+            }
+            other => Err(format!("bridge does not take {other}").into()),
+        }
+    }
+    fn finished(&self) -> bool {
+        self.done
+    }
+    fn steps_done(&self) -> u64 {
+        self.next_out
+    }
+}
+
+/// What the atoms say about the particles: the mass-weighted projection of the atoms' displacements and
+/// velocities onto the projected set and the overlap force.
+pub(crate) struct AtomsToParticles {
+    pub(crate) projection: Projection,
+    pub(crate) overlap: OverlapForce,
+    dim: usize,
+    scratch_r: Vec<f64>,
+}
+
+impl AtomsToParticles {
+    /// `atom_dofs` = atoms × dim.
+    pub(crate) fn new(projection: Projection, overlap: OverlapForce, dim: usize, atom_dofs: usize) -> Self {
+        AtomsToParticles {
+            projection,
+            overlap,
+            dim,
+            scratch_r: vec![0.0; atom_dofs],
+        }
+    }
+
+    /// `correction`: projection of the atoms (u, v_atoms, flat [atom][dim]) onto the projected set and the
+    /// overlap force from their interior forces `f`, the other particles' coefficients (d, v, a, all dofs)
+    /// predicted to the end of the step by Δt = `dt` (`advance`) or taken as they are.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn correction(
+        &mut self,
+        (d, v, a): (&[f64], &[f64], &[f64]),
+        dt: f64,
+        u: &[f64],
+        v_atoms: &[f64],
+        f: &[f64],
+        advance: bool,
+    ) -> PResult<Correction> {
+        let (d_pred, v_pred): (Vec<f64>, Vec<f64>) = if advance {
+            (0..d.len())
+                .map(|i| (d[i] + dt * v[i] + 0.5 * dt * dt * a[i], v[i] + dt * a[i]))
+                .unzip()
+        } else {
+            (d.to_vec(), v.to_vec())
+        };
+        let np = self.dim * self.projection.particles().len();
+        let mut wd = vec![0.0; np];
+        let mut wv = vec![0.0; np];
+        self.projection
+            .unprojected(&d_pred, &mut self.scratch_r)
+            .map_err(berr)?;
+        self.projection
+            .project(u, &self.scratch_r, &mut wd)
+            .map_err(berr)?;
+        self.projection
+            .unprojected(&v_pred, &mut self.scratch_r)
+            .map_err(berr)?;
+        self.projection
+            .project(v_atoms, &self.scratch_r, &mut wv)
+            .map_err(berr)?;
+        let mut force = vec![0.0; self.dim * self.overlap.particles().len()];
+        self.overlap.apply(f, &mut force).map_err(berr)?;
+        Ok(Correction {
+            d: wd,
+            v: wv,
+            force,
+        })
+    }
+}

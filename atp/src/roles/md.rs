@@ -1,0 +1,406 @@
+//! The `md` role: the atoms of Ω_md (coupled) or of the whole body (all-atom reference), whatever the
+//! engine ([`MdEngine`]: the chain's bond engine, `atomistic::Md`; a LAMMPS-backed engine plugs in here).
+//! One particle step: the velocity increments of the thermal coupling (if any), then n_sub MD steps with
+//! the ghosts = coarse field (from `md_bc`) + THK fine part — the bridge's history term plus the near
+//! field of the current particle step, applied as soon as the boundary positions of a sub-step exist —
+//! then `md_out` (atoms at t_{n+1}).
+//!
+//! Orders: real atoms in ascending id; boundary atoms and ghosts in the engine's [`Layout`] order (the
+//! kernels' order). Near field: `coeffs` holds blocks of n_sub × (n_ghost × n_boundary) coefficients that
+//! tile the ghost and boundary dofs in order; a single block serves every ghost group of its size.
+
+use super::{berr, msg, PResult};
+use bridge::thermal::{CellBinning, VelocityRescale};
+use bridge::thk::NearField;
+use bus::{Outgoing, Participant};
+use schemas::{decode, BoundaryKind, Envelope, MdBc, MdEnergy, MdOut, Role, SetupBridge, SetupMd, Topic};
+
+/// What the role asks of the ghosts at one MD sub-step.
+#[derive(Debug, Clone, Default)]
+pub struct GhostUpdate {
+    /// Whether to move the ghosts (false: they stay where they are).
+    pub set: bool,
+    /// Coarse-field displacement of every ghost dof, length.
+    pub coarse: Vec<f64>,
+    /// THK fine part of every ghost dof, length (used when `has_fine`).
+    pub fine: Vec<f64>,
+    /// Whether `fine` applies.
+    pub has_fine: bool,
+}
+
+/// The hook an engine calls once per MD sub-step, after the position update and before the forces:
+/// the boundary atoms' positions (layout order, flat) in, the ghosts' update out.
+pub type GhostHook<'a> = dyn FnMut(&[f64], &mut GhostUpdate) -> Result<(), String> + 'a;
+
+/// What the md role needs of an MD engine (the seam for another engine, e.g. LAMMPS).
+pub trait MdEngine: Send {
+    /// MD step δt, time.
+    fn dt(&self) -> f64;
+    /// One MD step (sub-step `s` of 1..=n_sub; `energy`: evaluate the potential energy too), calling
+    /// `hook` after the position update; the engine places the ghosts from its update.
+    fn step(&mut self, s: usize, energy: bool, hook: &mut GhostHook) -> PResult<()>;
+    /// (displacements, velocities) of the real atoms, ascending id, flat.
+    fn state(&self) -> (Vec<f64>, Vec<f64>);
+    /// Sets the real atoms' velocities (ascending id, flat).
+    fn set_velocities(&mut self, v: &[f64]) -> PResult<()>;
+    /// Real–real (interior) forces on the real atoms, ascending id, flat, force.
+    fn interior_forces(&self) -> Vec<f64>;
+    /// Largest acceleration |a| of a real atom, length/time².
+    fn accel_max(&self) -> f64;
+    /// Energies of the real atoms, from the perfect lattice at rest.
+    fn energy(&self) -> MdEnergy;
+}
+
+/// The atoms' layout for `setup/md`, fixed by the engine's builder.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    /// Spatial dimension of the messages.
+    pub dim: usize,
+    /// Nearest-neighbour distance a, length.
+    pub a: f64,
+    /// Ids of the real atoms, ascending.
+    pub ids: Vec<i64>,
+    /// Their reference sites, flat, length.
+    pub x0: Vec<f64>,
+    /// Their masses, mass.
+    pub masses: Vec<f64>,
+    /// Positions (into the real atoms) of the boundary atoms, layout order.
+    pub boundary: Vec<u32>,
+    /// The boundary atoms' reference sites, flat, length.
+    pub b_sites: Vec<f64>,
+    /// The ghosts' reference sites, flat, length.
+    pub g_sites: Vec<f64>,
+    /// Periods per axis (0 = not periodic), length.
+    pub period: Vec<f64>,
+    /// φ''(a) of the chain, energy/length² (0 where not used).
+    pub linear_k: f64,
+}
+
+impl Layout {
+    /// Positions x0 + u of the real atoms, wrapped into the period along x: the same arithmetic as the
+    /// bridge's, so that both bin every atom into the same rescaling cell, bit for bit.
+    pub fn wrapped(&self, u: &[f64]) -> Vec<f64> {
+        let l = self.period.first().copied().unwrap_or(0.0);
+        self.x0
+            .iter()
+            .zip(u)
+            .enumerate()
+            .map(|(k, (x0, u))| {
+                let p = x0 + u;
+                if k % self.dim == 0 && l > 0.0 {
+                    p.rem_euclid(l)
+                } else {
+                    p
+                }
+            })
+            .collect()
+    }
+}
+
+/// How the ghosts move (`boundary.type`; all-atom runs hold them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GhostMode {
+    /// Coarse field + THK fine part.
+    Thk,
+    /// Coarse field only.
+    Coarse,
+    /// Held where they start.
+    Fixed,
+}
+
+/// The `md` process.
+pub struct MdRole {
+    run_id: String,
+    units: schemas::Units,
+    engine: Box<dyn MdEngine>,
+    layout: Layout,
+    /// All-atom run: no bridge, ghosts held.
+    alone: bool,
+    mode: GhostMode,
+    near: Vec<NearField>,
+    cells: Option<VelocityRescale>,
+    kb: f64,
+    have_setup: bool,
+    setup_sent: bool,
+    n_sub: usize,
+    dt: f64,
+    steps: u64,
+    next: u64,
+}
+
+impl MdRole {
+    /// The role over an engine and its layout. `alone`: an all-atom run (no bridge).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        engine: Box<dyn MdEngine>,
+        layout: Layout,
+        units: schemas::Units,
+        mode: GhostMode,
+        alone: bool,
+        n_sub: usize,
+        dt: f64,
+        steps: u64,
+        kb: f64,
+        run_id: &str,
+    ) -> MdRole {
+        MdRole {
+            run_id: run_id.into(),
+            units,
+            engine,
+            layout,
+            alone,
+            mode,
+            near: vec![],
+            cells: None,
+            kb,
+            have_setup: false,
+            setup_sent: false,
+            n_sub,
+            dt,
+            steps,
+            next: 0,
+        }
+    }
+
+    /// The engine (for benches).
+    pub fn engine_mut(&mut self) -> &mut dyn MdEngine {
+        self.engine.as_mut()
+    }
+
+    /// Runs the n_sub MD steps of the current particle step with `bc` (`None`: all-atom, ghosts held).
+    /// Returns the boundary atoms' total displacements at every sub-step, `[s][boundary dof]`.
+    fn run_step(&mut self, bc: Option<&MdBc>) -> PResult<Vec<f64>> {
+        let n_sub = self.n_sub;
+        let nb = self.layout.b_sites.len();
+        let ng = self.layout.g_sites.len();
+        let mut u_boundary = vec![0.0; n_sub * nb];
+        // Per near-field block: the boundary fine history of the current step, flat [s][dof].
+        let mut current: Vec<Vec<f64>> = self
+            .near
+            .iter()
+            .map(|nf| vec![0.0; n_sub * nf.n_boundary])
+            .collect();
+        let (mode, near, b_sites) = (self.mode, &self.near, &self.layout.b_sites);
+        for s in 1..=n_sub {
+            let ub = &mut u_boundary;
+            let cur = &mut current;
+            let mut hook = |xb: &[f64], g: &mut GhostUpdate| -> Result<(), String> {
+                let row = &mut ub[(s - 1) * nb..s * nb];
+                for ((u, x), s0) in row.iter_mut().zip(xb).zip(b_sites) {
+                    *u = x - s0;
+                }
+                let Some(bc) = bc else { return Ok(()) };
+                if mode == GhostMode::Fixed {
+                    return Ok(());
+                }
+                g.set = true;
+                g.coarse.clear();
+                g.coarse
+                    .extend_from_slice(&bc.ghost_coarse[(s - 1) * ng..s * ng]);
+                g.has_fine = mode == GhostMode::Thk;
+                if g.has_fine {
+                    g.fine.resize(ng, 0.0);
+                    // Block k maps boundary dofs [k·nb_k, (k+1)·nb_k) to ghost dofs [k·ng_k, (k+1)·ng_k).
+                    for (k, nf) in near.iter().enumerate() {
+                        let (gk, bk) = (nf.n_ghost, nf.n_boundary);
+                        let br = k * bk..(k + 1) * bk;
+                        let cb = &bc.boundary_coarse[(s - 1) * nb + br.start..(s - 1) * nb + br.end];
+                        let c = &mut cur[k][(s - 1) * bk..s * bk];
+                        for ((f, u), cb) in c.iter_mut().zip(&row[br.clone()]).zip(cb) {
+                            *f = u - cb;
+                        }
+                        let gr = k * gk..(k + 1) * gk;
+                        let h = &bc.thk_history[(s - 1) * ng + gr.start..(s - 1) * ng + gr.end];
+                        nf.ghost_into(s, &cur[k], h, &mut g.fine[gr])
+                            .map_err(|e| format!("THK near field: {e}"))?;
+                    }
+                }
+                Ok(())
+            };
+            self.engine.step(s, s == n_sub, &mut hook)?;
+        }
+        Ok(u_boundary)
+    }
+
+    fn out_message(&mut self, u_boundary: Vec<f64>, rescale: (f64, f64)) -> PResult<Outgoing> {
+        let (u, v) = self.engine.state();
+        let cell_temperature = match &self.cells {
+            Some(c) => c
+                .temperatures(&self.layout.wrapped(&u), &self.layout.masses, &v, self.kb)
+                .map_err(berr)?
+                .into_iter()
+                .map(|t| t.unwrap_or(0.0))
+                .collect(),
+            None => vec![],
+        };
+        let body = MdOut {
+            u_boundary,
+            energy: self.engine.energy(),
+            u,
+            v,
+            f_interior: self.engine.interior_forces(),
+            cell_temperature,
+            accel_max: self.engine.accel_max(),
+            rescale_kinetic: rescale.0,
+            rescale_momentum_change: rescale.1,
+        };
+        let n = self.next;
+        self.next += 1;
+        msg(Topic::MdOut, &self.run_id, Role::Md, n, (n + 1) as f64 * self.dt, &body)
+    }
+
+    /// Applies the cells' velocity increments; returns (ΔK realised, largest cell momentum change).
+    fn rescale(&mut self, lambda: &[f64]) -> PResult<(f64, f64)> {
+        let Some(cells) = &self.cells else {
+            return if lambda.is_empty() {
+                Ok((0.0, 0.0))
+            } else {
+                Err("md_bc carries velocity factors but setup/bridge has no thermal cells".into())
+            };
+        };
+        let (u, mut v) = self.engine.state();
+        let report = cells
+            .apply_increments(&self.layout.wrapped(&u), &self.layout.masses, &mut v, lambda)
+            .map_err(berr)?;
+        self.engine.set_velocities(&v)?;
+        Ok((report.realised.iter().sum(), report.momentum_change_max))
+    }
+
+    fn setup_bridge(&mut self, s: SetupBridge) -> PResult<()> {
+        let (ng, nb) = (self.layout.g_sites.len(), self.layout.b_sites.len());
+        if s.boundary == BoundaryKind::Thk {
+            let nf = &s.near_field;
+            let (gk, bk) = (nf.n_ghost as usize, nf.n_boundary as usize);
+            let block = self.n_sub * gk * bk;
+            let blocks = nf.coeffs.len().checked_div(block).unwrap_or(0);
+            let tiles = |n: usize| blocks * gk == ng && blocks * bk == nb && n * block == nf.coeffs.len();
+            let shared = blocks == 1 && gk > 0 && ng % gk == 0 && bk > 0 && nb == (ng / gk) * bk;
+            if block == 0 || !(tiles(blocks) || shared) {
+                return Err(format!(
+                    "setup/bridge: the near field ({} coefficients of {gk} × {bk} blocks) does not tile the {ng} ghost and {nb} boundary dofs over n_sub = {}",
+                    nf.coeffs.len(),
+                    self.n_sub
+                )
+                .into());
+            }
+            let count = if blocks * gk == ng { blocks } else { ng / gk };
+            self.near = (0..count)
+                .map(|k| {
+                    let k = k.min(blocks - 1);
+                    NearField {
+                        n_ghost: gk,
+                        n_boundary: bk,
+                        n_sub: self.n_sub,
+                        coeffs: nf.coeffs[k * block..(k + 1) * block].to_vec(),
+                    }
+                })
+                .collect();
+        }
+        if !s.thermal_grid.is_empty() {
+            let g = &s.thermal_grid;
+            if g.len() != 6 || g[4] < 1.0 || g[5] < 1.0 {
+                return Err("setup/bridge: thermal_grid must be [x0, y0, lx, ly, nx, ny]".into());
+            }
+            self.cells = Some(VelocityRescale {
+                cells: CellBinning {
+                    origin: [g[0], g[1]],
+                    lengths: [g[2], g[3]],
+                    cells: [g[4] as usize, g[5] as usize],
+                },
+                dim: 2,
+            });
+        }
+        self.have_setup = true;
+        Ok(())
+    }
+}
+
+impl Participant for MdRole {
+    fn role(&self) -> Role {
+        Role::Md
+    }
+    fn inputs(&self) -> Option<Vec<Topic>> {
+        Some(if self.alone {
+            vec![]
+        } else {
+            vec![Topic::SetupBridge, Topic::MdBc]
+        })
+    }
+    fn outputs(&self) -> Vec<Topic> {
+        super::role_outputs(Role::Md)
+    }
+    fn start(&mut self) -> PResult<Vec<Outgoing>> {
+        self.setup_sent = true;
+        let (u, v) = self.engine.state();
+        let l = &self.layout;
+        let body = SetupMd {
+            units: self.units,
+            dim: l.dim as u8,
+            lattice_constant: l.a,
+            atom_id: l.ids.clone(),
+            x0: l.x0.clone(),
+            mass: l.masses.clone(),
+            boundary: l.boundary.clone(),
+            ghost_x0: l.g_sites.clone(),
+            dt: self.engine.dt(),
+            n_sub: self.n_sub as u32,
+            linear_k: l.linear_k,
+            energy0: self.engine.energy(),
+            u0: u,
+            v0: v,
+            f0_interior: self.engine.interior_forces(),
+            period: l.period.clone(),
+        };
+        Ok(vec![msg(Topic::SetupMd, &self.run_id, Role::Md, 0, 0.0, &body)?])
+    }
+    fn tick(&mut self) -> PResult<Option<Vec<Outgoing>>> {
+        if !self.alone || !self.setup_sent || self.next >= self.steps {
+            return Ok(None);
+        }
+        self.run_step(None)?;
+        Ok(Some(vec![self.out_message(vec![], (0.0, 0.0))?]))
+    }
+    fn handle(&mut self, topic: Topic, bytes: &[u8]) -> PResult<Vec<Outgoing>> {
+        match topic {
+            Topic::SetupBridge => {
+                let (_, s): (Envelope, SetupBridge) = decode(topic, &self.run_id, bytes)?;
+                self.setup_bridge(s)?;
+                Ok(vec![])
+            }
+            Topic::MdBc => {
+                let (env, bc): (Envelope, MdBc) = decode(topic, &self.run_id, bytes)?;
+                if !self.have_setup {
+                    return Err("md_bc before setup/bridge".into());
+                }
+                if env.step != self.next {
+                    return Err(
+                        format!("md_bc for step {} while at step {}", env.step, self.next).into(),
+                    );
+                }
+                let (wg, wb) = (
+                    self.n_sub * self.layout.g_sites.len(),
+                    self.n_sub * self.layout.b_sites.len(),
+                );
+                if bc.ghost_coarse.len() != wg
+                    || bc.boundary_coarse.len() != wb
+                    || (self.mode == GhostMode::Thk && bc.thk_history.len() != wg)
+                {
+                    return Err(format!(
+                        "md_bc: arrays must hold n_sub × ghost dofs = {wg} (ghost) and n_sub × boundary dofs = {wb} (boundary) values"
+                    )
+                    .into());
+                }
+                let rescale = self.rescale(&bc.lambda)?;
+                let ub = self.run_step(Some(&bc))?;
+                Ok(vec![self.out_message(ub, rescale)?])
+            }
+            other => Err(format!("md does not take {other}").into()),
+        }
+    }
+    fn finished(&self) -> bool {
+        self.next >= self.steps
+    }
+    fn steps_done(&self) -> u64 {
+        self.next
+    }
+}

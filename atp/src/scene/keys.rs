@@ -1,0 +1,134 @@
+//! Every key of the scene language with its unit and one doc line, and the listing `atp check` prints
+//! (the resolved value of every key, its unit, and whether it is the default). A unit test keeps this
+//! table and the scene types in step.
+
+use toml::{Table, Value};
+
+/// (dotted key, unit, doc) for every leaf key of [`super::Scene`]. Units: `time`, `length`, `mass`,
+/// `energy`, `temperature` are the scene's unit system (`units`); `—` dimensionless or a word.
+pub const KEY_DOCS: &[(&str, &str, &str)] = &[
+    ("units", "—", "unit system: lj or metal"),
+    ("threads", "—", "worker threads of the MD engine and the plate's stress update (results do not depend on it)"),
+    ("time.dt", "time", "particle step Δt (MD step δt = Δt/md.n_sub)"),
+    ("time.steps", "—", "particle steps (lock-step rounds)"),
+    ("md.engine", "—", "MD engine: atp"),
+    ("md.lattice.style", "—", "chain (1D) or hex (2D triangular, rows along x)"),
+    ("md.lattice.a", "length", "nearest-neighbour distance; 0 = the potential's minimum"),
+    ("md.lattice.mass", "mass", "atom mass"),
+    ("md.lattice.atoms_per_row", "—", "hex: atoms per row M (the strip's period M·a; patch kernels' period)"),
+    ("md.potential.style", "—", "harmonic, lj or morse (chain: nearest-neighbour bonds)"),
+    ("md.potential.k", "energy/length²", "harmonic spring constant"),
+    ("md.potential.r0", "length", "harmonic/Morse equilibrium distance"),
+    ("md.potential.epsilon", "energy", "LJ ε"),
+    ("md.potential.sigma", "length", "LJ σ"),
+    ("md.potential.cutoff", "length", "hex: LJ cutoff, between a and √3·a"),
+    ("md.potential.d0", "energy", "Morse well depth"),
+    ("md.potential.alpha", "1/length", "Morse width"),
+    ("md.first", "lattice index", "chain: first real atom"),
+    ("md.last", "lattice index", "chain: last real atom"),
+    ("md.rows", "—", "hex: rows of Ω_md (≥ 4)"),
+    ("md.columns", "—", "hex: 0 = periodic strip; S > 0 = closed patch of S atoms per row"),
+    ("md.n_sub", "—", "MD steps per particle step"),
+    ("md.skin", "length", "hex: Verlet skin"),
+    ("md.pad_rows", "—", "hex all-atom: rows added on each side; 0 = from the sound speed and the run time"),
+    ("md.temperature", "temperature", "hex: initial temperature (velocities at 2T, seeded)"),
+    ("md.seed", "—", "seed of the initial velocities"),
+    ("continuum.model", "—", "bar (1D, around a chain) or plate (plane strain, around a hex Ω_md)"),
+    ("continuum.material", "—", "cauchy_born: the law of the MD potential, computed"),
+    ("continuum.x_min", "length", "bar: left end"),
+    ("continuum.x_max", "length", "bar: right end"),
+    ("continuum.spacing", "length", "bar: particle spacing h"),
+    ("continuum.atoms_per_spacing", "lattice spacings", "plate: particle spacing along x, h_x = n·a"),
+    ("continuum.below", "length", "plate: extent below the bottom boundary row"),
+    ("continuum.above", "length", "plate: extent above the top boundary row"),
+    ("continuum.beside", "length", "plate around a patch: extent left and right of it"),
+    ("continuum.support_factor", "spacing", "cubic B-spline support radius over the spacing"),
+    ("continuum.gauss", "—", "Gauss points per direction and cell (1–8)"),
+    ("continuum.edges", "—", "plate: outer edges held (velocity 0) or free"),
+    ("continuum.dt_safety", "—", "plate: Δt ≤ dt_safety × the estimated stable step"),
+    ("boundary.type", "—", "ghosts: thk (absorbing), coarse (coarse field only), fixed (held), free (none)"),
+    ("boundary.kernel", "—", "auto, exact, numeric (chain); static_split, velocity, displacement (hex)"),
+    ("boundary.form", "—", "chain kernels: velocity or displacement form"),
+    ("boundary.t_c", "time", "kernel truncation; 0 = the whole run"),
+    ("boundary.neighbours", "—", "hex: in-plane neighbours kept J, or all (per Fourier mode)"),
+    ("boundary.taper", "—", "hex static_split: abrupt, bartlett or parzen window after t_c"),
+    ("boundary.probe_steps", "—", "atp kernel: MD steps of the stability probe"),
+    ("boundary.cache_dir", "path", "hex kernel cache directory"),
+    ("thermal.enabled", "—", "thermal coupling across Γ_md"),
+    ("thermal.cells", "—", "rescaling cells [nx, ny] (≥ 8 atoms each)"),
+    ("thermal.nodes_per_cell", "—", "grid cells per rescaling cell [x, y]"),
+    ("thermal.kappa", "energy/(time·temperature)", "conductivity of plate and grid"),
+    ("thermal.grid_kappa", "energy/(time·temperature)", "conductivity of the grid over Ω_md; 0 = thermal.kappa"),
+    ("thermal.hot_temperature", "temperature", "temperature held on the heated plate edges"),
+    ("thermal.hot_edges", "—", "heated plate edges: both (a patch's plate: all) or bottom"),
+    ("packet.amplitude", "lattice spacings", "packet amplitude A (0 = none)"),
+    ("packet.sigma", "lattice spacings", "packet width σ"),
+    ("packet.wavelength", "lattice spacings", "modulation wavelength H; 0 = σ/4"),
+    ("packet.modulation", "—", "modulation depth b"),
+    ("packet.center", "length", "centre [x] or [x, y]; empty = the centre of Ω_md"),
+    ("strain.gradient", "—", "hex strip: initial ∂u_i/∂X_j, row-major [xx, xy, yx, yy]"),
+    ("bus.timeout_s", "s", "timeout of every wait"),
+    ("bus.flush_every", "steps", "the recorder flushes its MCAP chunk this often"),
+];
+
+/// Leaf keys of a table (dotted; arrays of tables as `key[].leaf`), with their values, in order.
+pub fn leaves(t: &Table) -> Vec<(String, Value)> {
+    fn walk(t: &Table, prefix: &str, out: &mut Vec<(String, Value)>) {
+        for (k, v) in t {
+            let path = format!("{prefix}{k}");
+            match v {
+                Value::Table(s) => walk(s, &format!("{path}."), out),
+                Value::Array(a) if !a.is_empty() && a.iter().all(|x| x.is_table()) => {
+                    for x in a {
+                        if let Value::Table(s) = x {
+                            walk(s, &format!("{path}[]."), out);
+                        }
+                    }
+                }
+                _ => out.push((path, v.clone())),
+            }
+        }
+    }
+    let mut out = vec![];
+    walk(t, "", &mut out);
+    out
+}
+
+/// The value at a dotted path (`a.b[].c` is not looked up: array-of-table entries have no default).
+fn lookup<'a>(t: &'a Table, path: &str) -> Option<&'a Value> {
+    let mut parts = path.split('.');
+    let mut v = t.get(parts.next()?)?;
+    for p in parts {
+        v = v.as_table()?.get(p)?;
+    }
+    Some(v)
+}
+
+/// The `atp check` listing: one line per leaf key of `resolved` — key, value, unit, `(default)` when
+/// it equals `defaults` — and the doc line. A key missing from `docs` is an error (a bug).
+pub fn listing(
+    resolved: &Table,
+    defaults: &Table,
+    docs: &[(&str, &str, &str)],
+) -> Result<String, String> {
+    let rows = leaves(resolved);
+    let mut out = String::new();
+    let width = rows.iter().map(|(k, _)| k.len()).max().unwrap_or(0);
+    for (k, v) in rows {
+        let (unit, doc) = docs
+            .iter()
+            .find(|d| d.0 == k)
+            .map(|d| (d.1, d.2))
+            .ok_or_else(|| format!("key `{k}` has no entry in the key table"))?;
+        let is_default = !k.contains("[]") && lookup(defaults, &k) == Some(&v);
+        let value = match &v {
+            Value::String(s) => format!("{s:?}"),
+            other => other.to_string(),
+        };
+        out += &format!(
+            "{k:<width$}  {value:<24} {unit:<16} {:<9}  {doc}\n",
+            if is_default { "(default)" } else { "" }
+        );
+    }
+    Ok(out)
+}
