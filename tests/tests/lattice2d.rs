@@ -168,6 +168,48 @@ fn thermal_ledger_and_cell_momentum() {
     assert!(metric(&s, "thermal_ledger_rel_error") <= 1e-12);
 }
 
+/// Issue 10: a combination no scene had — the closed patch with thermal coupling — from a scene file
+/// alone (`scenes/lattice2d-patch-thermal.toml`), through Zenoh processes: the ledger at round-off, every
+/// cell's momentum unchanged, the atoms heated towards the plate, replay identical, 1 and 2 threads the
+/// same bytes.
+#[test]
+fn patch_with_thermal_coupling_from_the_scene_alone() {
+    let dir = TempDir::new("lattice2d-patch-thermal");
+    let s = run("lattice2d-patch-thermal.toml", &dir.join("t"), &[], false);
+    replay_identical(&dir.join("t").join("run.mcap"));
+    let ledger = metric(&s, "thermal_ledger_rel_error");
+    let mom = metric(&s, "cell_momentum_change_max");
+    let heat = metric(&s, "thermal_heat_in_total");
+    let t_md: Vec<f64> = s["metrics"]["cell_temperature_md_mean"]
+        .as_array()
+        .expect("cell temperatures")
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    println!(
+        "patch thermal: ledger {ledger:.3e}, cell momentum {mom:.3e}, heat in {heat:.4}, cell temperatures {t_md:?}, rel error {:.3e}",
+        metric(&s, "cell_temperature_rel_error")
+    );
+    assert!(heat > 0.0);
+    assert!(ledger <= 1e-12, "{ledger}");
+    assert!(mom <= 1e-12, "{mom}");
+    // From T0 = 0.01 towards the edges' 0.1: every cell's atoms at least 5 T0 in the second half.
+    assert_eq!(t_md.len(), 4);
+    assert!(t_md.iter().all(|&t| t > 0.05), "{t_md:?}");
+    let mut bodies = vec![];
+    for t in [1, 2] {
+        let out = dir.join(&format!("threads{t}"));
+        run(
+            "lattice2d-patch-thermal.toml",
+            &out,
+            &[format!("threads={t}"), "time.steps=40".into()],
+            true,
+        );
+        bodies.push(data_bodies(&out.join("run.mcap")));
+    }
+    assert!(bodies[0] == bodies[1], "1 and 2 threads differ");
+}
+
 #[test]
 fn one_and_two_threads_give_identical_bytes() {
     let dir = TempDir::new("lattice2d-threads");

@@ -1,18 +1,34 @@
-//! The thermal coupling's bridge side (seed Eq. 4–6): a finite-volume grid over Ω_md whose faces take
+//! The thermal coupling's bridge side (seed Eq. 4–6): a diffusion grid over Ω_md whose boundary takes
 //! the particles' temperature, and velocity increments per rescaling cell that put the heat that crossed
 //! Γ_md into the atoms (`bridge::thermal`). The md role applies the increments; the continuum conducts.
+//!
+//! Grids: the strip's cell-centred [`StripGrid`] (periodic along x, the particles' temperature on the
+//! bottom and top faces); around a closed patch the node-centred [`ThermalGrid`] over the patch's
+//! bounding box (Dirichlet nodes on its whole boundary, at the particles' temperature there). The patch
+//! is a parallelogram, so the box's two corner triangles beyond the sheared edges hold grid nodes but no
+//! atoms: their heat is attributed to the rescaling cell they lie in, which keeps the ledger exact
+//! (Σ ΔK = Q) while the grid's temperature there is not the atoms'.
 
 use super::engine::HEAT_CAPACITY_PER_ATOM;
 use super::region::Region;
 use crate::roles::{berr, PResult};
 use crate::scene::Scene;
-use bridge::thermal::{CellBinning, StripGrid, StripGridParams, VelocityRescale};
+use bridge::thermal::{
+    CellBinning, StripGrid, StripGridParams, ThermalGrid, ThermalGridParams, ThermalStep, VelocityRescale,
+};
 use continuum::ShapeTable;
 use schemas::SetupMd;
 
+enum Grid {
+    Strip(StripGrid),
+    Box(ThermalGrid),
+}
+
 /// Thermal side of the bridge.
 pub struct Thermal {
-    grid: StripGrid,
+    grid: Grid,
+    /// Period along x of the atoms' positions (0: none).
+    period: f64,
     cells: CellBinning,
     rescale: VelocityRescale,
     /// Shape table at the grid's boundary faces.
@@ -34,56 +50,78 @@ impl Thermal {
         if !s.thermal.enabled {
             return Ok(None);
         }
-        let Region::Strip(h) = region else {
-            return Err("the thermal coupling runs on the hex strip only".into());
-        };
         let period = sm.period.first().copied().unwrap_or(0.0);
-        let (lo, hi) = sm
-            .x0
-            .chunks_exact(2)
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| (l.min(x[1]), h.max(x[1])));
-        // Ω_md as the atoms' area: rows·h_r high, from half a row below the bottom boundary row;
-        // periodic along x, the plate's temperature on the bottom and top faces.
         let t = &s.thermal;
+        let h = match region {
+            Region::Strip(h) | Region::Patch(h) => h,
+            Region::Chain => return Err("the thermal coupling runs on the hex lattice".into()),
+        };
         let h_r = h.row_spacing();
-        let origin = [0.0, lo - 0.5 * h_r];
-        let lengths = [period, hi - lo + h_r];
         let area = 3f64.sqrt() / 2.0 * h.a * h.a;
-        let grid = StripGrid::new(
-            StripGridParams {
-                origin,
-                lengths,
-                cells: [t.cells[0] * t.nodes_per_cell[0], t.cells[1] * t.nodes_per_cell[1]],
-                rho_cp: HEAT_CAPACITY_PER_ATOM / area,
-                kappa: if t.grid_kappa > 0.0 { t.grid_kappa } else { t.kappa },
-            },
-            s.md().temperature,
-        )
-        .map_err(berr)?;
+        let rho_cp = HEAT_CAPACITY_PER_ATOM / area;
+        let kappa = if t.grid_kappa > 0.0 { t.grid_kappa } else { t.kappa };
+        let nodes = [t.cells[0] * t.nodes_per_cell[0], t.cells[1] * t.nodes_per_cell[1]];
+        let (origin, lengths) = box_of(sm, h_r, period);
+        let grid = if period > 0.0 {
+            // Ω_md as the atoms' area: rows·h_r high, from half a row below the bottom boundary row;
+            // periodic along x, the plate's temperature on the bottom and top faces.
+            Grid::Strip(
+                StripGrid::new(
+                    StripGridParams {
+                        origin,
+                        lengths,
+                        cells: nodes,
+                        rho_cp,
+                        kappa,
+                    },
+                    s.md().temperature,
+                )
+                .map_err(berr)?,
+            )
+        } else {
+            // The patch's bounding box, half a lattice row beyond its outer atoms on every side.
+            Grid::Box(
+                ThermalGrid::new(
+                    ThermalGridParams {
+                        origin,
+                        lengths,
+                        nodes: [nodes[0] + 1, nodes[1] + 1],
+                        rho_cp,
+                        kappa,
+                    },
+                    s.md().temperature,
+                )
+                .map_err(berr)?,
+            )
+        };
         let cells = CellBinning {
             origin,
             lengths,
             cells: t.cells,
         };
-        let faces: Vec<f64> = grid.face_midpoints().into_iter().flatten().collect();
+        let faces: Vec<f64> = match &grid {
+            Grid::Strip(g) => g.face_midpoints().into_iter().flatten().collect(),
+            Grid::Box(g) => g
+                .boundary_nodes()
+                .iter()
+                .flat_map(|&k| g.node_position(k))
+                .collect(),
+        };
         let table = table(&faces)?;
-        let x = sm
-            .x0
-            .chunks_exact(2)
-            .zip(sm.u0.chunks_exact(2))
-            .flat_map(|(x, u)| [(x[0] + u[0]).rem_euclid(period), x[1] + u[1]])
-            .collect();
-        Ok(Some(Thermal {
+        let mut th = Thermal {
             grid,
+            period,
             rescale: VelocityRescale {
                 cells: cells.clone(),
                 dim: 2,
             },
             cells,
             table,
-            x,
-            v: sm.v0.clone(),
-        }))
+            x: vec![0.0; sm.x0.len()],
+            v: vec![0.0; sm.v0.len()],
+        };
+        th.atoms_moved(&sm.x0, &sm.u0, &sm.v0);
+        Ok(Some(th))
     }
 
     /// Particles whose coefficients the grid's boundary needs (added to the coarse set).
@@ -104,10 +142,11 @@ impl Thermal {
         ]
     }
 
-    /// The atoms at t_{n+1} from `md_out` (positions x0 + u wrapped into the period along x).
-    pub fn atoms_moved(&mut self, x0: &[f64], u: &[f64], v: &[f64], period: f64) {
+    /// The atoms at t_{n+1} from `md_out` (positions x0 + u, wrapped into the period along x).
+    pub fn atoms_moved(&mut self, x0: &[f64], u: &[f64], v: &[f64]) {
         for (k, (x, u)) in x0.chunks_exact(2).zip(u.chunks_exact(2)).enumerate() {
-            self.x[2 * k] = (x[0] + u[0]).rem_euclid(period);
+            let p = x[0] + u[0];
+            self.x[2 * k] = if self.period > 0.0 { p.rem_euclid(self.period) } else { p };
             self.x[2 * k + 1] = x[1] + u[1];
         }
         self.v.copy_from_slice(v);
@@ -126,10 +165,21 @@ impl Thermal {
         self.table
             .interpolate(temperature, 1, &mut tb)
             .ok_or("thermal boundary table")?;
-        let nx = tb.len() / 2;
-        self.grid.set_boundary(&tb[..nx], &tb[nx..]).map_err(berr)?;
-        let step = self.grid.step(dt).map_err(berr)?;
-        let targets = self.cells.targets_strip(&self.grid, &step).map_err(berr)?;
+        let (step, targets): (ThermalStep, Vec<f64>) = match &mut self.grid {
+            Grid::Strip(g) => {
+                let nx = tb.len() / 2;
+                g.set_boundary(&tb[..nx], &tb[nx..]).map_err(berr)?;
+                let step = g.step(dt).map_err(berr)?;
+                let targets = self.cells.targets_strip(g, &step).map_err(berr)?;
+                (step, targets)
+            }
+            Grid::Box(g) => {
+                g.set_boundary(&tb).map_err(berr)?;
+                let step = g.step(dt).map_err(berr)?;
+                let targets = self.cells.targets(g, &step).map_err(berr)?;
+                (step, targets)
+            }
+        };
         // μ_c = λ_c − 1: small heat inputs keep their precision (bridge::thermal).
         let lambda = self
             .rescale
@@ -137,10 +187,26 @@ impl Thermal {
             .map_err(berr)?;
         let nc = self.cells.len();
         let (mut sum, mut count) = (vec![0.0; nc], vec![0usize; nc]);
-        for (k, temp) in self.grid.temperature.iter().enumerate() {
-            if let Some(c) = self.cells.cell_of(self.grid.cell_centre(k)) {
+        let mut add = |x: [f64; 2], temp: f64| {
+            if let Some(c) = self.cells.cell_of(x) {
                 sum[c] += temp;
                 count[c] += 1;
+            }
+        };
+        match &self.grid {
+            Grid::Strip(g) => {
+                for (k, temp) in g.temperature.iter().enumerate() {
+                    add(g.cell_centre(k), *temp);
+                }
+            }
+            Grid::Box(g) => {
+                // Interior nodes only (the boundary nodes hold the particles' temperature).
+                let boundary = g.boundary_nodes();
+                for (k, temp) in g.temperature.iter().enumerate() {
+                    if boundary.binary_search(&k).is_err() {
+                        add(g.node_position(k), *temp);
+                    }
+                }
             }
         }
         let cell_t = sum
@@ -157,8 +223,18 @@ impl Thermal {
 pub fn check_cells(s: &Scene, h: &super::region::Hex) -> Result<(), crate::scene::SceneError> {
     let t = &s.thermal;
     let err = |m: String| crate::scene::SceneError(m);
-    let (lx, ly) = (h.period(), h.rows as f64 * h.row_spacing());
-    let atoms = h.atoms_per_row * h.rows;
+    let (lx, ly, atoms) = if h.is_patch() {
+        // The bounding box of the patch's sites, half a row beyond them (as [`box_of`]).
+        let (c, r) = (h.columns as f64 - 1.0, h.rows as f64 - 1.0);
+        let h_r = h.row_spacing();
+        (
+            (h.site_f(c, r)[0] - h.site_f(0.0, 0.0)[0]) + h_r,
+            r * h_r + h_r,
+            h.columns * h.rows,
+        )
+    } else {
+        (h.period(), h.rows as f64 * h.row_spacing(), h.atoms_per_row * h.rows)
+    };
     let atoms_per_cell = atoms as f64 / (t.cells[0] * t.cells[1]) as f64;
     if atoms_per_cell < 8.0 {
         return Err(err(format!(
@@ -176,4 +252,24 @@ pub fn check_cells(s: &Scene, h: &super::region::Hex) -> Result<(), crate::scene
         )));
     }
     Ok(())
+}
+
+/// The grid's rectangle (origin, lengths): the strip's period × rows·h_r from half a row below the
+/// bottom boundary row; around a patch the bounding box of its sites, half a row beyond them.
+fn box_of(sm: &SetupMd, h_r: f64, period: f64) -> ([f64; 2], [f64; 2]) {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for x in sm.x0.chunks_exact(2) {
+        for d in 0..2 {
+            lo[d] = lo[d].min(x[d]);
+            hi[d] = hi[d].max(x[d]);
+        }
+    }
+    if period > 0.0 {
+        ([0.0, lo[1] - 0.5 * h_r], [period, hi[1] - lo[1] + h_r])
+    } else {
+        (
+            [lo[0] - 0.5 * h_r, lo[1] - 0.5 * h_r],
+            [hi[0] - lo[0] + h_r, hi[1] - lo[1] + h_r],
+        )
+    }
 }

@@ -33,7 +33,6 @@ struct Coupling {
     thermal: Option<Thermal>,
     masses: Vec<f64>,
     x0: Vec<f64>,
-    period: f64,
     n_sub: usize,
     md_dt: f64,
     dt: f64,
@@ -152,7 +151,6 @@ impl BridgeRole {
             thermal,
             masses: sm.mass.clone(),
             x0: sm.x0.clone(),
-            period,
             n_sub,
             md_dt: sm.dt,
             dt: sc.dt,
@@ -270,7 +268,7 @@ impl Coupling {
             b.push(&fine).map_err(berr)?;
         }
         if let Some(t) = self.thermal.as_mut() {
-            t.atoms_moved(&self.x0, &m.u, &m.v, self.period);
+            t.atoms_moved(&self.x0, &m.u, &m.v);
         }
         self.correction(&m.u, &m.v, &m.f_interior, true)
     }
