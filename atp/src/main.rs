@@ -484,7 +484,7 @@ fn interrupted_recording(dir: &Path) -> Result<Interrupted, Fail> {
                 .run_id()
                 .ok_or_else(|| format!("{}: the recording has no run id", path.display()))?
                 .to_string();
-            let scene = scene::load_str(
+            let scene = scene::load_attachment(
                 &text,
                 &format!("{} (scene attachment)", path.display()),
                 &[],
@@ -617,7 +617,7 @@ fn cmd_replay(a: &Args) -> Result<(), Fail> {
         .ok_or_else(|| bad(format!("{path}: the recording has no run id")))?
         .to_string();
     // `--set` replays a role under a changed scene: a what-if that must report `differs`.
-    let sc = scene::load_str(&text, &format!("{path} (scene attachment)"), &a.sets)
+    let sc = scene::load_attachment(&text, &format!("{path} (scene attachment)"), &a.sets)
         .map_err(|e| bad(e.0))?;
     if !sc.roles().contains(&role) {
         return Err(bad(format!(
@@ -663,8 +663,11 @@ fn cmd_check(a: &Args) -> Result<(), Fail> {
     for line in components::describe(&sc).map_err(|e| bad(e.0))? {
         out!("{line}");
     }
-    // Keys of components the scene does not use are listed too: they keep their defaults.
-    let listing = scene::keys::listing(&resolved, &defaults, scene::keys::KEY_DOCS).map_err(failed)?;
+    // Keys the scene's components do not read are listed too, marked `(unused)`.
+    let listing = scene::keys::listing(&resolved, &defaults, scene::keys::KEY_DOCS, &|k| {
+        components::unused(&sc, k)
+    })
+    .map_err(failed)?;
     out!("\n{listing}");
     Ok(())
 }

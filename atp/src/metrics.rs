@@ -198,7 +198,7 @@ fn metrics2d_into(
 ) -> Result<(), String> {
     use crate::metrics2d as m2;
     let text = rec.scene().ok_or("recording has no scene attachment")?;
-    let sc = crate::scene::parse_str(&text, "scene attachment", &[]).map_err(|e| e.0)?;
+    let sc = crate::scene::parse_attachment(&text, "scene attachment").map_err(|e| e.0)?;
     let hx = crate::components::region::Hex::new(&sc);
     let hex = hx.lattice();
     let (kr, kt) = (hex.k_radial, hex.k_transverse);

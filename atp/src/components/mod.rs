@@ -142,6 +142,75 @@ pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
     Ok(out)
 }
 
+/// Whether the components this scene selects leave key `k` unread (`atp check` marks it `(unused)`).
+pub fn unused(s: &Scene, k: &str) -> bool {
+    let md = s.md();
+    let chain = md.lattice.style == "chain";
+    let patch = !chain && md.columns > 0;
+    let under = |p: &str| k.starts_with(p);
+    let one_of = |keys: &[&str]| keys.contains(&k);
+    let pot = match md.potential.style.as_str() {
+        "harmonic" => vec!["k", "r0"],
+        "morse" => vec!["d0", "alpha", "r0"],
+        _ if chain => vec!["epsilon", "sigma"],
+        _ => vec!["epsilon", "sigma", "cutoff"],
+    };
+    if let Some(p) = k.strip_prefix("md.potential.") {
+        return p != "style" && !pot.contains(&p);
+    }
+    if chain
+        && one_of(&[
+            "md.rows",
+            "md.columns",
+            "md.skin",
+            "md.pad_rows",
+            "md.temperature",
+            "md.seed",
+            "md.lattice.atoms_per_row",
+            "threads",
+        ])
+    {
+        return true;
+    }
+    if !chain && one_of(&["md.first", "md.last"]) {
+        return true;
+    }
+    if under("strain.") && chain {
+        return true;
+    }
+    if under("packet.") && k != "packet.amplitude" && s.packet.amplitude == 0.0 {
+        return true;
+    }
+    if k == "md.pad_rows" && s.coupled() {
+        return true;
+    }
+    if !s.coupled() {
+        return under("boundary.") || under("thermal.");
+    }
+    if let Some(c) = k.strip_prefix("continuum.") {
+        let bar = ["x_min", "x_max", "spacing"];
+        let plate = ["atoms_per_spacing", "below", "above", "beside", "edges", "dt_safety"];
+        return (chain && plate.contains(&c)) || (!chain && bar.contains(&c)) || (c == "beside" && !patch);
+    }
+    if let Some(b) = k.strip_prefix("boundary.") {
+        if b == "type" {
+            return false;
+        }
+        if b == "probe_steps" {
+            return true; // `atp kernel` only
+        }
+        if s.boundary.kind != "thk" {
+            return true;
+        }
+        let hex_only = ["neighbours", "taper", "cache_dir"];
+        return (chain && hex_only.contains(&b)) || (!chain && b == "form");
+    }
+    if let Some(t) = k.strip_prefix("thermal.") {
+        return t != "enabled" && !s.thermal.enabled;
+    }
+    false
+}
+
 /// Checks of the scene's components: one line naming the key on error.
 pub fn check(s: &Scene) -> Result<(), SceneError> {
     match s.lattice()? {

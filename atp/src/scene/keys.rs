@@ -105,11 +105,13 @@ fn lookup<'a>(t: &'a Table, path: &str) -> Option<&'a Value> {
 }
 
 /// The `atp check` listing: one line per leaf key of `resolved` — key, value, unit, `(default)` when
-/// it equals `defaults` — and the doc line. A key missing from `docs` is an error (a bug).
+/// it equals `defaults`, `(unused)` when `unused(key)` says the scene's components do not read it — and
+/// the doc line. A key missing from `docs` is an error (a bug).
 pub fn listing(
     resolved: &Table,
     defaults: &Table,
     docs: &[(&str, &str, &str)],
+    unused: &dyn Fn(&str) -> bool,
 ) -> Result<String, String> {
     let rows = leaves(resolved);
     let mut out = String::new();
@@ -125,10 +127,12 @@ pub fn listing(
             Value::String(s) => format!("{s:?}"),
             other => other.to_string(),
         };
-        out += &format!(
-            "{k:<width$}  {value:<24} {unit:<16} {:<9}  {doc}\n",
-            if is_default { "(default)" } else { "" }
-        );
+        let mark = match (is_default, unused(&k)) {
+            (_, true) => "(unused)",
+            (true, false) => "(default)",
+            _ => "",
+        };
+        out += &format!("{k:<width$}  {value:<24} {unit:<16} {mark:<9}  {doc}\n");
     }
     Ok(out)
 }

@@ -141,7 +141,13 @@ pub fn detect(table: &Table) -> Option<Dialect> {
 static NOTED: AtomicBool = AtomicBool::new(false);
 
 /// Rewrites an old-dialect table into the new language (module docs).
-pub fn migrate(table: Table, dialect: Dialect, origin: &str) -> Result<Table, SceneError> {
+/// `note`: say once on stderr that the file is in the old language (not for recordings' attachments).
+pub fn migrate(
+    table: Table,
+    dialect: Dialect,
+    origin: &str,
+    note: bool,
+) -> Result<Table, SceneError> {
     let defaults: Table = match dialect {
         Dialect::Chain => CHAIN_DEFAULTS,
         Dialect::Lattice2d => LATTICE2D_DEFAULTS,
@@ -155,7 +161,7 @@ pub fn migrate(table: Table, dialect: Dialect, origin: &str) -> Result<Table, Sc
         Dialect::Chain => chain(old, origin)?,
         Dialect::Lattice2d => lattice2d(old, origin)?,
     };
-    if !NOTED.swap(true, Ordering::Relaxed) {
+    if note && !NOTED.swap(true, Ordering::Relaxed) {
         eprintln!(
             "atp: {origin} is in the scene language before issue 10 (read through the migration path): {}",
             match dialect {

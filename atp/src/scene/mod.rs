@@ -519,7 +519,16 @@ pub fn load(path: &Path, sets: &[String]) -> Result<Scene, SceneError> {
 
 /// [`load`] from text; `origin` names the source in errors.
 pub fn load_str(text: &str, origin: &str, sets: &[String]) -> Result<Scene, SceneError> {
-    let scene = parse_str(text, origin, sets)?;
+    validated(parse_str(text, origin, sets)?, origin)
+}
+
+/// A recording's scene attachment (`origin` names the recording), validated: like [`load_str`], but a
+/// scene in the language before issue 10 is migrated silently (the recording cannot be edited).
+pub fn load_attachment(text: &str, origin: &str, sets: &[String]) -> Result<Scene, SceneError> {
+    validated(parse_inner(text, origin, sets, false)?, origin)
+}
+
+fn validated(scene: Scene, origin: &str) -> Result<Scene, SceneError> {
     scene
         .validate()
         .map_err(|e| err(format!("{origin}: {}", e.0)))?;
@@ -530,9 +539,18 @@ pub fn load_str(text: &str, origin: &str, sets: &[String]) -> Result<Scene, Scen
 /// file with their line, errors after `--set` naming the key path. A file in the language before issue 10
 /// goes through [`legacy::migrate`] first.
 pub fn parse_str(text: &str, origin: &str, sets: &[String]) -> Result<Scene, SceneError> {
+    parse_inner(text, origin, sets, true)
+}
+
+/// [`parse_str`] of a recording's attachment: no migration note.
+pub fn parse_attachment(text: &str, origin: &str) -> Result<Scene, SceneError> {
+    parse_inner(text, origin, &[], false)
+}
+
+fn parse_inner(text: &str, origin: &str, sets: &[String], note: bool) -> Result<Scene, SceneError> {
     let mut table = parse_table(text, origin)?;
     if let Some(kind) = legacy::detect(&table) {
-        table = legacy::migrate(table, kind, origin)?;
+        table = legacy::migrate(table, kind, origin, note)?;
     } else if let Err(e) = from_table::<Scene>(table.clone(), origin) {
         // Unknown keys of the file itself, with a line number.
         return Err(locate(e, text, origin));
