@@ -255,14 +255,6 @@ impl Region {
         }
     }
 
-    /// The hex geometry, if any.
-    pub fn hex(&self) -> Option<&Hex> {
-        match self {
-            Region::Chain => None,
-            Region::Strip(h) | Region::Patch(h) => Some(h),
-        }
-    }
-
     /// Shape table of the particles at points `x` (flat): periodic along x with `period` for the strip.
     pub fn table(&self, particles: &ParticleSet, x: &[f64], period: f64) -> PResult<ShapeTable> {
         match self {

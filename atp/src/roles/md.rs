@@ -162,11 +162,6 @@ impl MdRole {
         }
     }
 
-    /// The engine (for benches).
-    pub fn engine_mut(&mut self) -> &mut dyn MdEngine {
-        self.engine.as_mut()
-    }
-
     /// Runs the n_sub MD steps of the current particle step with `bc` (`None`: all-atom, ghosts held).
     /// Returns the boundary atoms' total displacements at every sub-step, `[s][boundary dof]`.
     fn run_step(&mut self, bc: Option<&MdBc>) -> PResult<Vec<f64>> {
