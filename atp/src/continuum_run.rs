@@ -11,7 +11,7 @@ use continuum::{
     JohnsonCook, JohnsonCookPlane, Layout, MieGruneisen, ParticleSet, PlaneMaterial, PlaneModel,
     RefineZone, Region, ShapeError, ShapeFunctions, ShapeOptions, ShapeTable,
 };
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
@@ -26,13 +26,38 @@ fn failed(s: impl Into<String>) -> RunError {
     RunError(s.into(), 1)
 }
 
-/// A continuum-only scene.
-#[derive(Debug, Clone, Deserialize)]
+/// A continuum-only scene: the issue-10 scene language with no MD region (no `[md]`, `[boundary]`,
+/// `[bridge]`). Keys, units and docs: [`KEY_DOCS`]; the README's continuum-run table.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Scene {
+    /// Unit system: `"si"` (m, s, kg, K, Pa), the only one the continuum models take. Required.
+    pub units: String,
+    /// Worker threads (0 = `RAYON_NUM_THREADS` or all cores); results do not depend on it. Default 1.
+    pub threads: usize,
+    /// Time stepping.
+    pub time: Time,
+    /// The continuum model and everything it is built from.
+    pub continuum: Continuum,
+    /// ASB mixture criterion.
+    pub asb: Asb,
+    /// Output.
+    pub output: Output,
+}
+
+/// `[continuum]`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Continuum {
     /// `"plane"` (2D plane-strain particle solid) or `"simple_shear"` (one material point in
     /// homogeneous adiabatic simple shear, through the solver's constitutive update). Default `plane`.
-    pub kind: String,
+    pub model: String,
+    /// How `fixed`, `symmetry_*` and `velocity` conditions are imposed with the non-interpolating RK
+    /// basis: `"transformation"` (mixed transformation method, Chen & Wang 2000: the prescribed
+    /// velocity holds at the boundary particles' positions, Σ_J N_J(x_I) v_J = v̄_I, for any data) or
+    /// `"coefficient"` (on the particles' coefficients, v_I = v̄_I: exact for constant/linear data only).
+    /// Default `transformation`.
+    pub boundary_method: String,
     /// Region.
     pub geometry: Geometry,
     /// Particle layout.
@@ -43,28 +68,16 @@ pub struct Scene {
     pub material: Material,
     /// Artificial bulk viscosity.
     pub viscosity: Viscosity,
-    /// Time stepping.
-    pub time: Time,
     /// Initial conditions.
     pub initial: Initial,
-    /// Boundary sets and their conditions.
-    pub boundary: Vec<Boundary>,
-    /// How `fixed`, `symmetry_*` and `velocity` boundaries are imposed with the non-interpolating RK
-    /// basis: `"transformation"` (mixed transformation method, Chen & Wang 2000: the prescribed
-    /// velocity holds at the boundary particles' positions, Σ_J N_J(x_I) v_J = v̄_I, for any data) or
-    /// `"coefficient"` (on the particles' coefficients, v_I = v̄_I: exact for constant/linear data only).
-    /// Default `transformation`.
-    pub boundary_method: String,
-    /// ASB mixture criterion.
-    pub asb: Asb,
-    /// Output.
-    pub output: Output,
-    /// `kind = "simple_shear"` only.
+    /// `model = "simple_shear"` only.
     pub simple_shear: SimpleShear,
+    /// Essential boundary conditions of the particles (`[[continuum.essential]]`). Default none.
+    pub essential: Vec<EssentialBc>,
 }
 
-/// `[geometry]`: a polygon with holes; every ring closed (last vertex = first), vertices in m.
-#[derive(Debug, Clone, Deserialize)]
+/// `[continuum.geometry]`: a polygon with holes; every ring closed (last vertex = first), vertices in m.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Geometry {
     /// Outer ring (m). Default: the square [0, 0.01]².
@@ -73,8 +86,8 @@ pub struct Geometry {
     pub holes: Vec<Vec<[f64; 2]>>,
 }
 
-/// `[particles]`.
-#[derive(Debug, Clone, Deserialize)]
+/// `[continuum.particles]`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Particles {
     /// Grid spacing h (m). Default 5e-4.
@@ -85,16 +98,17 @@ pub struct Particles {
     pub jitter: f64,
     /// Jitter seed. Default 1.
     pub seed: u64,
-    /// Refined zones (`[[particles.refine]]`), graded spacing. Default none.
+    /// Refined zones (`[[continuum.particles.refine]]`), graded spacing. Default none.
     pub refine: Vec<Refine>,
 }
 
-/// `[[particles.refine]]`: the rectangle [`min`, `max`] filled with its own grid of `spacing`, anchored at
-/// `min` (extent a whole number of spacings); support = `support_factor` × this spacing. Later zones take
-/// precedence where zones overlap. With zones, SCNI sub-cells and Gauss cells are sized from the finest
-/// spacing h_min (`subcells`, `cell_factor` apply to h_min), and so are the bulk-viscosity length and the
-/// conduction step bound. Each zone must lie inside the region's bounding box and hold a particle.
-#[derive(Debug, Clone, Deserialize)]
+/// `[[continuum.particles.refine]]`: the rectangle [`min`, `max`] filled with its own grid of `spacing`,
+/// anchored at `min` (extent a whole number of spacings); support = `support_factor` × this spacing.
+/// Later zones take precedence where zones overlap. With zones, SCNI sub-cells and Gauss cells are sized
+/// from the finest spacing h_min (`subcells`, `cell_factor` apply to h_min), and so are the
+/// bulk-viscosity length and the conduction step bound. Each zone must lie inside the region's bounding
+/// box and hold a particle.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Refine {
     /// Lower corner (m). Required (default [0, 0]).
@@ -115,8 +129,8 @@ impl Default for Refine {
     }
 }
 
-/// `[quadrature]`.
-#[derive(Debug, Clone, Deserialize)]
+/// `[continuum.quadrature]`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Quad {
     /// `"scni"` (stabilised conforming nodal integration) or `"gauss"` (background cells). Default scni.
@@ -129,8 +143,8 @@ pub struct Quad {
     pub subcells: usize,
 }
 
-/// `[material]`.
-#[derive(Debug, Clone, Deserialize)]
+/// `[continuum.material]`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Material {
     /// `"elastic"` or `"johnson_cook"`. Default elastic.
@@ -171,7 +185,7 @@ pub struct Material {
     /// Johnson–Cook pressure law: `"linear"` (hypoelastic bulk K = λ + 2μ/3, default) or
     /// `"mie_gruneisen"` (keys `eos_c0`, `eos_s1`, `eos_s2`, `eos_s3`, `eos_gamma0`, `eos_a`; ρ₀ is `density`).
     pub eos: String,
-    /// Mie–Grüneisen C₀ (m/s). No default (required with `eos = "mie_gruneisen"`).
+    /// Mie–Grüneisen C₀ (m/s). Default 0 (must be set with `eos = "mie_gruneisen"`).
     pub eos_c0: f64,
     /// Mie–Grüneisen S₁. Default 0.
     pub eos_s1: f64,
@@ -185,8 +199,8 @@ pub struct Material {
     pub eos_a: f64,
 }
 
-/// `[viscosity]`: q = ρ ℓ (c_q ℓ (tr D)² − c_l c tr D) in compression, ℓ = h.
-#[derive(Debug, Clone, Deserialize)]
+/// `[continuum.viscosity]`: q = ρ ℓ (c_q ℓ (tr D)² − c_l c tr D) in compression, ℓ = h.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Viscosity {
     /// On/off. Default false.
@@ -197,35 +211,38 @@ pub struct Viscosity {
     pub linear: f64,
 }
 
-/// `[time]`.
-#[derive(Debug, Clone, Deserialize)]
+/// `[time]`. Give `t_end` or `steps` (the other 0); neither given: `t_end` = 1e-6 s.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Time {
     /// Δt (s) or `"auto"` (= safety × Δt_crit). Default "auto".
     pub dt: toml::Value,
-    /// Fraction of the stable limit used by `dt = "auto"`. Default 0.5.
+    /// Fraction of the stable limit used by `dt = "auto"`, in (0, 1]. Default 0.5.
     pub safety: f64,
-    /// End time (s). Default 1e-6.
+    /// End time (s); 0 = `steps` × Δt. Default 1e-6.
     pub t_end: f64,
+    /// Number of steps; 0 = ⌈t_end / Δt⌉. Default 0.
+    pub steps: u64,
 }
 
-/// `[initial]`.
-#[derive(Debug, Clone, Deserialize)]
+/// `[continuum.initial]`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Initial {
     /// Uniform initial velocity (m/s). Default [0, 0].
     pub velocity: [f64; 2],
 }
 
-/// `[[boundary]]`: the particles within `tol`·h of the segment `from`–`to`.
-#[derive(Debug, Clone, Deserialize)]
+/// `[[continuum.essential]]`: an essential condition on the particles within `tol`·h of the segment
+/// `from`–`to`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct Boundary {
+pub struct EssentialBc {
     /// Name (in errors). Default "boundary".
     pub name: String,
-    /// Segment start (m).
+    /// Segment start (m). Default [0, 0].
     pub from: [f64; 2],
-    /// Segment end (m).
+    /// Segment end (m). Default [0, 0].
     pub to: [f64; 2],
     /// `"free"` (traction free), `"fixed"`, `"symmetry_x"` (u_x = 0), `"symmetry_y"` (u_y = 0),
     /// `"velocity"` (prescribed `velocity`, ramped over `ramp`). Default free.
@@ -234,12 +251,12 @@ pub struct Boundary {
     pub velocity: [f64; 2],
     /// Ramp time (s); 0 = at once. Default 0.
     pub ramp: f64,
-    /// Selection distance / `particles.spacing` (the base h). Default 0.01.
+    /// Selection distance / `continuum.particles.spacing` (the base h). Default 0.01.
     pub tol: f64,
 }
 
 /// `[asb]`: a point is in a band when ε_p ≥ eps_c and T ≥ t_c.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Asb {
     /// ε_c. Default 0.3.
@@ -249,7 +266,7 @@ pub struct Asb {
 }
 
 /// `[output]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Output {
     /// Write a VTU file every N steps (and the last); 0 = only the last. Default 0.
@@ -258,8 +275,8 @@ pub struct Output {
     pub vtu: bool,
 }
 
-/// `[simple_shear]`.
-#[derive(Debug, Clone, Deserialize)]
+/// `[continuum.simple_shear]`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimpleShear {
     /// Equivalent strain rate ε̇ (1/s); shear rate γ̇ = √3 ε̇. Default 1e4.
@@ -273,19 +290,28 @@ pub struct SimpleShear {
 impl Default for Scene {
     fn default() -> Self {
         Self {
-            kind: "plane".into(),
+            units: "si".into(),
+            threads: 1,
+            time: Time::default(),
+            continuum: Continuum::default(),
+            asb: Asb::default(),
+            output: Output::default(),
+        }
+    }
+}
+impl Default for Continuum {
+    fn default() -> Self {
+        Self {
+            model: "plane".into(),
+            boundary_method: "transformation".into(),
             geometry: Geometry::default(),
             particles: Particles::default(),
             quadrature: Quad::default(),
             material: Material::default(),
             viscosity: Viscosity::default(),
-            time: Time::default(),
             initial: Initial::default(),
-            boundary: Vec::new(),
-            boundary_method: "transformation".into(),
-            asb: Asb::default(),
-            output: Output::default(),
             simple_shear: SimpleShear::default(),
+            essential: Vec::new(),
         }
     }
 }
@@ -369,6 +395,7 @@ impl Default for Time {
             dt: toml::Value::String("auto".into()),
             safety: 0.5,
             t_end: 1e-6,
+            steps: 0,
         }
     }
 }
@@ -379,7 +406,7 @@ impl Default for Initial {
         }
     }
 }
-impl Default for Boundary {
+impl Default for EssentialBc {
     fn default() -> Self {
         Self {
             name: "boundary".into(),
@@ -418,23 +445,188 @@ impl Default for SimpleShear {
     }
 }
 
-/// Loads a scene with `--set` overrides; errors name the key (and line for the file's own keys).
-pub fn load(path: &str, sets: &[String]) -> Result<Scene, RunError> {
-    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("{path}: {e}")))?;
-    let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+/// Every leaf key of a continuum-run scene: (dotted path, unit, one-line doc); entries of arrays of
+/// tables as `path[].key`, the array itself as `path`. `"—"`: dimensionless or a word. A unit test keeps
+/// this in step with the scene structs and the shipped scenes.
+pub const KEY_DOCS: &[(&str, &str, &str)] = &[
+    ("units", "—", "unit system: \"si\" (m, s, kg, K, Pa), the only one continuum-run takes; required"),
+    ("threads", "—", "worker threads (0 = RAYON_NUM_THREADS or all cores); results do not depend on it"),
+    ("time.dt", "s", "time step, or \"auto\" = safety × critical step (mechanical and conduction limits)"),
+    ("time.safety", "—", "fraction of the critical step that dt = \"auto\" takes, in (0, 1]"),
+    ("time.t_end", "s", "end time; 0 = steps × dt (give t_end or steps, the other 0)"),
+    ("time.steps", "—", "number of steps; 0 = ⌈t_end / dt⌉"),
+    ("continuum.model", "—", "\"plane\" (2D plane-strain RKPM particle solid) or \"simple_shear\" (one material point)"),
+    ("continuum.boundary_method", "—", "essential conditions: \"transformation\" (at the particles' positions) or \"coefficient\" (on the coefficients)"),
+    ("continuum.geometry.outer", "m", "outer ring of the region, closed (last vertex = first)"),
+    ("continuum.geometry.holes", "m", "holes, closed rings"),
+    ("continuum.particles.spacing", "m", "base grid spacing h"),
+    ("continuum.particles.support_factor", "—", "support radius / local spacing"),
+    ("continuum.particles.jitter", "—", "random move of interior particles, ±jitter·h per axis, in [0, 0.5)"),
+    ("continuum.particles.seed", "—", "seed of the jitter"),
+    ("continuum.particles.refine", "—", "refined zones (array of tables), later zones win where they overlap"),
+    ("continuum.particles.refine[].min", "m", "lower corner of the zone"),
+    ("continuum.particles.refine[].max", "m", "upper corner of the zone"),
+    ("continuum.particles.refine[].spacing", "m", "particle spacing in the zone (> 0)"),
+    ("continuum.quadrature.kind", "—", "\"scni\" (stabilised conforming nodal integration) or \"gauss\" (background cells)"),
+    ("continuum.quadrature.order", "—", "Gauss points per cell per axis (1..=8)"),
+    ("continuum.quadrature.cell_factor", "—", "Gauss background cell side / finest spacing"),
+    ("continuum.quadrature.subcells", "—", "SCNI sub-cells per finest spacing per axis (even, ≥ 2)"),
+    ("continuum.material.kind", "—", "\"elastic\" or \"johnson_cook\""),
+    ("continuum.material.density", "kg/m³", "reference density ρ₀"),
+    ("continuum.material.youngs", "Pa", "Young's modulus E"),
+    ("continuum.material.poisson", "—", "Poisson's ratio ν"),
+    ("continuum.material.finite_strain", "—", "elastic only: St. Venant–Kirchhoff (true) or small strain (false)"),
+    ("continuum.material.a", "Pa", "Johnson–Cook A"),
+    ("continuum.material.b", "Pa", "Johnson–Cook B"),
+    ("continuum.material.n", "—", "Johnson–Cook n"),
+    ("continuum.material.c", "—", "Johnson–Cook C"),
+    ("continuum.material.eps0_rate", "1/s", "Johnson–Cook reference strain rate ε̇₀"),
+    ("continuum.material.m", "—", "Johnson–Cook thermal exponent m"),
+    ("continuum.material.t_melt", "K", "melting temperature T_m"),
+    ("continuum.material.t_room", "K", "reference temperature T_r"),
+    ("continuum.material.taylor_quinney", "—", "Taylor–Quinney fraction β of plastic work turned into heat"),
+    ("continuum.material.heat_capacity", "J/(kg K)", "specific heat c"),
+    ("continuum.material.t_initial", "K", "initial temperature"),
+    ("continuum.material.conductivity", "W/(m K)", "thermal conductivity κ (explicit Fourier, Johnson–Cook only); 0 = adiabatic"),
+    ("continuum.material.eos", "—", "Johnson–Cook pressure: \"linear\" (hypoelastic bulk) or \"mie_gruneisen\""),
+    ("continuum.material.eos_c0", "m/s", "Mie–Grüneisen C₀ (required with eos = \"mie_gruneisen\")"),
+    ("continuum.material.eos_s1", "—", "Mie–Grüneisen S₁"),
+    ("continuum.material.eos_s2", "—", "Mie–Grüneisen S₂"),
+    ("continuum.material.eos_s3", "—", "Mie–Grüneisen S₃"),
+    ("continuum.material.eos_gamma0", "—", "Mie–Grüneisen Γ₀"),
+    ("continuum.material.eos_a", "—", "Mie–Grüneisen volume correction a"),
+    ("continuum.viscosity.enabled", "—", "artificial bulk viscosity on/off"),
+    ("continuum.viscosity.quadratic", "—", "quadratic coefficient c_q"),
+    ("continuum.viscosity.linear", "—", "linear coefficient c_l"),
+    ("continuum.initial.velocity", "m/s", "uniform initial velocity"),
+    ("continuum.simple_shear.rate", "1/s", "equivalent strain rate ε̇ (shear rate γ̇ = √3 ε̇)"),
+    ("continuum.simple_shear.gamma_end", "—", "final shear γ"),
+    ("continuum.simple_shear.steps", "—", "steps of the simple-shear integration (≥ 3)"),
+    ("continuum.essential", "—", "essential conditions of the particles (array of tables)"),
+    ("continuum.essential[].name", "—", "name of the set (in errors)"),
+    ("continuum.essential[].from", "m", "segment start"),
+    ("continuum.essential[].to", "m", "segment end"),
+    ("continuum.essential[].kind", "—", "\"free\", \"fixed\", \"symmetry_x\" (u_x = 0), \"symmetry_y\" (u_y = 0) or \"velocity\""),
+    ("continuum.essential[].velocity", "m/s", "prescribed velocity (kind = \"velocity\")"),
+    ("continuum.essential[].ramp", "s", "ramp time of the prescribed velocity; 0 = at once"),
+    ("continuum.essential[].tol", "—", "selection distance / continuum.particles.spacing"),
+    ("asb.eps_c", "—", "ASB criterion: plastic strain ε_c"),
+    ("asb.t_c", "K", "ASB criterion: temperature T_c"),
+    ("output.vtu_every", "—", "write a VTU file every N steps (and the last); 0 = only the last"),
+    ("output.vtu", "—", "write VTU files at all"),
+];
+
+/// Pre-issue-10 top-level keys of a continuum-run scene: (old key, its place in `[continuum]`, how the
+/// note names the move).
+const OLD_LAYOUT: &[(&str, &str, &str)] = &[
+    ("kind", "model", "`kind` is now `continuum.model`"),
+    (
+        "boundary_method",
+        "boundary_method",
+        "`boundary_method` is `continuum.boundary_method`",
+    ),
+    (
+        "geometry",
+        "geometry",
+        "`[geometry]` is `[continuum.geometry]`",
+    ),
+    (
+        "particles",
+        "particles",
+        "`[particles]` is `[continuum.particles]`",
+    ),
+    (
+        "quadrature",
+        "quadrature",
+        "`[quadrature]` is `[continuum.quadrature]`",
+    ),
+    (
+        "material",
+        "material",
+        "`[material]` is `[continuum.material]`",
+    ),
+    (
+        "viscosity",
+        "viscosity",
+        "`[viscosity]` is `[continuum.viscosity]`",
+    ),
+    ("initial", "initial", "`[initial]` is `[continuum.initial]`"),
+    (
+        "simple_shear",
+        "simple_shear",
+        "`[simple_shear]` is `[continuum.simple_shear]`",
+    ),
+    (
+        "boundary",
+        "essential",
+        "`[[boundary]]` is `[[continuum.essential]]`",
+    ),
+];
+
+/// Rewrites a pre-issue-10 continuum-run table (top-level `kind`, `[geometry]`, `[particles]`, …,
+/// `[[boundary]]`) into the issue-10 layout; returns the one-line note naming the moved keys, or `None`
+/// when the table already has the new layout.
+pub(crate) fn migrate(table: &mut toml::Table, path: &str) -> Result<Option<String>, RunError> {
+    let is_old = |k: &str, v: &toml::Value| k != "boundary" || v.is_array();
+    let moved: Vec<&(&str, &str, &str)> = OLD_LAYOUT
+        .iter()
+        .filter(|(k, _, _)| table.get(*k).is_some_and(|v| is_old(k, v)))
+        .collect();
+    if moved.is_empty() {
+        return Ok(None);
+    }
+    let mut notes: Vec<String> = Vec::new();
+    let mut cont = match table.remove("continuum") {
+        None => toml::Table::new(),
+        Some(toml::Value::Table(t)) => t,
+        Some(_) => return Err(bad(format!("{path}: key `continuum`: expected a table"))),
+    };
+    for (old, new, note) in moved {
+        if cont.contains_key(*new) {
+            return Err(bad(format!(
+                "{path}: `{old}` (pre-issue-10 layout) and `continuum.{new}` both given: keep `continuum.{new}`"
+            )));
+        }
+        if let Some(v) = table.remove(*old) {
+            cont.insert(new.to_string(), v);
+        }
+        notes.push(note.to_string());
+    }
+    table.insert("continuum".into(), toml::Value::Table(cont));
+    if !table.contains_key("units") {
+        table.insert("units".into(), toml::Value::String("si".into()));
+        notes.push("`units = \"si\"` is now required (taken as given)".into());
+    }
+    Ok(Some(format!(
+        "atp: {path} uses the pre-issue-10 layout: {} (README, `atp continuum-run`)",
+        notes.join(", ")
+    )))
+}
+
+/// Reads and parses a scene file; a syntax error is one line with its line number.
+pub(crate) fn parse_file(path: &str) -> Result<(String, toml::Table), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
+    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
         let line = e
             .span()
             .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
         let msg = e.message().replace('\n', " ");
         match line {
-            Some(l) => bad(format!("{path}:{l}: {msg}")),
-            None => bad(format!("{path}: {msg}")),
+            Some(l) => format!("{path}:{l}: {msg}"),
+            None => format!("{path}: {msg}"),
         }
     })?;
-    for s in sets {
-        crate::scene::apply_set(&mut table, s).map_err(|e| bad(e.0))?;
-    }
-    serde_path_to_error::deserialize::<_, Scene>(toml::Value::Table(table)).map_err(|e| {
+    Ok((text, table))
+}
+
+/// Deserialises a resolved table; an error is one line naming the key (and the line of an unknown key
+/// of the file's own).
+pub(crate) fn from_table<T: serde::de::DeserializeOwned>(
+    table: toml::Table,
+    path: &str,
+    text: &str,
+) -> Result<T, String> {
+    serde_path_to_error::deserialize::<_, T>(toml::Value::Table(table)).map_err(|e| {
         let key = e.path().to_string();
         let msg = e.inner().message().replace('\n', " ");
         let name = msg
@@ -449,20 +641,153 @@ pub fn load(path: &str, sets: &[String]) -> Result<Scene, RunError> {
             })
         });
         match line {
-            Some(l) => bad(format!("{path}:{}: key `{key}`: {msg}", l + 1)),
-            None => bad(format!("{path}: key `{key}`: {msg}")),
+            Some(l) => format!("{path}:{}: key `{key}`: {msg}", l + 1),
+            None => format!("{path}: key `{key}`: {msg}"),
         }
     })
+}
+
+/// `time.t_end` and `time.steps`: one of them is given, the other is 0. Where the file (or, later,
+/// a `--set`) gives only one, the other is set to 0 here, so a default never competes with a value
+/// the user gave; a `--set` of one overrides the file's other.
+pub(crate) fn settle_t_end_steps(table: &mut toml::Table, sets: &[String]) {
+    let set_keys: Vec<&str> = sets
+        .iter()
+        .filter_map(|s| s.split_once('=').map(|(k, _)| k.trim()))
+        .collect();
+    let (s_steps, s_t_end) = (
+        set_keys.contains(&"time.steps"),
+        set_keys.contains(&"time.t_end"),
+    );
+    let time = table.get("time").and_then(toml::Value::as_table);
+    let (f_steps, f_t_end) = (
+        time.is_some_and(|t| t.contains_key("steps")),
+        time.is_some_and(|t| t.contains_key("t_end")),
+    );
+    let zero = if s_steps != s_t_end {
+        if s_steps {
+            "t_end"
+        } else {
+            "steps"
+        }
+    } else if !s_steps && f_steps != f_t_end {
+        if f_steps {
+            "t_end"
+        } else {
+            "steps"
+        }
+    } else {
+        return;
+    };
+    let v = if zero == "steps" {
+        toml::Value::Integer(0)
+    } else {
+        toml::Value::Float(0.0)
+    };
+    if let toml::Value::Table(t) = table
+        .entry("time")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+    {
+        t.insert(zero.into(), v);
+    }
+}
+
+/// Steps to reach `t_end` with step `dt`: ⌈t_end / dt⌉, except that a quotient within 1e-9 (relative)
+/// of a whole number is that number (so t_end = 0.5, dt = 0.005 is 100 steps, not 101).
+pub(crate) fn steps_for(t_end: f64, dt: f64) -> u64 {
+    let q = t_end / dt;
+    let r = q.round();
+    if r >= 1.0 && (q - r).abs() <= 1e-9 * r {
+        r as u64
+    } else {
+        q.ceil() as u64
+    }
+}
+
+/// `[time]` `t_end` (in `unit`) and `steps` checked: t_end finite and ≥ 0, at most one of them
+/// positive; both 0 is an error unless `zero_ok` (md-run: `steps = 0` runs no step, as LAMMPS `run 0`).
+pub(crate) fn check_t_end_steps(
+    t_end: f64,
+    steps: u64,
+    unit: &str,
+    zero_ok: bool,
+) -> Result<(), String> {
+    if !(t_end.is_finite() && t_end >= 0.0) {
+        return Err(format!("time.t_end must be positive, got {t_end}"));
+    }
+    match (t_end > 0.0, steps > 0) {
+        (true, true) => Err(format!(
+            "time.t_end = {t_end}{unit} and time.steps = {steps} both given: give one, the other 0"
+        )),
+        (false, false) if !zero_ok => Err(format!(
+            "time.t_end must be positive, got {t_end} (or give time.steps)"
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// The scene's table after migration, `--set` overrides and step settling, with the migration note.
+fn resolved_table(path: &str, sets: &[String]) -> Result<(String, toml::Table), RunError> {
+    let (text, mut table) = parse_file(path).map_err(bad)?;
+    let note = migrate(&mut table, path)?;
+    if let Some(n) = note {
+        eprintln!("{n}");
+    }
+    settle_t_end_steps(&mut table, sets);
+    for s in sets {
+        crate::scene::apply_set(&mut table, s).map_err(|e| bad(e.0))?;
+    }
+    check_units(&table, path)?;
+    if table.get("boundary").is_some_and(toml::Value::is_table) {
+        return Err(bad(format!(
+            "{path}: key `boundary`: `[boundary]` is the boundary of the MD region, and a continuum-run scene has none; essential conditions of the particles are `[[continuum.essential]]`"
+        )));
+    }
+    Ok((text, table))
+}
+
+fn check_units(table: &toml::Table, path: &str) -> Result<(), RunError> {
+    match table.get("units") {
+        None => Err(bad(format!(
+            "{path}: key `units`: missing: continuum-run scenes are SI, add `units = \"si\"`"
+        ))),
+        Some(toml::Value::String(s)) if s == "si" => Ok(()),
+        Some(v) => Err(bad(format!(
+            "{path}: key `units`: {v}: the continuum models (plane, simple_shear) are SI, `units = \"si\"`"
+        ))),
+    }
+}
+
+/// Loads a scene with `--set` overrides (a pre-issue-10 file through [`migrate`], with one note on
+/// stderr); errors name the key (and line for the file's own keys).
+pub fn load(path: &str, sets: &[String]) -> Result<Scene, RunError> {
+    let (text, table) = resolved_table(path, sets)?;
+    from_table(table, path, &text).map_err(bad)
+}
+
+/// For `atp check`: (the resolved scene, every key filled in; the all-defaults scene), as TOML tables.
+/// Keys with no default (`units`) are absent from the second.
+pub fn resolved(path: &str, sets: &[String]) -> Result<(toml::Table, toml::Table), RunError> {
+    let sc = load(path, sets)?;
+    let table = |s: &Scene| match toml::Value::try_from(s) {
+        Ok(toml::Value::Table(t)) => Ok(t),
+        Ok(_) => Err(failed("scene: not a table")),
+        Err(e) => Err(failed(format!("scene: {e}"))),
+    };
+    let mut defaults = table(&Scene::default())?;
+    defaults.remove("units");
+    Ok((table(&sc)?, defaults))
 }
 
 fn plane_material(m: &Material) -> Result<PlaneMaterial, RunError> {
     if !(m.density.is_finite() && m.density > 0.0) {
         return Err(bad(format!(
-            "material.density must be positive, got {} kg/m³",
+            "continuum.material.density must be positive, got {} kg/m³",
             m.density
         )));
     }
-    let e = |x: continuum::Material2dError| bad(format!("{x}"));
+    // The crate's messages start `material: `; the scene key is `continuum.material`.
+    let e = |x: continuum::Material2dError| bad(format!("continuum.{x}"));
     let eos = match m.eos.as_str() {
         "linear" => Eos::Linear,
         "mie_gruneisen" => Eos::MieGruneisen(MieGruneisen {
@@ -476,13 +801,13 @@ fn plane_material(m: &Material) -> Result<PlaneMaterial, RunError> {
         }),
         k => {
             return Err(bad(format!(
-                "material.eos `{k}`: expected `linear` or `mie_gruneisen`"
+                "continuum.material.eos `{k}`: expected `linear` or `mie_gruneisen`"
             )))
         }
     };
     if eos != Eos::Linear && m.kind != "johnson_cook" {
         return Err(bad(
-            "material.eos = \"mie_gruneisen\" needs material.kind = \"johnson_cook\"".to_string(),
+            "continuum.material.eos = \"mie_gruneisen\" needs continuum.material.kind = \"johnson_cook\"".to_string(),
         ));
     }
     match m.kind.as_str() {
@@ -510,7 +835,7 @@ fn plane_material(m: &Material) -> Result<PlaneMaterial, RunError> {
             .map_err(e)?,
         )),
         k => Err(bad(format!(
-            "material.kind `{k}`: expected `elastic` or `johnson_cook`"
+            "continuum.material.kind `{k}`: expected `elastic` or `johnson_cook`"
         ))),
     }
 }
@@ -537,29 +862,38 @@ fn write(path: &Path, text: &str) -> Result<(), RunError> {
 pub fn run(path: &str, sets: &[String], out: &Path) -> Result<(), RunError> {
     let sc = load(path, sets)?;
     std::fs::create_dir_all(out).map_err(|e| failed(format!("{}: {e}", out.display())))?;
-    match sc.kind.as_str() {
+    let go = || match sc.continuum.model.as_str() {
         "simple_shear" => run_simple_shear(&sc, out),
         "plane" => run_plane(&sc, out),
         k => Err(bad(format!(
-            "{path}: key `kind`: `{k}`: expected `plane` or `simple_shear`"
+            "{path}: key `continuum.model`: `{k}`: expected `plane` or `simple_shear`"
         ))),
-    }
+    };
+    continuum::with_threads(sc.threads, go)
+        .map_err(|e| bad(format!("{path}: key `threads`: {e}")))?
 }
 
 fn run_simple_shear(sc: &Scene, out: &Path) -> Result<(), RunError> {
-    let PlaneMaterial::JohnsonCook(m) = plane_material(&sc.material)? else {
+    let PlaneMaterial::JohnsonCook(m) = plane_material(&sc.continuum.material)? else {
         return Err(bad(
-            "simple_shear needs material.kind = \"johnson_cook\"".to_string()
+            "continuum.model = \"simple_shear\" needs continuum.material.kind = \"johnson_cook\""
+                .to_string(),
         ));
     };
-    let ss = &sc.simple_shear;
+    let ss = &sc.continuum.simple_shear;
     if !(ss.rate.is_finite() && ss.rate > 0.0 && ss.gamma_end > 0.0 && ss.steps >= 3) {
         return Err(bad(
-            "simple_shear: rate and gamma_end must be positive and steps ≥ 3",
+            "continuum.simple_shear: rate and gamma_end must be positive and steps ≥ 3",
         ));
     }
     let t0 = Instant::now();
-    let h = simple_shear(&m, ss.rate, ss.gamma_end, ss.steps, sc.material.t_initial);
+    let h = simple_shear(
+        &m,
+        ss.rate,
+        ss.gamma_end,
+        ss.steps,
+        sc.continuum.material.t_initial,
+    );
     if h.iter().flatten().any(|v| !v.is_finite()) {
         return Err(failed("simple_shear: non-finite stress or temperature"));
     }
@@ -632,12 +966,13 @@ pub struct Built {
 
 /// The finest particle spacing: `particles.spacing` or the smallest `particles.refine[].spacing` (m).
 fn finest_spacing(sc: &Scene) -> f64 {
-    sc.particles
+    sc.continuum
+        .particles
         .refine
         .iter()
         .map(|z| z.spacing)
         .filter(|s| s.is_finite() && *s > 0.0)
-        .fold(sc.particles.spacing, f64::min)
+        .fold(sc.continuum.particles.spacing, f64::min)
 }
 
 fn build_integration(
@@ -648,32 +983,35 @@ fn build_integration(
     let h = finest_spacing(sc);
     let opts = ShapeOptions::default();
     let shape_err = |e: ShapeError| bad(format!("{e}"));
-    match sc.quadrature.kind.as_str() {
-        "scni" => {
-            scni(p, region, h, sc.quadrature.subcells, &opts).map_err(|e| bad(format!("{e}")))
-        }
+    match sc.continuum.quadrature.kind.as_str() {
+        "scni" => scni(p, region, h, sc.continuum.quadrature.subcells, &opts)
+            .map_err(|e| bad(format!("{e}"))),
         "gauss" => {
             let q = GaussQuadrature::cells_2d(
                 region,
-                sc.quadrature.cell_factor * h,
-                sc.quadrature.order,
+                sc.continuum.quadrature.cell_factor * h,
+                sc.continuum.quadrature.order,
             )
-            .map_err(|e| bad(format!("quadrature: {e}")))?;
+            .map_err(|e| bad(format!("continuum.quadrature: {e}")))?;
             gauss(p, q, &opts).map_err(shape_err)
         }
         k => Err(bad(format!(
-            "quadrature.kind `{k}`: expected `scni` or `gauss`"
+            "continuum.quadrature.kind `{k}`: expected `scni` or `gauss`"
         ))),
     }
 }
 
 /// Builds particles, integration, model and constraints; every failure is one line.
 pub fn build(sc: &Scene) -> Result<Built, RunError> {
-    let region = Region::new(sc.geometry.outer.clone(), sc.geometry.holes.clone())
-        .map_err(|e| bad(format!("geometry: {e}")))?;
-    let material = plane_material(&sc.material)?;
-    let h = sc.particles.spacing;
+    let region = Region::new(
+        sc.continuum.geometry.outer.clone(),
+        sc.continuum.geometry.holes.clone(),
+    )
+    .map_err(|e| bad(format!("continuum.geometry: {e}")))?;
+    let material = plane_material(&sc.continuum.material)?;
+    let h = sc.continuum.particles.spacing;
     let zones: Vec<RefineZone> = sc
+        .continuum
         .particles
         .refine
         .iter()
@@ -687,14 +1025,16 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         &region,
         &Layout {
             spacing: h,
-            support_factor: sc.particles.support_factor,
-            jitter: sc.particles.jitter,
-            seed: sc.particles.seed,
+            support_factor: sc.continuum.particles.support_factor,
+            jitter: sc.continuum.particles.jitter,
+            seed: sc.continuum.particles.seed,
         },
         &zones,
     )
     .map_err(|e| match e {
-        e @ continuum::GeometryError::Refine { .. } => bad(format!("particles.refine: {e}")),
+        e @ continuum::GeometryError::Refine { .. } => {
+            bad(format!("continuum.particles.refine: {e}"))
+        }
         e => bad(format!("{e}")),
     })?;
     // Moment matrices at the particles first: a support too small is named by its particle.
@@ -704,16 +1044,16 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
             position,
             rcond,
         } => bad(format!(
-            "particles.support_factor = {}: RK moment matrix singular at particle {point} {position:?} (rcond {rcond:.2e}): too few neighbours in its support, raise support_factor",
-            sc.particles.support_factor
+            "continuum.particles.support_factor = {}: RK moment matrix singular at particle {point} {position:?} (rcond {rcond:.2e}): too few neighbours in its support, raise support_factor",
+            sc.continuum.particles.support_factor
         )),
         e => bad(format!("{e}")),
     })?;
     let mut constraints = Vec::new();
-    for b in &sc.boundary {
+    for b in &sc.continuum.essential {
         let set = p
             .boundary_set(&b.name, b.from, b.to, b.tol * h)
-            .map_err(|e| bad(format!("{e}")))?;
+            .map_err(|e| bad(format!("continuum.essential: {e}")))?;
         let comps: &[(usize, f64)] = match b.kind.as_str() {
             "free" => &[],
             "fixed" => &[(0, 0.0), (1, 0.0)],
@@ -722,7 +1062,7 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
             "velocity" => &[(0, b.velocity[0]), (1, b.velocity[1])],
             k => {
                 return Err(bad(format!(
-                "boundary `{}`: kind `{k}`: expected free, fixed, symmetry_x, symmetry_y or velocity",
+                "continuum.essential `{}`: kind `{k}`: expected free, fixed, symmetry_x, symmetry_y or velocity",
                 b.name
             )))
             }
@@ -738,36 +1078,39 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         }
     }
     let integration = build_integration(sc, &p, &region)?;
-    let viscosity = sc.viscosity.enabled.then_some(BulkViscosity {
-        quadratic: sc.viscosity.quadratic,
-        linear: sc.viscosity.linear,
+    let viscosity = sc.continuum.viscosity.enabled.then_some(BulkViscosity {
+        quadratic: sc.continuum.viscosity.quadratic,
+        linear: sc.continuum.viscosity.linear,
     });
     let mut model = PlaneModel::new(
         p,
         integration,
         material,
-        sc.material.density,
+        sc.continuum.material.density,
         finest_spacing(sc),
         viscosity,
-        sc.material.t_initial,
+        sc.continuum.material.t_initial,
     )
     .map_err(|e| bad(format!("{e}")))?;
-    if sc.material.conductivity != 0.0 {
-        if sc.material.kind != "johnson_cook" {
+    if sc.continuum.material.conductivity != 0.0 {
+        if sc.continuum.material.kind != "johnson_cook" {
             return Err(bad(
-                "material.conductivity needs material.kind = \"johnson_cook\" (temperature)",
+                "continuum.material.conductivity needs continuum.material.kind = \"johnson_cook\" (temperature)",
             ));
         }
         model
-            .set_conduction(sc.material.conductivity, sc.material.heat_capacity)
+            .set_conduction(
+                sc.continuum.material.conductivity,
+                sc.continuum.material.heat_capacity,
+            )
             .map_err(|e| bad(format!("{e}")))?;
     }
-    let method = match sc.boundary_method.as_str() {
+    let method = match sc.continuum.boundary_method.as_str() {
         "transformation" => EssentialMethod::Transformation,
         "coefficient" => EssentialMethod::Coefficient,
         k => {
             return Err(bad(format!(
-                "boundary_method `{k}`: expected `transformation` or `coefficient`"
+                "continuum.boundary_method `{k}`: expected `transformation` or `coefficient`"
             )))
         }
     };
@@ -895,24 +1238,23 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
             "time.dt = {dt:e} s is above the stable limit {dt_crit:e} s (use dt = \"auto\" or ≤ {dt_crit:e})"
         )));
     }
-    if !(sc.time.t_end.is_finite() && sc.time.t_end > 0.0) {
-        return Err(bad(format!(
-            "time.t_end must be positive, got {}",
-            sc.time.t_end
-        )));
-    }
-    let steps = (sc.time.t_end / dt).ceil() as u64;
+    check_t_end_steps(sc.time.t_end, sc.time.steps, " s", false).map_err(bad)?;
+    let steps = if sc.time.steps > 0 {
+        sc.time.steps
+    } else {
+        steps_for(sc.time.t_end, dt)
+    };
     let mut s = ContinuumState::at_rest(2 * n);
     for i in 0..n {
-        s.v_half[2 * i] = sc.initial.velocity[0];
-        s.v_half[2 * i + 1] = sc.initial.velocity[1];
+        s.v_half[2 * i] = sc.continuum.initial.velocity[0];
+        s.v_half[2 * i + 1] = sc.continuum.initial.velocity[1];
     }
     b.bc.impose_velocity(&mut s.v_half, 0.0);
     let ke0 = b.model.kinetic_energy(&s.v_half);
     eprintln!(
         "continuum-run: {n} particles, {} integration points ({}), dt {dt:.4e} s (stable {dt_crit:.4e}), {steps} steps",
         b.model.n_points(),
-        sc.quadrature.kind
+        sc.continuum.quadrature.kind
     );
     let every = sc.output.vtu_every;
     let mut files = Vec::new();
@@ -1002,7 +1344,7 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
         "kind": "plane",
         "particles": n,
         "integration_points": b.model.n_points(),
-        "quadrature": sc.quadrature.kind,
+        "quadrature": sc.continuum.quadrature.kind,
         "steps": steps,
         "dt_s": dt,
         "dt_stable_s": dt_crit,
@@ -1340,4 +1682,209 @@ pub fn bench_cli(args: &[String]) -> Result<(), RunError> {
             })?,
     };
     bench(target, jitter)
+}
+
+/// Dotted paths of the leaf keys of a scene table: entries of an array of tables as `path[].key`
+/// (and the array itself as `path`), any other array (empty ones included) as one leaf.
+#[cfg(test)]
+pub(crate) fn leaf_keys(
+    t: &toml::Table,
+    prefix: &str,
+    out: &mut std::collections::BTreeSet<String>,
+) {
+    for (k, v) in t {
+        let p = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match v {
+            toml::Value::Table(sub) => leaf_keys(sub, &p, out),
+            toml::Value::Array(a) if !a.is_empty() && a.iter().all(toml::Value::is_table) => {
+                out.insert(p.clone());
+                for e in a {
+                    if let toml::Value::Table(sub) = e {
+                        leaf_keys(sub, &format!("{p}[]"), out);
+                    }
+                }
+            }
+            _ => {
+                out.insert(p);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeSet;
+
+    fn root() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    }
+
+    /// The shipped continuum-run scenes.
+    fn shipped() -> Vec<String> {
+        let mut v = vec![root().join("scenes/simple_shear.toml")];
+        for e in std::fs::read_dir(root().join("scenes/continuum")).expect("scenes/continuum") {
+            let p = e.expect("entry").path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                v.push(p);
+            }
+        }
+        v.sort();
+        v.into_iter().map(|p| p.display().to_string()).collect()
+    }
+
+    fn to_table(s: &Scene) -> toml::Table {
+        match toml::Value::try_from(s).expect("serialise") {
+            toml::Value::Table(t) => t,
+            _ => unreachable!(),
+        }
+    }
+
+    /// Every leaf key of the default scene, of a scene with one refine zone and one essential
+    /// condition, and of every shipped scene has a KEY_DOCS entry; every entry is such a key.
+    #[test]
+    fn continuum_run_key_docs_cover_every_key_of_the_default_and_shipped_scenes() {
+        let docs: BTreeSet<String> = KEY_DOCS.iter().map(|e| e.0.to_string()).collect();
+        assert_eq!(docs.len(), KEY_DOCS.len(), "duplicate KEY_DOCS entries");
+        for (k, unit, doc) in KEY_DOCS {
+            assert!(!unit.is_empty() && !doc.is_empty(), "{k}: unit and doc");
+        }
+        let mut full = Scene::default();
+        full.continuum.particles.refine.push(Refine::default());
+        full.continuum.essential.push(EssentialBc::default());
+        let mut seen = BTreeSet::new();
+        for t in [to_table(&Scene::default()), to_table(&full)] {
+            let mut keys = BTreeSet::new();
+            leaf_keys(&t, "", &mut keys);
+            for k in &keys {
+                assert!(
+                    docs.contains(k),
+                    "default scene key `{k}` has no KEY_DOCS entry"
+                );
+            }
+            seen.extend(keys);
+        }
+        for path in shipped() {
+            let (_, mut t) = parse_file(&path).expect("parse");
+            let mut keys = BTreeSet::new();
+            leaf_keys(&t, "", &mut keys);
+            for k in &keys {
+                assert!(docs.contains(k), "{path}: key `{k}` has no KEY_DOCS entry");
+            }
+            assert!(
+                migrate(&mut t, &path).ok().flatten().is_none(),
+                "{path} uses the pre-issue-10 layout"
+            );
+            load(&path, &[]).unwrap_or_else(|e| panic!("{path}: {}", e.0));
+            seen.extend(keys);
+        }
+        let stale: Vec<&String> = docs.difference(&seen).collect();
+        assert!(stale.is_empty(), "KEY_DOCS entries for no key: {stale:?}");
+    }
+
+    /// The pre-issue-10 hat scene (as at 1d231e2) migrates to exactly the shipped one.
+    #[test]
+    fn continuum_run_old_layout_migrates_to_the_shipped_hat() {
+        let old = r#"kind = "plane"
+[geometry]
+outer = [[0.0, 0.0], [3.2e-3, 0.0], [3.2e-3, 1.0e-3], [5.0e-3, 1.0e-3], [5.0e-3, 5.0e-3],
+         [3.0e-3, 5.0e-3], [3.0e-3, 2.0e-3], [0.0, 2.0e-3], [0.0, 0.0]]
+[particles]
+spacing = 1e-4
+support_factor = 2.0
+[[particles.refine]]
+min = [2.6e-3, 0.6e-3]
+max = [3.6e-3, 2.4e-3]
+spacing = 5e-5
+[quadrature]
+kind = "scni"
+[material]
+kind = "johnson_cook"
+[viscosity]
+enabled = true
+[time]
+dt = "auto"
+safety = 0.5
+t_end = 8e-6
+[[boundary]]
+name = "base"
+from = [0.0, 0.0]
+to = [3.2e-3, 0.0]
+kind = "fixed"
+[[boundary]]
+name = "axis"
+from = [5.0e-3, 1.0e-3]
+to = [5.0e-3, 5.0e-3]
+kind = "symmetry_x"
+[[boundary]]
+name = "punch"
+from = [3.0e-3, 5.0e-3]
+to = [5.0e-3, 5.0e-3]
+kind = "velocity"
+velocity = [0.0, -50.0]
+ramp = 1e-6
+[asb]
+eps_c = 0.3
+t_c = 600.0
+[output]
+vtu_every = 500
+"#;
+        let mut t: toml::Table = old.parse().expect("old hat");
+        let note = migrate(&mut t, "hat.toml").ok().flatten().expect("a note");
+        assert!(note.contains("`kind` is now `continuum.model`"), "{note}");
+        assert!(
+            note.contains("`[[boundary]]` is `[[continuum.essential]]`"),
+            "{note}"
+        );
+        settle_t_end_steps(&mut t, &[]);
+        let migrated: Scene = from_table(t, "hat.toml", old).expect("migrated hat");
+        let path = root()
+            .join("scenes/continuum/hat.toml")
+            .display()
+            .to_string();
+        let shipped = load(&path, &[]).unwrap_or_else(|e| panic!("{}", e.0));
+        assert_eq!(to_table(&migrated), to_table(&shipped));
+    }
+
+    #[test]
+    fn continuum_run_steps_and_t_end() {
+        assert_eq!(steps_for(0.5, 0.005), 100);
+        assert_eq!(steps_for(1e-6, 3e-7), 4);
+        assert_eq!(steps_for(2e-5, 2e-5 / 7.0), 7);
+        let mut t: toml::Table = "[time]\nt_end = 1e-6\n".parse().expect("toml");
+        settle_t_end_steps(&mut t, &["time.steps=5".to_string()]);
+        assert_eq!(t["time"]["t_end"].as_float(), Some(0.0));
+        let mut t: toml::Table = "[time]\nsteps = 5\n".parse().expect("toml");
+        settle_t_end_steps(&mut t, &[]);
+        assert_eq!(t["time"]["t_end"].as_float(), Some(0.0));
+        assert!(check_t_end_steps(1e-6, 5, " s", false).is_err());
+        assert!(check_t_end_steps(0.0, 0, " s", false).is_err());
+        assert!(check_t_end_steps(0.0, 0, "", true).is_ok());
+    }
+
+    /// `resolved`: every key of the scene, and the defaults without the required `units`.
+    #[test]
+    fn continuum_run_resolved_fills_every_key() {
+        let path = root()
+            .join("scenes/continuum/hat.toml")
+            .display()
+            .to_string();
+        let (r, d) =
+            resolved(&path, &["time.t_end=1e-6".into()]).unwrap_or_else(|e| panic!("{}", e.0));
+        let (mut kr, mut kd) = (BTreeSet::new(), BTreeSet::new());
+        leaf_keys(&r, "", &mut kr);
+        leaf_keys(&d, "", &mut kd);
+        assert!(
+            kd.iter().all(|k| kr.contains(k)),
+            "{:?}",
+            kd.difference(&kr).collect::<Vec<_>>()
+        );
+        assert_eq!(r["time"]["t_end"].as_float(), Some(1e-6));
+        assert_eq!(r["continuum"]["material"]["a"].as_float(), Some(792e6));
+        assert!(!d.contains_key("units") && r.contains_key("units"));
+    }
 }

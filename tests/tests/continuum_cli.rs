@@ -15,10 +15,8 @@ fn run(scene_path: &Path, out: &Path, threads: usize, extra: &[&str]) -> serde_j
         out.into(),
     ];
     args.extend(extra.iter().map(Into::into));
-    let o = atp_cmd(&args)
-        .env("RAYON_NUM_THREADS", threads.to_string())
-        .output()
-        .expect("start atp");
+    args.extend(["--set".into(), format!("threads={threads}").into()]);
+    let o = atp_cmd(&args).output().expect("start atp");
     assert!(
         o.status.success(),
         "atp {args:?}: {}\n{}",
@@ -224,39 +222,49 @@ fn hat_specimen_reports_the_asb_onset_in_the_ligament() {
 /// Bad graded layouts and a bad `boundary_method`: one line naming the key, exit 2.
 #[test]
 fn bad_refine_zone_and_boundary_method_are_one_line_and_exit_2() {
-    let base = "kind = \"plane\"\n[geometry]\nouter = [[0.0, 0.0], [0.01, 0.0], [0.01, 0.01], [0.0, 0.01], [0.0, 0.0]]\n[particles]\nspacing = 1e-3\n";
-    for (extra, expected) in [
+    // `cont`: keys of `[continuum]`; `tables`: tables after `[continuum.particles]`.
+    let scene = |cont: &str, tables: &str| {
+        format!("units = \"si\"\n[continuum]\nmodel = \"plane\"\n{cont}[continuum.geometry]\nouter = [[0.0, 0.0], [0.01, 0.0], [0.01, 0.01], [0.0, 0.01], [0.0, 0.0]]\n[continuum.particles]\nspacing = 1e-3\n{tables}")
+    };
+    for (cont, tables, expected) in [
         (
-            "[[particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = -5e-4\n",
-            "particles.refine: refine zone 0",
+            "",
+            "[[continuum.particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = -5e-4\n",
+            "continuum.particles.refine: refine zone 0",
         ),
         (
-            "[[particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 0.0\n",
+            "",
+            "[[continuum.particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 0.0\n",
             "spacing must be positive",
         ),
         (
-            "[[particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 5e-4\n[[particles.refine]]\nmin = [0.02, 0.0]\nmax = [0.024, 0.004]\nspacing = 5e-4\n",
+            "",
+            "[[continuum.particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 5e-4\n[[continuum.particles.refine]]\nmin = [0.02, 0.0]\nmax = [0.024, 0.004]\nspacing = 5e-4\n",
             "refine zone 1",
         ),
         (
-            "[[particles.refine]]\nmin = [0.02, 0.0]\nmax = [0.024, 0.004]\nspacing = 5e-4\n",
+            "",
+            "[[continuum.particles.refine]]\nmin = [0.02, 0.0]\nmax = [0.024, 0.004]\nspacing = 5e-4\n",
             "outside the region",
         ),
         (
-            "[[particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 5e-4\ncolour = 1\n",
+            "",
+            "[[continuum.particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 5e-4\ncolour = 1\n",
             "unknown field `colour`",
         ),
-        ("boundary_method = \"penalty\"\n", "boundary_method `penalty`"),
+        (
+            "boundary_method = \"penalty\"\n",
+            "",
+            "continuum.boundary_method `penalty`",
+        ),
+        // `[boundary]` is the boundary of the MD region; the particles' conditions are
+        // `[[continuum.essential]]`.
+        ("", "[boundary]\nkind = \"fixed\"\n", "key `boundary`"),
+        ("", "[time]\nt_end = 1e-7\nsteps = 10\n", "both given"),
     ] {
         let d = TempDir::new("cont-bad-refine");
         let toml = d.join("scene.toml");
-        // Top-level keys must precede the tables.
-        let text = if extra.starts_with('[') {
-            format!("{base}{extra}")
-        } else {
-            format!("{extra}{base}")
-        };
-        std::fs::write(&toml, text).expect("write scene");
+        std::fs::write(&toml, scene(cont, tables)).expect("write scene");
         let o = atp([
             OsString::from("continuum-run"),
             toml.clone().into(),
@@ -274,10 +282,90 @@ fn bad_refine_zone_and_boundary_method_are_one_line_and_exit_2() {
     let toml = d.join("scene.toml");
     std::fs::write(
         &toml,
-        format!("{base}[[particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 5e-4\n[time]\nt_end = 1e-7\n[output]\nvtu = false\n"),
+        scene("", "[[continuum.particles.refine]]\nmin = [0.0, 0.0]\nmax = [0.004, 0.004]\nspacing = 5e-4\n[time]\nt_end = 1e-7\n[output]\nvtu = false\n"),
     )
     .expect("write scene");
     let s = run(&toml, &d.join("out"), 1, &[]);
     // 11×11 base grid − 25 points within ¼ mm of the zone + the zone's 9×9.
     assert_eq!(s["particles"], 121 - 25 + 81);
+    // `time.steps` instead of `time.t_end` (a --set of one zeroes the file's other).
+    let s = run(&toml, &d.join("out-steps"), 1, &["--set", "time.steps=3"]);
+    assert_eq!(s["steps"], 3);
+}
+
+/// A scene in the pre-issue-10 layout (top-level `kind`, `[particles]`, `[[boundary]]`, …, no
+/// `units`) still loads, with exactly one note on stderr naming the moves, and gives the same bytes
+/// as the same scene in the issue-10 layout.
+#[test]
+fn pre_issue_10_layout_loads_with_one_note_and_the_same_result() {
+    let old = "kind = \"plane\"\n[geometry]\nouter = [[0.0, 0.0], [0.02, 0.0], [0.02, 0.01], [0.0, 0.01], [0.0, 0.0]]\n[particles]\nspacing = 5e-4\n[material]\nkind = \"elastic\"\n[time]\nt_end = 2e-6\n[[boundary]]\nname = \"left\"\nfrom = [0.0, 0.0]\nto = [0.0, 0.01]\nkind = \"fixed\"\n[[boundary]]\nname = \"right\"\nfrom = [0.02, 0.0]\nto = [0.02, 0.01]\nkind = \"velocity\"\nvelocity = [1.0, 0.0]\nramp = 5e-7\n[output]\nvtu = false\n";
+    let new = "units = \"si\"\n[time]\nt_end = 2e-6\n[continuum]\nmodel = \"plane\"\n[continuum.geometry]\nouter = [[0.0, 0.0], [0.02, 0.0], [0.02, 0.01], [0.0, 0.01], [0.0, 0.0]]\n[continuum.particles]\nspacing = 5e-4\n[continuum.material]\nkind = \"elastic\"\n[[continuum.essential]]\nname = \"left\"\nfrom = [0.0, 0.0]\nto = [0.0, 0.01]\nkind = \"fixed\"\n[[continuum.essential]]\nname = \"right\"\nfrom = [0.02, 0.0]\nto = [0.02, 0.01]\nkind = \"velocity\"\nvelocity = [1.0, 0.0]\nramp = 5e-7\n[output]\nvtu = false\n";
+    let d = TempDir::new("cont-old-layout");
+    let mut hashes = Vec::new();
+    for (name, text) in [("old", old), ("new", new)] {
+        let toml = d.join(&format!("{name}.toml"));
+        std::fs::write(&toml, text).expect("write scene");
+        let o = atp([
+            OsString::from("continuum-run"),
+            toml.clone().into(),
+            "--out".into(),
+            d.join(name).into(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{name}: {err}");
+        let notes: Vec<&str> = err.lines().filter(|l| l.contains("pre-issue-10")).collect();
+        if name == "old" {
+            println!("{}", notes.join("\n"));
+            assert_eq!(notes.len(), 1, "{err}");
+            for moved in [
+                "`kind` is now `continuum.model`",
+                "`[particles]` is `[continuum.particles]`",
+                "`[[boundary]]` is `[[continuum.essential]]`",
+                "`units = \"si\"`",
+            ] {
+                assert!(notes[0].contains(moved), "note lacks {moved}: {}", notes[0]);
+            }
+        } else {
+            assert!(notes.is_empty(), "{err}");
+        }
+        hashes.push(summary(&d.join(name))["state_hash"].clone());
+    }
+    assert_eq!(hashes[0], hashes[1]);
+}
+
+/// The summary of every shipped continuum-run scene (issue-10 layout) equals, in every field but the
+/// wall time, the one the 1d231e2 binary wrote on the pre-issue-10 file (tests/legacy/continuum,
+/// made by tests/legacy/make.sh solo).
+#[test]
+fn shipped_scenes_give_the_1d231e2_summaries() {
+    let legacy = atp_tests::workspace_root().join("tests/legacy/continuum");
+    let mut names: Vec<String> = std::fs::read_dir(&legacy)
+        .expect("tests/legacy/continuum")
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            e.file_name()
+                .to_str()?
+                .strip_suffix(".json")
+                .map(str::to_string)
+        })
+        .collect();
+    names.sort();
+    assert!(names.len() >= 9, "{names:?}");
+    for name in names {
+        let rel = if name == "simple_shear" {
+            "simple_shear.toml".to_string()
+        } else {
+            format!("continuum/{name}.toml")
+        };
+        let d = TempDir::new("cont-legacy");
+        let mut s = run(&scene(&rel), d.path(), 2, &[]);
+        let text = std::fs::read_to_string(legacy.join(format!("{name}.json"))).expect("legacy");
+        let mut old: serde_json::Value = serde_json::from_str(&text).expect("legacy json");
+        for v in [&mut s, &mut old] {
+            v.as_object_mut().map(|o| o.remove("wall_s"));
+        }
+        let fields = s.as_object().map_or(0, |o| o.len());
+        assert_eq!(s, old, "{rel}: summary differs from 1d231e2's");
+        println!("{rel}: {fields} summary fields equal to 1d231e2's");
+    }
 }

@@ -2,7 +2,7 @@
 //! command exit 2 with exactly one line on stderr containing `NAME.expected`, no panic and no
 //! summary.json. Fixtures: a missing potential file, a truncated potential file, an element
 //! not in the file, a data file with overlapping atoms, a data file with an atom outside the
-//! box, `timestep = 0` and `timestep < 0`.
+//! box, `time.dt = 0` and `time.dt < 0`.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

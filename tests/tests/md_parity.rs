@@ -26,7 +26,7 @@ fn case(name: &str) -> Case {
     match name {
         "lj" => Case {
             units: "lj",
-            pair: r#"{ style = "lj/cut", cutoff = 2.5 }"#,
+            pair: r#"{ style = "lj", cutoff = 2.5 }"#,
             dt: 0.005,
         },
         "eam" => Case {
@@ -56,11 +56,11 @@ fn run_ours(dir: &Path, name: &str, data: &Path, steps: u64) -> (serde_json::Val
     std::fs::write(
         &scene,
         format!(
-            "units = \"{}\"\n[md]\ndata_file = \"{}\"\npair = {}\ntimestep = {}\nsteps = {steps}\nthermo_every = 100\nthreads = 2\nwrite_dump = \"final.dump\"\n",
+            "units = \"{}\"\nthreads = 2\n[time]\ndt = {}\nsteps = {steps}\n[output]\nthermo_every = 100\nwrite_dump = \"final.dump\"\n[md]\ndata_file = \"{}\"\npotential = {}\n",
             c.units,
+            c.dt,
             data.display(),
-            c.pair,
-            c.dt
+            c.pair
         ),
     )
     .unwrap();

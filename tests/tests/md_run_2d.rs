@@ -1,12 +1,12 @@
-//! Issue 3, 2D through `atp md-run`: a `lattice = { style = "hex", scale = 0.9 }` scene (units
+//! Issue 3, 2D through `atp md-run`: an `md.lattice = { style = "hex", scale = 0.9 }` scene (units
 //! lj, region 12 × 12 cells, periodic) gives LAMMPS's atoms (`dimension 2`, `lattice hex 0.9`,
 //! `region box block 0 12 0 12 -0.5 0.5`, `create_atoms 1 box`: same ids, same positions) and
 //! the same pe and press of the lattice at rest (LAMMPS `run 0`, relative ≤ 1e-12). Reference:
 //! tests/md/ref2d/lj2d.{lattice,lattice_thermo}, made by tests/md/make_reference_2d.sh. From
-//! LAMMPS's 2D state (`data_file`, `dimension = 2`, `boundary = "p p p"` and `"p f p"`): forces
+//! LAMMPS's 2D state (`data_file`, `dimension = 2`, `periodic = "p p p"` and `"p f p"`): forces
 //! at step 0 (≤ 1e-10) and thermo at step 100 (≤ 1e-8) as tests/tests/md_parity.rs does in
 //! 3D. 1 vs 2 threads give identical bytes of the final state of a 2D run. Bad `dimension` /
-//! `boundary`: exit 2, one line.
+//! `periodic`: exit 2, one line.
 
 use std::path::Path;
 use std::process::Command;
@@ -41,7 +41,11 @@ fn rows(path: &Path) -> Vec<Vec<f64>> {
         .collect()
 }
 
-const SCENE: &str = "units = \"lj\"\n[md]\nlattice = { style = \"hex\", scale = 0.9 }\nregion = [0, 12, 0, 12, -0.5, 0.5]\npair = { style = \"lj/cut\", cutoff = 2.5 }\ntimestep = 0.005\n";
+/// The hex-lattice scene: `top` (top-level keys, dotted: `time.steps = 0`) before `[md]`, `md` (keys of
+/// `[md]`) after it.
+fn hex_scene(top: &str, md: &str) -> String {
+    format!("units = \"lj\"\ntime.dt = 0.005\n{top}[md]\nregion = [0, 12, 0, 12, -0.5, 0.5]\n{md}lattice = {{ style = \"hex\", scale = 0.9 }}\npotential = {{ style = \"lj\", cutoff = 2.5 }}\n")
+}
 
 #[test]
 fn md_run_hex_lattice_matches_lammps() {
@@ -49,7 +53,7 @@ fn md_run_hex_lattice_matches_lammps() {
     let s = md_run(
         d.path(),
         "lat",
-        &format!("{SCENE}steps = 0\nwrite_dump = \"final.dump\"\n"),
+        &hex_scene("time.steps = 0\noutput.write_dump = \"final.dump\"\n", ""),
     );
     let refdir = workspace_root().join("tests/md/ref2d");
     let reference = rows(&refdir.join("lj2d.lattice"));
@@ -91,7 +95,10 @@ fn md_run_hex_one_vs_two_threads_identical_bytes() {
         md_run(
             d.path(),
             &name,
-            &format!("{SCENE}velocity = {{ temperature = 0.5, seed = 7 }}\nsteps = 300\nthermo_every = 100\nthreads = {threads}\nwrite_data = \"final.data\"\n"),
+            &hex_scene(
+                &format!("threads = {threads}\ntime.steps = 300\noutput.thermo_every = 100\noutput.write_data = \"final.data\"\n"),
+                "temperature = 0.5\nseed = 7\n",
+            ),
         );
         std::fs::read(d.join(&format!("{name}/final.data"))).unwrap()
     };
@@ -104,14 +111,14 @@ fn md_run_hex_one_vs_two_threads_identical_bytes() {
     assert!(a == b, "1 and 2 threads differ");
 }
 
-/// `atp md-run` from LAMMPS's 2D state (`dimension = 2`, `boundary`): forces at step 0 and
+/// `atp md-run` from LAMMPS's 2D state (`dimension = 2`, `periodic`): forces at step 0 and
 /// thermo at step 100 against the committed references (as tests/tests/md_parity.rs in 3D).
 fn parity_via_cli(case: &str, boundary: &str) {
     let d = TempDir::new(&format!("md-run-2d-{case}"));
     let refdir = workspace_root().join("tests/md/ref2d");
     let scene = |steps: u64| {
         format!(
-            "units = \"lj\"\n[md]\ndata_file = \"{}\"\ndimension = 2\nboundary = \"{boundary}\"\npair = {{ style = \"lj/cut\", cutoff = 2.5 }}\ntimestep = 0.005\nsteps = {steps}\nthermo_every = 100\nthreads = 2\nwrite_dump = \"final.dump\"\n",
+            "units = \"lj\"\nthreads = 2\n[time]\ndt = 0.005\nsteps = {steps}\n[output]\nthermo_every = 100\nwrite_dump = \"final.dump\"\n[md]\ndata_file = \"{}\"\ndimension = 2\nperiodic = \"{boundary}\"\npotential = {{ style = \"lj\", cutoff = 2.5 }}\n",
             refdir.join(format!("{case}.data")).display()
         )
     };
@@ -168,16 +175,12 @@ fn md_run_2d_data_file_parity_free_surfaces() {
 fn md_run_2d_bad_dimension_or_boundary_is_one_line() {
     let d = TempDir::new("md-run-2d-bad");
     for (name, extra, needle) in [
-        ("letters", "boundary = \"p x p\"\n", "md.boundary"),
-        ("z", "boundary = \"p p f\"\n", "z boundary must be p in 2D"),
+        ("letters", "periodic = \"p x p\"\n", "md.periodic"),
+        ("z", "periodic = \"p p f\"\n", "z boundary must be p in 2D"),
         ("dim", "dimension = 3\n", "md.dimension = 3"),
     ] {
         let scene = d.join(&format!("{name}.toml"));
-        std::fs::write(
-            &scene,
-            SCENE.replacen("[md]\n", &format!("[md]\n{extra}"), 1) + "steps = 1\n",
-        )
-        .unwrap();
+        std::fs::write(&scene, hex_scene("time.steps = 1\n", extra)).unwrap();
         let o = Command::new(atp_bin())
             .arg("md-run")
             .arg(&scene)
@@ -191,4 +194,46 @@ fn md_run_2d_bad_dimension_or_boundary_is_one_line() {
         assert_eq!(err.trim().lines().count(), 1, "{name}: one line");
         assert!(err.contains(needle), "{name}: {err}");
     }
+}
+
+/// A scene in the pre-issue-10 layout (`md.pair`, `md.timestep`, `md.steps`, `md.velocity`,
+/// `md.boundary`, `md.write_data`) still runs, with exactly one note on stderr naming the moves,
+/// and gives the same bytes as the issue-10 scene.
+#[test]
+fn md_run_pre_issue_10_layout_loads_with_one_note_and_the_same_result() {
+    let d = TempDir::new("md-run-old-layout");
+    let old = "units = \"lj\"\n[md]\nlattice = { style = \"hex\", scale = 0.9 }\nregion = [0, 12, 0, 12, -0.5, 0.5]\nboundary = \"p p p\"\nvelocity = { temperature = 0.5, seed = 7 }\npair = { style = \"lj/cut\", cutoff = 2.5 }\ntimestep = 0.005\nsteps = 50\nwrite_data = \"final.data\"\n";
+    let new = hex_scene(
+        "time.steps = 50\noutput.write_data = \"final.data\"\n",
+        "periodic = \"p p p\"\ntemperature = 0.5\nseed = 7\n",
+    );
+    let mut finals = Vec::new();
+    for (name, text) in [("old", old.to_string()), ("new", new)] {
+        let scene = d.join(&format!("{name}.toml"));
+        std::fs::write(&scene, text).unwrap();
+        let o = Command::new(atp_bin())
+            .arg("md-run")
+            .arg(&scene)
+            .arg("--out")
+            .arg(d.join(name))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{name}: {err}");
+        let notes: Vec<&str> = err.lines().filter(|l| l.contains("pre-issue-10")).collect();
+        if name == "old" {
+            eprintln!("{}", notes.join("\n"));
+            assert_eq!(notes.len(), 1, "{err}");
+            for moved in [
+                "`md.pair` is now `[md.potential]`",
+                "`md.boundary` is `md.periodic`",
+            ] {
+                assert!(notes[0].contains(moved), "note lacks {moved}: {}", notes[0]);
+            }
+        } else {
+            assert!(notes.is_empty(), "{err}");
+        }
+        finals.push(std::fs::read(d.join(&format!("{name}/final.data"))).unwrap());
+    }
+    assert!(finals[0] == finals[1], "old and new layouts differ");
 }
