@@ -30,7 +30,8 @@ fn bad(s: impl Into<String>) -> Fail {
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
-    /// `"lj"` or `"metal"` (LAMMPS `units`). Required.
+    /// `"lj"` or `"metal"` (LAMMPS `units`). Default lj (as LAMMPS).
+    #[serde(default)]
     pub units: Units,
     /// Worker threads. Default 1.
     #[serde(default = "one")]
@@ -90,9 +91,6 @@ pub struct MdScene {
     /// non-periodic (fixed walls are not applied: atoms may leave the box). In 2D the z letter
     /// must be `p`. Default "p p p".
     pub periodic: String,
-    /// Mass of type 1 for lattice-built systems (mass: m in lj, amu in metal); EAM takes masses
-    /// from the file. Default 1.
-    pub mass: f64,
     /// Initial temperature of a lattice-built system (temperature: ε/k_B in lj, K in metal),
     /// velocities drawn with `seed`; 0 = at rest. A data file brings its own velocities. Default 0.
     pub temperature: f64,
@@ -120,6 +118,9 @@ pub struct LatticeScene {
     /// Required when the atoms come from the lattice (no default: its meaning depends on `units`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub scale: Option<f64>,
+    /// Mass of type 1 of the lattice's atoms (mass: m in lj, amu in metal); EAM takes masses from
+    /// the file. Default 1.
+    pub mass: f64,
 }
 
 /// `[md.potential]`.
@@ -189,7 +190,6 @@ impl Default for MdScene {
             region: [0.0, 4.0, 0.0, 4.0, 0.0, 4.0],
             dimension: 0,
             periodic: "p p p".into(),
-            mass: 1.0,
             temperature: 0.0,
             seed: 1,
             skin: default_skin(Units::Lj),
@@ -205,6 +205,7 @@ impl Default for LatticeScene {
         Self {
             style: "fcc".into(),
             scale: None,
+            mass: 1.0,
         }
     }
 }
@@ -241,7 +242,7 @@ fn default_skin(u: Units) -> f64 {
 /// Every leaf key of an md-run scene: (dotted path, unit, one-line doc). `"—"`: dimensionless or
 /// a word. A unit test keeps this in step with the scene structs and the shipped scenes.
 pub const KEY_DOCS: &[(&str, &str, &str)] = &[
-    ("units", "—", "unit system as LAMMPS: \"lj\" or \"metal\"; required"),
+    ("units", "—", "unit system as LAMMPS: \"lj\" or \"metal\""),
     ("threads", "—", "worker threads (results do not depend on it)"),
     ("time.dt", "τ (lj) | ps (metal)", "the step; the MD step is dt / md.n_sub (default 0.005 lj, 0.001 metal, as LAMMPS)"),
     ("time.t_end", "τ (lj) | ps (metal)", "end time; 0 = steps × dt (give t_end or steps, the other 0)"),
@@ -251,7 +252,6 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("md.region", "lattice units", "block [xlo, xhi, ylo, yhi, zlo, zhi] filled with the lattice (z ignored in 2D)"),
     ("md.dimension", "—", "2 or 3; 0 = 2 for a hex lattice, else 3 (a 2D data file needs 2)"),
     ("md.periodic", "—", "box periodicity, LAMMPS boundary letters per dimension: p periodic, f non-periodic"),
-    ("md.mass", "m (lj) | amu (metal)", "mass of type 1 of a lattice-built system (EAM: from the file)"),
     ("md.temperature", "ε/k_B (lj) | K (metal)", "initial temperature of a lattice-built system; 0 = at rest"),
     ("md.seed", "—", "seed of the initial velocities"),
     ("md.skin", "σ (lj) | Å (metal)", "neighbour skin (default 0.3 lj, 1.0 metal, as LAMMPS)"),
@@ -260,6 +260,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("md.neigh_modify.check", "—", "rebuild only if an atom moved more than half the skin"),
     ("md.n_sub", "—", "MD sub-steps per step of time.dt (≥ 1)"),
     ("md.lattice.style", "—", "\"sc\", \"bcc\", \"fcc\" or \"hex\" (2D)"),
+    ("md.lattice.mass", "m (lj) | amu (metal)", "mass of the lattice's atoms (EAM: from the file)"),
     ("md.lattice.scale", "Å (metal) | — (lj)", "LAMMPS lattice scale: lattice constant (metal), reduced density (lj); required with a lattice"),
     ("md.potential.style", "—", "\"lj\" (alias \"lj/cut\"), \"eam\", \"eam/alloy\" or \"eam/fs\""),
     ("md.potential.file", "—", "EAM potential file: relative to the scene, else $LAMMPS_POTENTIALS, /usr/share/lammps/potentials"),
@@ -301,6 +302,7 @@ const OLD_MD_KEYS: &[(&str, &str, &str)] = &[
     ),
     ("threads", "threads", "`md.threads` is `threads`"),
     ("boundary", "md.periodic", "`md.boundary` is `md.periodic`"),
+    ("mass", "md.lattice.mass", "`md.mass` is `md.lattice.mass`"),
     (
         "velocity",
         "md",
@@ -386,11 +388,7 @@ fn resolved_table(path: &str, sets: &[String]) -> Result<(String, toml::Table), 
         crate::scene::apply_set(&mut table, s).map_err(|e| bad(e.0))?;
     }
     let units: Units = match table.get("units") {
-        None => {
-            return Err(bad(format!(
-                "{path}: key `units`: missing: give `units = \"lj\"` or `units = \"metal\"`"
-            )))
-        }
+        None => Units::default(),
         Some(v) => v.clone().try_into().map_err(|e: toml::de::Error| {
             bad(format!(
                 "{path}: key `units`: {}",
@@ -421,8 +419,8 @@ fn load(path: &str, sets: &[String]) -> Result<Scene, Fail> {
 }
 
 /// For `atp check`: (the resolved scene, every key filled in; the all-defaults scene for the
-/// scene's units), as TOML tables. Keys with no default (`units`, `md.lattice.scale`) are absent
-/// from the second.
+/// scene's units), as TOML tables. The key with no default (`md.lattice.scale`) is absent from
+/// the second.
 pub fn resolved(path: &str, sets: &[String]) -> Result<(toml::Table, toml::Table), Fail> {
     let sc = load(path, sets)?;
     let table = |s: &Scene| match toml::Value::try_from(s) {
@@ -444,9 +442,7 @@ pub fn resolved(path: &str, sets: &[String]) -> Result<(toml::Table, toml::Table
         output: Output::default(),
     };
     d.md.lattice.scale = None;
-    let mut defaults = table(&d)?;
-    defaults.remove("units");
-    Ok((table(&sc)?, defaults))
+    Ok((table(&sc)?, table(&d)?))
 }
 
 fn resolve(base: &Path, f: &str) -> PathBuf {
@@ -542,7 +538,7 @@ fn build(sc: &Scene, base: &Path, dt: f64, threads: Option<usize>) -> Result<Md,
                 if n == 0 {
                     return Err(bad("md.region holds no lattice sites"));
                 }
-                let m = md.mass;
+                let m = md.lattice.mass;
                 let sys = System::new(
                     dim,
                     x,
@@ -1031,15 +1027,21 @@ threads = 2
         assert_eq!(def["md"]["skin"].as_float(), Some(1.0));
         assert_eq!(r["time"]["dt"].as_float(), Some(0.001));
         assert!(
-            !def.contains_key("units")
+            def["units"].as_str() == Some("metal")
                 && !def["md"]["lattice"]
                     .as_table()
                     .is_some_and(|l| l.contains_key("scale"))
         );
         let sc = load(p, &["time.steps=7".into()]).expect("load");
         assert_eq!(md_steps(&sc).expect("steps"), (0.0005, 14));
-        std::fs::write(&f, "[md]\n").expect("write");
-        let e = load(p, &[]).expect_err("units missing");
+        std::fs::write(&f, "[md.lattice]\nscale = 0.8442\n").expect("write");
+        let sc = load(p, &[]).expect("units default");
+        assert_eq!(
+            (sc.units, sc.time.dt, sc.md.skin, sc.time.steps),
+            (Units::Lj, 0.005, 0.3, 100)
+        );
+        std::fs::write(&f, "units = \"si\"\n").expect("write");
+        let e = load(p, &[]).expect_err("units si");
         assert!(e.0.contains("key `units`"), "{}", e.0);
         let _ = std::fs::remove_dir_all(&d);
     }
