@@ -408,11 +408,19 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
         resume_run(a, Path::new(dir))?
     } else {
         let path = one_positional(a, "SCENE")?;
-        // A continuum-only body runs without the bus (`atp continuum-run`).
+        // A continuum-only body or an MD-only system runs without the bus (`atp continuum-run`,
+        // `atp md-run`).
         if let Ok(t) = std::fs::read_to_string(&path) {
-            if scene::parse_table(&t, &path).is_ok_and(|t| scene::continuum_only(&t)) {
-                return continuum_run::cli(&[path], a.out.as_deref(), &a.sets)
-                    .map_err(|e| Fail(e.0, e.1));
+            match scene::parse_table(&t, &path).map(|t| scene::kind(&t)) {
+                Ok(scene::SceneKind::ContinuumOnly) => {
+                    return continuum_run::cli(&[path], a.out.as_deref(), &a.sets)
+                        .map_err(|e| Fail(e.0, e.1))
+                }
+                Ok(scene::SceneKind::MdOnly) => {
+                    return md_run::run_with_sets(&[path], a.out.as_deref(), &a.sets)
+                        .map_err(|(m, c)| Fail(m, c))
+                }
+                _ => {}
             }
         }
         let (sc, text) = load_scene(&path, &a.sets)?;
@@ -647,8 +655,17 @@ fn cmd_check(a: &Args) -> Result<(), Fail> {
     let path = one_positional(a, "SCENE")?;
     let text = std::fs::read_to_string(&path).map_err(|e| bad(format!("{path}: {e}")))?;
     let table = scene::parse_table(&text, &path).map_err(|e| bad(e.0))?;
-    if scene::continuum_only(&table) {
-        return check_continuum_only(&path, &a.sets);
+    match scene::kind(&table) {
+        scene::SceneKind::ContinuumOnly => {
+            let (resolved, defaults) =
+                continuum_run::resolved(&path, &a.sets).map_err(|e| Fail(e.0, e.1))?;
+            return check_solo(&path, "continuum", &resolved, &defaults, continuum_run::KEY_DOCS);
+        }
+        scene::SceneKind::MdOnly => {
+            let (resolved, defaults) = md_run::resolved(&path, &a.sets).map_err(|(m, c)| Fail(m, c))?;
+            return check_solo(&path, "md", &resolved, &defaults, md_run::KEY_DOCS);
+        }
+        scene::SceneKind::Roles => {}
     }
     let sc = scene::load_str(&text, &path, &a.sets).map_err(|e| bad(e.0))?;
     let resolved: toml::Table = scene::to_toml(&sc).parse().map_err(|e| failed(format!("{e}")))?;
@@ -672,9 +689,94 @@ fn cmd_check(a: &Args) -> Result<(), Fail> {
     Ok(())
 }
 
-/// `atp check` of a continuum-only scene (`atp continuum-run`).
-fn check_continuum_only(path: &str, _sets: &[String]) -> Result<(), Fail> {
-    Err(bad(format!("{path}: TODO continuum-only check")))
+/// `atp check` of a continuum-only or MD-only scene: what it composes (from its resolved keys), then
+/// every key.
+fn check_solo(
+    path: &str,
+    what: &str,
+    resolved: &toml::Table,
+    defaults: &toml::Table,
+    docs: &[(&str, &str, &str)],
+) -> Result<(), Fail> {
+    let get = |k: &str| -> String {
+        let mut v = Some(toml::Value::Table(resolved.clone()));
+        for p in k.split('.') {
+            v = v.and_then(|x| x.get(p).cloned());
+        }
+        match v {
+            Some(toml::Value::String(s)) => s,
+            Some(x) => x.to_string(),
+            None => "—".into(),
+        }
+    };
+    out!("{path}: scene resolved");
+    if what == "continuum" {
+        out!("roles: continuum alone (one process, no bus: `atp continuum-run`)");
+        let essential: Vec<String> = resolved
+            .get("continuum")
+            .and_then(|c| c.get("essential"))
+            .and_then(|e| e.as_array())
+            .map(|a| {
+                a.iter()
+                    .map(|b| {
+                        format!(
+                            "{} ({})",
+                            b.get("name").and_then(|x| x.as_str()).unwrap_or("?"),
+                            b.get("kind").and_then(|x| x.as_str()).unwrap_or("?")
+                        )
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        out!(
+            "continuum: model {}, material {} (eos {}), quadrature {}, particle spacing {} m (support × {}), {} refine zone(s), viscosity {}, boundary method {}",
+            get("continuum.model"),
+            get("continuum.material.kind"),
+            get("continuum.material.eos"),
+            get("continuum.quadrature.kind"),
+            get("continuum.particles.spacing"),
+            get("continuum.particles.support_factor"),
+            resolved
+                .get("continuum")
+                .and_then(|c| c.get("particles"))
+                .and_then(|p| p.get("refine"))
+                .and_then(|r| r.as_array())
+                .map_or(0, |r| r.len()),
+            get("continuum.viscosity.enabled"),
+            get("continuum.boundary_method")
+        );
+        out!("essential boundaries: {}", if essential.is_empty() { "none".into() } else { essential.join(", ") });
+        out!(
+            "time: dt {} (safety {}), t_end {} s, steps {}; ASB criterion ε_p ≥ {} and T ≥ {} K",
+            get("time.dt"),
+            get("time.safety"),
+            get("time.t_end"),
+            get("time.steps"),
+            get("asb.eps_c"),
+            get("asb.t_c")
+        );
+    } else {
+        out!("roles: md alone (one process, no bus: `atp md-run`)");
+        out!(
+            "md: engine {}, units {}, {} {} scale {} over region {}{}, potential {}{}, δt = {} ({} sub-steps), {} steps, skin {}",
+            get("md.engine"),
+            get("units"),
+            if get("md.data_file").is_empty() { "lattice" } else { "data file" },
+            get("md.lattice.style"),
+            get("md.lattice.scale"),
+            get("md.region"),
+            if get("md.data_file").is_empty() { String::new() } else { format!(" ({})", get("md.data_file")) },
+            get("md.potential.style"),
+            if get("md.potential.file").is_empty() { String::new() } else { format!(" ({})", get("md.potential.file")) },
+            get("time.dt"),
+            get("md.n_sub"),
+            get("time.steps"),
+            get("md.skin")
+        );
+    }
+    let listing = scene::keys::listing(resolved, defaults, docs, &|_| false).map_err(failed)?;
+    out!("\n{listing}");
+    Ok(())
 }
 
 fn cmd_summary(a: &Args) -> Result<(), Fail> {

@@ -589,14 +589,44 @@ fn locate(e: SceneError, text: &str, origin: &str) -> SceneError {
     e
 }
 
-/// Whether a scene table is a continuum-only body of `atp continuum-run` (`continuum.model` = `plane` or
-/// `simple_shear`, or that command's layout before issue 10 with a top-level `kind`).
-pub fn continuum_only(t: &toml::Table) -> bool {
+/// What a scene file describes, which decides the command that runs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SceneKind {
+    /// Roles over the bus: a coupled scene (`[md]` + `[continuum]` of model `bar`/`plate`) or its
+    /// all-atom reference (`[md]` of a chain or hex Ω_md, no `[continuum]`).
+    Roles,
+    /// A continuum-only body (`continuum.model` = `plane` or `simple_shear`): `atp continuum-run`.
+    ContinuumOnly,
+    /// The MD engine alone on a LAMMPS-style system (`md.region`/`md.data_file`/`md.lattice.scale`, …): `atp
+    /// md-run`.
+    MdOnly,
+}
+
+/// The kind of a scene table (also of the layouts before issue 10).
+pub fn kind(t: &toml::Table) -> SceneKind {
     let model = t
         .get("continuum")
         .and_then(|c| c.get("model"))
         .and_then(|m| m.as_str());
-    matches!(model, Some("plane") | Some("simple_shear")) || t.get("kind").is_some_and(|k| k.is_str())
+    if matches!(model, Some("plane") | Some("simple_shear")) || t.get("kind").is_some_and(|k| k.is_str()) {
+        return SceneKind::ContinuumOnly;
+    }
+    let md = t.get("md").and_then(|m| m.as_table());
+    let md_run_keys = [
+        "region", "data_file", "dimension", "periodic", "neigh_modify", "pair", "timestep", "velocity",
+        "thermo_every", "write_data", "write_xyz", "write_dump", "boundary", "threads", "steps",
+    ];
+    let scale = md
+        .and_then(|m| m.get("lattice"))
+        .is_some_and(|l| l.get("scale").is_some() || l.get("style").and_then(|s| s.as_str()).is_some_and(|s| ["fcc", "bcc", "sc"].contains(&s)));
+    if t.get("continuum").is_none()
+        && (scale
+            || t.get("output").is_some()
+            || md.is_some_and(|m| md_run_keys.iter().any(|k| m.contains_key(*k))))
+    {
+        return SceneKind::MdOnly;
+    }
+    SceneKind::Roles
 }
 
 /// Serialises a scene back to TOML (the resolved scene every child process reads).

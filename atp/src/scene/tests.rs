@@ -25,12 +25,30 @@ fn committed_scenes_load_without_the_migration_path() {
         if p.extension().is_some_and(|x| x == "toml") {
             let text = std::fs::read_to_string(&p).unwrap();
             let t = parse_table(&text, "x").unwrap();
-            if continuum_only(&t) {
-                continue; // `atp continuum-run` scenes (their own tests)
+            if kind(&t) != SceneKind::Roles {
+                continue; // `atp continuum-run` / `atp md-run` scenes (their own tests)
             }
             assert!(legacy::detect(&t).is_none(), "{}: legacy layout", p.display());
             super::load(&p, &[]).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         }
+    }
+}
+
+#[test]
+fn every_shipped_scene_has_its_kind() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes");
+    let k = |rel: &str| {
+        let text = std::fs::read_to_string(dir.join(rel)).unwrap();
+        kind(&parse_table(&text, rel).unwrap())
+    };
+    for f in ["chain1d.toml", "chain1d-fullmd.toml", "lattice2d.toml", "lattice2d-fullmd.toml", "lattice2d-patch-thermal.toml"] {
+        assert_eq!(k(f), SceneKind::Roles, "{f}");
+    }
+    for f in ["simple_shear.toml", "continuum/hat.toml", "continuum/copper_wall.toml"] {
+        assert_eq!(k(f), SceneKind::ContinuumOnly, "{f}");
+    }
+    for f in ["md/lj-bench.toml", "md/eam-bench.toml"] {
+        assert_eq!(k(f), SceneKind::MdOnly, "{f}");
     }
 }
 
