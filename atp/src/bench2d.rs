@@ -4,10 +4,10 @@
 //! sub-step + the MD's near field, both interfaces) is timed beside the strip's force computation, in the
 //! same process. Timings are medians; the ratio is what to compare across machines.
 
-use crate::metrics;
 use crate::components::engine::HexEngine;
 use crate::components::kernels::{hex_kernels, patch_kernel};
 use crate::components::region::Hex;
+use crate::metrics;
 use crate::runner::run_in_memory;
 use crate::scene::{self, Neighbours, Scene};
 use bridge::thk::{RowThk, ThkHistory, ThkKernel2d};

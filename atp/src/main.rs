@@ -659,16 +659,25 @@ fn cmd_check(a: &Args) -> Result<(), Fail> {
         scene::SceneKind::ContinuumOnly => {
             let (resolved, defaults) =
                 continuum_run::resolved(&path, &a.sets).map_err(|e| Fail(e.0, e.1))?;
-            return check_solo(&path, "continuum", &resolved, &defaults, continuum_run::KEY_DOCS);
+            return check_solo(
+                &path,
+                "continuum",
+                &resolved,
+                &defaults,
+                continuum_run::KEY_DOCS,
+            );
         }
         scene::SceneKind::MdOnly => {
-            let (resolved, defaults) = md_run::resolved(&path, &a.sets).map_err(|(m, c)| Fail(m, c))?;
+            let (resolved, defaults) =
+                md_run::resolved(&path, &a.sets).map_err(|(m, c)| Fail(m, c))?;
             return check_solo(&path, "md", &resolved, &defaults, md_run::KEY_DOCS);
         }
         scene::SceneKind::Roles => {}
     }
     let sc = scene::load_str(&text, &path, &a.sets).map_err(|e| bad(e.0))?;
-    let resolved: toml::Table = scene::to_toml(&sc).parse().map_err(|e| failed(format!("{e}")))?;
+    let resolved: toml::Table = scene::to_toml(&sc)
+        .parse()
+        .map_err(|e| failed(format!("{e}")))?;
     let defaults: toml::Table = scene::to_toml(&scene::Scene {
         md: Some(Default::default()),
         continuum: Some(Default::default()),
@@ -745,7 +754,14 @@ fn check_solo(
             get("continuum.viscosity.enabled"),
             get("continuum.boundary_method")
         );
-        out!("essential boundaries: {}", if essential.is_empty() { "none".into() } else { essential.join(", ") });
+        out!(
+            "essential boundaries: {}",
+            if essential.is_empty() {
+                "none".into()
+            } else {
+                essential.join(", ")
+            }
+        );
         out!(
             "time: dt {} (safety {}), t_end {} s, steps {}; ASB criterion ε_p ≥ {} and T ≥ {} K",
             get("time.dt"),

@@ -228,9 +228,9 @@ fn metrics2d_into(
                 .x0
                 .chunks_exact(2)
                 .map(|x| {
-                    corners.iter().any(|k| {
-                        (x[0] - k[0]).hypot(x[1] - k[1]) <= 3.0 * hx.a * (1.0 + 1e-9)
-                    })
+                    corners
+                        .iter()
+                        .any(|k| (x[0] - k[0]).hypot(x[1] - k[1]) <= 3.0 * hx.a * (1.0 + 1e-9))
                 })
                 .collect();
             let map = atom_map(trace, &rt)?;

@@ -85,7 +85,11 @@ impl ChainEngine {
     pub fn new(s: &Scene) -> Result<(ChainEngine, Layout), SceneError> {
         let md = s.md();
         let a = s.lattice_constant();
-        let ng = if s.coupled() && s.boundary.kind == "free" { 0 } else { 1 };
+        let ng = if s.coupled() && s.boundary.kind == "free" {
+            0
+        } else {
+            1
+        };
         let e = |x: atomistic::AtomisticError| SceneError(format!("key `md`: {x}"));
         let mut sys = System::chain_1d(&ChainSpec {
             i_min: md.first,
@@ -108,7 +112,7 @@ impl ChainEngine {
             (vec![], vec![])
         };
         let pot = chain_potential(s)?;
-        let bonds = BondList::nearest_neighbour_chain(&sys, pot.clone()).map_err(e)?;
+        let bonds = BondList::nearest_neighbour_chain(&sys, pot).map_err(e)?;
         let mut forces = Forces::new(&sys);
         let units = atomistic_units(s);
         let vv = VelocityVerlet::new(s.md_dt(), units).map_err(e)?;
@@ -163,25 +167,32 @@ impl MdEngine for ChainEngine {
         let mut xb = vec![0.0; boundary.len()];
         let mut upd = GhostUpdate::default();
         self.vv
-            .step(&mut self.sys, &self.bonds, &mut self.forces, eval, s, |_, sys| {
-                for (x, &b) in xb.iter_mut().zip(boundary) {
-                    *x = sys.x[b];
-                }
-                if let Err(e) = hook(&xb, &mut upd) {
-                    failure = Some(e);
-                    return;
-                }
-                if upd.set {
-                    for (i, &g) in ghost.iter().enumerate() {
-                        let u_g = if upd.has_fine {
-                            upd.coarse[i] + upd.fine[i]
-                        } else {
-                            upd.coarse[i]
-                        };
-                        sys.x[g] = sys.x0[g] + u_g;
+            .step(
+                &mut self.sys,
+                &self.bonds,
+                &mut self.forces,
+                eval,
+                s,
+                |_, sys| {
+                    for (x, &b) in xb.iter_mut().zip(boundary) {
+                        *x = sys.x[b];
                     }
-                }
-            })
+                    if let Err(e) = hook(&xb, &mut upd) {
+                        failure = Some(e);
+                        return;
+                    }
+                    if upd.set {
+                        for (i, &g) in ghost.iter().enumerate() {
+                            let u_g = if upd.has_fine {
+                                upd.coarse[i] + upd.fine[i]
+                            } else {
+                                upd.coarse[i]
+                            };
+                            sys.x[g] = sys.x0[g] + u_g;
+                        }
+                    }
+                },
+            )
             .map_err(|e| e.to_string())?;
         match failure {
             Some(f) => Err(f.into()),
@@ -318,7 +329,11 @@ impl HexEngine {
             x0.extend_from_slice(&site);
             let xx = site[0] + e[0] + p[0];
             x.extend_from_slice(&[
-                if periodic { xx.rem_euclid(h.period()) } else { xx },
+                if periodic {
+                    xx.rem_euclid(h.period())
+                } else {
+                    xx
+                },
                 site[1] + e[1] + p[1],
             ]);
             for d in 0..2 {
@@ -331,7 +346,12 @@ impl HexEngine {
         let n = group.len();
         let e = |x: atomistic::AtomisticError| SceneError(format!("key `md`: {x}"));
         let bx = if periodic {
-            SimBox::new(2, [0.0, lo[1] - 2.0, -0.5], [h.period(), hi[1] + 2.0, 0.5], [true, false, true])
+            SimBox::new(
+                2,
+                [0.0, lo[1] - 2.0, -0.5],
+                [h.period(), hi[1] + 2.0, 0.5],
+                [true, false, true],
+            )
         } else {
             SimBox::new(
                 2,
@@ -342,13 +362,22 @@ impl HexEngine {
         }
         .map_err(e)?;
         let pot = || -> Result<ManyBody, SceneError> {
-            Ok(ManyBody::LjCut(LjCut::new(1, h.epsilon, h.sigma, h.cutoff, false).map_err(e)?))
+            Ok(ManyBody::LjCut(
+                LjCut::new(1, h.epsilon, h.sigma, h.cutoff, false).map_err(e)?,
+            ))
         };
         let units = atomistic_units(s);
         // Energy of the perfect lattice (the zero of the potential energies reported).
-        let reference = System::new(2, x0.clone(), vec![h.mass; n], vec![Group::Real; n], ids.clone())
-            .map_err(e)?;
-        let mut md_ref = Md::new(reference, bx, units, pot()?, md_keys.skin, s.md_dt(), 1).map_err(e)?;
+        let reference = System::new(
+            2,
+            x0.clone(),
+            vec![h.mass; n],
+            vec![Group::Real; n],
+            ids.clone(),
+        )
+        .map_err(e)?;
+        let mut md_ref =
+            Md::new(reference, bx, units, pot()?, md_keys.skin, s.md_dt(), 1).map_err(e)?;
         md_ref.forces(true);
         let pe_ref = md_ref.pe;
         let mut sys = System::new(2, x0, vec![h.mass; n], group.clone(), ids).map_err(e)?;
@@ -359,7 +388,9 @@ impl HexEngine {
             let real: Vec<usize> = (0..n).filter(|&i| group[i] != Group::Ghost).collect();
             let mut sub = System::new(
                 2,
-                real.iter().flat_map(|&i| [sys.x0[2 * i], sys.x0[2 * i + 1]]).collect(),
+                real.iter()
+                    .flat_map(|&i| [sys.x0[2 * i], sys.x0[2 * i + 1]])
+                    .collect(),
                 vec![h.mass; real.len()],
                 vec![Group::Real; real.len()],
                 real.iter().map(|&i| sys.id[i]).collect(),
@@ -456,7 +487,9 @@ impl HexEngine {
         let groups = self.md.groups_by_id();
         let f_all = self.md.forces_by_id();
         let x_all = self.md.positions_by_id();
-        let ghosts: Vec<usize> = (0..groups.len()).filter(|&k| groups[k] == Group::Ghost).collect();
+        let ghosts: Vec<usize> = (0..groups.len())
+            .filter(|&k| groups[k] == Group::Ghost)
+            .collect();
         let (mut total, mut interior) = (vec![], vec![]);
         let (l, rc2) = (self.period, self.rc * self.rc);
         for (k, g) in groups.iter().enumerate() {
@@ -468,7 +501,10 @@ impl HexEngine {
             let mut fi = f;
             if *g == Group::Boundary || self.alone {
                 for &q in &ghosts {
-                    let mut d = [x_all[2 * k] - x_all[2 * q], x_all[2 * k + 1] - x_all[2 * q + 1]];
+                    let mut d = [
+                        x_all[2 * k] - x_all[2 * q],
+                        x_all[2 * k + 1] - x_all[2 * q + 1],
+                    ];
                     if l > 0.0 {
                         d[0] -= l * (d[0] / l).round();
                     }

@@ -11,8 +11,8 @@
 use super::region::{Hex, Region};
 use crate::scene::{positive_key, Neighbours, Scene, SceneError};
 use bridge::thk::{
-    HalfLattice, KernelForm, KernelKind, KernelSpec, RowThk, Side, SparseThkHistory, Taper, ThkHistory,
-    ThkKernel, ThkKernel2d,
+    HalfLattice, KernelForm, KernelKind, KernelSpec, RowThk, Side, SparseThkHistory, Taper,
+    ThkHistory, ThkKernel, ThkKernel2d,
 };
 use bridge::BridgeError;
 use schemas::SetupMd;
@@ -36,11 +36,9 @@ pub fn chain_kernel(s: &Scene) -> Result<ThkKernel, SceneError> {
         // For anharmonic potentials both kernels are those of the linearised chain (k = φ''(a)).
         "auto" | "exact" => ThkKernel::exact_chain((k / m).sqrt(), dt, t_c, form),
         "numeric" => ThkKernel::numeric(&HalfLattice::chain(m, k), dt, t_c, form),
-        other => {
-            return Err(err(format!(
-                "key `boundary.kernel` = {other:?}: the chain takes \"auto\", \"exact\" or \"numeric\""
-            )))
-        }
+        other => return Err(err(format!(
+            "key `boundary.kernel` = {other:?}: the chain takes \"auto\", \"exact\" or \"numeric\""
+        ))),
     }
     .map_err(|e| err(format!("key `boundary`: {e}")))?;
     kernel

@@ -102,7 +102,11 @@ pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
         "thk" => match lattice {
             Lattice::Chain => format!(
                 "THK {} kernel, {} form, t_c = {}",
-                if b.kernel == "numeric" { "numeric" } else { "exact" },
+                if b.kernel == "numeric" {
+                    "numeric"
+                } else {
+                    "exact"
+                },
                 b.form,
                 s.t_c()
             ),
@@ -189,8 +193,17 @@ pub fn unused(s: &Scene, k: &str) -> bool {
     }
     if let Some(c) = k.strip_prefix("continuum.") {
         let bar = ["x_min", "x_max", "spacing"];
-        let plate = ["atoms_per_spacing", "below", "above", "beside", "edges", "dt_safety"];
-        return (chain && plate.contains(&c)) || (!chain && bar.contains(&c)) || (c == "beside" && !patch);
+        let plate = [
+            "atoms_per_spacing",
+            "below",
+            "above",
+            "beside",
+            "edges",
+            "dt_safety",
+        ];
+        return (chain && plate.contains(&c))
+            || (!chain && bar.contains(&c))
+            || (c == "beside" && !patch);
     }
     if let Some(b) = k.strip_prefix("boundary.") {
         if b == "type" {
@@ -250,10 +263,14 @@ fn check_chain(s: &Scene) -> Result<(), SceneError> {
         )));
     }
     if s.strain.gradient.iter().any(|g| *g != 0.0) {
-        return Err(err("key `strain.gradient`: the ghost-force test runs on the hex strip"));
+        return Err(err(
+            "key `strain.gradient`: the ghost-force test runs on the hex strip",
+        ));
     }
     if s.thermal.enabled {
-        return Err(err("key `thermal.enabled`: the thermal coupling runs on the hex lattice"));
+        return Err(err(
+            "key `thermal.enabled`: the thermal coupling runs on the hex lattice",
+        ));
     }
     let a = s.lattice_constant();
     let (lo, hi) = (md.first as f64 * a, md.last as f64 * a);
@@ -265,10 +282,7 @@ fn check_chain(s: &Scene) -> Result<(), SceneError> {
             )));
         }
         let c = region::chain_centre(s);
-        let (plo, phi) = (
-            c - 5.0 * s.packet.sigma * a,
-            c + 5.0 * s.packet.sigma * a,
-        );
+        let (plo, phi) = (c - 5.0 * s.packet.sigma * a, c + 5.0 * s.packet.sigma * a);
         if plo < lo || phi > hi {
             return Err(err(format!(
                 "keys `packet.center`/`packet.sigma`: the packet spans [{plo}, {phi}], outside Ω_md = [{lo}, {hi}]"
@@ -300,11 +314,12 @@ fn check_chain(s: &Scene) -> Result<(), SceneError> {
         }
         pos("continuum.spacing", c.spacing)?;
         if c.x_max <= c.x_min {
-            return Err(err("keys `continuum.x_min`/`continuum.x_max`: need x_min < x_max"));
+            return Err(err(
+                "keys `continuum.x_min`/`continuum.x_max`: need x_min < x_max",
+            ));
         }
-        let on_grid = |x: f64| {
-            ((x - c.x_min) / c.spacing - ((x - c.x_min) / c.spacing).round()).abs() < 1e-9
-        };
+        let on_grid =
+            |x: f64| ((x - c.x_min) / c.spacing - ((x - c.x_min) / c.spacing).round()).abs() < 1e-9;
         if !on_grid(lo) || !on_grid(hi) || lo - a < c.x_min || hi + a > c.x_max {
             return Err(err(format!(
                 "keys `md.first`/`md.last`: the ends of Ω_md ({lo}, {hi}) must lie on particles of the bar \
@@ -362,7 +377,10 @@ fn check_hex(s: &Scene) -> Result<(), SceneError> {
         )));
     }
     if md.rows < 4 {
-        return Err(err(format!("key `md.rows` = {}: must be at least 4", md.rows)));
+        return Err(err(format!(
+            "key `md.rows` = {}: must be at least 4",
+            md.rows
+        )));
     }
     pos("md.skin", md.skin)?;
     let w = (h.lattice().k_radial / h.mass).sqrt();
@@ -407,7 +425,9 @@ fn check_hex(s: &Scene) -> Result<(), SceneError> {
     if h.is_patch() {
         let cols = h.columns;
         if cols < 4 {
-            return Err(err(format!("key `md.columns` = {cols}: a patch needs at least 4")));
+            return Err(err(format!(
+                "key `md.columns` = {cols}: a patch needs at least 4"
+            )));
         }
         if m < 2 * cols {
             return Err(err(format!(

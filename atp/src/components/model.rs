@@ -13,7 +13,8 @@ use continuum::essential::{Essential, EssentialMethod};
 use continuum::integrate::{accelerations, ContinuumState};
 use continuum::material2d::PlaneMaterial;
 use continuum::{
-    gauss_periodic_x, Constraint, GaussQuadrature, LinearElastic1d, ParticleSet, PlaneModel, RkpmBar,
+    gauss_periodic_x, Constraint, GaussQuadrature, LinearElastic1d, ParticleSet, PlaneModel,
+    RkpmBar,
 };
 
 fn scene_err(key: &str, e: impl std::fmt::Display) -> SceneError {
@@ -46,16 +47,20 @@ pub fn build_bar(s: &Scene, exclude_md: bool) -> Result<RkpmBar<LinearElastic1d>
     let particles = ParticleSet::uniform_1d(c.x_min, c.x_max, c.spacing, c.support_factor)
         .map_err(|x| e("continuum.spacing", &x))?;
     let (lo, hi) = (md.first as f64 * a, md.last as f64 * a);
-    let breaks: Vec<f64> = (0..particles.len()).map(|i| particles.position(i)[0]).collect();
+    let breaks: Vec<f64> = (0..particles.len())
+        .map(|i| particles.position(i)[0])
+        .collect();
     let radius = c.support_factor * c.spacing;
     let breaks = GaussQuadrature::refine_near(&breaks, &[c.x_min, c.x_max, lo, hi], radius, 4);
     let exclude = if exclude_md { vec![(lo, hi)] } else { vec![] };
-    let stiff =
-        GaussQuadrature::cells_1d(&breaks, c.gauss, &exclude).map_err(|x| e("continuum.gauss", &x))?;
-    let mass = GaussQuadrature::cells_1d(&breaks, c.gauss, &[]).map_err(|x| e("continuum.gauss", &x))?;
+    let stiff = GaussQuadrature::cells_1d(&breaks, c.gauss, &exclude)
+        .map_err(|x| e("continuum.gauss", &x))?;
+    let mass =
+        GaussQuadrature::cells_1d(&breaks, c.gauss, &[]).map_err(|x| e("continuum.gauss", &x))?;
     let k = chain_linear_k(s)?;
     let material = LinearElastic1d::new(k * a).map_err(|x| e("md.potential", &x))?;
-    RkpmBar::new(particles, stiff, &mass, md.lattice.mass / a, material).map_err(|x| e("continuum", &x))
+    RkpmBar::new(particles, stiff, &mass, md.lattice.mass / a, material)
+        .map_err(|x| e("continuum", &x))
 }
 
 struct Bar {
@@ -72,7 +77,14 @@ impl ContinuumModel for Bar {
     fn initial_state(&self) -> ContinuumState {
         ContinuumState::at_rest(self.bar.len())
     }
-    fn accelerations(&mut self, d: &[f64], f_ext: &[f64], _dt: f64, _n: u64, a: &mut Vec<f64>) -> PResult<()> {
+    fn accelerations(
+        &mut self,
+        d: &[f64],
+        f_ext: &[f64],
+        _dt: f64,
+        _n: u64,
+        a: &mut Vec<f64>,
+    ) -> PResult<()> {
         accelerations(&self.bar, d, f_ext, a).map_err(berr)
     }
     fn energies(&self, d: &[f64], vn: &[f64]) -> PResult<(f64, f64)> {
@@ -140,7 +152,9 @@ impl PlateGeometry {
             ];
             let (lo, hi) = xs
                 .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                    (l.min(x), h.max(x))
+                });
             let beside = c.beside;
             let need = hx_.a + c.support_factor * hx;
             if beside < need {
@@ -166,8 +180,13 @@ impl PlateGeometry {
 
     /// The particle set (x fastest).
     pub fn particles(&self, support_factor: f64) -> Result<ParticleSet, SceneError> {
-        ParticleSet::grid_2d([self.x_min, self.y_min], self.counts, self.h, support_factor)
-            .map_err(|e| SceneError(format!("key `continuum`: {e}")))
+        ParticleSet::grid_2d(
+            [self.x_min, self.y_min],
+            self.counts,
+            self.h,
+            support_factor,
+        )
+        .map_err(|e| SceneError(format!("key `continuum`: {e}")))
     }
 }
 
@@ -204,10 +223,14 @@ impl Plate {
         let hex = Hex::new(s);
         let c = s.continuum();
         let particles = g.particles(c.support_factor)?;
-        let yb: Vec<f64> = (0..g.counts[1]).map(|j| g.y_min + j as f64 * g.h[1]).collect();
+        let yb: Vec<f64> = (0..g.counts[1])
+            .map(|j| g.y_min + j as f64 * g.h[1])
+            .collect();
         let integration = if hex.is_patch() {
             // Tensor Gauss cells between the grid lines of the (non-periodic) plate.
-            let xb: Vec<f64> = (0..g.counts[0]).map(|i| g.x_min + i as f64 * g.h[0]).collect();
+            let xb: Vec<f64> = (0..g.counts[0])
+                .map(|i| g.x_min + i as f64 * g.h[0])
+                .collect();
             let (xi, wi) =
                 GaussQuadrature::legendre(c.gauss).map_err(|e| scene_err("continuum.gauss", e))?;
             let (mut points, mut weights) = (vec![], vec![]);
@@ -241,7 +264,11 @@ impl Plate {
         let cb = cauchy_born(s)?;
         let a = hex.a;
         let density = hex.mass / (a * a * 3f64.sqrt() / 2.0);
-        let t0 = if s.thermal.enabled { s.md().temperature } else { 0.0 };
+        let t0 = if s.thermal.enabled {
+            s.md().temperature
+        } else {
+            0.0
+        };
         let mut model = PlaneModel::new(
             particles,
             integration,
@@ -267,7 +294,9 @@ impl Plate {
         let bottom: Vec<usize> = (0..nx).collect();
         let top: Vec<usize> = (np - nx..np).collect();
         let sides: Vec<usize> = if hex.is_patch() {
-            (1..g.counts[1] - 1).flat_map(|j| [j * nx, j * nx + nx - 1]).collect()
+            (1..g.counts[1] - 1)
+                .flat_map(|j| [j * nx, j * nx + nx - 1])
+                .collect()
         } else {
             vec![]
         };
@@ -340,7 +369,14 @@ impl ContinuumModel for Plate {
         s.d.copy_from_slice(&self.initial);
         s
     }
-    fn accelerations(&mut self, d: &[f64], f_ext: &[f64], dt: f64, n: u64, a: &mut Vec<f64>) -> PResult<()> {
+    fn accelerations(
+        &mut self,
+        d: &[f64],
+        f_ext: &[f64],
+        dt: f64,
+        n: u64,
+        a: &mut Vec<f64>,
+    ) -> PResult<()> {
         let model = &mut self.model;
         self.pool
             .install(|| model.internal_force(d, dt, n, a))
@@ -360,7 +396,8 @@ impl ContinuumModel for Plate {
         self.bc.apply(a, v_half, t, dt);
     }
     fn temperatures(&self) -> Option<Vec<f64>> {
-        self.thermal.then(|| self.model.particle_temperatures().to_vec())
+        self.thermal
+            .then(|| self.model.particle_temperatures().to_vec())
     }
     fn energies(&self, _d: &[f64], vn: &[f64]) -> PResult<(f64, f64)> {
         Ok((self.model.kinetic_energy(vn), self.model.stress_work()))

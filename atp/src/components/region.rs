@@ -59,7 +59,13 @@ impl Hex {
 
     /// The linearised lattice (nearest neighbours).
     pub fn lattice(&self) -> HexLattice {
-        HexLattice::lennard_jones(self.epsilon, self.sigma, self.a, self.mass, self.atoms_per_row)
+        HexLattice::lennard_jones(
+            self.epsilon,
+            self.sigma,
+            self.a,
+            self.mass,
+            self.atoms_per_row,
+        )
     }
 
     /// Period L = M·a along x, length.
@@ -100,7 +106,10 @@ impl Hex {
     pub fn in_patch(&self, i: i64, r: i64) -> (bool, bool) {
         let (s, n) = (self.columns as i64, self.rows as i64);
         let inside = (0..s).contains(&i) && (0..n).contains(&r);
-        (inside, inside && (i == 0 || i == s - 1 || r == 0 || r == n - 1))
+        (
+            inside,
+            inside && (i == 0 || i == s - 1 || r == 0 || r == n - 1),
+        )
     }
 
     /// Patch: sheared coordinates (i, r) of a point x (real-valued; the inverse of [`Self::site`]).
@@ -177,7 +186,11 @@ impl Hex {
         if rho == 0.0 {
             return [0.0; 2];
         }
-        let h = if p.wavelength > 0.0 { p.wavelength } else { p.sigma / 4.0 };
+        let h = if p.wavelength > 0.0 {
+            p.wavelength
+        } else {
+            p.sigma / 4.0
+        };
         let w = p.amplitude
             * a
             * (1.0 + p.modulation * (2.0 * std::f64::consts::PI * rho / (h * a)).cos())
@@ -204,7 +217,11 @@ pub fn chain_packet(s: &Scene, x: f64) -> f64 {
     if xi.abs() > 5.0 * p.sigma {
         return 0.0;
     }
-    let h = if p.wavelength > 0.0 { p.wavelength } else { p.sigma / 4.0 };
+    let h = if p.wavelength > 0.0 {
+        p.wavelength
+    } else {
+        p.sigma / 4.0
+    };
     let amp = p.amplitude;
     let uc = amp * (-25f64).exp();
     a * amp / (amp - uc)
@@ -261,7 +278,9 @@ impl Region {
             Region::Strip(_) => {
                 shape_table_periodic_x(particles, x, period, false).map_err(crate::roles::berr)
             }
-            _ => continuum::ShapeFunctions::evaluate(particles, x, false).map_err(crate::roles::berr),
+            _ => {
+                continuum::ShapeFunctions::evaluate(particles, x, false).map_err(crate::roles::berr)
+            }
         }
     }
 
@@ -274,7 +293,9 @@ impl Region {
                 let (lo, hi) = sm
                     .x0
                     .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                        (l.min(x), h.max(x))
+                    });
                 (0..n)
                     .filter(|&i| sc.x[i] - sc.support[i] >= lo && sc.x[i] + sc.support[i] <= hi)
                     .map(|i| i as u32)

@@ -14,7 +14,8 @@ use super::region::Region;
 use crate::roles::{berr, PResult};
 use crate::scene::Scene;
 use bridge::thermal::{
-    CellBinning, StripGrid, StripGridParams, ThermalGrid, ThermalGridParams, ThermalStep, VelocityRescale,
+    CellBinning, StripGrid, StripGridParams, ThermalGrid, ThermalGridParams, ThermalStep,
+    VelocityRescale,
 };
 use continuum::ShapeTable;
 use schemas::SetupMd;
@@ -59,8 +60,15 @@ impl Thermal {
         let h_r = h.row_spacing();
         let area = 3f64.sqrt() / 2.0 * h.a * h.a;
         let rho_cp = HEAT_CAPACITY_PER_ATOM / area;
-        let kappa = if t.grid_kappa > 0.0 { t.grid_kappa } else { t.kappa };
-        let nodes = [t.cells[0] * t.nodes_per_cell[0], t.cells[1] * t.nodes_per_cell[1]];
+        let kappa = if t.grid_kappa > 0.0 {
+            t.grid_kappa
+        } else {
+            t.kappa
+        };
+        let nodes = [
+            t.cells[0] * t.nodes_per_cell[0],
+            t.cells[1] * t.nodes_per_cell[1],
+        ];
         let (origin, lengths) = box_of(sm, h_r, period);
         let grid = if period > 0.0 {
             // Ω_md as the atoms' area: rows·h_r high, from half a row below the bottom boundary row;
@@ -146,7 +154,11 @@ impl Thermal {
     pub fn atoms_moved(&mut self, x0: &[f64], u: &[f64], v: &[f64]) {
         for (k, (x, u)) in x0.chunks_exact(2).zip(u.chunks_exact(2)).enumerate() {
             let p = x[0] + u[0];
-            self.x[2 * k] = if self.period > 0.0 { p.rem_euclid(self.period) } else { p };
+            self.x[2 * k] = if self.period > 0.0 {
+                p.rem_euclid(self.period)
+            } else {
+                p
+            };
             self.x[2 * k + 1] = x[1] + u[1];
         }
         self.v.copy_from_slice(v);
@@ -233,7 +245,11 @@ pub fn check_cells(s: &Scene, h: &super::region::Hex) -> Result<(), crate::scene
             h.columns * h.rows,
         )
     } else {
-        (h.period(), h.rows as f64 * h.row_spacing(), h.atoms_per_row * h.rows)
+        (
+            h.period(),
+            h.rows as f64 * h.row_spacing(),
+            h.atoms_per_row * h.rows,
+        )
     };
     let atoms_per_cell = atoms as f64 / (t.cells[0] * t.cells[1]) as f64;
     if atoms_per_cell < 8.0 {

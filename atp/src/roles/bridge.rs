@@ -17,8 +17,8 @@ use bridge::projection::Projection;
 use bus::{Outgoing, Participant};
 use continuum::{ParticleSet, ShapeTable};
 use schemas::{
-    decode, BoundaryKind, Coarse, Correction, Envelope, MdBc, MdOut, Role, SetupBridge, SetupContinuum,
-    SetupMd, Topic,
+    decode, BoundaryKind, Coarse, Correction, Envelope, MdBc, MdOut, Role, SetupBridge,
+    SetupContinuum, SetupMd, Topic,
 };
 
 struct Coupling {
@@ -107,7 +107,10 @@ impl BridgeRole {
         let n_sub = sm.n_sub as usize;
         let s = &self.scene;
         let thermal = Thermal::new(s, &self.region, sm, &table)?;
-        let coarse_extra: &[u32] = thermal.as_ref().map(|t| t.coarse_particles()).unwrap_or(&[]);
+        let coarse_extra: &[u32] = thermal
+            .as_ref()
+            .map(|t| t.coarse_particles())
+            .unwrap_or(&[]);
         let mut coarse_set: Vec<u32> = atoms
             .index
             .iter()
@@ -136,7 +139,10 @@ impl BridgeRole {
                 _ => BoundaryKind::Fixed,
             },
             near_field,
-            thermal_grid: thermal.as_ref().map(|t| t.grid_message()).unwrap_or_default(),
+            thermal_grid: thermal
+                .as_ref()
+                .map(|t| t.grid_message())
+                .unwrap_or_default(),
         };
         let nb = u_b0.len();
         let mut c = Coupling {
@@ -166,7 +172,14 @@ impl BridgeRole {
         let corr = c.correction(&u0, &v0, &f0, false)?;
         self.c = Some(c);
         Ok(vec![
-            msg(Topic::SetupBridge, &self.run_id, Role::Bridge, 0, 0.0, &setup)?,
+            msg(
+                Topic::SetupBridge,
+                &self.run_id,
+                Role::Bridge,
+                0,
+                0.0,
+                &setup,
+            )?,
             msg(Topic::Correction, &self.run_id, Role::Bridge, 0, 0.0, &corr)?,
         ])
     }
@@ -175,7 +188,13 @@ impl BridgeRole {
 impl Coupling {
     /// Projection of the atoms onto the projected set and the overlap force, the other particles'
     /// coefficients predicted to the end of the step (`advance`) or as they are.
-    fn correction(&mut self, u: &[f64], v: &[f64], f: &[f64], advance: bool) -> PResult<Correction> {
+    fn correction(
+        &mut self,
+        u: &[f64],
+        v: &[f64],
+        f: &[f64],
+        advance: bool,
+    ) -> PResult<Correction> {
         self.a2p
             .correction((&self.d, &self.v, &self.a), self.dt, u, v, f, advance)
     }
@@ -188,7 +207,9 @@ impl Coupling {
             || m.a.len() != dim * n
             || (thermal && m.temperature.len() != n)
         {
-            return Err(format!("coarse: arrays must hold the {n} particles of the coarse set").into());
+            return Err(
+                format!("coarse: arrays must hold the {n} particles of the coarse set").into(),
+            );
         }
         for (k, &i) in self.coarse_set.iter().enumerate() {
             let i = i as usize;
@@ -205,10 +226,24 @@ impl Coupling {
         let n_sub = self.n_sub;
         let mut ghost_coarse = vec![0.0; n_sub * dim * self.ghost_field.n_sites()];
         self.ghost_field
-            .trajectory_into(&self.d, &self.v, &self.a, self.md_dt, n_sub, &mut ghost_coarse)
+            .trajectory_into(
+                &self.d,
+                &self.v,
+                &self.a,
+                self.md_dt,
+                n_sub,
+                &mut ghost_coarse,
+            )
             .map_err(berr)?;
         self.boundary_field
-            .trajectory_into(&self.d, &self.v, &self.a, self.md_dt, n_sub, &mut self.boundary_coarse)
+            .trajectory_into(
+                &self.d,
+                &self.v,
+                &self.a,
+                self.md_dt,
+                n_sub,
+                &mut self.boundary_coarse,
+            )
             .map_err(berr)?;
         let mut thk_history = vec![];
         if let Some(kernels) = &self.kernels {
@@ -279,7 +314,12 @@ impl Participant for BridgeRole {
         Role::Bridge
     }
     fn inputs(&self) -> Option<Vec<Topic>> {
-        Some(vec![Topic::SetupContinuum, Topic::SetupMd, Topic::Coarse, Topic::MdOut])
+        Some(vec![
+            Topic::SetupContinuum,
+            Topic::SetupMd,
+            Topic::Coarse,
+            Topic::MdOut,
+        ])
     }
     fn outputs(&self) -> Vec<Topic> {
         super::role_outputs(Role::Bridge)
@@ -311,7 +351,14 @@ impl Participant for BridgeRole {
                 }
                 let body = c.coarse(m)?;
                 self.next_coarse += 1;
-                Ok(vec![msg(Topic::MdBc, &self.run_id, Role::Bridge, env.step, env.time, &body)?])
+                Ok(vec![msg(
+                    Topic::MdBc,
+                    &self.run_id,
+                    Role::Bridge,
+                    env.step,
+                    env.time,
+                    &body,
+                )?])
             }
             Topic::MdOut => {
                 let (env, m): (Envelope, MdOut) = decode(topic, &self.run_id, bytes)?;
@@ -325,7 +372,14 @@ impl Participant for BridgeRole {
                     self.done = true;
                 }
                 let n = self.next_out;
-                Ok(vec![msg(Topic::Correction, &self.run_id, Role::Bridge, n, n as f64 * c.dt, &corr)?])
+                Ok(vec![msg(
+                    Topic::Correction,
+                    &self.run_id,
+                    Role::Bridge,
+                    n,
+                    n as f64 * c.dt,
+                    &corr,
+                )?])
             }
             other => Err(format!("bridge does not take {other}").into()),
         }
@@ -349,7 +403,12 @@ pub(crate) struct AtomsToParticles {
 
 impl AtomsToParticles {
     /// `atom_dofs` = atoms × dim.
-    pub(crate) fn new(projection: Projection, overlap: OverlapForce, dim: usize, atom_dofs: usize) -> Self {
+    pub(crate) fn new(
+        projection: Projection,
+        overlap: OverlapForce,
+        dim: usize,
+        atom_dofs: usize,
+    ) -> Self {
         AtomsToParticles {
             projection,
             overlap,

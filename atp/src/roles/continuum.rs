@@ -8,7 +8,9 @@ use super::{msg, PResult};
 use bus::{Outgoing, Participant};
 use continuum::integrate::{advance, ContinuumState};
 use continuum::ParticleSet;
-use schemas::{decode, Coarse, Correction, Envelope, KernelKind, Role, SetupBridge, SetupContinuum, Topic};
+use schemas::{
+    decode, Coarse, Correction, Envelope, KernelKind, Role, SetupBridge, SetupContinuum, Topic,
+};
 
 /// A particle model the continuum role integrates. Arrays are flat, `dim` values per particle.
 pub trait ContinuumModel: Send {
@@ -19,7 +21,14 @@ pub trait ContinuumModel: Send {
     /// The initial state (at rest, with the model's initial displacement).
     fn initial_state(&self) -> ContinuumState;
     /// a = M⁻¹(f_int(d) + f_ext) at particle step `n` (Δt = `dt`), into `a`.
-    fn accelerations(&mut self, d: &[f64], f_ext: &[f64], dt: f64, n: u64, a: &mut Vec<f64>) -> PResult<()>;
+    fn accelerations(
+        &mut self,
+        d: &[f64],
+        f_ext: &[f64],
+        dt: f64,
+        n: u64,
+        a: &mut Vec<f64>,
+    ) -> PResult<()>;
     /// Velocity 0 on the constrained dofs of a start from rest.
     fn start(&self, _v_half: &mut [f64]) {}
     /// Essential boundaries on a and v_{n+½} at time `t` (Δt = `dt`).
@@ -147,7 +156,14 @@ impl ContinuumRole {
             kinetic,
             strain,
         };
-        let out = msg(Topic::Coarse, &self.run_id, Role::Continuum, n, n as f64 * dt, &body)?;
+        let out = msg(
+            Topic::Coarse,
+            &self.run_id,
+            Role::Continuum,
+            n,
+            n as f64 * dt,
+            &body,
+        )?;
         advance(&mut self.state, dt);
         self.model.after_step(dt);
         self.next += 1;
@@ -176,7 +192,14 @@ impl Participant for ContinuumRole {
             dt: self.dt,
             steps: self.steps,
         };
-        Ok(vec![msg(Topic::SetupContinuum, &self.run_id, Role::Continuum, 0, 0.0, &body)?])
+        Ok(vec![msg(
+            Topic::SetupContinuum,
+            &self.run_id,
+            Role::Continuum,
+            0,
+            0.0,
+            &body,
+        )?])
     }
     fn handle(&mut self, topic: Topic, bytes: &[u8]) -> PResult<Vec<Outgoing>> {
         match topic {
@@ -190,10 +213,9 @@ impl Participant for ContinuumRole {
                     .chain(&s.coarse_set)
                     .find(|&&i| i >= n)
                 {
-                    return Err(format!(
-                        "setup/bridge names particle {bad}, the body has {n}"
-                    )
-                    .into());
+                    return Err(
+                        format!("setup/bridge names particle {bad}, the body has {n}").into(),
+                    );
                 }
                 self.setup = Some(s);
                 Ok(vec![])

@@ -13,7 +13,9 @@ use super::{berr, msg, PResult};
 use bridge::thermal::{CellBinning, VelocityRescale};
 use bridge::thk::NearField;
 use bus::{Outgoing, Participant};
-use schemas::{decode, BoundaryKind, Envelope, MdBc, MdEnergy, MdOut, Role, SetupBridge, SetupMd, Topic};
+use schemas::{
+    decode, BoundaryKind, Envelope, MdBc, MdEnergy, MdOut, Role, SetupBridge, SetupMd, Topic,
+};
 
 /// What the role asks of the ghosts at one MD sub-step.
 #[derive(Debug, Clone, Default)]
@@ -199,7 +201,8 @@ impl MdRole {
                     for (k, nf) in near.iter().enumerate() {
                         let (gk, bk) = (nf.n_ghost, nf.n_boundary);
                         let br = k * bk..(k + 1) * bk;
-                        let cb = &bc.boundary_coarse[(s - 1) * nb + br.start..(s - 1) * nb + br.end];
+                        let cb =
+                            &bc.boundary_coarse[(s - 1) * nb + br.start..(s - 1) * nb + br.end];
                         let c = &mut cur[k][(s - 1) * bk..s * bk];
                         for ((f, u), cb) in c.iter_mut().zip(&row[br.clone()]).zip(cb) {
                             *f = u - cb;
@@ -241,7 +244,14 @@ impl MdRole {
         };
         let n = self.next;
         self.next += 1;
-        msg(Topic::MdOut, &self.run_id, Role::Md, n, (n + 1) as f64 * self.dt, &body)
+        msg(
+            Topic::MdOut,
+            &self.run_id,
+            Role::Md,
+            n,
+            (n + 1) as f64 * self.dt,
+            &body,
+        )
     }
 
     /// Applies the cells' velocity increments; returns (ΔK realised, largest cell momentum change).
@@ -255,7 +265,12 @@ impl MdRole {
         };
         let (u, mut v) = self.engine.state();
         let report = cells
-            .apply_increments(&self.layout.wrapped(&u), &self.layout.masses, &mut v, lambda)
+            .apply_increments(
+                &self.layout.wrapped(&u),
+                &self.layout.masses,
+                &mut v,
+                lambda,
+            )
             .map_err(berr)?;
         self.engine.set_velocities(&v)?;
         Ok((report.realised.iter().sum(), report.momentum_change_max))
@@ -268,7 +283,8 @@ impl MdRole {
             let (gk, bk) = (nf.n_ghost as usize, nf.n_boundary as usize);
             let block = self.n_sub * gk * bk;
             let blocks = nf.coeffs.len().checked_div(block).unwrap_or(0);
-            let tiles = |n: usize| blocks * gk == ng && blocks * bk == nb && n * block == nf.coeffs.len();
+            let tiles =
+                |n: usize| blocks * gk == ng && blocks * bk == nb && n * block == nf.coeffs.len();
             let shared = blocks == 1 && gk > 0 && ng % gk == 0 && bk > 0 && nb == (ng / gk) * bk;
             if block == 0 || !(tiles(blocks) || shared) {
                 return Err(format!(
@@ -346,7 +362,14 @@ impl Participant for MdRole {
             f0_interior: self.engine.interior_forces(),
             period: l.period.clone(),
         };
-        Ok(vec![msg(Topic::SetupMd, &self.run_id, Role::Md, 0, 0.0, &body)?])
+        Ok(vec![msg(
+            Topic::SetupMd,
+            &self.run_id,
+            Role::Md,
+            0,
+            0.0,
+            &body,
+        )?])
     }
     fn tick(&mut self) -> PResult<Option<Vec<Outgoing>>> {
         if !self.alone || !self.setup_sent || self.next >= self.steps {

@@ -182,11 +182,7 @@ fn check_known(t: &Table, d: &Table, prefix: &str, origin: &str) -> Result<(), S
     for (k, v) in t {
         let path = format!("{prefix}{k}");
         match (d.get(k), v) {
-            (None, _) => {
-                return Err(err(format!(
-                    "{origin}: key `{path}`: unknown field `{k}`"
-                )))
-            }
+            (None, _) => return Err(err(format!("{origin}: key `{path}`: unknown field `{k}`"))),
             (Some(Value::Table(dt)), Value::Table(vt)) => {
                 check_known(vt, dt, &format!("{path}."), origin)?
             }
@@ -269,10 +265,7 @@ fn chain(mut old: Table, origin: &str) -> Result<Table, SceneError> {
     let mut packet = take_table(&mut old, "packet");
     // Old centre: lattice spacings; new: length.
     let c = as_f64(packet.get("center")).unwrap_or(0.0);
-    packet.insert(
-        "center".into(),
-        Value::Array(vec![Value::Float(c * a)]),
-    );
+    packet.insert("center".into(), Value::Array(vec![Value::Float(c * a)]));
     new.insert("packet".into(), Value::Table(packet));
     Ok(new)
 }
@@ -280,13 +273,18 @@ fn chain(mut old: Table, origin: &str) -> Result<Table, SceneError> {
 fn lattice2d(mut old: Table, origin: &str) -> Result<Table, SceneError> {
     let fullmd = mode_fullmd(&old, origin)?;
     let mut new = Table::new();
-    for k in ["units", "threads", "time", "bus", "packet", "strain", "thermal"] {
+    for k in [
+        "units", "threads", "time", "bus", "packet", "strain", "thermal",
+    ] {
         if let Some(v) = old.remove(k) {
             new.insert(k.into(), v);
         }
     }
     let mut md = take_table(&mut old, "md");
-    md.insert("lattice".into(), Value::Table(take_table(&mut old, "lattice")));
+    md.insert(
+        "lattice".into(),
+        Value::Table(take_table(&mut old, "lattice")),
+    );
     md.insert(
         "potential".into(),
         Value::Table(take_table(&mut old, "potential")),

@@ -608,17 +608,35 @@ pub fn kind(t: &toml::Table) -> SceneKind {
         .get("continuum")
         .and_then(|c| c.get("model"))
         .and_then(|m| m.as_str());
-    if matches!(model, Some("plane") | Some("simple_shear")) || t.get("kind").is_some_and(|k| k.is_str()) {
+    if matches!(model, Some("plane") | Some("simple_shear"))
+        || t.get("kind").is_some_and(|k| k.is_str())
+    {
         return SceneKind::ContinuumOnly;
     }
     let md = t.get("md").and_then(|m| m.as_table());
     let md_run_keys = [
-        "region", "data_file", "dimension", "periodic", "neigh_modify", "pair", "timestep", "velocity",
-        "thermo_every", "write_data", "write_xyz", "write_dump", "boundary", "threads", "steps",
+        "region",
+        "data_file",
+        "dimension",
+        "periodic",
+        "neigh_modify",
+        "pair",
+        "timestep",
+        "velocity",
+        "thermo_every",
+        "write_data",
+        "write_xyz",
+        "write_dump",
+        "boundary",
+        "threads",
+        "steps",
     ];
-    let scale = md
-        .and_then(|m| m.get("lattice"))
-        .is_some_and(|l| l.get("scale").is_some() || l.get("style").and_then(|s| s.as_str()).is_some_and(|s| ["fcc", "bcc", "sc"].contains(&s)));
+    let scale = md.and_then(|m| m.get("lattice")).is_some_and(|l| {
+        l.get("scale").is_some()
+            || l.get("style")
+                .and_then(|s| s.as_str())
+                .is_some_and(|s| ["fcc", "bcc", "sc"].contains(&s))
+    });
     if t.get("continuum").is_none()
         && (scale
             || t.get("output").is_some()

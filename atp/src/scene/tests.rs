@@ -28,7 +28,11 @@ fn committed_scenes_load_without_the_migration_path() {
             if kind(&t) != SceneKind::Roles {
                 continue; // `atp continuum-run` / `atp md-run` scenes (their own tests)
             }
-            assert!(legacy::detect(&t).is_none(), "{}: legacy layout", p.display());
+            assert!(
+                legacy::detect(&t).is_none(),
+                "{}: legacy layout",
+                p.display()
+            );
             super::load(&p, &[]).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         }
     }
@@ -41,10 +45,20 @@ fn every_shipped_scene_has_its_kind() {
         let text = std::fs::read_to_string(dir.join(rel)).unwrap();
         kind(&parse_table(&text, rel).unwrap())
     };
-    for f in ["chain1d.toml", "chain1d-fullmd.toml", "lattice2d.toml", "lattice2d-fullmd.toml", "lattice2d-patch-thermal.toml"] {
+    for f in [
+        "chain1d.toml",
+        "chain1d-fullmd.toml",
+        "lattice2d.toml",
+        "lattice2d-fullmd.toml",
+        "lattice2d-patch-thermal.toml",
+    ] {
         assert_eq!(k(f), SceneKind::Roles, "{f}");
     }
-    for f in ["simple_shear.toml", "continuum/hat.toml", "continuum/copper_wall.toml"] {
+    for f in [
+        "simple_shear.toml",
+        "continuum/hat.toml",
+        "continuum/copper_wall.toml",
+    ] {
         assert_eq!(k(f), SceneKind::ContinuumOnly, "{f}");
     }
     for f in ["md/lj-bench.toml", "md/eam-bench.toml"] {
@@ -57,7 +71,12 @@ fn set_is_typed_by_the_schema() {
     let c = chain_scene();
     let s = load(
         &c,
-        &["time.dt=0.5", "md.n_sub=10", "boundary.type=fixed", "packet.sigma=12"],
+        &[
+            "time.dt=0.5",
+            "md.n_sub=10",
+            "boundary.type=fixed",
+            "packet.sigma=12",
+        ],
     )
     .unwrap();
     assert_eq!(s.time.dt, 0.5);
@@ -75,18 +94,42 @@ fn errors_name_the_key_in_one_line() {
     let c = chain_scene();
     let with = |extra: &str| format!("{c}\n{extra}");
     let cases: Vec<(String, Vec<&str>, &str)> = vec![
-        (c.replace("n_sub = 20", "n_sub = 20\nmasss = 1.0"), vec![], "key `md.masss`: unknown field `masss`"),
+        (
+            c.replace("n_sub = 20", "n_sub = 20\nmasss = 1.0"),
+            vec![],
+            "key `md.masss`: unknown field `masss`",
+        ),
         (c.clone(), vec!["nosuch.key=1"], "unknown field `nosuch`"),
         (c.clone(), vec!["time.dt"], "expected key=value"),
         (c.clone(), vec!["=3"], "malformed key"),
-        (c.clone(), vec!["md.lattice.mass=-1"], "key `md.lattice.mass` = -1"),
-        (c.clone(), vec!["time.dt=8"], "key `time.dt` = 8: above the stable limit"),
+        (
+            c.clone(),
+            vec!["md.lattice.mass=-1"],
+            "key `md.lattice.mass` = -1",
+        ),
+        (
+            c.clone(),
+            vec!["time.dt=8"],
+            "key `time.dt` = 8: above the stable limit",
+        ),
         (c.clone(), vec!["md.n_sub=1"], "key `md.n_sub` = 1"),
-        (c.clone(), vec!["boundary.form=displacement", "boundary.t_c=3"], "boundary.t_c"),
+        (
+            c.clone(),
+            vec!["boundary.form=displacement", "boundary.t_c=3"],
+            "boundary.t_c",
+        ),
         (c.clone(), vec!["packet.sigma=30"], "outside Ω_md"),
         (c.clone(), vec!["md.first=-99"], "must lie on particles"),
-        (c.clone(), vec!["boundary.type=absorbing"], "key `boundary.type`"),
-        (c.clone(), vec!["continuum.model=plate"], "key `continuum.model`"),
+        (
+            c.clone(),
+            vec!["boundary.type=absorbing"],
+            "key `boundary.type`",
+        ),
+        (
+            c.clone(),
+            vec!["continuum.model=plate"],
+            "key `continuum.model`",
+        ),
         (with("[thermal]\nenabled = true"), vec![], "thermal"),
         ("time = [\n".into(), vec![], "t.toml:1:"),
     ];
@@ -99,7 +142,11 @@ fn errors_name_the_key_in_one_line() {
 
 #[test]
 fn the_resolved_scene_round_trips() {
-    let s = load(&chain_scene(), &["boundary.kernel=numeric", "boundary.t_c=10"]).unwrap();
+    let s = load(
+        &chain_scene(),
+        &["boundary.kernel=numeric", "boundary.t_c=10"],
+    )
+    .unwrap();
     assert_eq!(load(&to_toml(&s), &[]).unwrap(), s);
 }
 
@@ -113,11 +160,22 @@ fn every_key_has_a_doc_line_and_a_unit_and_no_doc_is_stale() {
     let t: toml::Table = to_toml(&full).parse().unwrap();
     let leaves: Vec<String> = keys::leaves(&t).into_iter().map(|(k, _)| k).collect();
     for k in &leaves {
-        assert!(keys::KEY_DOCS.iter().any(|d| d.0 == k), "key `{k}` has no doc line");
+        assert!(
+            keys::KEY_DOCS.iter().any(|d| d.0 == k),
+            "key `{k}` has no doc line"
+        );
     }
     for d in keys::KEY_DOCS {
-        assert!(leaves.iter().any(|k| k == d.0), "doc line for `{}` names no key", d.0);
-        assert!(!d.1.is_empty() && !d.2.is_empty(), "{}: empty unit or doc", d.0);
+        assert!(
+            leaves.iter().any(|k| k == d.0),
+            "doc line for `{}` names no key",
+            d.0
+        );
+        assert!(
+            !d.1.is_empty() && !d.2.is_empty(),
+            "{}: empty unit or doc",
+            d.0
+        );
     }
 }
 
@@ -148,10 +206,17 @@ modulation = 0.1
     a.md.as_mut().unwrap().potential.sigma = 1.0;
     assert_eq!(a, b);
     // Old keys the old dialect did not know stay errors, named.
-    let e = load(&old.replace("[md]\n", "[md]\nmasss = 1\n"), &[]).unwrap_err().0;
+    let e = load(&old.replace("[md]\n", "[md]\nmasss = 1\n"), &[])
+        .unwrap_err()
+        .0;
     assert!(e.contains("md.masss"), "{e}");
     // fullmd is a scene without a continuum.
-    let f = load(&old.replace("\"coupled\"", "\"fullmd\"").replace("gauss = 5", ""), &["md.first=-150"]).unwrap();
+    let f = load(
+        &old.replace("\"coupled\"", "\"fullmd\"")
+            .replace("gauss = 5", ""),
+        &["md.first=-150"],
+    )
+    .unwrap();
     assert!(f.continuum.is_none());
 }
 
@@ -184,7 +249,10 @@ hot_temperature = 0.1
     let mut a = load(old, &[]).unwrap();
     // The old 2D "fixed" is "coarse"; kernel keys unused by it keep the old defaults.
     assert_eq!(a.boundary.kind, "coarse");
-    assert_eq!((a.boundary.kernel.as_str(), a.boundary.t_c), ("static_split", 10.6));
+    assert_eq!(
+        (a.boundary.kernel.as_str(), a.boundary.t_c),
+        ("static_split", 10.6)
+    );
     a.boundary = new.boundary.clone();
     assert_eq!(a, new);
 }
