@@ -1,6 +1,7 @@
 //! Issue 10: recordings made by the binary of commit 1d231e2 (before the refactor into the three roles and
 //! the new scene language) replay `identical` for every role on this code, and `atp summary` of each gives
-//! the old `summary.json` metrics to the last digit.
+//! the old `summary.json` metrics to the last digit; and the scene files as migrated to the one scene
+//! language give, run on this code, the old recordings' data bytes.
 //!
 //! The recordings (75 MB for the seven scenes) are not committed: `tests/legacy/make.sh DIR` makes them
 //! with the old build (building it if `ATP_OLD_BIN` is not set) and the tests read them from
@@ -407,6 +408,59 @@ fn summary_comparison_sees_the_last_digit_and_ignores_timings() {
             physics_diff("bad", bad, want).len(),
             1,
             "not caught once: {bad}"
+        );
+    }
+}
+
+/// The scene files as migrated to the one scene language (`scenes/<name>.toml`), run on this code, give
+/// the same data bodies (every message of every data topic, envelopes aside: they carry the run id) as the
+/// old binary gave on the old files.
+#[test]
+fn migrated_scenes_on_the_new_code_give_the_old_bytes() {
+    let Some(dir) = legacy_dir("migrated_scenes_on_the_new_code_give_the_old_bytes") else {
+        return;
+    };
+    let tmp = TempDir::new("legacy-migrated");
+    for name in [
+        "chain1d",
+        "chain1d-fullmd",
+        "lattice2d",
+        "lattice2d-fullmd",
+        "lattice2d-patch",
+        "lattice2d-patch-fullmd",
+        "lattice2d-thermal",
+    ] {
+        let out = tmp.join(name);
+        let scene = atp_tests::scene(&format!("{name}.toml"));
+        // A fresh working directory: the 2D kernels are computed (into ./out/kernels), not loaded.
+        let cwd = tmp.join(&format!("{name}-cwd"));
+        std::fs::create_dir_all(&cwd).unwrap();
+        let o = atp_in(
+            &cwd,
+            &[
+                "run".as_ref(),
+                scene.as_os_str(),
+                "--out".as_ref(),
+                out.as_os_str(),
+                "--memory".as_ref(),
+            ],
+        );
+        assert!(o.status.success(), "{name}: {}", text(&o.stderr));
+        let new = atp_tests::data_bodies(&out.join("run.mcap"));
+        let old = atp_tests::data_bodies(&dir.join(name).join("run.mcap"));
+        assert!(!new.is_empty(), "{name}: no data messages");
+        assert_eq!(new.len(), old.len(), "{name}: message counts");
+        for (n, o) in new.iter().zip(&old) {
+            assert!(
+                n == o,
+                "{name}: {} step {} differs from 1d231e2's",
+                n.0,
+                n.1
+            );
+        }
+        println!(
+            "{name}: {} data messages byte-identical to 1d231e2's",
+            new.len()
         );
     }
 }
