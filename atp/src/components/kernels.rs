@@ -36,9 +36,11 @@ pub fn chain_kernel(s: &Scene) -> Result<ThkKernel, SceneError> {
         // For anharmonic potentials both kernels are those of the linearised chain (k = φ''(a)).
         "auto" | "exact" => ThkKernel::exact_chain((k / m).sqrt(), dt, t_c, form),
         "numeric" => ThkKernel::numeric(&HalfLattice::chain(m, k), dt, t_c, form),
-        other => return Err(err(format!(
+        other => {
+            return Err(err(format!(
             "key `boundary.kernel` = {other:?}: the chain takes \"auto\", \"exact\" or \"numeric\""
-        ))),
+        )))
+        }
     }
     .map_err(|e| err(format!("key `boundary`: {e}")))?;
     kernel

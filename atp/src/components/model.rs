@@ -27,7 +27,7 @@ pub fn build(s: &Scene) -> Result<Box<dyn ContinuumModel>, SceneError> {
         "bar" => Ok(Box::new(Bar {
             bar: build_bar(s, true)?,
         })),
-        "plate" => Ok(Box::new(Plate::new(s)?)),
+        "plate" => Ok(Box::new(PlaneBody::around_lattice(s)?)),
         m => Err(SceneError(format!(
             "key `continuum.model` = {m:?}: expected \"bar\" or \"plate\""
         ))),
@@ -204,21 +204,49 @@ pub fn cauchy_born(s: &Scene) -> Result<CauchyBornHex, SceneError> {
     .map_err(|e| scene_err("md.potential", e))
 }
 
-/// The plane-strain plate: Cauchy–Born of the potential, stiffness off inside Ω_md, held or free outer
-/// edges, optional conduction from held hot edges (thermal coupling).
-struct Plate {
-    model: PlateModelBox,
+/// A plane-strain particle body as the continuum role integrates it: a [`PlaneModel`] (particles,
+/// quadrature, material, stiffness exclusion, conduction) under its essential boundaries, with an initial
+/// displacement. Built today around a hex Ω_md ([`PlaneBody::around_lattice`]); any `PlaneModel` with its
+/// [`Essential`] conditions fits (the polygon bodies of `atp continuum-run`, Johnson–Cook with heating, are
+/// the next builder: issue 12's coupled hat).
+pub struct PlaneBody {
+    model: PlaneModel,
     bc: Essential,
-    thermal: bool,
+    conduct: bool,
     initial: Vec<f64>,
     /// Worker threads of the stress update and conduction, built once.
     pool: continuum::Threads,
 }
 
-type PlateModelBox = PlaneModel;
+impl PlaneBody {
+    /// A body from its parts: `conduct` runs the model's explicit conduction after every particle step
+    /// (sub-cycled below its stable step); `initial` is the initial displacement (2 per particle).
+    pub fn new(
+        model: PlaneModel,
+        bc: Essential,
+        conduct: bool,
+        initial: Vec<f64>,
+        threads: usize,
+    ) -> Result<PlaneBody, SceneError> {
+        if initial.len() != 2 * model.particles().len() {
+            return Err(SceneError(format!(
+                "continuum: {} initial displacement values for {} particles",
+                initial.len(),
+                model.particles().len()
+            )));
+        }
+        Ok(PlaneBody {
+            model,
+            bc,
+            conduct,
+            initial,
+            pool: continuum::Threads::new(threads).map_err(|e| scene_err("threads", e))?,
+        })
+    }
 
-impl Plate {
-    fn new(s: &Scene) -> Result<Plate, SceneError> {
+    /// The plate around a hex Ω_md: Cauchy–Born of the potential, stiffness off inside Ω_md, held or
+    /// free outer edges, conduction from held hot edges with the thermal coupling.
+    pub fn around_lattice(s: &Scene) -> Result<PlaneBody, SceneError> {
         let g = PlateGeometry::new(s)?;
         let hex = Hex::new(s);
         let c = s.continuum();
@@ -347,17 +375,11 @@ impl Plate {
             initial[2 * p] = u[0];
             initial[2 * p + 1] = u[1];
         }
-        Ok(Plate {
-            model,
-            bc,
-            thermal: s.thermal.enabled,
-            initial,
-            pool: continuum::Threads::new(s.threads).map_err(|e| scene_err("threads", e))?,
-        })
+        PlaneBody::new(model, bc, s.thermal.enabled, initial, s.threads)
     }
 }
 
-impl ContinuumModel for Plate {
+impl ContinuumModel for PlaneBody {
     fn dim(&self) -> usize {
         2
     }
@@ -396,14 +418,14 @@ impl ContinuumModel for Plate {
         self.bc.apply(a, v_half, t, dt);
     }
     fn temperatures(&self) -> Option<Vec<f64>> {
-        self.thermal
+        self.conduct
             .then(|| self.model.particle_temperatures().to_vec())
     }
     fn energies(&self, _d: &[f64], vn: &[f64]) -> PResult<(f64, f64)> {
         Ok((self.model.kinetic_energy(vn), self.model.stress_work()))
     }
     fn after_step(&mut self, dt: f64) {
-        if self.thermal {
+        if self.conduct {
             // Explicit conduction, sub-cycled below its stable step.
             let model = &mut self.model;
             let sub = (dt / (0.9 * model.conduction_dt())).ceil().max(1.0) as usize;
