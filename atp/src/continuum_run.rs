@@ -1715,6 +1715,33 @@ pub(crate) fn leaf_keys(
     }
 }
 
+/// Test helper of the scene modules: every leaf key of every shipped scene has a KEY_DOCS entry, no
+/// shipped scene is in the layout before issue 10 (`migrates` says whether the migration path would
+/// change a table), and each loads (`loads`); the keys seen are added to `seen`.
+#[cfg(test)]
+pub(crate) fn check_shipped(
+    docs: &std::collections::BTreeSet<String>,
+    shipped: &[String],
+    seen: &mut std::collections::BTreeSet<String>,
+    migrates: &dyn Fn(&mut toml::Table, &str) -> bool,
+    loads: &dyn Fn(&str) -> Result<(), String>,
+) {
+    for path in shipped {
+        let (_, mut t) = parse_file(path).expect("parse");
+        let mut keys = std::collections::BTreeSet::new();
+        leaf_keys(&t, "", &mut keys);
+        for k in &keys {
+            assert!(docs.contains(k), "{path}: key `{k}` has no KEY_DOCS entry");
+        }
+        assert!(
+            !migrates(&mut t, path),
+            "{path} uses the pre-issue-10 layout"
+        );
+        loads(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+        seen.extend(keys);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1768,20 +1795,13 @@ mod tests {
             }
             seen.extend(keys);
         }
-        for path in shipped() {
-            let (_, mut t) = parse_file(&path).expect("parse");
-            let mut keys = BTreeSet::new();
-            leaf_keys(&t, "", &mut keys);
-            for k in &keys {
-                assert!(docs.contains(k), "{path}: key `{k}` has no KEY_DOCS entry");
-            }
-            assert!(
-                migrate(&mut t, &path).ok().flatten().is_none(),
-                "{path} uses the pre-issue-10 layout"
-            );
-            load(&path, &[]).unwrap_or_else(|e| panic!("{path}: {}", e.0));
-            seen.extend(keys);
-        }
+        check_shipped(
+            &docs,
+            &shipped(),
+            &mut seen,
+            &|t, p| migrate(t, p).ok().flatten().is_some(),
+            &|p| load(p, &[]).map(|_| ()).map_err(|e| e.0),
+        );
         let stale: Vec<&String> = docs.difference(&seen).collect();
         assert!(stale.is_empty(), "KEY_DOCS entries for no key: {stale:?}");
     }

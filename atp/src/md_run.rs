@@ -950,20 +950,13 @@ mod tests {
         }
         let shipped = shipped();
         assert!(shipped.len() >= 9);
-        for path in shipped {
-            let (_, mut t) = parse_file(&path).expect("parse");
-            let mut keys = BTreeSet::new();
-            leaf_keys(&t, "", &mut keys);
-            for k in &keys {
-                assert!(docs.contains(k), "{path}: key `{k}` has no KEY_DOCS entry");
-            }
-            assert!(
-                migrate(&mut t, &path).ok().flatten().is_none(),
-                "{path} uses the pre-issue-10 layout"
-            );
-            load(&path, &[]).unwrap_or_else(|e| panic!("{path}: {}", e.0));
-            seen.extend(keys);
-        }
+        crate::continuum_run::check_shipped(
+            &docs,
+            &shipped,
+            &mut seen,
+            &|t, p| migrate(t, p).ok().flatten().is_some(),
+            &|p| load(p, &[]).map(|_| ()).map_err(|e| e.0),
+        );
         let stale: Vec<&String> = docs.difference(&seen).collect();
         assert!(stale.is_empty(), "KEY_DOCS entries for no key: {stale:?}");
     }
