@@ -1715,6 +1715,17 @@ pub(crate) fn leaf_keys(
     }
 }
 
+/// Test helper of the scene modules: the keys of a KEY_DOCS table, each once, each with a unit and a doc.
+#[cfg(test)]
+pub(crate) fn docs_set(docs: &[(&str, &str, &str)]) -> std::collections::BTreeSet<String> {
+    let set: std::collections::BTreeSet<String> = docs.iter().map(|e| e.0.to_string()).collect();
+    assert_eq!(set.len(), docs.len(), "duplicate KEY_DOCS entries");
+    for (k, unit, doc) in docs {
+        assert!(!unit.is_empty() && !doc.is_empty(), "{k}: unit and doc");
+    }
+    set
+}
+
 /// Test helper of the scene modules: every leaf key of every shipped scene has a KEY_DOCS entry, no
 /// shipped scene is in the layout before issue 10 (`migrates` says whether the migration path would
 /// change a table), and each loads (`loads`); the keys seen are added to `seen`.
@@ -1775,11 +1786,7 @@ mod tests {
     /// condition, and of every shipped scene has a KEY_DOCS entry; every entry is such a key.
     #[test]
     fn continuum_run_key_docs_cover_every_key_of_the_default_and_shipped_scenes() {
-        let docs: BTreeSet<String> = KEY_DOCS.iter().map(|e| e.0.to_string()).collect();
-        assert_eq!(docs.len(), KEY_DOCS.len(), "duplicate KEY_DOCS entries");
-        for (k, unit, doc) in KEY_DOCS {
-            assert!(!unit.is_empty() && !doc.is_empty(), "{k}: unit and doc");
-        }
+        let docs = docs_set(KEY_DOCS);
         let mut full = Scene::default();
         full.continuum.particles.refine.push(Refine::default());
         full.continuum.essential.push(EssentialBc::default());

@@ -927,11 +927,7 @@ mod tests {
     /// fixture has a KEY_DOCS entry; every entry is such a key.
     #[test]
     fn md_run_key_docs_cover_every_key_of_the_default_and_shipped_scenes() {
-        let docs: BTreeSet<String> = KEY_DOCS.iter().map(|e| e.0.to_string()).collect();
-        assert_eq!(docs.len(), KEY_DOCS.len(), "duplicate KEY_DOCS entries");
-        for (k, unit, doc) in KEY_DOCS {
-            assert!(!unit.is_empty() && !doc.is_empty(), "{k}: unit and doc");
-        }
+        let docs = crate::continuum_run::docs_set(KEY_DOCS);
         let mut full = Scene {
             units: Units::Lj,
             threads: 1,
