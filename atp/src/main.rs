@@ -37,7 +37,7 @@ const USAGE: &str = "usage:
   atp kernel SCENE [--set key=value ...]
   atp bench continuum [PARTICLES] [JITTER]
   atp bench bus [SCENE]
-  atp md-run SCENE.toml [--out DIR]
+  atp md-run SCENE.toml [--out DIR] [--set key=value ...]
   atp bench md [REPEAT] [ours]
   atp bench thk2d [SCENE]";
 
@@ -893,7 +893,7 @@ fn main() -> ExitCode {
             continuum_run::cli(&a.positional, a.out.as_deref(), &a.sets).map_err(|e| Fail(e.0, e.1))
         }
         "kernel" => kernel::cli(&a.positional, &a.sets).map_err(|(m, c)| Fail(m, c)),
-        "md-run" => md_run::run(&a.positional, a.out.as_deref()).map_err(|(m, c)| Fail(m, c)),
+        "md-run" => md_run::run_with_sets(&a.positional, a.out.as_deref(), &a.sets).map_err(|(m, c)| Fail(m, c)),
         "-h" | "--help" | "help" => {
             out!("{USAGE}");
             Ok(())

@@ -33,7 +33,7 @@ pub struct Scene {
     /// `"lj"` or `"metal"` (LAMMPS `units`). Default lj (as LAMMPS).
     #[serde(default)]
     pub units: Units,
-    /// Worker threads. Default 1.
+    /// Worker threads; 0 = `RAYON_NUM_THREADS` or all cores. Default 1.
     #[serde(default = "one")]
     pub threads: usize,
     /// Time stepping.
@@ -243,7 +243,7 @@ fn default_skin(u: Units) -> f64 {
 /// a word. A unit test keeps this in step with the scene structs and the shipped scenes.
 pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("units", "—", "unit system as LAMMPS: \"lj\" or \"metal\""),
-    ("threads", "—", "worker threads (results do not depend on it)"),
+    ("threads", "—", "worker threads; 0 = RAYON_NUM_THREADS or all cores (results do not depend on it)"),
     ("time.dt", "τ (lj) | ps (metal)", "the step; the MD step is dt / md.n_sub (default 0.005 lj, 0.001 metal, as LAMMPS)"),
     ("time.t_end", "τ (lj) | ps (metal)", "end time; 0 = steps × dt (give t_end or steps, the other 0)"),
     ("time.steps", "—", "number of steps of dt; 0 = ⌈t_end / dt⌉"),
@@ -625,7 +625,7 @@ fn build(sc: &Scene, base: &Path, dt: f64, threads: Option<usize>) -> Result<Md,
         pot,
         md.skin,
         dt,
-        threads.unwrap_or(sc.threads),
+        threads.unwrap_or(crate::scene::worker_threads(sc.threads)),
     )
     .map_err(|e| bad(e.to_string()))?;
     let n = &md.neigh_modify;
@@ -645,11 +645,6 @@ fn line(t: &Thermo) -> String {
         "{:>8} {:>22.15e} {:>22.15e} {:>22.15e} {:>22.15e} {:>22.15e}",
         t.step, t.temp, t.pe, t.ke, t.etotal, t.press
     )
-}
-
-/// `atp md-run SCENE.toml [--out DIR]`.
-pub fn run(positional: &[String], out: Option<&str>) -> Result<(), Fail> {
-    run_with_sets(positional, out, &[])
 }
 
 /// `atp md-run SCENE.toml [--out DIR] [--set key=value ...]`.

@@ -402,7 +402,16 @@ impl HexEngine {
                 sys.v[2 * i + 1] = sub.v[2 * k + 1];
             }
         }
-        let md = Md::new(sys, bx, units, pot()?, md_keys.skin, s.md_dt(), s.threads).map_err(e)?;
+        let md = Md::new(
+            sys,
+            bx,
+            units,
+            pot()?,
+            md_keys.skin,
+            s.md_dt(),
+            s.worker_threads(),
+        )
+        .map_err(e)?;
         let groups = md.groups_by_id();
         let all_ids = md.ids();
         let mut real_ids = vec![];

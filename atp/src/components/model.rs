@@ -375,7 +375,7 @@ impl PlaneBody {
             initial[2 * p] = u[0];
             initial[2 * p + 1] = u[1];
         }
-        PlaneBody::new(model, bc, s.thermal.enabled, initial, s.threads)
+        PlaneBody::new(model, bc, s.thermal.enabled, initial, s.worker_threads())
     }
 }
 

@@ -8,7 +8,7 @@ use toml::{Table, Value};
 /// `energy`, `temperature` are the scene's unit system (`units`); `—` dimensionless or a word.
 pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("units", "—", "unit system: lj or metal"),
-    ("threads", "—", "worker threads of the MD engine and the plate's stress update (results do not depend on it)"),
+    ("threads", "—", "worker threads of the MD engine and the plate's stress update; 0 = RAYON_NUM_THREADS or all cores (results do not depend on it)"),
     ("time.dt", "time", "particle step Δt (MD step δt = Δt/md.n_sub)"),
     ("time.steps", "—", "particle steps (lock-step rounds)"),
     ("md.engine", "—", "MD engine: atp"),

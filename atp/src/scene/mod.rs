@@ -24,8 +24,8 @@ use std::path::{Path, PathBuf};
 pub struct Scene {
     /// Unit system: `"lj"` (reduced) or `"metal"` (Å, ps, eV, amu, K). Default `"lj"`.
     pub units: UnitsKey,
-    /// Worker threads of the MD engine and of the continuum's stress update (results do not depend on
-    /// it). Default 1.
+    /// Worker threads of the MD engine and of the continuum's stress update; 0 = `RAYON_NUM_THREADS` or
+    /// all cores (results do not depend on it). Default 1.
     pub threads: usize,
     /// Time stepping.
     pub time: TimeKeys,
@@ -652,6 +652,19 @@ pub fn to_toml(scene: &Scene) -> String {
     toml::to_string(scene).unwrap_or_default()
 }
 
+/// The key `threads` of every scene kind: `n`, or for 0 `RAYON_NUM_THREADS`, else every core.
+pub fn worker_threads(n: usize) -> usize {
+    if n > 0 {
+        return n;
+    }
+    std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .filter(|&n| n > 0)
+        .or_else(|| std::thread::available_parallelism().ok().map(|n| n.get()))
+        .unwrap_or(1)
+}
+
 /// What the scene models (`atp check`): the roles and their components.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Lattice {
@@ -705,6 +718,11 @@ impl Scene {
         }
     }
 
+    /// Worker threads (`threads`; 0 = `RAYON_NUM_THREADS`, else every core).
+    pub fn worker_threads(&self) -> usize {
+        worker_threads(self.threads)
+    }
+
     /// Schema unit system.
     pub fn units(&self) -> schemas::Units {
         match self.units {
@@ -750,9 +768,6 @@ impl Scene {
             } else {
                 "the scene has neither `[md]` nor `[continuum]`: nothing to run"
             }));
-        }
-        if self.threads == 0 {
-            return Err(err("key `threads` = 0: must be at least 1"));
         }
         pos("time.dt", self.time.dt)?;
         if self.time.steps == 0 {
