@@ -129,6 +129,17 @@ flush_every = 10
 
 /// The old dialect of `table`, if it is one: a top-level `[lattice]` (2D) or `mode` key (1D).
 pub fn detect(table: &Table) -> Option<Dialect> {
+    // A file with keys of the new language is read as one (an old key in it is then an unknown key,
+    // named with its line), not migrated.
+    let md = table.get("md").and_then(Value::as_table);
+    let new_md = md.is_some_and(|m| m.contains_key("lattice") || m.contains_key("engine"));
+    let new_continuum = table
+        .get("continuum")
+        .and_then(Value::as_table)
+        .is_some_and(|c| c.contains_key("model"));
+    if new_md || new_continuum {
+        return None;
+    }
     if table.contains_key("lattice") || table.contains_key("potential") {
         Some(Dialect::Lattice2d)
     } else if table.contains_key("mode") {
