@@ -178,3 +178,41 @@ fn envelope_len(topic: Topic, e: &schemas::Envelope) -> usize {
         .map(|b| b.len())
         .unwrap_or_else(|err| panic!("{err}"))
 }
+
+/// The command line of process `pid` (NUL-separated; empty once it is gone).
+pub fn cmdline(pid: u32) -> Vec<u8> {
+    std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default()
+}
+
+/// The child processes of `ppid`.
+pub fn children_of(ppid: u32) -> Vec<u32> {
+    if let Ok(s) = std::fs::read_to_string(format!("/proc/{ppid}/task/{ppid}/children")) {
+        let v: Vec<u32> = s
+            .split_whitespace()
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        if !v.is_empty() {
+            return v;
+        }
+    }
+    // Without CONFIG_PROC_CHILDREN: every process whose ppid (4th field of stat, after the `(comm)`) is ours.
+    let mut v = Vec::new();
+    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|n| n.parse::<u32>().ok()) else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+        if rest
+            .split_whitespace()
+            .nth(1)
+            .and_then(|p| p.parse::<u32>().ok())
+            == Some(ppid)
+        {
+            v.push(pid);
+        }
+    }
+    v
+}

@@ -137,6 +137,8 @@ fn write_summary(
 struct ChildProc {
     role: Role,
     child: Child,
+    /// The child's stdin: the child stops when it closes (this process ended, or asks it to stop).
+    pipe: Option<std::process::ChildStdin>,
     tail: Arc<Mutex<Vec<String>>>,
     done: Option<std::process::ExitStatus>,
 }
@@ -161,7 +163,8 @@ fn spawn_child(
         cmd.arg("--resume").arg(r);
     }
     let mut child = cmd
-        .stdin(Stdio::null())
+        .env("ATP_SUPERVISED", "1")
+        .stdin(Stdio::piped())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -186,6 +189,7 @@ fn spawn_child(
     }
     Ok(ChildProc {
         role,
+        pipe: child.stdin.take(),
         child,
         tail,
         done: None,
@@ -258,6 +262,8 @@ fn supervise(
     run_id: &str,
     resume: Option<&Path>,
 ) -> Result<(), Fail> {
+    // SIGINT/SIGTERM from now on stop the run cleanly (see `interrupted`).
+    let _ = runner::stop_flag();
     // The recorder listens on a Unix socket inside the output directory: unique per run, no port race
     // between concurrent runs. TCP on a free loopback port when the path is too long for a socket.
     let sock = std::fs::canonicalize(out)
@@ -305,12 +311,21 @@ fn supervise(
         last_pct: 0,
     };
     let mut failure: Option<(Role, String)> = None;
+    let stop = runner::stop_flag();
+    let mut last_step = 0;
     loop {
+        if stop.requested() {
+            return Err(interrupted(&mut children, out, last_step, sc.time.steps));
+        }
         if let Some(o) = observer.as_mut() {
             use bus::Transport;
             while let Ok((t, b)) = o.recv(Duration::from_millis(50)) {
                 if let Ok(e) = schemas::peek_envelope(t, &b) {
+                    last_step = e.step;
                     progress.show(e.step);
+                }
+                if stop.requested() {
+                    break;
                 }
             }
         } else {
@@ -395,6 +410,44 @@ fn supervise(
     Ok(())
 }
 
+/// The end of a run stopped by SIGINT/SIGTERM: close every child's pipe (they stop within
+/// [`bus::STOP_POLL`], the recorder finishing its file), wait up to 1 s, kill what is left; one line
+/// naming the signal and how to continue; exit 128 + the signal's number.
+fn interrupted(children: &mut [ChildProc], out: &Path, step: u64, steps: u64) -> Fail {
+    for c in children.iter_mut() {
+        drop(c.pipe.take());
+    }
+    let deadline = Instant::now() + Duration::from_secs(1);
+    while Instant::now() < deadline
+        && children
+            .iter_mut()
+            .any(|c| c.child.try_wait().ok().flatten().is_none())
+    {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    for c in children.iter_mut() {
+        if c.child.try_wait().ok().flatten().is_none() {
+            let _ = c.child.kill();
+        }
+        let _ = c.child.wait();
+    }
+    interrupted_line(out, Some(step), steps)
+}
+
+fn interrupted_line(out: &Path, step: Option<u64>, steps: u64) -> Fail {
+    let stop = runner::stop_flag();
+    let code = stop.code.load(std::sync::atomic::Ordering::SeqCst);
+    let at = step.map_or(String::new(), |s| format!(" near step {s} of {steps}"));
+    Fail(
+        format!(
+            "atp run: interrupted by {}{at}; the recording is finished up to there: `atp run --resume {}` continues the run",
+            stop.reason(),
+            out.display()
+        ),
+        (128 + code.min(127)) as u8,
+    )
+}
+
 fn cmd_run(a: &Args) -> Result<(), Fail> {
     if let Some(r) = &a.reference {
         if !Path::new(r).join("run.mcap").is_file() {
@@ -431,8 +484,16 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
         std::fs::write(&scene_path, &text).map_err(|e| failed(e.to_string()))?;
         let run_id = new_run_id();
         if a.memory {
-            runner::run_in_memory(&sc, &text, &run_id, &out.join("run.mcap"), None)
-                .map_err(failed)?;
+            let _ = runner::stop_flag();
+            runner::run_in_memory(&sc, &text, &run_id, &out.join("run.mcap"), None).map_err(
+                |e| {
+                    if runner::stop_flag().requested() {
+                        interrupted_line(&out, None, sc.time.steps)
+                    } else {
+                        failed(e)
+                    }
+                },
+            )?;
         } else {
             supervise(&sc, &out, &scene_path, &run_id, None)?;
         }
@@ -572,6 +633,9 @@ fn resume_run(a: &Args, dir: &Path) -> Result<(scene::Scene, PathBuf), Fail> {
 }
 
 fn cmd_role(role: Role, a: &Args) -> Result<(), Fail> {
+    // SIGINT/SIGTERM, or (under `atp run`) the supervisor's pipe closing, stop this role's loop.
+    let _ = runner::stop_flag();
+    runner::watch_supervisor();
     let path = one_positional(a, "SCENE")?;
     let run_id = a
         .run_id
@@ -893,7 +957,8 @@ fn main() -> ExitCode {
             continuum_run::cli(&a.positional, a.out.as_deref(), &a.sets).map_err(|e| Fail(e.0, e.1))
         }
         "kernel" => kernel::cli(&a.positional, &a.sets).map_err(|(m, c)| Fail(m, c)),
-        "md-run" => md_run::run_with_sets(&a.positional, a.out.as_deref(), &a.sets).map_err(|(m, c)| Fail(m, c)),
+        "md-run" => md_run::run_with_sets(&a.positional, a.out.as_deref(), &a.sets)
+            .map_err(|(m, c)| Fail(m, c)),
         "-h" | "--help" | "help" => {
             out!("{USAGE}");
             Ok(())

@@ -7,7 +7,7 @@ use bus::memory::MemoryBus;
 use bus::recorder::{RecordedMessage, Recorder, RecorderConfig};
 use bus::resume::{catch_up, prefix, resume_step, ResumePoint, Resumed};
 use bus::zenoh_transport::{ZenohOptions, ZenohTransport};
-use bus::{run_participant, LoopConfig, LoopStats, Participant};
+use bus::{run_participant, LoopConfig, LoopStats, Participant, StopFlag};
 use schemas::{Role, Topic};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -25,7 +25,44 @@ fn loop_config(scene: &Scene, run_id: &str) -> LoopConfig {
         run_id: run_id.into(),
         roles: all_roles(scene),
         timeout: Duration::from_secs_f64(scene.bus.timeout_s),
+        stop: Some(stop_flag().clone()),
     }
+}
+
+/// This process's stop flag: SIGINT and SIGTERM set it (the participant loops then stop within
+/// [`bus::STOP_POLL`]; the recorder finishes its file as it is dropped). Registered once.
+pub fn stop_flag() -> &'static StopFlag {
+    static FLAG: std::sync::OnceLock<StopFlag> = std::sync::OnceLock::new();
+    FLAG.get_or_init(|| {
+        let f = StopFlag::default();
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            // Registration fails only for forbidden signals; without it a signal kills as before.
+            let _ = signal_hook::flag::register_usize(sig, f.code.clone(), sig as usize);
+        }
+        f
+    })
+}
+
+/// For a role process started by `atp run` (`ATP_SUPERVISED=1`, stdin a pipe from the supervisor): stops
+/// the process's loops when that pipe closes — the supervisor ended, even by SIGKILL. Roles started by
+/// hand are not affected.
+pub fn watch_supervisor() {
+    if std::env::var_os("ATP_SUPERVISED").is_none() {
+        return;
+    }
+    let flag = stop_flag().clone();
+    std::thread::spawn(move || {
+        use std::io::Read;
+        let mut buf = [0u8; 64];
+        let mut stdin = std::io::stdin();
+        loop {
+            match stdin.read(&mut buf) {
+                Ok(0) | Err(_) => break,
+                Ok(_) => {}
+            }
+        }
+        flag.request(StopFlag::PARENT_GONE);
+    });
 }
 
 /// The recorder of a run.

@@ -14,7 +14,8 @@ pub mod resume;
 pub mod zenoh_transport;
 
 pub use participant::{
-    run_participant, LoopConfig, LoopStats, Outgoing, Participant, ParticipantError,
+    run_participant, LoopConfig, LoopStats, Outgoing, Participant, ParticipantError, StopFlag,
+    STOP_POLL,
 };
 
 use schemas::{Role, Topic};
@@ -57,6 +58,14 @@ pub enum BusError {
         /// The codec's reason.
         #[source]
         source: schemas::CodecError,
+    },
+    /// The process was asked to stop (a signal, or its supervisor went away) before the run finished.
+    #[error("{role}: stopped on request ({why}) before the run finished")]
+    Interrupted {
+        /// Role.
+        role: Role,
+        /// What asked.
+        why: String,
     },
     /// The participant's own computation failed.
     #[error("{role}: {reason}")]

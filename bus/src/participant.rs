@@ -49,6 +49,77 @@ pub struct LoopConfig {
     pub roles: Vec<Role>,
     /// Timeout of every wait.
     pub timeout: Duration,
+    /// When set, the loop stops within [`STOP_POLL`] of the flag turning true, with
+    /// [`BusError::Interrupted`] (the recorder's file is finished as it is dropped).
+    pub stop: Option<StopFlag>,
+}
+
+/// A request to stop, as a code that a signal handler can store: 0 none, [`StopFlag::PARENT_GONE`] the
+/// supervisor went away, otherwise the number of the signal that asked.
+#[derive(Debug, Clone, Default)]
+pub struct StopFlag {
+    /// The code (0 = no stop requested).
+    pub code: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl StopFlag {
+    /// The code of a stop because the supervisor's pipe closed.
+    pub const PARENT_GONE: usize = 1;
+    /// Requests the stop with `code` (the first request is kept).
+    pub fn request(&self, code: usize) {
+        let _ = self.code.compare_exchange(
+            0,
+            code,
+            std::sync::atomic::Ordering::SeqCst,
+            std::sync::atomic::Ordering::SeqCst,
+        );
+    }
+    /// Whether a stop was requested.
+    pub fn requested(&self) -> bool {
+        self.code.load(std::sync::atomic::Ordering::SeqCst) != 0
+    }
+    /// What asked, for the error line: `SIGINT`, `SIGTERM`, `the supervisor went away`, `signal N`.
+    pub fn reason(&self) -> String {
+        match self.code.load(std::sync::atomic::Ordering::SeqCst) {
+            0 => "no request".into(),
+            Self::PARENT_GONE => "the supervisor's pipe closed".into(),
+            2 => "SIGINT".into(),
+            15 => "SIGTERM".into(),
+            n => format!("signal {n}"),
+        }
+    }
+}
+
+/// How often a waiting loop looks at its stop flag.
+pub const STOP_POLL: Duration = Duration::from_millis(100);
+
+/// `t.recv` bounded by `cfg.timeout`, in slices of [`STOP_POLL`] when the loop has a stop flag.
+fn recv(t: &mut dyn Transport, cfg: &LoopConfig, role: Role) -> Result<(Topic, Vec<u8>), BusError> {
+    let Some(stop) = &cfg.stop else {
+        return t.recv(cfg.timeout);
+    };
+    let deadline = Instant::now() + cfg.timeout;
+    loop {
+        if stop.requested() {
+            return Err(BusError::Interrupted {
+                role,
+                why: stop.reason(),
+            });
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        match t.recv(left.min(STOP_POLL)) {
+            Err(BusError::Timeout { role, what, .. }) => {
+                if Instant::now() >= deadline {
+                    return Err(BusError::Timeout {
+                        role,
+                        what,
+                        secs: cfg.timeout.as_secs_f64(),
+                    });
+                }
+            }
+            r => return r,
+        }
+    }
 }
 
 /// What the loop measured.
@@ -129,8 +200,14 @@ pub fn run_participant(
             t.publish(Topic::Diag(role), &d)?;
             continue;
         }
+        if let Some(stop) = cfg.stop.as_ref().filter(|s| s.requested()) {
+            return Err(BusError::Interrupted {
+                role,
+                why: stop.reason(),
+            });
+        }
         let w0 = Instant::now();
-        let (topic, bytes) = t.recv(cfg.timeout)?;
+        let (topic, bytes) = recv(t, cfg, role)?;
         let wait = w0.elapsed().as_secs_f64();
         if topic == Topic::CtlFinish && role != Role::Record {
             return Err(BusError::Participant {
@@ -162,7 +239,7 @@ pub fn run_participant(
             .map_err(|source| BusError::Codec { role, source })?;
         t.publish(Topic::CtlDone, &bytes)?;
         loop {
-            let (topic, _) = t.recv(cfg.timeout)?;
+            let (topic, _) = recv(t, cfg, role)?;
             if topic == Topic::CtlFinish {
                 break;
             }

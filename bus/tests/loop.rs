@@ -150,6 +150,7 @@ fn config(run: &str) -> LoopConfig {
         run_id: run.into(),
         roles: vec![Role::Continuum, Role::Bridge, Role::Record],
         timeout: Duration::from_secs(20),
+        stop: None,
     }
 }
 

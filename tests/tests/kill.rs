@@ -3,7 +3,10 @@
 //! read alike by the Rust reader and by the official (Python) MCAP reader. `atp run --resume` then
 //! finishes the run, with the bytes of an uninterrupted run.
 
-use atp_tests::{atp, atp_cmd, data_bodies, fixture, recording, run_ok, scene, summary, TempDir};
+use atp_tests::{
+    atp, atp_cmd, children_of, cmdline, data_bodies, fixture, recording, run_ok, scene, summary,
+    TempDir,
+};
 use schemas::Topic;
 use std::io::Read;
 use std::process::{Child, Command, Stdio};
@@ -18,42 +21,6 @@ impl Drop for Guard {
             let _ = self.0.wait();
         }
     }
-}
-
-fn cmdline(pid: u32) -> Vec<u8> {
-    std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default()
-}
-
-fn children_of(ppid: u32) -> Vec<u32> {
-    if let Ok(s) = std::fs::read_to_string(format!("/proc/{ppid}/task/{ppid}/children")) {
-        let v: Vec<u32> = s
-            .split_whitespace()
-            .filter_map(|x| x.parse().ok())
-            .collect();
-        if !v.is_empty() {
-            return v;
-        }
-    }
-    // Without CONFIG_PROC_CHILDREN: every process whose ppid (4th field of stat, after the `(comm)`) is ours.
-    let mut v = Vec::new();
-    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
-        let Some(pid) = e.file_name().to_str().and_then(|n| n.parse::<u32>().ok()) else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
-            continue;
-        };
-        let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-        if rest
-            .split_whitespace()
-            .nth(1)
-            .and_then(|p| p.parse::<u32>().ok())
-            == Some(ppid)
-        {
-            v.push(pid);
-        }
-    }
-    v
 }
 
 fn find_md_child(supervisor: u32) -> Option<u32> {
