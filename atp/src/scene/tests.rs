@@ -133,7 +133,11 @@ fn errors_name_the_key_in_one_line() {
         (with("[thermal]\nenabled = true"), vec![], "thermal"),
         ("time = [\n".into(), vec![], "t.toml:1:"),
         // An old key in a file of the new language is an unknown key, with its line.
-        (format!("mode = \"fullmd\"\n{c}"), vec![], "t.toml:1: key `mode`: unknown field `mode`"),
+        (
+            format!("mode = \"fullmd\"\n{c}"),
+            vec![],
+            "t.toml:1: key `mode`: unknown field `mode`",
+        ),
     ];
     for (text, sets, want) in cases {
         let e = load(&text, &sets).unwrap_err().0;
