@@ -302,6 +302,7 @@ fn supervise(
             inputs: Some(vec![schemas::Topic::Diag(clock)]),
             outputs: vec![],
             declare_token: false,
+            lease: Some(Duration::from_secs_f64(sc.bus.stall_s)),
         })
         .ok();
     let mut progress = Progress {
@@ -379,6 +380,39 @@ fn supervise(
         eprintln!();
     }
     if let Some((role, how)) = failure {
+        // A stalled peer: every failed child lost the same peer, which is still running.
+        let lost: Vec<Option<String>> = children
+            .iter()
+            .filter(|c| c.done.is_some_and(|s| !s.success()))
+            .map(|c| {
+                c.tail.lock().ok().and_then(|t| {
+                    t.iter().rev().find_map(|l| {
+                        l.split("lost peer `")
+                            .nth(1)
+                            .and_then(|r| r.split('`').next())
+                            .map(str::to_string)
+                    })
+                })
+            })
+            .collect();
+        let stalled = match lost.first() {
+            Some(Some(p)) if lost.iter().all(|l| l.as_deref() == Some(p.as_str())) => children
+                .iter_mut()
+                .filter(|c| c.role.name() == p)
+                .find_map(|c| {
+                    c.child
+                        .try_wait()
+                        .ok()
+                        .flatten()
+                        .is_none()
+                        .then_some(c.role)
+                }),
+            _ => None,
+        };
+        // A stalled role does not answer any more: no use waiting for it.
+        if let Some(c) = stalled.and_then(|r| children.iter_mut().find(|c| c.role == r)) {
+            let _ = c.child.kill();
+        }
         // The others notice the lost peer and stop (the recorder finishes its file); force after 2 s.
         let deadline = Instant::now() + Duration::from_secs(2);
         while Instant::now() < deadline
@@ -403,6 +437,15 @@ fn supervise(
         } else {
             tail
         };
+        // Every role that failed lost the same peer, and that peer did not fail by itself: it stopped
+        // answering (SIGSTOP, a debugger, a hung host) and was killed above.
+        if let Some(peer) = stalled {
+            return Err(failed(format!(
+                "atp run: role `{peer}` stopped answering: no message, not even Zenoh's keep-alive, for bus.stall_s = {} s; the others stopped; `atp run --resume {}` continues the run",
+                sc.bus.stall_s,
+                out.display()
+            )));
+        }
         return Err(failed(format!(
             "atp run: role `{role}` failed ({how}); its last stderr lines: {tail}"
         )));

@@ -229,6 +229,7 @@ pub fn run_role(
         inputs: p.inputs(),
         outputs: p.outputs(),
         declare_token: true,
+        lease: Some(Duration::from_secs_f64(scene.bus.stall_s)),
     })
     .map_err(|e| e.to_string())?;
     run_participant(p.as_mut(), &mut t, &loop_config(scene, run_id)).map_err(|e| e.to_string())

@@ -46,6 +46,10 @@ pub struct ZenohOptions {
     pub outputs: Vec<Topic>,
     /// Also declare the liveliness token (false for observers such as the supervisor).
     pub declare_token: bool,
+    /// Zenoh link lease: a peer that sends nothing (not even Zenoh's keep-alives, which its runtime
+    /// threads send while the participant computes) for this long is disconnected, its token lost, and
+    /// the others stop with [`BusError::PeerLost`] after [`LOSS_GRACE`]. `None`: Zenoh's default, 10 s.
+    pub lease: Option<Duration>,
 }
 
 /// A participant's Zenoh session.
@@ -93,7 +97,13 @@ impl ZenohTransport {
             ("connect/timeout_ms", "-1".to_string()),
             ("connect/exit_on_failure", "false".to_string()),
         ];
-        for (k, v) in sets {
+        let lease = opts.lease.map(|l| {
+            (
+                "transport/link/tx/lease",
+                (l.as_millis().max(100) as u64).to_string(),
+            )
+        });
+        for (k, v) in sets.into_iter().chain(lease) {
             config
                 .insert_json5(k, &v)
                 .map_err(|e| zerr(role, format!("config {k}: {e}")))?;

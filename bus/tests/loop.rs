@@ -256,6 +256,7 @@ fn zenoh_transports(
                 inputs: p.inputs(),
                 outputs: p.outputs(),
                 declare_token: true,
+                lease: None,
             })
             .unwrap();
             Box::new(t) as Box<dyn Transport + Send>

@@ -1,7 +1,9 @@
 //! Issue 15, signals: SIGTERM or SIGINT to `atp run` stops every role within 1 s, the recorder finishing
 //! its file, and the supervisor exits 128 + the signal with one line that says how to continue; SIGKILL of
 //! the supervisor stops its children within 2 s (they watch the pipe it holds). Each time `atp run
-//! --resume` finishes the run with the bytes of an uninterrupted run. The times are measured and printed.
+//! --resume` finishes the run with the bytes of an uninterrupted run. Stalls: a role stopped (SIGSTOP)
+//! longer than `bus.stall_s` is reported by name; SIGCONT before that lets the run go on; a long step is
+//! not a stall. The times are measured and printed.
 
 use atp_tests::{atp, atp_cmd, children_of, data_bodies, run_ok, scene, TempDir};
 use std::io::Read;
@@ -176,4 +178,142 @@ fn sigkill_of_the_supervisor_stops_its_children_within_2_s_and_resume_is_identic
         "children took {took:.2} s to stop after the supervisor died (> 2 s)"
     );
     resume_is_identical(&dir);
+}
+
+/// Starts the long chain1d run with `bus.stall_s`, waits until it is under way, and returns the guard
+/// (supervisor + stderr reader) and the pid of its md child.
+fn start_with_stall(dir: &TempDir, stall_s: &str) -> (Guard, std::thread::JoinHandle<String>, u32) {
+    let mut cmd = atp_cmd([
+        "run".as_ref(),
+        scene("chain1d.toml").as_os_str(),
+        "--out".as_ref(),
+        dir.path().as_os_str(),
+    ]);
+    let stall = format!("bus.stall_s={stall_s}");
+    cmd.args(SETS)
+        .args(["--set", &stall])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    let mut sup = Guard(cmd.spawn().expect("start atp run"), vec![]);
+    let pid = sup.0.id();
+    let mut pipe = sup.0.stderr.take().expect("stderr");
+    let stderr = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = pipe.read_to_string(&mut s);
+        s
+    });
+    let t0 = Instant::now();
+    loop {
+        let len = std::fs::metadata(dir.join("run.mcap"))
+            .map(|m| m.len())
+            .unwrap_or(0);
+        if len > 16 * 1024 && t0.elapsed() > Duration::from_secs(1) && children_of(pid).len() == 4 {
+            break;
+        }
+        assert!(
+            sup.0.try_wait().expect("try_wait").is_none(),
+            "atp run ended early"
+        );
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the run did not get under way"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    sup.1 = children_of(pid);
+    let md = sup
+        .1
+        .iter()
+        .copied()
+        .find(|&p| atp_tests::cmdline(p).windows(4).any(|w| w == b"\0md\0"))
+        .expect("an md child");
+    (sup, stderr, md)
+}
+
+fn signal(sig: &str, pid: u32) {
+    let k = Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .status()
+        .expect("kill");
+    assert!(k.success(), "kill {sig} {pid}");
+}
+
+/// A role stopped (SIGSTOP) for longer than `bus.stall_s` is reported by name, the run stops, and the
+/// resume finishes it identically.
+#[test]
+fn a_role_stopped_past_stall_s_is_reported_by_name() {
+    let dir = TempDir::new("stall-past");
+    let (mut sup, stderr, md) = start_with_stall(&dir, "1");
+    signal("-STOP", md);
+    let sent = Instant::now();
+    let status = loop {
+        if let Some(st) = sup.0.try_wait().expect("try_wait") {
+            break st;
+        }
+        assert!(
+            sent.elapsed() < Duration::from_secs(20),
+            "no report 20 s after SIGSTOP"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let took = sent.elapsed().as_secs_f64();
+    let err = stderr.join().unwrap_or_default();
+    eprintln!("SIGSTOP of md with bus.stall_s = 1: reported after {took:.2} s");
+    assert!(!status.success());
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.contains("role `md` stopped answering") && last.contains("bus.stall_s = 1"),
+        "last line {last:?}"
+    );
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(!alive(md), "the stalled md {md} was left behind");
+    resume_is_identical(&dir);
+}
+
+/// SIGCONT before `bus.stall_s` lets the run go on: it finishes with an uninterrupted run's bytes.
+#[test]
+fn a_role_continued_before_stall_s_lets_the_run_go_on() {
+    let dir = TempDir::new("stall-before");
+    let (mut sup, stderr, md) = start_with_stall(&dir, "4");
+    signal("-STOP", md);
+    std::thread::sleep(Duration::from_millis(1500));
+    signal("-CONT", md);
+    let status = sup.0.wait().expect("wait");
+    let err = stderr.join().unwrap_or_default();
+    assert!(status.success(), "the run failed after SIGCONT: {err}");
+    let whole = dir.join("uninterrupted");
+    let mut extra = SETS.to_vec();
+    extra.extend(["--set", "bus.stall_s=4", "--memory"]);
+    run_ok(&scene("chain1d.toml"), &whole, &extra);
+    assert!(
+        data_bodies(&dir.join("run.mcap")) == data_bodies(&whole.join("run.mcap")),
+        "a paused run's messages differ from an uninterrupted run's"
+    );
+}
+
+/// A long step is not a stall: the bridge builds a numeric THK kernel that takes longer than
+/// `bus.stall_s` (timed here, in this process's `atp check`, which builds it too), while Zenoh keeps its
+/// links alive; the run finishes.
+#[test]
+fn a_step_longer_than_stall_s_is_not_a_stall() {
+    let sets = ["boundary.kernel=numeric", "time.steps=600"];
+    let mut check = vec![
+        "check".to_string(),
+        scene("chain1d.toml").display().to_string(),
+    ];
+    for s in sets {
+        check.push("--set".into());
+        check.push(s.into());
+    }
+    let t0 = Instant::now();
+    let o = atp(&check);
+    let build = t0.elapsed().as_secs_f64();
+    assert!(o.status.success());
+    let stall = (build / 2.0).max(0.2);
+    eprintln!("numeric kernel build {build:.2} s; bus.stall_s = {stall:.2} s");
+    let dir = TempDir::new("stall-long-step");
+    let stall_set = format!("bus.stall_s={stall}");
+    let extra = ["--set", sets[0], "--set", sets[1], "--set", &stall_set];
+    run_ok(&scene("chain1d.toml"), dir.path(), &extra);
 }

@@ -69,6 +69,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("strain.gradient", "—", "hex strip: initial ∂u_i/∂X_j, row-major [xx, xy, yx, yy]"),
     ("bus.timeout_s", "s", "timeout of every wait"),
     ("bus.flush_every", "steps", "the recorder flushes its MCAP chunk this often"),
+    ("bus.stall_s", "s", "a role silent this long (no keep-alive either: stopped, hung) is reported by name and the run stops"),
 ];
 
 /// Leaf keys of a table (dotted; arrays of tables as `key[].leaf`), with their values, in order.

@@ -61,6 +61,7 @@ center = 0.0
 [bus]
 timeout_s = 60.0
 flush_every = 10
+stall_s = 10.0
 "#;
 
 /// The old 2D dialect's defaults (every key).
@@ -125,6 +126,7 @@ hot_edges = "both"
 [bus]
 timeout_s = 60.0
 flush_every = 10
+stall_s = 10.0
 "#;
 
 /// The old dialect of `table`, if it is one: a top-level `[lattice]` (2D) or `mode` key (1D).

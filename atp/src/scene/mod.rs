@@ -282,6 +282,10 @@ pub struct BusKeys {
     pub timeout_s: f64,
     /// The recorder closes and flushes its chunk every this many particle steps. Default 10.
     pub flush_every: u64,
+    /// A role that sends nothing for this long — not even the keep-alives its Zenoh runtime sends while
+    /// it computes, so a long step is not a stall — is reported by name and the run stops (it is the
+    /// Zenoh link lease), s. Default 10.
+    pub stall_s: f64,
 }
 
 impl Default for Scene {
@@ -412,6 +416,7 @@ impl Default for BusKeys {
         BusKeys {
             timeout_s: 60.0,
             flush_every: 10,
+            stall_s: 10.0,
         }
     }
 }
@@ -774,6 +779,12 @@ impl Scene {
             return Err(err("key `time.steps` = 0: must be at least 1"));
         }
         pos("bus.timeout_s", self.bus.timeout_s)?;
+        if !(self.bus.stall_s.is_finite() && self.bus.stall_s >= 0.1) {
+            return Err(err(format!(
+                "key `bus.stall_s` = {}: must be at least 0.1 s",
+                self.bus.stall_s
+            )));
+        }
         if self.bus.flush_every == 0 {
             return Err(err("key `bus.flush_every` = 0: must be at least 1"));
         }
