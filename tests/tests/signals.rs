@@ -47,10 +47,10 @@ const SETS: [&str; 6] = [
     "boundary.t_c=100",
 ];
 
-/// Starts a long chain1d run over Zenoh processes, waits until it is well under way, sends `signal` to
-/// the supervisor, and returns (seconds until every child had stopped, the supervisor's exit code, its
-/// stderr).
-fn interrupt(dir: &TempDir, signal: &str) -> (f64, Option<i32>, String) {
+/// Starts the long chain1d run over Zenoh processes (with `extra` sets), waits until it is well under way
+/// (a few chunks recorded, four children), and returns the guard (supervisor + children), the reader of
+/// its stderr, and its pid.
+fn start(dir: &TempDir, extra: &[&str]) -> (Guard, std::thread::JoinHandle<String>, u32) {
     let mut cmd = atp_cmd([
         "run".as_ref(),
         scene("chain1d.toml").as_os_str(),
@@ -58,6 +58,7 @@ fn interrupt(dir: &TempDir, signal: &str) -> (f64, Option<i32>, String) {
         dir.path().as_os_str(),
     ]);
     cmd.args(SETS)
+        .args(extra)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
@@ -69,16 +70,17 @@ fn interrupt(dir: &TempDir, signal: &str) -> (f64, Option<i32>, String) {
         let _ = pipe.read_to_string(&mut s);
         s
     });
-    let mcap = dir.join("run.mcap");
     let t0 = Instant::now();
     loop {
-        let len = std::fs::metadata(&mcap).map(|m| m.len()).unwrap_or(0);
+        let len = std::fs::metadata(dir.join("run.mcap"))
+            .map(|m| m.len())
+            .unwrap_or(0);
         if len > 16 * 1024 && t0.elapsed() > Duration::from_secs(1) && children_of(pid).len() == 4 {
             break;
         }
         assert!(
             sup.0.try_wait().expect("try_wait").is_none(),
-            "atp run ended before the signal"
+            "atp run ended early"
         );
         assert!(
             t0.elapsed() < Duration::from_secs(30),
@@ -86,13 +88,16 @@ fn interrupt(dir: &TempDir, signal: &str) -> (f64, Option<i32>, String) {
         );
         std::thread::sleep(Duration::from_millis(50));
     }
-    let kids = children_of(pid);
-    sup.1 = kids.clone();
-    let k = Command::new("kill")
-        .args([signal, &pid.to_string()])
-        .status()
-        .expect("run kill");
-    assert!(k.success(), "kill {signal} {pid}");
+    sup.1 = children_of(pid);
+    (sup, stderr, pid)
+}
+
+/// Sends `signal` to the supervisor of a run under way and returns (seconds until every child had
+/// stopped, the supervisor's exit code, its stderr).
+fn interrupt(dir: &TempDir, signal: &str) -> (f64, Option<i32>, String) {
+    let (mut sup, stderr, pid) = start(dir, &[]);
+    let kids = sup.1.clone();
+    send(signal, pid);
     let sent = Instant::now();
     while kids.iter().any(|&k| alive(k)) {
         assert!(
@@ -180,48 +185,10 @@ fn sigkill_of_the_supervisor_stops_its_children_within_2_s_and_resume_is_identic
     resume_is_identical(&dir);
 }
 
-/// Starts the long chain1d run with `bus.stall_s`, waits until it is under way, and returns the guard
-/// (supervisor + stderr reader) and the pid of its md child.
+/// The run of [`start`] with `bus.stall_s`, and the pid of its md child.
 fn start_with_stall(dir: &TempDir, stall_s: &str) -> (Guard, std::thread::JoinHandle<String>, u32) {
-    let mut cmd = atp_cmd([
-        "run".as_ref(),
-        scene("chain1d.toml").as_os_str(),
-        "--out".as_ref(),
-        dir.path().as_os_str(),
-    ]);
     let stall = format!("bus.stall_s={stall_s}");
-    cmd.args(SETS)
-        .args(["--set", &stall])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped());
-    let mut sup = Guard(cmd.spawn().expect("start atp run"), vec![]);
-    let pid = sup.0.id();
-    let mut pipe = sup.0.stderr.take().expect("stderr");
-    let stderr = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = pipe.read_to_string(&mut s);
-        s
-    });
-    let t0 = Instant::now();
-    loop {
-        let len = std::fs::metadata(dir.join("run.mcap"))
-            .map(|m| m.len())
-            .unwrap_or(0);
-        if len > 16 * 1024 && t0.elapsed() > Duration::from_secs(1) && children_of(pid).len() == 4 {
-            break;
-        }
-        assert!(
-            sup.0.try_wait().expect("try_wait").is_none(),
-            "atp run ended early"
-        );
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "the run did not get under way"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    sup.1 = children_of(pid);
+    let (sup, stderr, _) = start(dir, &["--set", &stall]);
     let md = sup
         .1
         .iter()
@@ -231,7 +198,7 @@ fn start_with_stall(dir: &TempDir, stall_s: &str) -> (Guard, std::thread::JoinHa
     (sup, stderr, md)
 }
 
-fn signal(sig: &str, pid: u32) {
+fn send(sig: &str, pid: u32) {
     let k = Command::new("kill")
         .args([sig, &pid.to_string()])
         .status()
@@ -245,7 +212,7 @@ fn signal(sig: &str, pid: u32) {
 fn a_role_stopped_past_stall_s_is_reported_by_name() {
     let dir = TempDir::new("stall-past");
     let (mut sup, stderr, md) = start_with_stall(&dir, "1");
-    signal("-STOP", md);
+    send("-STOP", md);
     let sent = Instant::now();
     let status = loop {
         if let Some(st) = sup.0.try_wait().expect("try_wait") {
@@ -276,9 +243,9 @@ fn a_role_stopped_past_stall_s_is_reported_by_name() {
 fn a_role_continued_before_stall_s_lets_the_run_go_on() {
     let dir = TempDir::new("stall-before");
     let (mut sup, stderr, md) = start_with_stall(&dir, "4");
-    signal("-STOP", md);
+    send("-STOP", md);
     std::thread::sleep(Duration::from_millis(1500));
-    signal("-CONT", md);
+    send("-CONT", md);
     let status = sup.0.wait().expect("wait");
     let err = stderr.join().unwrap_or_default();
     assert!(status.success(), "the run failed after SIGCONT: {err}");
