@@ -277,34 +277,123 @@ impl Recording {
     }
 }
 
+/// Largest record (or decompressed chunk) the reader accepts, bytes: the reader reserves a record's
+/// claimed length before reading it, so a damaged or hostile length must not reach the allocator.
+const RECORD_LIMIT: usize = 1 << 30;
+
+/// A chunk's records, uncompressed: at most [`RECORD_LIMIT`] bytes, decompressed in one bounded call,
+/// of exactly the size the header gives and with its CRC (when the header has one).
+fn chunk_content(header: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+    let size = usize::try_from(header.uncompressed_size)
+        .ok()
+        .filter(|&n| n <= RECORD_LIMIT)
+        .ok_or_else(|| {
+            format!(
+                "a chunk claims {} uncompressed bytes",
+                header.uncompressed_size
+            )
+        })?;
+    let raw = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, size)
+            .map_err(|e| format!("a chunk does not decompress: {e}"))?,
+        other => {
+            return Err(format!(
+                "chunk compression `{other}` is not read here (the recorder writes zstd)"
+            ))
+        }
+    };
+    if raw.len() != size {
+        return Err(format!(
+            "a chunk decompresses to {} bytes, its header says {size}",
+            raw.len()
+        ));
+    }
+    if header.uncompressed_crc != 0 {
+        let crc = crc32fast::hash(&raw);
+        if crc != header.uncompressed_crc {
+            return Err(format!(
+                "chunk CRC failed (expected {:08X}, got {crc:08X})",
+                header.uncompressed_crc
+            ));
+        }
+    }
+    Ok(raw)
+}
+
 /// Reads a recording written by [`Recorder`]. Error: one line naming the file and what is wrong.
 pub fn read_recording(path: &Path) -> Result<Recording, String> {
+    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
     let buf = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let bad =
         |e: mcap::McapError| format!("{}: not a readable MCAP recording: {e}", path.display());
     let mut rec = Recording::default();
     let mut channel_topic: HashMap<u16, Option<Topic>> = HashMap::new();
-    let reader = mcap::read::LinearReader::new(&buf).map_err(bad)?;
-    let mut records = Vec::new();
-    for r in reader {
-        match r {
-            Ok(r) => records.push(r),
-            // A recorder that was killed leaves a tail cut inside a record: keep what precedes it.
-            Err(e) if !records.is_empty() => {
-                rec.truncated = Some(e.to_string());
-                break;
+    // The sans-IO reader with a record-length limit, chunks emitted whole; each chunk is then
+    // decompressed here in one bounded call and checked against its CRC before any of its records is
+    // read. Found by tests/tests/fuzz.rs: `mcap`'s own chunk reading checks the CRC only after the
+    // records (a damaged record length aborted the process on its allocation) and its zstd loop can
+    // spin forever on a damaged frame (tests/fixtures/fuzz/).
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_record_length_limit(RECORD_LIMIT)
+            .with_emit_chunks(true)
+            .with_validate_chunk_crcs(false),
+    );
+    let mut fed = 0usize;
+    let mut records = 0usize;
+    loop {
+        match reader.next_event() {
+            None => break,
+            Some(Ok(LinearReadEvent::ReadRequest(n))) => {
+                if fed == buf.len() {
+                    // A recorder that was killed leaves a tail cut inside a record (or a chunk): keep
+                    // what precedes it.
+                    if records == 0 {
+                        return Err(bad(mcap::McapError::UnexpectedEof));
+                    }
+                    rec.truncated = Some("the file ends inside a record".into());
+                    break;
+                }
+                let n = n.clamp(1, buf.len() - fed);
+                reader.insert(n).copy_from_slice(&buf[fed..fed + n]);
+                reader.notify_read(n);
+                fed += n;
             }
-            Err(e) => return Err(bad(e)),
-        }
-    }
-    for r in records {
-        match r {
-            mcap::records::Record::Chunk { header, data } => {
-                for r in mcap::read::ChunkReader::new(header, &data).map_err(bad)? {
-                    handle_record(r.map_err(bad)?, &mut rec, &mut channel_topic);
+            Some(Ok(LinearReadEvent::Record { data, opcode })) => {
+                records += 1;
+                match mcap::parse_record(opcode, data).map_err(bad)? {
+                    mcap::records::Record::Chunk { header, data } => {
+                        let raw = chunk_content(&header, &data).map_err(|e| {
+                            format!("{}: not a readable MCAP recording: {e}", path.display())
+                        })?;
+                        let mut at = 0usize;
+                        while at < raw.len() {
+                            let (op, body) = raw
+                                .get(at..at + 9)
+                                .and_then(|h| {
+                                    let len = u64::from_le_bytes(h[1..9].try_into().ok()?);
+                                    let end = (at + 9).checked_add(usize::try_from(len).ok()?)?;
+                                    Some((h[0], raw.get(at + 9..end)?))
+                                })
+                                .ok_or_else(|| {
+                                    format!(
+                                        "{}: not a readable MCAP recording: a record inside a chunk runs past its end",
+                                        path.display()
+                                    )
+                                })?;
+                            handle_record(
+                                mcap::parse_record(op, body).map_err(bad)?,
+                                &mut rec,
+                                &mut channel_topic,
+                            );
+                            at += 9 + body.len();
+                        }
+                    }
+                    other => handle_record(other, &mut rec, &mut channel_topic),
                 }
             }
-            other => handle_record(other, &mut rec, &mut channel_topic),
+            Some(Err(e)) => return Err(bad(e)),
         }
     }
     Ok(rec)

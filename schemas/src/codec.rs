@@ -98,7 +98,7 @@ pub enum CodecError {
         found: u16,
     },
     /// The message belongs to another run.
-    #[error("message on {topic} belongs to run {found}, expected run {expected}")]
+    #[error("message on {topic} belongs to run {found:?}, expected run {expected:?}")]
     WrongRun {
         /// Topic it arrived on.
         topic: Topic,

@@ -262,3 +262,81 @@ hot_temperature = 0.1
     a.boundary = new.boundary.clone();
     assert_eq!(a, new);
 }
+
+/// Issue 15: the scene parser (with the migration path and `--set`) on mutated scene texts and random
+/// `--set` strings never panics, and every refusal is one line. Seeded xorshift; 20 000 executions.
+#[test]
+fn fuzzed_scene_texts_and_sets_are_refused_in_one_line() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes");
+    let seeds: Vec<String> = [
+        "chain1d.toml",
+        "lattice2d.toml",
+        "lattice2d-patch-thermal.toml",
+    ]
+    .iter()
+    .map(|f| std::fs::read_to_string(dir.join(f)).unwrap())
+    .chain([legacy_chain_text()])
+    .collect();
+    let mut x: u64 = 0x2545_F491_4F6C_DD1D;
+    let mut next = move || {
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    };
+    let keys = [
+        "time.dt",
+        "md.n_sub",
+        "md.lattice",
+        "boundary.neighbours",
+        "packet.center",
+        "continuum",
+        "x",
+        "md.potential.style",
+        "thermal.cells",
+        "strain.gradient",
+    ];
+    let values = [
+        "1", "-1", "1e309", "\"\"", "[1, 2", "[]", "{a = 1}", "nan", "\"all\"", "true", "0x10", "'",
+    ];
+    for k in 0..20_000u64 {
+        let mut text: Vec<u8> = seeds[(k % seeds.len() as u64) as usize]
+            .clone()
+            .into_bytes();
+        for _ in 0..1 + next() % 3 {
+            let i = (next() as usize) % text.len().max(1);
+            match next() % 4 {
+                0 if !text.is_empty() => text[i] = b" =[]\"'{},.\n#0a-"[(next() % 15) as usize],
+                1 => {
+                    text.truncate(i);
+                }
+                2 | 0 => text.insert(i.min(text.len()), (next() % 128) as u8),
+                _ => {
+                    if !text.is_empty() {
+                        text.remove(i.min(text.len() - 1));
+                    }
+                }
+            };
+        }
+        let text = String::from_utf8_lossy(&text).to_string();
+        let sets: Vec<String> = (0..next() % 3)
+            .map(|_| {
+                format!(
+                    "{}={}",
+                    keys[(next() % keys.len() as u64) as usize],
+                    values[(next() % values.len() as u64) as usize]
+                )
+            })
+            .collect();
+        let r = std::panic::catch_unwind(|| parse_str(&text, "f.toml", &sets));
+        match r {
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => assert_eq!(e.0.lines().count(), 1, "{sets:?} on {text:?}: {}", e.0),
+            Err(_) => panic!("the scene parser panicked on {sets:?} / {text:?}"),
+        }
+    }
+}
+
+fn legacy_chain_text() -> String {
+    "units = \"lj\"\nmode = \"coupled\"\n[time]\ndt = 1.0\n[md]\nfirst = -100\nlast = 100\n[md.potential]\nstyle = \"harmonic\"\n[packet]\ncenter = 0.0\n".into()
+}
