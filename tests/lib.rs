@@ -216,3 +216,24 @@ pub fn children_of(ppid: u32) -> Vec<u32> {
     }
     v
 }
+
+/// `atp run --resume DIR` (over Zenoh processes) finishes the interrupted chain1d run in `dir` made with
+/// `sets`, and its messages are those of an uninterrupted run (in memory, into `dir/uninterrupted`),
+/// whose summary is returned.
+pub fn assert_resume_identical(dir: &Path, sets: &[&str]) -> serde_json::Value {
+    let o = atp(["run", "--resume", &dir.display().to_string()]);
+    assert!(
+        o.status.success(),
+        "atp run --resume failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let whole = dir.join("uninterrupted");
+    let mut extra = sets.to_vec();
+    extra.push("--memory");
+    let s = run_ok(&scene("chain1d.toml"), &whole, &extra);
+    assert!(
+        data_bodies(&dir.join("run.mcap")) == data_bodies(&whole.join("run.mcap")),
+        "the resumed run's messages differ from an uninterrupted run's"
+    );
+    s
+}

@@ -3,10 +3,7 @@
 //! read alike by the Rust reader and by the official (Python) MCAP reader. `atp run --resume` then
 //! finishes the run, with the bytes of an uninterrupted run.
 
-use atp_tests::{
-    atp, atp_cmd, children_of, cmdline, data_bodies, fixture, recording, run_ok, scene, summary,
-    TempDir,
-};
+use atp_tests::{atp_cmd, children_of, cmdline, fixture, recording, scene, summary, TempDir};
 use schemas::Topic;
 use std::io::Read;
 use std::process::{Child, Command, Stdio};
@@ -203,19 +200,6 @@ fn sigkill_of_md_fails_the_run_naming_md_and_leaves_a_readable_recording() {
     }
 
     // Resume the killed run over Zenoh processes: same bytes and metrics as an uninterrupted run.
-    let o = atp(["run", "--resume", &dir.path().display().to_string()]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        o.status.success(),
-        "atp run --resume after the kill failed: {err}"
-    );
-    let whole = dir.join("uninterrupted");
-    let mut extra = SETS.to_vec();
-    extra.push("--memory");
-    let s_whole = run_ok(&scene("chain1d.toml"), &whole, &extra);
-    assert!(
-        data_bodies(&mcap) == data_bodies(&whole.join("run.mcap")),
-        "the resumed run's messages differ from an uninterrupted run's"
-    );
+    let s_whole = atp_tests::assert_resume_identical(dir.path(), &SETS);
     assert_eq!(summary(dir.path())["metrics"], s_whole["metrics"]);
 }

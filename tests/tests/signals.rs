@@ -127,20 +127,7 @@ fn interrupt(dir: &TempDir, signal: &str) -> (f64, Option<i32>, String) {
 
 /// `atp run --resume DIR` finishes the run; its messages are an uninterrupted run's.
 fn resume_is_identical(dir: &TempDir) {
-    let o = atp(["run", "--resume", &dir.path().display().to_string()]);
-    assert!(
-        o.status.success(),
-        "atp run --resume failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let whole = dir.join("uninterrupted");
-    let mut extra = SETS.to_vec();
-    extra.push("--memory");
-    run_ok(&scene("chain1d.toml"), &whole, &extra);
-    assert!(
-        data_bodies(&dir.join("run.mcap")) == data_bodies(&whole.join("run.mcap")),
-        "the resumed run's messages differ from an uninterrupted run's"
-    );
+    atp_tests::assert_resume_identical(dir.path(), &SETS);
 }
 
 fn graceful(signal: &str, code: i32, name: &str) {
