@@ -4,7 +4,7 @@
 //! ([`Layout`]): the real atoms, the boundary atoms next to Γ_md and the ghosts beyond it.
 
 use super::region::{chain_packet, Hex};
-use crate::roles::md::{GhostHook, GhostUpdate, Layout, MdEngine};
+use crate::roles::md::{GhostHook, GhostUpdate, Layout, MdEngine, Snapshot};
 use crate::roles::PResult;
 use crate::scene::{Lattice, Scene, SceneError};
 use atomistic::bonds::{BondList, Evaluate, Forces};
@@ -77,6 +77,9 @@ pub struct ChainEngine {
     boundary: Vec<usize>,
     /// φ(a): energy of one bond of the perfect lattice, energy.
     phi_a: f64,
+    /// Scratch of `step`: the boundary positions and the hook's ghost update.
+    xb: Vec<f64>,
+    upd: GhostUpdate,
 }
 
 impl ChainEngine {
@@ -142,6 +145,8 @@ impl ChainEngine {
                 ghost,
                 boundary,
                 phi_a: pot.energy_force(a).0,
+                xb: vec![],
+                upd: GhostUpdate::default(),
             },
             layout,
         ))
@@ -164,8 +169,8 @@ impl MdEngine for ChainEngine {
         };
         let (ghost, boundary) = (&self.ghost, &self.boundary);
         let mut failure: Option<String> = None;
-        let mut xb = vec![0.0; boundary.len()];
-        let mut upd = GhostUpdate::default();
+        let (xb, upd) = (&mut self.xb, &mut self.upd);
+        xb.resize(boundary.len(), 0.0);
         self.vv
             .step(
                 &mut self.sys,
@@ -177,7 +182,7 @@ impl MdEngine for ChainEngine {
                     for (x, &b) in xb.iter_mut().zip(boundary) {
                         *x = sys.x[b];
                     }
-                    if let Err(e) = hook(&xb, &mut upd) {
+                    if let Err(e) = hook(xb, upd) {
                         failure = Some(e);
                         return;
                     }
@@ -211,24 +216,28 @@ impl MdEngine for ChainEngine {
         }
         Ok(())
     }
-    fn interior_forces(&self) -> Vec<f64> {
-        self.flat(|i| self.forces.interior[i])
-    }
-    fn accel_max(&self) -> f64 {
-        self.real
-            .clone()
-            .map(|i| (self.forces.all[i] / self.sys.mass[i] * self.units.force_to_accel()).abs())
-            .fold(0.0, f64::max)
-    }
     /// Potential energies are measured from the perfect lattice at rest (φ(a) per bond subtracted), so
     /// that an anharmonic chain's binding energy does not swamp the wave.
-    fn energy(&self) -> MdEnergy {
+    fn snapshot(&self) -> Snapshot {
+        let (u, v) = self.state();
         let n_interior = (self.real.len() - 1) as f64;
         let n_boundary = self.ghost.len() as f64;
-        MdEnergy {
-            kinetic: kinetic_energy(&self.sys, self.units),
-            potential_interior: self.forces.pe_interior - n_interior * self.phi_a,
-            potential_boundary: self.forces.pe_boundary - n_boundary * self.phi_a,
+        Snapshot {
+            u,
+            v,
+            f_interior: self.flat(|i| self.forces.interior[i]),
+            accel_max: self
+                .real
+                .clone()
+                .map(|i| {
+                    (self.forces.all[i] / self.sys.mass[i] * self.units.force_to_accel()).abs()
+                })
+                .fold(0.0, f64::max),
+            energy: MdEnergy {
+                kinetic: kinetic_energy(&self.sys, self.units),
+                potential_interior: self.forces.pe_interior - n_interior * self.phi_a,
+                potential_boundary: self.forces.pe_boundary - n_boundary * self.phi_a,
+            },
         }
     }
 }
@@ -306,6 +315,9 @@ pub struct HexEngine {
     alone: bool,
     masses: Vec<f64>,
     g_sites: Vec<f64>,
+    /// Scratch of `step`: the ghost positions and the hook's ghost update.
+    gx: Vec<f64>,
+    upd: GhostUpdate,
     pe_ref: f64,
     eps: f64,
     sigma: f64,
@@ -466,7 +478,9 @@ impl HexEngine {
                 period,
                 alone,
                 masses: vec![h.mass; nr],
+                gx: vec![0.0; g_sites.len()],
                 g_sites,
+                upd: GhostUpdate::default(),
                 pe_ref,
                 eps: h.epsilon,
                 sigma: h.sigma,
@@ -535,12 +549,10 @@ impl MdEngine for HexEngine {
         self.md.dt
     }
     fn step(&mut self, _s: usize, energy: bool, hook: &mut GhostHook) -> PResult<()> {
-        let g_sites = &self.g_sites;
-        let mut upd = GhostUpdate::default();
-        let mut gx = vec![0.0; g_sites.len()];
+        let (g_sites, gx, upd) = (&self.g_sites, &mut self.gx, &mut self.upd);
         let result = self.md.step_with(energy, |md| {
             let (xb, _) = md.state_in_group(Group::Boundary);
-            hook(&xb, &mut upd).map_err(atomistic::AtomisticError::Unsupported)?;
+            hook(&xb, upd).map_err(atomistic::AtomisticError::Unsupported)?;
             if !upd.set {
                 return Ok(());
             }
@@ -552,7 +564,7 @@ impl MdEngine for HexEngine {
                     *o += f;
                 }
             }
-            md.set_ghost_positions(&gx, None)
+            md.set_ghost_positions(gx, None)
         });
         result.map_err(|e| e.to_string().into())
     }
@@ -585,28 +597,29 @@ impl MdEngine for HexEngine {
         }
         Ok(())
     }
-    fn interior_forces(&self) -> Vec<f64> {
-        self.real_forces().1
-    }
-    fn accel_max(&self) -> f64 {
-        self.real_forces()
-            .0
+    fn snapshot(&self) -> Snapshot {
+        let (u, v) = self.state();
+        let (total, f_interior) = self.real_forces();
+        let accel_max = total
             .chunks_exact(2)
             .zip(&self.masses)
             .map(|(f, m)| (f[0] * f[0] + f[1] * f[1]).sqrt() / m)
-            .fold(0.0, f64::max)
-    }
-    fn energy(&self) -> MdEnergy {
-        let (_, v) = self.state();
+            .fold(0.0, f64::max);
         let kinetic = 0.5
             * v.chunks_exact(2)
                 .zip(&self.masses)
                 .map(|(v, m)| m * (v[0] * v[0] + v[1] * v[1]))
                 .sum::<f64>();
-        MdEnergy {
-            kinetic,
-            potential_interior: self.md.pe - self.pe_ref,
-            potential_boundary: 0.0,
+        Snapshot {
+            u,
+            v,
+            f_interior,
+            accel_max,
+            energy: MdEnergy {
+                kinetic,
+                potential_interior: self.md.pe - self.pe_ref,
+                potential_boundary: 0.0,
+            },
         }
     }
 }

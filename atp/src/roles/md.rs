@@ -45,12 +45,22 @@ pub trait MdEngine: Send {
     fn state(&self) -> (Vec<f64>, Vec<f64>);
     /// Sets the real atoms' velocities (ascending id, flat).
     fn set_velocities(&mut self, v: &[f64]) -> PResult<()>;
+    /// The real atoms' state for `setup/md` and `md_out`, computed once.
+    fn snapshot(&self) -> Snapshot;
+}
+
+/// What the md role publishes of the atoms after a particle step.
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    /// Displacements and velocities of the real atoms, ascending id, flat.
+    pub u: Vec<f64>,
+    pub v: Vec<f64>,
     /// Real–real (interior) forces on the real atoms, ascending id, flat, force.
-    fn interior_forces(&self) -> Vec<f64>;
+    pub f_interior: Vec<f64>,
     /// Largest acceleration |a| of a real atom, length/time².
-    fn accel_max(&self) -> f64;
+    pub accel_max: f64,
     /// Energies of the real atoms, from the perfect lattice at rest.
-    fn energy(&self) -> MdEnergy;
+    pub energy: MdEnergy,
 }
 
 /// The atoms' layout for `setup/md`, fixed by the engine's builder.
@@ -182,6 +192,7 @@ impl MdRole {
             let ub = &mut u_boundary;
             let cur = &mut current;
             let mut hook = |xb: &[f64], g: &mut GhostUpdate| -> Result<(), String> {
+                g.set = false;
                 let row = &mut ub[(s - 1) * nb..s * nb];
                 for ((u, x), s0) in row.iter_mut().zip(xb).zip(b_sites) {
                     *u = x - s0;
@@ -221,7 +232,13 @@ impl MdRole {
     }
 
     fn out_message(&mut self, u_boundary: Vec<f64>, rescale: (f64, f64)) -> PResult<Outgoing> {
-        let (u, v) = self.engine.state();
+        let Snapshot {
+            u,
+            v,
+            f_interior,
+            accel_max,
+            energy,
+        } = self.engine.snapshot();
         let cell_temperature = match &self.cells {
             Some(c) => c
                 .temperatures(&self.layout.wrapped(&u), &self.layout.masses, &v, self.kb)
@@ -233,12 +250,12 @@ impl MdRole {
         };
         let body = MdOut {
             u_boundary,
-            energy: self.engine.energy(),
+            energy,
             u,
             v,
-            f_interior: self.engine.interior_forces(),
+            f_interior,
             cell_temperature,
-            accel_max: self.engine.accel_max(),
+            accel_max,
             rescale_kinetic: rescale.0,
             rescale_momentum_change: rescale.1,
         };
@@ -342,7 +359,7 @@ impl Participant for MdRole {
     }
     fn start(&mut self) -> PResult<Vec<Outgoing>> {
         self.setup_sent = true;
-        let (u, v) = self.engine.state();
+        let snap = self.engine.snapshot();
         let l = &self.layout;
         let body = SetupMd {
             units: self.units,
@@ -356,10 +373,10 @@ impl Participant for MdRole {
             dt: self.engine.dt(),
             n_sub: self.n_sub as u32,
             linear_k: l.linear_k,
-            energy0: self.engine.energy(),
-            u0: u,
-            v0: v,
-            f0_interior: self.engine.interior_forces(),
+            energy0: snap.energy,
+            u0: snap.u,
+            v0: snap.v,
+            f0_interior: snap.f_interior,
             period: l.period.clone(),
         };
         Ok(vec![msg(
