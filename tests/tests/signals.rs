@@ -247,8 +247,9 @@ fn a_role_continued_before_stall_s_lets_the_run_go_on() {
 }
 
 /// A long step is not a stall: the bridge builds a numeric THK kernel that takes longer than
-/// `bus.stall_s` (timed here, in this process's `atp check`, which builds it too), while Zenoh keeps its
-/// links alive; the run finishes.
+/// `bus.stall_s` (timed here by `atp check` of the same kernel in displacement form, which the scene check
+/// builds to test its static gain: the same impulse response), while Zenoh keeps its links alive; the run
+/// finishes.
 #[test]
 fn a_step_longer_than_stall_s_is_not_a_stall() {
     let sets = ["boundary.kernel=numeric", "time.steps=600"];
@@ -256,9 +257,9 @@ fn a_step_longer_than_stall_s_is_not_a_stall() {
         "check".to_string(),
         scene("chain1d.toml").display().to_string(),
     ];
-    for s in sets {
+    for s in sets.iter().chain(&["boundary.form=displacement"]) {
         check.push("--set".into());
-        check.push(s.into());
+        check.push(s.to_string());
     }
     let t0 = Instant::now();
     let o = atp(&check);

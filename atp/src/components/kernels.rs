@@ -128,14 +128,15 @@ pub fn hex_kernels(s: &Scene) -> Result<(ThkKernel2d, ThkKernel2d), String> {
     Ok((one(Side::Bottom)?, one(Side::Top)?))
 }
 
-/// The boundary's checks that need no setup messages (the bridge runs them when it is built).
-pub fn check(s: &Scene, region: &Region) -> Result<(), SceneError> {
+/// What the bridge prepares before the setup messages arrive: the chain's kernel, built once (its errors
+/// are the scene's), or the hex kernel request checked (the kernels themselves need the setups).
+pub fn prepare(s: &Scene, region: &Region) -> Result<Option<ThkKernel>, SceneError> {
     if s.boundary.kind != "thk" {
-        return Ok(());
+        return Ok(None);
     }
     match region {
-        Region::Chain => chain_kernel(s).map(|_| ()),
-        _ => hex_spec(s).map(|_| ()),
+        Region::Chain => chain_kernel(s).map(Some),
+        _ => hex_spec(s).map(|_| None),
     }
 }
 
@@ -200,13 +201,22 @@ impl Block {
 }
 
 impl Kernels {
-    /// The kernels of a coupled scene (`None` unless `boundary.type = "thk"`).
-    pub fn build(s: &Scene, region: &Region, sm: &SetupMd) -> Result<Option<Kernels>, String> {
+    /// The kernels of a coupled scene (`None` unless `boundary.type = "thk"`); `chain` is the chain's
+    /// kernel from [`prepare`].
+    pub fn build(
+        s: &Scene,
+        region: &Region,
+        sm: &SetupMd,
+        chain: Option<ThkKernel>,
+    ) -> Result<Option<Kernels>, String> {
         if s.boundary.kind != "thk" {
             return Ok(None);
         }
         Ok(Some(match region {
-            Region::Chain => Kernels::Chain(chain_kernel(s).map_err(|e| e.0)?),
+            Region::Chain => Kernels::Chain(match chain {
+                Some(k) => k,
+                None => chain_kernel(s).map_err(|e| e.0)?,
+            }),
             Region::Strip(_) => {
                 let (kb, kt) = hex_kernels(s)?;
                 Kernels::Strip(kb, kt)

@@ -338,7 +338,15 @@ fn check_chain(s: &Scene) -> Result<(), SceneError> {
         // A velocity-form kernel has static gain 1 by construction; a displacement-form one must be
         // checked (the bridge builds the kernel it uses itself).
         if s.boundary.kind == "thk" {
-            kernels::chain_kernel(s)?;
+            if !["auto", "exact", "numeric"].contains(&s.boundary.kernel.as_str()) {
+                return Err(err(format!(
+                    "key `boundary.kernel` = {:?}: the chain takes \"auto\", \"exact\" or \"numeric\"",
+                    s.boundary.kernel
+                )));
+            }
+            if s.boundary.form == "displacement" {
+                kernels::chain_kernel(s)?;
+            }
         }
     }
     Ok(())

@@ -50,6 +50,8 @@ pub struct BridgeRole {
     run_id: String,
     scene: Scene,
     region: Region,
+    /// The chain's kernel, built at construction ([`crate::components::kernels::prepare`]).
+    chain_kernel: Option<bridge::thk::ThkKernel>,
     setup_c: Option<SetupContinuum>,
     setup_m: Option<SetupMd>,
     c: Option<Coupling>,
@@ -62,11 +64,12 @@ impl BridgeRole {
     /// A bridge for the scene; its kernels are built (or checked) now, its tables when both setups are in.
     pub fn new(scene: &Scene, run_id: &str) -> Result<BridgeRole, crate::scene::SceneError> {
         let region = Region::new(scene)?;
-        crate::components::kernels::check(scene, &region)?;
+        let chain_kernel = crate::components::kernels::prepare(scene, &region)?;
         Ok(BridgeRole {
             run_id: run_id.into(),
             scene: scene.clone(),
             region,
+            chain_kernel,
             setup_c: None,
             setup_m: None,
             c: None,
@@ -121,7 +124,8 @@ impl BridgeRole {
             .collect();
         coarse_set.sort_unstable();
         coarse_set.dedup();
-        let kernels = Kernels::build(s, &self.region, sm).map_err(berr)?;
+        let kernels =
+            Kernels::build(s, &self.region, sm, self.chain_kernel.take()).map_err(berr)?;
         let u_b0: Vec<f64> = sm
             .boundary
             .iter()
