@@ -61,7 +61,6 @@ center = 0.0
 [bus]
 timeout_s = 60.0
 flush_every = 10
-stall_s = 10.0
 "#;
 
 /// The old 2D dialect's defaults (every key).
@@ -126,7 +125,6 @@ hot_edges = "both"
 [bus]
 timeout_s = 60.0
 flush_every = 10
-stall_s = 10.0
 "#;
 
 /// The old dialect of `table`, if it is one: a top-level `[lattice]` (2D) or `mode` key (1D).
@@ -251,7 +249,7 @@ fn chain(mut old: Table, origin: &str) -> Result<Table, SceneError> {
         }
     }
     let mut md = take_table(&mut old, "md");
-    let mut pot = take_table(&mut md, "potential");
+    let pot = take_table(&mut md, "potential");
     let mut lattice = Table::new();
     lattice.insert("style".into(), Value::String("chain".into()));
     lattice.insert("a".into(), Value::Float(0.0));
@@ -264,7 +262,6 @@ fn chain(mut old: Table, origin: &str) -> Result<Table, SceneError> {
         "lj" => 2f64.powf(1.0 / 6.0) * as_f64(pot.get("sigma")).unwrap_or(f64::NAN),
         _ => as_f64(pot.get("r0")).unwrap_or(f64::NAN),
     };
-    pot.insert("cutoff".into(), Value::Float(1.5));
     md.insert("lattice".into(), Value::Table(lattice));
     md.insert("potential".into(), Value::Table(pot));
     new.insert("md".into(), Value::Table(md));
