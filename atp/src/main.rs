@@ -414,18 +414,7 @@ fn supervise(
             let _ = c.child.kill();
         }
         // The others notice the lost peer and stop (the recorder finishes its file); force after 2 s.
-        let deadline = Instant::now() + Duration::from_secs(2);
-        while Instant::now() < deadline
-            && children
-                .iter_mut()
-                .any(|c| c.done.is_none() && c.child.try_wait().ok().flatten().is_none())
-        {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        for c in children.iter_mut() {
-            let _ = c.child.kill();
-            let _ = c.child.wait();
-        }
+        reap(&mut children, Duration::from_secs(2));
         std::thread::sleep(Duration::from_millis(50));
         let tail = children
             .iter()
@@ -460,11 +449,17 @@ fn interrupted(children: &mut [ChildProc], out: &Path, step: u64, steps: u64) ->
     for c in children.iter_mut() {
         drop(c.pipe.take());
     }
-    let deadline = Instant::now() + Duration::from_secs(1);
+    reap(children, Duration::from_secs(1));
+    interrupted_line(out, Some(step), steps)
+}
+
+/// Gives the children up to `grace` to exit by themselves, then kills and waits for what is left.
+fn reap(children: &mut [ChildProc], grace: Duration) {
+    let deadline = Instant::now() + grace;
     while Instant::now() < deadline
         && children
             .iter_mut()
-            .any(|c| c.child.try_wait().ok().flatten().is_none())
+            .any(|c| c.done.is_none() && c.child.try_wait().ok().flatten().is_none())
     {
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -474,7 +469,6 @@ fn interrupted(children: &mut [ChildProc], out: &Path, step: u64, steps: u64) ->
         }
         let _ = c.child.wait();
     }
-    interrupted_line(out, Some(step), steps)
 }
 
 fn interrupted_line(out: &Path, step: Option<u64>, steps: u64) -> Fail {
