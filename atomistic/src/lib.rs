@@ -17,6 +17,8 @@
 //!   LAMMPS thermo ([`Md`]), atom groups (Real, Boundary, Ghost: ghosts prescribed per step
 //!   through [`Md::step_with`]) and per-atom external forces; [`data_file`] reads/writes
 //!   LAMMPS data files, XYZ and dumps.
+//! * [`force_constants`] — harmonic force constants of a perfect crystal from the engine's own
+//!   forces (central differences), in the layered form of a THK half-lattice.
 //!
 //! # Units
 //!
@@ -36,6 +38,7 @@ pub mod bonds;
 pub mod data_file;
 pub mod eam;
 pub mod error;
+pub mod force_constants;
 pub mod integrate;
 pub mod lattice;
 pub mod linear;
@@ -54,6 +57,7 @@ pub use bonds::{BondKind, BondList, Evaluate, Forces};
 pub use data_file::{read_data, DataFile};
 pub use eam::{Eam, EamStyle};
 pub use error::AtomisticError;
+pub use force_constants::{layered_force_constants, LayerSpec, LayeredForceConstants, Stencil};
 pub use integrate::{kinetic_energy, VelocityVerlet};
 pub use lattice::Lattice;
 pub use linear::{
