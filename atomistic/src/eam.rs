@@ -584,6 +584,65 @@ impl Eam {
         (fp, phi)
     }
 
+    /// `[F(ρ), F'(ρ), F''(ρ)]` for an atom of type `t` (eV, eV per density, eV per density²):
+    /// the same cubic as [`Eam::embed`] and its second derivative `(2 c₀ p + c₁)/Δρ`; beyond
+    /// `rhomax` F is linear (F'' = 0). For elastic constants ([`crate::elastic`]).
+    pub fn embed_d2(&self, t: usize, rho: f64) -> [f64; 3] {
+        let (fp, f) = self.embed(t, rho);
+        let mut p = rho * self.rdrho + 1.0;
+        let m = (p as i64).min(self.nrho as i64 - 1).max(1) as usize;
+        p -= m as f64;
+        let c = &self.frho[self.type2frho[t]][m];
+        let fpp = if rho > self.rhomax || p > 1.0 {
+            0.0
+        } else {
+            (2.0 * c[0] * p + c[1]) * self.rdrho
+        };
+        [f, fp, fpp]
+    }
+
+    /// `[ρ, ρ', ρ'']` at `r` (Å): the electron density that a neighbour of type `nb` at
+    /// distance `r` puts on an atom of type `host` (the table the density pass uses for the host),
+    /// and its first two r-derivatives (density, density/Å, density/Å²); zero at `r ≥ cutoff`.
+    pub fn rho_d2(&self, host: usize, nb: usize, r: f64) -> [f64; 3] {
+        if r >= self.cutoff {
+            return [0.0; 3];
+        }
+        self.cubic_d2(&self.rhor[self.type2rhor[nb * self.ntypes + host]], r)
+    }
+
+    /// `[φ, φ', φ'']` of the pair potential between types `ti`, `tj` at `r` (Å): eV, eV/Å,
+    /// eV/Å², from the `z2r = r φ` table as the force pass does (`φ = z2/r`,
+    /// `φ' = z2'/r − φ/r`, `φ'' = z2''/r − 2φ'/r`); zero at `r ≥ cutoff`.
+    pub fn phi_d2(&self, ti: usize, tj: usize, r: f64) -> [f64; 3] {
+        if r >= self.cutoff {
+            return [0.0; 3];
+        }
+        let [z2, z2p, z2pp] = self.cubic_d2(&self.z2r[self.type2z2r[ti * self.ntypes + tj]], r);
+        let recip = 1.0 / r;
+        let phi = z2 * recip;
+        let phip = z2p * recip - phi * recip;
+        [phi, phip, z2pp * recip - 2.0 * phip * recip]
+    }
+
+    /// Value, r-derivative and second r-derivative of the spline row for `r` (the force loops'
+    /// index and arithmetic for the first two); the second is 0 where `p` is clamped (past the
+    /// last table point).
+    #[inline]
+    fn cubic_d2(&self, table: &Spline, r: f64) -> [f64; 3] {
+        let (m, p) = self.rindex(r);
+        let c = &table[m];
+        let v = ((c[3] * p + c[4]) * p + c[5]) * p + c[6];
+        let d = (c[0] * p + c[1]) * p + c[2];
+        let clamped = r * self.rdr + 1.0 - m as f64 > 1.0;
+        let dd = if clamped {
+            0.0
+        } else {
+            (2.0 * c[0] * p + c[1]) * self.rdr
+        };
+        [v, d, dd]
+    }
+
     /// [`Eam::force_slab`] over the pairs `cache` recorded in the density pass of the same
     /// positions (one atom type); falls back to the list otherwise.
     #[allow(clippy::too_many_arguments)]

@@ -37,6 +37,7 @@
 pub mod bonds;
 pub mod data_file;
 pub mod eam;
+pub mod elastic;
 pub mod error;
 pub mod force_constants;
 pub mod integrate;
