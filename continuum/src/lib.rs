@@ -22,6 +22,7 @@
 //! No I/O, no global state; every floating-point reduction runs in a fixed order (DESIGN §9).
 #![deny(missing_docs)]
 
+pub mod anisotropic;
 pub mod cauchy_born;
 pub mod essential;
 pub mod geometry;
