@@ -41,6 +41,7 @@ pub mod elastic;
 pub mod error;
 pub mod force_constants;
 pub mod integrate;
+pub mod lammps;
 pub mod lattice;
 pub mod linear;
 pub mod lj_cut;

@@ -33,6 +33,10 @@ pub fn build(s: &Scene) -> Result<(Box<dyn MdEngine>, Layout), SceneError> {
             let (e, l) = ChainEngine::new(s)?;
             Ok((Box::new(e), l))
         }
+        Lattice::Hex if s.md().engine == "lammps" => {
+            let (e, l) = super::lammps::LammpsEngine::new(s)?;
+            Ok((Box::new(e), l))
+        }
         Lattice::Hex => {
             let (e, l) = HexEngine::new(s)?;
             Ok((Box::new(e), l))
@@ -152,15 +156,7 @@ impl ChainEngine {
         ))
     }
 
-    fn flat(&self, f: impl Fn(usize) -> f64) -> Vec<f64> {
-        self.real.clone().map(f).collect()
-    }
-}
-
-impl MdEngine for ChainEngine {
-    fn dt(&self) -> f64 {
-        self.vv.dt
-    }
+    /// One MD step (sub-step `s`), calling the hook after the drift.
     fn step(&mut self, s: usize, energy: bool, hook: &mut GhostHook) -> PResult<()> {
         let eval = if energy {
             Evaluate::ForcesAndEnergy
@@ -182,7 +178,7 @@ impl MdEngine for ChainEngine {
                     for (x, &b) in xb.iter_mut().zip(boundary) {
                         *x = sys.x[b];
                     }
-                    if let Err(e) = hook(xb, upd) {
+                    if let Err(e) = hook(s, xb, upd) {
                         failure = Some(e);
                         return;
                     }
@@ -203,6 +199,21 @@ impl MdEngine for ChainEngine {
             Some(f) => Err(f.into()),
             None => Ok(()),
         }
+    }
+    fn flat(&self, f: impl Fn(usize) -> f64) -> Vec<f64> {
+        self.real.clone().map(f).collect()
+    }
+}
+
+impl MdEngine for ChainEngine {
+    fn dt(&self) -> f64 {
+        self.vv.dt
+    }
+    fn steps(&mut self, n: usize, hook: &mut GhostHook) -> PResult<()> {
+        for s in 1..=n {
+            self.step(s, s == n, hook)?;
+        }
+        Ok(())
     }
     fn state(&self) -> (Vec<f64>, Vec<f64>) {
         (
@@ -322,6 +333,7 @@ pub struct HexEngine {
     eps: f64,
     sigma: f64,
     rc: f64,
+    skin: f64,
 }
 
 impl HexEngine {
@@ -485,6 +497,7 @@ impl HexEngine {
                 eps: h.epsilon,
                 sigma: h.sigma,
                 rc: h.cutoff,
+                skin: md_keys.skin,
             },
             layout,
         ))
@@ -504,55 +517,12 @@ impl HexEngine {
         t[t.len() / 2]
     }
 
-    /// Total forces on the real atoms and the real–real part (total minus the pair forces from ghosts),
-    /// ascending id, force.
-    fn real_forces(&self) -> (Vec<f64>, Vec<f64>) {
-        let groups = self.md.groups_by_id();
-        let f_all = self.md.forces_by_id();
-        let x_all = self.md.positions_by_id();
-        let ghosts: Vec<usize> = (0..groups.len())
-            .filter(|&k| groups[k] == Group::Ghost)
-            .collect();
-        let (mut total, mut interior) = (vec![], vec![]);
-        let (l, rc2) = (self.period, self.rc * self.rc);
-        for (k, g) in groups.iter().enumerate() {
-            if *g == Group::Ghost {
-                continue;
-            }
-            let f = [f_all[2 * k], f_all[2 * k + 1]];
-            total.extend_from_slice(&f);
-            let mut fi = f;
-            if *g == Group::Boundary || self.alone {
-                for &q in &ghosts {
-                    let mut d = [
-                        x_all[2 * k] - x_all[2 * q],
-                        x_all[2 * k + 1] - x_all[2 * q + 1],
-                    ];
-                    if l > 0.0 {
-                        d[0] -= l * (d[0] / l).round();
-                    }
-                    if d[0] * d[0] + d[1] * d[1] < rc2 {
-                        let p = lj_pair_force(self.eps, self.sigma, d);
-                        fi[0] -= p[0];
-                        fi[1] -= p[1];
-                    }
-                }
-            }
-            interior.extend_from_slice(&fi);
-        }
-        (total, interior)
-    }
-}
-
-impl MdEngine for HexEngine {
-    fn dt(&self) -> f64 {
-        self.md.dt
-    }
-    fn step(&mut self, _s: usize, energy: bool, hook: &mut GhostHook) -> PResult<()> {
+    /// One MD step (sub-step `s`), calling the hook after the drift.
+    fn step(&mut self, s: usize, energy: bool, hook: &mut GhostHook) -> PResult<()> {
         let (g_sites, gx, upd) = (&self.g_sites, &mut self.gx, &mut self.upd);
         let result = self.md.step_with(energy, |md| {
             let (xb, _) = md.state_in_group(Group::Boundary);
-            hook(&xb, upd).map_err(atomistic::AtomisticError::Unsupported)?;
+            hook(s, &xb, upd).map_err(atomistic::AtomisticError::Unsupported)?;
             if !upd.set {
                 return Ok(());
             }
@@ -567,6 +537,133 @@ impl MdEngine for HexEngine {
             md.set_ghost_positions(gx, None)
         });
         result.map_err(|e| e.to_string().into())
+    }
+    /// Total forces on the real atoms and the real–real part, ascending id, force.
+    fn real_forces(&self) -> (Vec<f64>, Vec<f64>) {
+        split_forces(
+            &self.md.groups_by_id(),
+            &self.md.forces_by_id(),
+            &self.md.positions_by_id(),
+            self.period,
+            self.alone,
+            [self.eps, self.sigma, self.rc],
+        )
+    }
+
+    /// What a LAMMPS instance needs to hold the same atoms: ids, groups, unwrapped positions and
+    /// velocities (ascending id, 2 per atom), reference sites, the box, the mass, the LJ parameters.
+    pub fn atoms(&self) -> HexAtoms {
+        let pos = self.md.positions_by_id();
+        let u = self.md.displacements_by_id();
+        HexAtoms {
+            ids: self.md.ids(),
+            groups: self.md.groups_by_id(),
+            x0: pos.iter().zip(&u).map(|(p, u)| p - u).collect(),
+            x: pos,
+            v: self.md.velocities_by_id(),
+            lo: self.md.simbox.lo,
+            hi: self.md.simbox.hi,
+            periodic: self.md.simbox.periodic,
+            mass: self.masses.first().copied().unwrap_or(1.0),
+            lj: [self.eps, self.sigma, self.rc],
+            skin: self.skin,
+            dt: self.md.dt,
+            alone: self.alone,
+            period: self.period,
+            g_sites: self.g_sites.clone(),
+        }
+    }
+}
+
+/// The hex Ω_md's atoms as [`HexEngine`] builds them (for another engine to start from the same state).
+#[derive(Debug, Clone)]
+pub struct HexAtoms {
+    /// Every atom's id (ghosts too), ascending.
+    pub ids: Vec<i64>,
+    /// Their groups.
+    pub groups: Vec<Group>,
+    /// Reference sites, 2 per atom, length.
+    pub x0: Vec<f64>,
+    /// Unwrapped positions, 2 per atom, length.
+    pub x: Vec<f64>,
+    /// Velocities, 2 per atom, length/time.
+    pub v: Vec<f64>,
+    /// Box corners, length.
+    pub lo: [f64; 3],
+    /// Box corners, length.
+    pub hi: [f64; 3],
+    /// Periodic axes.
+    pub periodic: [bool; 3],
+    /// Atom mass, mass.
+    pub mass: f64,
+    /// LJ ε (energy), σ (length), cutoff (length).
+    pub lj: [f64; 3],
+    /// Verlet skin, length.
+    pub skin: f64,
+    /// MD step, time.
+    pub dt: f64,
+    /// All-atom run.
+    pub alone: bool,
+    /// Period along x (0 = none), length.
+    pub period: f64,
+    /// Ghost reference sites (ascending ghost id), flat, length.
+    pub g_sites: Vec<f64>,
+}
+
+/// Total forces on the real atoms and their real–real part: the total minus the LJ pair forces from the
+/// ghosts (boundary atoms; every atom in an all-atom run, where the held ring plays the ghosts), ascending
+/// id. `groups`, `f_all` (force) and `x_all` (unwrapped, length) over all atoms, 2 per atom; `period`
+/// along x (0 = none); `lj` = [ε, σ, cutoff].
+pub fn split_forces(
+    groups: &[Group],
+    f_all: &[f64],
+    x_all: &[f64],
+    period: f64,
+    alone: bool,
+    lj: [f64; 3],
+) -> (Vec<f64>, Vec<f64>) {
+    let ghosts: Vec<usize> = (0..groups.len())
+        .filter(|&k| groups[k] == Group::Ghost)
+        .collect();
+    let (mut total, mut interior) = (vec![], vec![]);
+    let (l, rc2) = (period, lj[2] * lj[2]);
+    for (k, g) in groups.iter().enumerate() {
+        if *g == Group::Ghost {
+            continue;
+        }
+        let f = [f_all[2 * k], f_all[2 * k + 1]];
+        total.extend_from_slice(&f);
+        let mut fi = f;
+        if *g == Group::Boundary || alone {
+            for &q in &ghosts {
+                let mut d = [
+                    x_all[2 * k] - x_all[2 * q],
+                    x_all[2 * k + 1] - x_all[2 * q + 1],
+                ];
+                if l > 0.0 {
+                    d[0] -= l * (d[0] / l).round();
+                }
+                if d[0] * d[0] + d[1] * d[1] < rc2 {
+                    let p = lj_pair_force(lj[0], lj[1], d);
+                    fi[0] -= p[0];
+                    fi[1] -= p[1];
+                }
+            }
+        }
+        interior.extend_from_slice(&fi);
+    }
+    (total, interior)
+}
+
+impl MdEngine for HexEngine {
+    fn dt(&self) -> f64 {
+        self.md.dt
+    }
+    fn steps(&mut self, n: usize, hook: &mut GhostHook) -> PResult<()> {
+        for s in 1..=n {
+            self.step(s, s == n, hook)?;
+        }
+        Ok(())
     }
     fn state(&self) -> (Vec<f64>, Vec<f64>) {
         let groups = self.md.groups_by_id();

@@ -5,6 +5,7 @@
 //! numerics live in the numerical crates; these modules only build and join them.
 
 pub mod engine;
+pub mod lammps;
 pub mod kernels;
 pub mod model;
 pub mod region;
@@ -55,6 +56,9 @@ pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
     };
     let engine = match lattice {
         Lattice::Chain => "atp chain bonds + velocity Verlet",
+        Lattice::Hex if md.engine == "lammps" => {
+            "LAMMPS through liblammps (lj/cut, fix nve, ghosts from fix external)"
+        }
         Lattice::Hex => "atp atomistic::Md (neighbour lists, lj/cut)",
     };
     out.push(format!(
@@ -228,7 +232,19 @@ pub fn unused(s: &Scene, k: &str) -> bool {
 pub fn check(s: &Scene) -> Result<(), SceneError> {
     match s.lattice()? {
         Lattice::Chain => check_chain(s),
-        Lattice::Hex => check_hex(s),
+        Lattice::Hex => {
+            check_hex(s)?;
+            if s.md().engine == "lammps" {
+                let lib = lammps::library(s);
+                atomistic::lammps::available(lib.as_deref()).map_err(|why| {
+                    err(format!(
+                        "md.engine = \"lammps\": no LAMMPS library could be loaded ({why}); {}",
+                        atomistic::lammps::INSTALL_HINT
+                    ))
+                })?;
+            }
+            Ok(())
+        }
     }
 }
 

@@ -30,17 +30,20 @@ pub struct GhostUpdate {
     pub has_fine: bool,
 }
 
-/// The hook an engine calls once per MD sub-step, after the position update and before the forces:
-/// the boundary atoms' positions (layout order, flat) in, the ghosts' update out.
-pub type GhostHook<'a> = dyn FnMut(&[f64], &mut GhostUpdate) -> Result<(), String> + 'a;
+/// The hook an engine calls once per MD sub-step s (1..=n_sub), with the boundary atoms' positions at the
+/// end of that sub-step (layout order, flat) before its forces are computed; it returns the ghosts' update
+/// for the same sub-step.
+pub type GhostHook<'a> = dyn FnMut(usize, &[f64], &mut GhostUpdate) -> Result<(), String> + 'a;
 
 /// What the md role needs of an MD engine (the seam for another engine, e.g. LAMMPS).
 pub trait MdEngine: Send {
     /// MD step δt, time.
     fn dt(&self) -> f64;
-    /// One MD step (sub-step `s` of 1..=n_sub; `energy`: evaluate the potential energy too), calling
-    /// `hook` after the position update; the engine places the ghosts from its update.
-    fn step(&mut self, s: usize, energy: bool, hook: &mut GhostHook) -> PResult<()>;
+    /// The `n` MD steps of one particle step, calling `hook(s, …)` for each sub-step s = 1..=n with the
+    /// boundary atoms' positions of that sub-step (the engine's own, or — LAMMPS — predicted with the
+    /// integrator's arithmetic one step ahead) and placing the ghosts from its update before the forces of
+    /// sub-step s; the potential energy is evaluated at the last sub-step.
+    fn steps(&mut self, n: usize, hook: &mut GhostHook) -> PResult<()>;
     /// (displacements, velocities) of the real atoms, ascending id, flat.
     fn state(&self) -> (Vec<f64>, Vec<f64>);
     /// Sets the real atoms' velocities (ascending id, flat).
@@ -188,46 +191,46 @@ impl MdRole {
             .map(|nf| vec![0.0; n_sub * nf.n_boundary])
             .collect();
         let (mode, near, b_sites) = (self.mode, &self.near, &self.layout.b_sites);
-        for s in 1..=n_sub {
-            let ub = &mut u_boundary;
-            let cur = &mut current;
-            let mut hook = |xb: &[f64], g: &mut GhostUpdate| -> Result<(), String> {
-                g.set = false;
-                let row = &mut ub[(s - 1) * nb..s * nb];
-                for ((u, x), s0) in row.iter_mut().zip(xb).zip(b_sites) {
-                    *u = x - s0;
-                }
-                let Some(bc) = bc else { return Ok(()) };
-                if mode == GhostMode::Fixed {
-                    return Ok(());
-                }
-                g.set = true;
-                g.coarse.clear();
-                g.coarse
-                    .extend_from_slice(&bc.ghost_coarse[(s - 1) * ng..s * ng]);
-                g.has_fine = mode == GhostMode::Thk;
-                if g.has_fine {
-                    g.fine.resize(ng, 0.0);
-                    // Block k maps boundary dofs [k·nb_k, (k+1)·nb_k) to ghost dofs [k·ng_k, (k+1)·ng_k).
-                    for (k, nf) in near.iter().enumerate() {
-                        let (gk, bk) = (nf.n_ghost, nf.n_boundary);
-                        let br = k * bk..(k + 1) * bk;
-                        let cb =
-                            &bc.boundary_coarse[(s - 1) * nb + br.start..(s - 1) * nb + br.end];
-                        let c = &mut cur[k][(s - 1) * bk..s * bk];
-                        for ((f, u), cb) in c.iter_mut().zip(&row[br.clone()]).zip(cb) {
-                            *f = u - cb;
-                        }
-                        let gr = k * gk..(k + 1) * gk;
-                        let h = &bc.thk_history[(s - 1) * ng + gr.start..(s - 1) * ng + gr.end];
-                        nf.ghost_into(s, &cur[k], h, &mut g.fine[gr])
-                            .map_err(|e| format!("THK near field: {e}"))?;
+        let ub = &mut u_boundary;
+        let cur = &mut current;
+        let mut hook = |s: usize, xb: &[f64], g: &mut GhostUpdate| -> Result<(), String> {
+            g.set = false;
+            if s == 0 || s > n_sub {
+                return Err(format!("engine asked for sub-step {s} of 1..={n_sub}"));
+            }
+            let row = &mut ub[(s - 1) * nb..s * nb];
+            for ((u, x), s0) in row.iter_mut().zip(xb).zip(b_sites) {
+                *u = x - s0;
+            }
+            let Some(bc) = bc else { return Ok(()) };
+            if mode == GhostMode::Fixed {
+                return Ok(());
+            }
+            g.set = true;
+            g.coarse.clear();
+            g.coarse
+                .extend_from_slice(&bc.ghost_coarse[(s - 1) * ng..s * ng]);
+            g.has_fine = mode == GhostMode::Thk;
+            if g.has_fine {
+                g.fine.resize(ng, 0.0);
+                // Block k maps boundary dofs [k·nb_k, (k+1)·nb_k) to ghost dofs [k·ng_k, (k+1)·ng_k).
+                for (k, nf) in near.iter().enumerate() {
+                    let (gk, bk) = (nf.n_ghost, nf.n_boundary);
+                    let br = k * bk..(k + 1) * bk;
+                    let cb = &bc.boundary_coarse[(s - 1) * nb + br.start..(s - 1) * nb + br.end];
+                    let c = &mut cur[k][(s - 1) * bk..s * bk];
+                    for ((f, u), cb) in c.iter_mut().zip(&row[br.clone()]).zip(cb) {
+                        *f = u - cb;
                     }
+                    let gr = k * gk..(k + 1) * gk;
+                    let h = &bc.thk_history[(s - 1) * ng + gr.start..(s - 1) * ng + gr.end];
+                    nf.ghost_into(s, &cur[k], h, &mut g.fine[gr])
+                        .map_err(|e| format!("THK near field: {e}"))?;
                 }
-                Ok(())
-            };
-            self.engine.step(s, s == n_sub, &mut hook)?;
-        }
+            }
+            Ok(())
+        };
+        self.engine.steps(n_sub, &mut hook)?;
         Ok(u_boundary)
     }
 

@@ -72,8 +72,11 @@ pub struct TimeKeys {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MdKeys {
-    /// MD engine: `"atp"` (this project's engine). Default `"atp"`.
+    /// MD engine: `"atp"` (this project's engine) or `"lammps"` (LAMMPS through its C library, loaded at
+    /// run time; hex lattices). Default `"atp"`.
     pub engine: String,
+    /// The LAMMPS-backed engine's settings.
+    pub lammps: LammpsKeys,
     /// The lattice of Ω_md.
     pub lattice: LatticeKeys,
     /// The interatomic potential.
@@ -100,6 +103,31 @@ pub struct MdKeys {
     pub temperature: f64,
     /// Seed of the initial velocities. Default 1.
     pub seed: u64,
+}
+
+/// `[md.lammps]`: the LAMMPS-backed engine (`md.engine = "lammps"`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LammpsKeys {
+    /// The LAMMPS shared library to load; "" = `ATP_LAMMPS_LIBRARY`, else the Debian package's
+    /// `/usr/lib/x86_64-linux-gnu/liblammps.so.0`, else `liblammps.so.0` on the loader's path. Default "".
+    pub library: String,
+    /// LAMMPS's log file; "" = `atp-lammps-<pid>.log` in the system's temporary directory. Default "".
+    pub log: String,
+    /// 0 = the ghosts of MD step T+1 from the boundary atoms' predicted positions at T+1 (correct); 1 =
+    /// from their positions at T, one step late: the negative control of the cross-engine tests, never
+    /// for production. Default 0.
+    pub ghost_lag: u32,
+}
+
+impl Default for LammpsKeys {
+    fn default() -> Self {
+        LammpsKeys {
+            library: String::new(),
+            log: String::new(),
+            ghost_lag: 0,
+        }
+    }
 }
 
 /// `[md.lattice]`.
@@ -316,6 +344,7 @@ impl Default for MdKeys {
     fn default() -> Self {
         MdKeys {
             engine: "atp".into(),
+            lammps: LammpsKeys::default(),
             lattice: LatticeKeys::default(),
             potential: PotentialKeys::default(),
             first: -100,
@@ -789,11 +818,27 @@ impl Scene {
             return Err(err("key `bus.flush_every` = 0: must be at least 1"));
         }
         let md = self.md();
-        if md.engine != "atp" {
-            return Err(err(format!(
-                "key `md.engine` = {:?}: expected \"atp\" (the LAMMPS-backed engine is not built yet)",
-                md.engine
-            )));
+        match md.engine.as_str() {
+            "atp" => {}
+            "lammps" if md.lattice.style == "hex" => {
+                if md.lammps.ghost_lag > 1 {
+                    return Err(err(format!(
+                        "key `md.lammps.ghost_lag` = {}: expected 0 or 1",
+                        md.lammps.ghost_lag
+                    )));
+                }
+            }
+            "lammps" => {
+                return Err(err(format!(
+                    "key `md.engine` = \"lammps\": the LAMMPS-backed engine runs hex lattices (`md.lattice.style` = {:?}; LAMMPS has no 1D)",
+                    md.lattice.style
+                )))
+            }
+            e => {
+                return Err(err(format!(
+                    "key `md.engine` = {e:?}: expected \"atp\" or \"lammps\""
+                )))
+            }
         }
         if md.n_sub == 0 {
             return Err(err("key `md.n_sub` = 0: must be at least 1"));

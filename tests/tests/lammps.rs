@@ -1,0 +1,252 @@
+//! The LAMMPS-backed md engine (`md.engine = "lammps"`) against ours: the same scene gives the same
+//! `md_out` to 1e-10 relative over the first 100 MD steps and the same summary metrics to 3 significant
+//! digits over the whole run; the same comparison catches ghosts one step late (the negative control); a
+//! LAMMPS-backed recording replays `identical`; bad input is one line, exit 2, no recording.
+//!
+//! Needs a LAMMPS library (`apt install liblammps0`, or `ATP_LAMMPS_LIBRARY=…`); without one these tests
+//! skip with a message, and fail when `ATP_CI=1`.
+
+use atp_tests::{atp, md_out_bodies, run_ok, scene, TempDir};
+use schemas::MdOut;
+use std::path::{Path, PathBuf};
+
+/// Whether LAMMPS loads (after saying why not).
+fn lammps(test: &str) -> bool {
+    let lib = std::env::var_os("ATP_LAMMPS_LIBRARY").map(PathBuf::from);
+    match atomistic::lammps::available(lib.as_deref()) {
+        Ok(_) => true,
+        Err(why) => {
+            assert!(
+                std::env::var("ATP_CI").as_deref() != Ok("1"),
+                "ATP_CI=1 but no LAMMPS library loads ({why}): install `liblammps0`"
+            );
+            eprintln!("skipping {test}: no LAMMPS library loads ({why})");
+            false
+        }
+    }
+}
+
+/// Largest |a − b| over max |a| (0/0 = 0).
+fn rel(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len(), "arrays of different lengths");
+    let d = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let m = a.iter().map(|x| x.abs()).fold(0.0, f64::max);
+    if m == 0.0 {
+        d
+    } else {
+        d / m
+    }
+}
+
+/// The worst relative difference between two runs' `md_out` over the particle steps whose MD steps are
+/// ≤ `md_steps`, over u, v, the interior forces, the boundary history and the energies.
+///
+/// The interior potential energy is the difference of two sums over every pair (the state's and the perfect
+/// lattice's, ~3ε per atom each), which the two engines add in different orders: it is compared in
+/// absolute terms, |Δ| ≤ 1e-13 ε per atom (≈ 30 ulp of the sums), and reported separately.
+fn md_out_difference(
+    a: &[(u64, MdOut)],
+    b: &[(u64, MdOut)],
+    n_sub: u64,
+    md_steps: u64,
+) -> (f64, f64) {
+    assert_eq!(a.len(), b.len(), "runs of different lengths");
+    let mut worst: f64 = 0.0;
+    let mut pe_worst: f64 = 0.0;
+    for ((sa, ma), (sb, mb)) in a.iter().zip(b) {
+        assert_eq!(sa, sb);
+        if (sa + 1) * n_sub > md_steps {
+            break;
+        }
+        let each = [
+            rel(&ma.u, &mb.u),
+            rel(&ma.v, &mb.v),
+            rel(&ma.f_interior, &mb.f_interior),
+            rel(&ma.u_boundary, &mb.u_boundary),
+            rel(&[ma.energy.kinetic], &[mb.energy.kinetic]),
+        ];
+        let n_atoms = (ma.u.len() / 2).max(1) as f64;
+        let dpe = (ma.energy.potential_interior - mb.energy.potential_interior).abs() / n_atoms;
+        if std::env::var_os("ATP_DEBUG_LAMMPS").is_some() {
+            eprintln!(
+                "step {sa}: u v f_int u_b ke {:?}, |Δpe|/atom {dpe:.1e}",
+                each.map(|x| format!("{x:.1e}"))
+            );
+        }
+        worst = each.iter().copied().fold(worst, f64::max);
+        pe_worst = pe_worst.max(dpe);
+    }
+    (worst, pe_worst)
+}
+
+fn n_sub(scene_file: &Path) -> u64 {
+    let text = std::fs::read_to_string(scene_file).unwrap();
+    text.lines()
+        .find_map(|l| l.trim().strip_prefix("n_sub = "))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+        .unwrap_or(1)
+}
+
+/// Runs `name` with both engines; returns (md_out difference over 100 MD steps: state, potential energy
+/// per atom; the two summaries).
+fn both(name: &str, extra: &[&str]) -> ((f64, f64), serde_json::Value, serde_json::Value) {
+    let (da, dl) = (
+        TempDir::new(&format!("lmp-{name}-atp")),
+        TempDir::new(&format!("lmp-{name}-lammps")),
+    );
+    let sc = scene(name);
+    let mut ea = vec!["--memory"];
+    ea.extend_from_slice(extra);
+    let sa = run_ok(&sc, da.path(), &ea);
+    let mut el = ea.clone();
+    el.extend_from_slice(&["--set", "md.engine=lammps"]);
+    let sl = run_ok(&sc, dl.path(), &el);
+    let (a, b) = (
+        md_out_bodies(&da.path().join("run.mcap")),
+        md_out_bodies(&dl.path().join("run.mcap")),
+    );
+    assert!(!a.is_empty(), "{name}: no md_out recorded");
+    (md_out_difference(&a, &b, n_sub(&sc), 100), sa, sl)
+}
+
+/// Every numeric summary metric equal to 3 significant digits.
+fn assert_metrics_agree(name: &str, a: &serde_json::Value, b: &serde_json::Value) {
+    let ma = a["metrics"].as_object().expect("metrics");
+    let mb = b["metrics"].as_object().expect("metrics");
+    assert_eq!(
+        ma.keys().collect::<Vec<_>>(),
+        mb.keys().collect::<Vec<_>>(),
+        "{name}: different metrics"
+    );
+    for (k, va) in ma {
+        let (Some(x), Some(y)) = (va.as_f64(), mb[k].as_f64()) else {
+            continue;
+        };
+        if x.abs().max(y.abs()) < 1e-12 {
+            // Round-off figures (e.g. a cell's momentum change, ~1e-16): both at round-off is agreement.
+            eprintln!("{name}: metrics.{k}: atp {x:.1e}, lammps {y:.1e} (both round-off)");
+            continue;
+        }
+        let d = (x - y).abs() / x.abs().max(y.abs());
+        assert!(
+            d <= 5e-4 || x == y,
+            "{name}: metrics.{k} = {x} (atp) vs {y} (lammps): relative {d:.2e} > 5e-4"
+        );
+        eprintln!("{name}: metrics.{k}: atp {x:.6e}, lammps {y:.6e} (relative {d:.1e})");
+    }
+}
+
+fn same_physics(name: &str) {
+    if !lammps(name) {
+        return;
+    }
+    let ((d, dpe), sa, sl) = both(name, &[]);
+    eprintln!(
+        "{name}: md_out over the first 100 MD steps: largest relative difference {d:.2e}, interior potential energy |Δ| {dpe:.1e} per atom"
+    );
+    assert!(d <= 1e-10, "{name}: md_out differs by {d:.2e} > 1e-10");
+    assert!(
+        dpe <= 1e-13,
+        "{name}: interior potential energies differ by {dpe:.1e} per atom > 1e-13"
+    );
+    assert_metrics_agree(name, &sa, &sl);
+}
+
+#[test]
+fn lattice2d_same_physics_both_engines() {
+    same_physics("lattice2d.toml");
+}
+
+#[test]
+fn lattice2d_patch_same_physics_both_engines() {
+    same_physics("lattice2d-patch.toml");
+}
+
+#[test]
+fn lattice2d_thermal_same_physics_both_engines() {
+    same_physics("lattice2d-thermal.toml");
+}
+
+#[test]
+fn lattice2d_all_atom_same_physics_both_engines() {
+    same_physics("lattice2d-fullmd.toml");
+}
+
+#[test]
+fn ghosts_one_step_late_are_caught() {
+    if !lammps("ghosts_one_step_late_are_caught") {
+        return;
+    }
+    let ((d, _), _, _) = both("lattice2d.toml", &["--set", "md.lammps.ghost_lag=1"]);
+    eprintln!("lattice2d, ghosts one step late: md_out differs by {d:.2e}");
+    assert!(
+        d > 1e-4,
+        "ghosts one step late should differ far above 1e-10, got {d:.2e}"
+    );
+}
+
+#[test]
+fn a_lammps_recording_replays_identical() {
+    if !lammps("a_lammps_recording_replays_identical") {
+        return;
+    }
+    let dir = TempDir::new("lmp-replay");
+    run_ok(
+        &scene("lattice2d.toml"),
+        dir.path(),
+        &["--set", "md.engine=lammps", "--set", "time.steps=40"],
+    );
+    let rec = dir.path().join("run.mcap");
+    for role in ["md", "bridge", "continuum"] {
+        let o = atp([
+            "replay".as_ref(),
+            rec.as_os_str(),
+            "--role".as_ref(),
+            role.as_ref(),
+        ]);
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success() && out.starts_with("identical (") && !out.contains("(0 messages"),
+            "replay --role {role}: {out}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
+
+#[test]
+fn a_missing_library_is_one_line_exit_2_and_no_recording() {
+    let dir = TempDir::new("lmp-missing");
+    let out = dir.path().join("out");
+    let o = atp([
+        "run".as_ref(),
+        scene("lattice2d.toml").as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--set".as_ref(),
+        "md.engine=lammps".as_ref(),
+        "--set".as_ref(),
+        "md.lammps.library=/nonexistent/liblammps.so.0".as_ref(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "expected one line, got: {err}");
+    assert!(
+        lines[0].contains("/nonexistent/liblammps.so.0") && lines[0].contains("apt install"),
+        "{err}"
+    );
+    assert!(!out.join("run.mcap").exists(), "a recording was written");
+}
+
+#[test]
+fn the_chain_is_refused_for_lammps_in_one_line() {
+    let o = atp([
+        "check".as_ref(),
+        scene("chain1d.toml").as_os_str(),
+        "--set".as_ref(),
+        "md.engine=lammps".as_ref(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    assert!(err.contains("md.engine") && err.lines().count() == 1, "{err}");
+}
