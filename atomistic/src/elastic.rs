@@ -33,9 +33,17 @@
 //! box of the reference crystal by ±ε (F = I ± ε e_k⊗e_k for xx, yy, zz; the tilts F_yz, F_xz,
 //! F_xy = ±ε for yz, xz, xy, as `change_box … remap` does) and takes central differences of the
 //! analytic Cauchy stress: `C_vd = [σ_v(+ε) − σ_v(−ε)]/(2ε)`. It differs from the analytic
-//! constants by O(ε²·C⁽⁴⁾) (≈1e-9 relative at ε = 1e-5), by the average of the C¹ tables'
-//! second-derivative jumps over the ±ε r window (≲1e-7), and by the round-off ~1e-16/ε.
-//! With a residual pressure p it also contains the Birch terms −p(δ_ik δ_jl + δ_il δ_jk − δ_ij δ_kl).
+//! constants by the Birch terms of a residual pressure p, −p(δ_ik δ_jl + δ_il δ_jk − δ_ij δ_kl)
+//! (zero at the zero-pressure a), by O(ε²) from the third-order constants, by round-off
+//! ~1e-16/ε, and — the dominant term for these tables — by the spline knots: the tables are
+//! C¹ cubic Hermite splines, whose second derivative jumps at every knot (by up to ~1e-3
+//! relative for `Fe_mm.eam.fs`, which is tabulated every 5.3e-4 Å) and whose third derivative
+//! jumps too, so the central difference averages the tangent over the ±ε window of every bond.
+//! Measured at the zero-pressure a (relative error of C11, `tests/elastic.rs`): Mendelev Fe
+//! 1.3e-3 at ε = 1e-4, 8.5e-5 at 1e-5, 6.2e-6 at 1e-6, 2e-11 at 1e-7 (its 4th neighbour shell
+//! sits 1.3e-7 relative from a knot, so the error is ~linear in ε down to there); Mishin Cu
+//! 7.5e-6 at 1e-4, 9e-10 at 1e-5, 2e-12 at 1e-6. LAMMPS's numbers (same splines, same
+//! protocol) carry exactly these differences: compare at ε = 1e-6.
 //!
 //! Voigt order everywhere: (xx, yy, zz, yz, xz, xy) with engineering shear strains
 //! (γ_yz = 2ε_yz …), so `σ_v = Σ_d C_vd ε_d`.

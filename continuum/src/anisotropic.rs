@@ -46,9 +46,9 @@ pub enum AnisotropicError {
         row: usize,
         /// Column.
         col: usize,
-        /// c[row][col] (stress).
+        /// `c[row][col]` (stress).
         a: f64,
-        /// c[col][row] (stress).
+        /// `c[col][row]` (stress).
         b: f64,
     },
     /// c is not positive definite: some strain would have zero or negative energy.
@@ -232,7 +232,7 @@ impl AnisotropicPlane {
     /// (quasi-P, quasi-S) plane-wave speeds along the direction `n` for the mass density
     /// `density` (length/time; density in mass per volume): √(λ/ρ) of the two eigenvalues of
     /// [`AnisotropicPlane::acoustic`], the larger first. Along a symmetry axis they are the
-    /// longitudinal and the in-plane shear waves (cubic along x = [100]: √(C11/ρ), √(C44/ρ)).
+    /// longitudinal and the in-plane shear waves (cubic along x = \[100\]: √(C11/ρ), √(C44/ρ)).
     pub fn wave_speeds(&self, density: f64, n: [f64; 2]) -> Result<(f64, f64), AnisotropicError> {
         if !density.is_finite() || density <= 0.0 {
             return Err(AnisotropicError::Density(density));
