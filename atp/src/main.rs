@@ -29,7 +29,7 @@ macro_rules! out {
 const USAGE: &str = "usage:
   atp run SCENE [--out DIR] [--set key=value ...] [--reference DIR] [--memory]
   atp run --resume DIR [--reference DIR] [--memory]
-  atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--out FILE] [--resume RECORDING]
+  atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--engine atp|lammps] [--out FILE] [--resume RECORDING]
   atp replay RECORDING --role continuum|md|bridge [--set key=value ...]
   atp summary RECORDING [--reference DIR]
   atp check SCENE [--set key=value ...]
@@ -75,6 +75,8 @@ fn parse_args(args: &[String]) -> Result<Args, Fail> {
         };
         match x.as_str() {
             "--set" => a.sets.push(val("--set")?),
+            // `--engine X` is `--set md.engine=X` (e.g. `atp md --engine lammps …`).
+            "--engine" => a.sets.push(format!("md.engine={}", val("--engine")?)),
             "--out" => a.out = Some(val("--out")?),
             "--reference" => a.reference = Some(val("--reference")?),
             "--run-id" => a.run_id = Some(val("--run-id")?),
@@ -100,6 +102,57 @@ fn load_scene(path: &str, sets: &[String]) -> Result<(scene::Scene, String), Fai
     let s = scene::load(Path::new(path), sets).map_err(|e| bad(e.0))?;
     let text = scene::to_toml(&s);
     Ok((s, text))
+}
+
+/// The LAMMPS-backed engine's setup tried in a child process (`atp lammps-preflight`) before anything is
+/// launched or written: a library without C++ exceptions ends the whole process on any LAMMPS error, so
+/// only a child can survive it; its LAMMPS message comes back as one line, exit 2.
+fn lammps_preflight(sc: &scene::Scene, text: &str) -> Result<(), Fail> {
+    if sc.md.as_ref().is_none_or(|m| m.engine != "lammps") {
+        return Ok(());
+    }
+    let exe = std::env::current_exe().map_err(|e| failed(e.to_string()))?;
+    let mut child = std::process::Command::new(exe)
+        .arg("lammps-preflight")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .map_err(|e| failed(format!("cannot start the LAMMPS preflight: {e}")))?;
+    if let Some(mut stdin) = child.stdin.take() {
+        use std::io::Write;
+        let _ = stdin.write_all(text.as_bytes());
+    }
+    let o = child
+        .wait_with_output()
+        .map_err(|e| failed(format!("LAMMPS preflight: {e}")))?;
+    if o.status.success() {
+        return Ok(());
+    }
+    let err = String::from_utf8_lossy(&o.stderr);
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("ERROR"))
+        .map(|l| format!("md.engine = \"lammps\": LAMMPS refused the setup: {l}"))
+        .or_else(|| {
+            err.lines()
+                .find(|l| !l.trim().is_empty())
+                .map(|l| l.trim_start_matches("atp lammps-preflight: ").to_string())
+        })
+        .unwrap_or_else(|| format!("md.engine = \"lammps\": the LAMMPS setup failed ({})", o.status));
+    Err(bad(line))
+}
+
+/// `atp lammps-preflight` (internal): builds the scene on stdin's LAMMPS-backed engine and exits.
+fn cmd_lammps_preflight() -> Result<(), Fail> {
+    use std::io::Read;
+    let mut text = String::new();
+    std::io::stdin()
+        .read_to_string(&mut text)
+        .map_err(|e| bad(format!("stdin: {e}")))?;
+    let sc = scene::load_str(&text, "<preflight>", &[]).map_err(|e| bad(e.0))?;
+    components::lammps::LammpsEngine::new(&sc).map_err(|e| bad(e.0))?;
+    Ok(())
 }
 
 fn new_run_id() -> String {
@@ -514,6 +567,7 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
             }
         }
         let (sc, text) = load_scene(&path, &a.sets)?;
+        lammps_preflight(&sc, &text)?;
         let out = PathBuf::from(a.out.clone().unwrap_or_else(|| "out".into()));
         std::fs::create_dir_all(&out).map_err(|e| bad(format!("--out {}: {e}", out.display())))?;
         let _ = std::fs::remove_file(out.join("summary.json"));
@@ -776,6 +830,7 @@ fn cmd_check(a: &Args) -> Result<(), Fail> {
         scene::SceneKind::Roles => {}
     }
     let sc = scene::load_str(&text, &path, &a.sets).map_err(|e| bad(e.0))?;
+    lammps_preflight(&sc, &scene::to_toml(&sc))?;
     let resolved: toml::Table = scene::to_toml(&sc)
         .parse()
         .map_err(|e| failed(format!("{e}")))?;
@@ -994,6 +1049,7 @@ fn main() -> ExitCode {
             continuum_run::cli(&a.positional, a.out.as_deref(), &a.sets).map_err(|e| Fail(e.0, e.1))
         }
         "kernel" => kernel::cli(&a.positional, &a.sets).map_err(|(m, c)| Fail(m, c)),
+        "lammps-preflight" => cmd_lammps_preflight(),
         "md-run" => md_run::run_with_sets(&a.positional, a.out.as_deref(), &a.sets)
             .map_err(|(m, c)| Fail(m, c)),
         "-h" | "--help" | "help" => {

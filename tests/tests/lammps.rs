@@ -250,3 +250,59 @@ fn the_chain_is_refused_for_lammps_in_one_line() {
     assert_eq!(o.status.code(), Some(2), "stderr: {err}");
     assert!(err.contains("md.engine") && err.lines().count() == 1, "{err}");
 }
+
+#[test]
+fn a_bad_lammps_command_is_one_line_with_lammps_message_exit_2_and_nothing_written() {
+    if !lammps("a_bad_lammps_command_is_one_line") {
+        return;
+    }
+    let dir = TempDir::new("lmp-badcmd");
+    let out = dir.path().join("out");
+    let o = atp([
+        "run".as_ref(),
+        scene("lattice2d.toml").as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--engine".as_ref(),
+        "lammps".as_ref(),
+        "--set".as_ref(),
+        r#"md.lammps.commands=["fix bad all nve/nosuch"]"#.as_ref(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "expected one line, got: {err}");
+    assert!(
+        lines[0].contains("Unrecognized fix style 'nve/nosuch'"),
+        "LAMMPS's own message expected: {err}"
+    );
+    assert!(!out.exists(), "the output directory was created");
+}
+
+#[test]
+fn a_lammps_error_mid_run_names_md_and_shows_the_end_of_its_log() {
+    if !lammps("a_lammps_error_mid_run_names_md") {
+        return;
+    }
+    let dir = TempDir::new("lmp-midrun");
+    // `fix halt … error hard` stops LAMMPS with an error at MD step 40 (particle step 8 of 120).
+    let o = atp([
+        "run".as_ref(),
+        scene("lattice2d.toml").as_os_str(),
+        "--out".as_ref(),
+        dir.path().as_os_str(),
+        "--engine".as_ref(),
+        "lammps".as_ref(),
+        "--set".as_ref(),
+        r#"md.lammps.commands=["variable t equal step", "fix halt all halt 20 v_t >= 40 error hard"]"#
+            .as_ref(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "stderr: {err}");
+    assert!(err.contains("role `md` failed"), "{err}");
+    assert!(
+        err.contains("ERROR: Fix halt condition for fix-id halt met on step 40"),
+        "{err}"
+    );
+    assert!(!dir.path().join("summary.json").exists());
+}

@@ -183,6 +183,9 @@ thermo 0",
         ))
         .map_err(lerr)?;
         lmp.idle_callback("ext").map_err(lerr)?;
+        for c in &s.md().lammps.commands {
+            lmp.command(c).map_err(lerr)?;
+        }
         lmp.command("run 0").map_err(lerr)?;
         let pe_ref = lmp.potential_energy().map_err(lerr)?;
         // The state: positions and image flags written in place, then forces (and energy) recomputed.

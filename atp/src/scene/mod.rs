@@ -118,6 +118,10 @@ pub struct LammpsKeys {
     /// from their positions at T, one step late: the negative control of the cross-engine tests, never
     /// for production. Default 0.
     pub ghost_lag: u32,
+    /// Extra LAMMPS commands, run once after the engine's own setup and before the first step: output
+    /// (`dump`, `compute`, `thermo_style`) or checks (`fix halt`); they must not change the atoms, the
+    /// integrator, the pair style or `fix ext`. Default none.
+    pub commands: Vec<String>,
 }
 
 impl Default for LammpsKeys {
@@ -126,6 +130,7 @@ impl Default for LammpsKeys {
             library: String::new(),
             log: String::new(),
             ghost_lag: 0,
+            commands: vec![],
         }
     }
 }
