@@ -1,6 +1,7 @@
 //! `atp`: the one binary. See README.md for the commands.
 
 mod bench2d;
+mod bench_lammps;
 mod components;
 mod continuum_run;
 mod kernel;
@@ -39,7 +40,8 @@ const USAGE: &str = "usage:
   atp bench bus [SCENE]
   atp md-run SCENE.toml [--out DIR] [--set key=value ...]
   atp bench md [REPEAT] [ours]
-  atp bench thk2d [SCENE]";
+  atp bench thk2d [SCENE]
+  atp bench lammps [SCENE] [--set key=value ...]";
 
 /// A failure: message and exit code (2 = bad input, 1 = the run failed).
 struct Fail(String, u8);
@@ -139,7 +141,12 @@ fn lammps_preflight(sc: &scene::Scene, text: &str) -> Result<(), Fail> {
                 .find(|l| !l.trim().is_empty())
                 .map(|l| l.trim_start_matches("atp lammps-preflight: ").to_string())
         })
-        .unwrap_or_else(|| format!("md.engine = \"lammps\": the LAMMPS setup failed ({})", o.status));
+        .unwrap_or_else(|| {
+            format!(
+                "md.engine = \"lammps\": the LAMMPS setup failed ({})",
+                o.status
+            )
+        });
     Err(bad(line))
 }
 
@@ -973,9 +980,12 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
         }
         Some("md") => return md_run::bench(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
         Some("thk2d") => return bench2d::cli(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
+        Some("lammps") => {
+            return bench_lammps::cli(&a.positional[1..], &a.sets).map_err(|(m, c)| Fail(m, c))
+        }
         _ => {
             return Err(bad(format!(
-                "atp bench: expected `bus`, `md`, `continuum` or `thk2d`\n{USAGE}"
+                "atp bench: expected `bus`, `md`, `continuum`, `thk2d` or `lammps`\n{USAGE}"
             )))
         }
     }

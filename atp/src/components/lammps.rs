@@ -28,7 +28,10 @@ use std::path::PathBuf;
 /// What an atom is to the md role: an index into the real atoms (and the boundary atoms), or a ghost.
 #[derive(Debug, Clone, Copy)]
 enum Slot {
-    Real { real: usize, boundary: Option<usize> },
+    Real {
+        real: usize,
+        boundary: Option<usize>,
+    },
     Ghost(usize),
 }
 
@@ -46,8 +49,12 @@ pub struct LammpsEngine {
     lengths: [f64; 3],
     /// `md.lammps.ghost_lag`.
     lag: bool,
+    /// The input's header (units … atom_modify) and dynamics (pair … fix nve), for [`Self::standalone`].
+    header: String,
+    dynamics: String,
     xb: Vec<f64>,
     upd: GhostUpdate,
+    map: LocalMap,
 }
 
 fn lerr(e: LammpsError) -> SceneError {
@@ -162,23 +169,35 @@ mass * {}",
             )));
         }
         let [eps, sigma, rc] = a.lj;
-        lmp.commands(&format!(
+        let dynamics = format!(
             "pair_style lj/cut {rc}
 pair_coeff * * {eps} {sigma}
 neighbor {skin} bin
 neigh_modify every 1 delay 0 check yes
 group mobile type 1
-fix nve mobile nve
+fix nve mobile nve",
+            rc = num(rc),
+            eps = num(eps),
+            sigma = num(sigma),
+            skin = num(a.skin),
+        );
+        let header = format!(
+            "units {units}
+dimension 2
+boundary {} {} p
+atom_style atomic
+atom_modify map array",
+            p(0),
+            p(1)
+        );
+        lmp.commands(&format!(
+            "{dynamics}
 fix ext all external pf/callback 1 1
 fix_modify ext energy no virial no
 fix e2d all enforce2d
 timestep {dt}
 thermo_style custom step pe
 thermo 0",
-            rc = num(rc),
-            eps = num(eps),
-            sigma = num(sigma),
-            skin = num(a.skin),
             dt = num(a.dt),
         ))
         .map_err(lerr)?;
@@ -233,6 +252,7 @@ thermo 0",
             )));
         }
         let dtfm = 0.5 * a.dt * ftm2v / a.mass;
+        let map = LocalMap::new(&slots);
         Ok((
             LammpsEngine {
                 lmp,
@@ -243,8 +263,11 @@ thermo 0",
                 pe,
                 lengths,
                 lag: s.md().lammps.ghost_lag == 1,
+                header,
+                dynamics,
                 xb: vec![0.0; 2 * n_boundary],
                 upd: GhostUpdate::default(),
+                map,
                 a,
             },
             layout,
@@ -252,26 +275,86 @@ thermo 0",
     }
 }
 
+impl LammpsEngine {
+    /// The same atoms for LAMMPS alone: writes them to `data` (`write_data`, the current state) and
+    /// returns an `lmp` input that reads them and runs `steps` MD steps with the ghosts held (no
+    /// callback): what the coupling costs LAMMPS is this input against the coupled engine.
+    pub fn standalone(&mut self, data: &std::path::Path, steps: usize) -> Result<String, String> {
+        self.lmp
+            .command(&format!("write_data {} nocoeff", data.display()))
+            .map_err(|e| e.to_string())?;
+        Ok(format!(
+            "{}\nread_data {}\n{}\nfix e2d all enforce2d\ntimestep {}\nthermo 0\nrun {steps}\n",
+            self.header,
+            data.display(),
+            self.dynamics,
+            num(self.a.dt)
+        ))
+    }
+}
+
+/// Local indices of the boundary atoms and the ghosts, in layout order: valid until LAMMPS reorders its
+/// atoms (a sort or an exchange at reneighbouring), checked against the tags at every use (O(boundary +
+/// ghosts)) and rebuilt by one scan over the local atoms when stale.
+#[derive(Debug, Default)]
+struct LocalMap {
+    b_tag: Vec<i32>,
+    g_tag: Vec<i32>,
+    b: Vec<usize>,
+    g: Vec<usize>,
+}
+
+impl LocalMap {
+    fn new(slots: &[Slot]) -> LocalMap {
+        let mut m = LocalMap::default();
+        for (k, s) in slots.iter().enumerate() {
+            match s {
+                Slot::Real {
+                    boundary: Some(_), ..
+                } => m.b_tag.push(k as i32 + 1),
+                Slot::Ghost(_) => m.g_tag.push(k as i32 + 1),
+                _ => {}
+            }
+        }
+        m.b = vec![usize::MAX; m.b_tag.len()];
+        m.g = vec![usize::MAX; m.g_tag.len()];
+        m
+    }
+
+    fn refresh(&mut self, ids: &[i32], slots: &[Slot]) {
+        let ok = |idx: &[usize], tags: &[i32]| {
+            idx.iter()
+                .zip(tags)
+                .all(|(&i, &t)| ids.get(i).is_some_and(|&x| x == t))
+        };
+        if ok(&self.b, &self.b_tag) && ok(&self.g, &self.g_tag) {
+            return;
+        }
+        for (i, &t) in ids.iter().enumerate() {
+            match slots[t as usize - 1] {
+                Slot::Real {
+                    boundary: Some(b), ..
+                } => self.b[b] = i,
+                Slot::Ghost(g) => self.g[g] = i,
+                _ => {}
+            }
+        }
+    }
+}
+
 /// Predicted boundary positions of the next MD step into `xb` (2 per boundary atom, unwrapped); `kicks`:
 /// 1 between runs (the final kick is done), 2 in the post_force callback (final kick still to come).
-#[allow(clippy::too_many_arguments)]
 fn predict(
     atoms: &Atoms,
-    slots: &[Slot],
-    periodic: [bool; 3],
-    lengths: [f64; 3],
+    map: &LocalMap,
+    geo: ([bool; 3], [f64; 3]),
     dtfm: f64,
     dt: f64,
     kicks: usize,
     xb: &mut [f64],
 ) {
-    for i in 0..atoms.id.len() {
-        let Slot::Real {
-            boundary: Some(b), ..
-        } = slots[atoms.id[i] as usize - 1]
-        else {
-            continue;
-        };
+    let (periodic, lengths) = geo;
+    for (b, &i) in map.b.iter().enumerate() {
         let im = unpack_image(atoms.image[i]);
         for d in 0..2 {
             let f = atoms.f[3 * i + d] + atoms.fext.get(3 * i + d).copied().unwrap_or(0.0);
@@ -292,19 +375,16 @@ fn predict(
 /// of each ghost's image flags.
 fn place_ghosts(
     atoms: &mut Atoms,
-    slots: &[Slot],
+    map: &LocalMap,
     g_sites: &[f64],
-    periodic: [bool; 3],
-    lengths: [f64; 3],
+    geo: ([bool; 3], [f64; 3]),
     upd: &GhostUpdate,
 ) {
     if !upd.set {
         return;
     }
-    for i in 0..atoms.id.len() {
-        let Slot::Ghost(g) = slots[atoms.id[i] as usize - 1] else {
-            continue;
-        };
+    let (periodic, lengths) = geo;
+    for (g, &i) in map.g.iter().enumerate() {
         let im = unpack_image(atoms.image[i]);
         for d in 0..2 {
             let k = 2 * g + d;
@@ -326,19 +406,21 @@ impl MdEngine for LammpsEngine {
     }
     fn steps(&mut self, n: usize, hook: &mut GhostHook) -> PResult<()> {
         // The negative control (`ghost_lag = 1`): boundary positions of the current step, no prediction.
-        let (slots, per, len, dtfm) = (&self.slots, self.a.periodic, self.lengths, self.dtfm);
+        let (slots, dtfm) = (&self.slots, self.dtfm);
+        let geo = (self.a.periodic, self.lengths);
         let (dt, k1, k2) = if self.lag {
             (0.0, 0, 0)
         } else {
             (self.a.dt, 1, 2)
         };
         let g_sites = &self.a.g_sites;
-        let (xb, upd) = (&mut self.xb, &mut self.upd);
+        let (xb, upd, map) = (&mut self.xb, &mut self.upd, &mut self.map);
         {
             let mut atoms = self.lmp.atoms().map_err(|e| e.to_string())?;
-            predict(&atoms, slots, per, len, dtfm, dt, k1, xb);
+            map.refresh(atoms.id, slots);
+            predict(&atoms, map, geo, dtfm, dt, k1, xb);
             hook(1, xb, upd)?;
-            place_ghosts(&mut atoms, slots, g_sites, per, len, upd);
+            place_ghosts(&mut atoms, map, g_sites, geo, upd);
         }
         let t0 = self.lmp.timestep();
         let mut cb = |step: i64, atoms: &mut Atoms| -> Result<(), String> {
@@ -346,9 +428,10 @@ impl MdEngine for LammpsEngine {
             if s == 0 || s >= n {
                 return Ok(());
             }
-            predict(atoms, slots, per, len, dtfm, dt, k2, xb);
+            map.refresh(atoms.id, slots);
+            predict(atoms, map, geo, dtfm, dt, k2, xb);
             hook(s + 1, xb, upd)?;
-            place_ghosts(atoms, slots, g_sites, per, len, upd);
+            place_ghosts(atoms, map, g_sites, geo, upd);
             Ok(())
         };
         self.lmp
@@ -364,7 +447,10 @@ impl MdEngine for LammpsEngine {
             if *g == Group::Ghost {
                 continue;
             }
-            u.extend_from_slice(&[x[2 * k] - self.a.x0[2 * k], x[2 * k + 1] - self.a.x0[2 * k + 1]]);
+            u.extend_from_slice(&[
+                x[2 * k] - self.a.x0[2 * k],
+                x[2 * k + 1] - self.a.x0[2 * k + 1],
+            ]);
             vr.extend_from_slice(&v[2 * k..2 * k + 2]);
         }
         (u, vr)
@@ -403,7 +489,11 @@ impl MdEngine for LammpsEngine {
             .chunks_exact(2)
             .map(|f| (f[0] * f[0] + f[1] * f[1]).sqrt() / m)
             .fold(0.0, f64::max);
-        let kinetic = 0.5 * m * v.chunks_exact(2).map(|v| v[0] * v[0] + v[1] * v[1]).sum::<f64>();
+        let kinetic = 0.5
+            * m
+            * v.chunks_exact(2)
+                .map(|v| v[0] * v[0] + v[1] * v[1])
+                .sum::<f64>();
         drop(vall);
         Snapshot {
             u,

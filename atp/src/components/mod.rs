@@ -5,8 +5,8 @@
 //! numerics live in the numerical crates; these modules only build and join them.
 
 pub mod engine;
-pub mod lammps;
 pub mod kernels;
+pub mod lammps;
 pub mod model;
 pub mod region;
 pub mod thermal;
