@@ -172,6 +172,10 @@ pub struct LayeredForceConstants {
     pub basis: usize,
     /// Atomic mass [mass] (every atom the same).
     pub mass: f64,
+    /// The mass in energy·time²/length² (mass × [`crate::Units::mvv_to_energy`]: = mass in `lj`,
+    /// mass × 1.0364e-4 eV·ps²/(amu·Å²) in `metal`): the m of m ü = −Φ u with Φ in energy/length² and ü
+    /// in length/time², the mass a harmonic model of these constants (the bridge's `HalfLattice`) needs.
+    pub inertia: f64,
     /// (o, Φ_o) for o = 0..=R, each dofs_per_layer × dofs_per_layer row-major [energy/length²]:
     /// Φ_o[(s,c),(s',d)] = ∂²V/∂u_{j,s,c}∂u_{j+o,s',d}. Φ_0 is symmetric.
     pub blocks: Vec<(usize, Vec<f64>)>,
@@ -475,6 +479,7 @@ pub fn layered_force_constants(
         cells: spec.cells,
         basis: spec.basis.len(),
         mass,
+        inertia: mass * md.units.mvv_to_energy(),
         blocks,
         h,
         stencil,

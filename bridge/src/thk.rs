@@ -14,6 +14,10 @@
 //! per in-plane neighbour offset (truncated in time and in neighbours), [`ThkHistory2d`] evaluates the
 //! circulant convolution per MD step; [`ThkFourier2d`] evaluates the same convolution per Fourier mode along a
 //! periodic interface (all offsets at the cost of a few).
+//!
+//! Any layered lattice periodic along the interface (force constants from any potential, e.g. by finite
+//! differences of the MD engine's forces): [`LayeredLattice`], [`ThkLayeredKernel`] (static-split kernels
+//! per Fourier mode along the interface directions) and [`LayeredThk`] (the per-step convolution).
 
 pub mod cache;
 pub(crate) mod fourier;
@@ -22,6 +26,7 @@ mod hex;
 mod history;
 mod kernel;
 mod kernel2d;
+mod layered;
 mod probe;
 mod report;
 mod sparse;
@@ -35,6 +40,7 @@ pub use history::{NearField, ThkHistory};
 pub(crate) use kernel::positive as positive_param;
 pub use kernel::{KernelForm, ThkKernel, GAIN_TOLERANCE};
 pub use kernel2d::{Taper, ThkHistory2d, ThkKernel2d};
+pub use layered::{LayeredFourier, LayeredLattice, LayeredReal, LayeredThk, ThkLayeredKernel};
 pub use probe::{stability_probe, ProbeResult};
 pub use report::{kernel_report, KernelKind, KernelReport, KernelSpec, SideReport};
 pub use sparse::SparseThkHistory;
