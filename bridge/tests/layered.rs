@@ -378,6 +378,9 @@ struct Slab {
     /// Reference sites of every atom, ascending id (= (L, s) order).
     x0: Vec<f64>,
     pe_ref: f64,
+    /// Median wall time per MD step of the last run: THK (both sides: gather, push, convolution,
+    /// scatter) and EAM forces [s].
+    medians: (f64, f64),
 }
 
 impl Slab {
@@ -438,6 +441,7 @@ impl Slab {
             sites,
             x0,
             pe_ref,
+            medians: (0.0, 0.0),
         }
     }
 
@@ -549,7 +553,10 @@ impl Slab {
         }
         let mut thk_s = 0.0;
         let pair0 = self.md.timings.pair;
+        let (mut thk_steps, mut force_steps) =
+            (Vec::with_capacity(steps), Vec::with_capacity(steps));
         for _ in 0..steps {
+            let (t_before, p_before) = (thk_s, self.md.timings.pair);
             self.md
                 .step_with(false, |md| {
                     let Some((bot, top)) = hist.as_mut() else {
@@ -578,8 +585,15 @@ impl Slab {
                     md.set_ghost_positions(&gx, None)
                 })
                 .unwrap();
+            thk_steps.push(thk_s - t_before);
+            force_steps.push(self.md.timings.pair - p_before);
         }
         let force_s = self.md.timings.pair - pair0;
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        self.medians = (median(thk_steps), median(force_steps));
         (self.energy() / e0, thk_s, force_s)
     }
 }
@@ -697,33 +711,53 @@ fn fe_absorption_table() {
     let r = fc.range();
     let full = fe_kernels(&fc, 2.0);
     println!(
-        "kernel build (both sides, t_c = 2 ps, K = {}): {:.1} s",
+        "kernel build (both sides, t_c = 2 ps, K = {}, {} modes computed of {}): {:.1} s",
         full.top.lags() - 1,
+        (FE_CELLS[0] * FE_CELLS[1] + 4) / 2,
+        FE_CELLS[0] * FE_CELLS[1],
         full.build_s
     );
-    println!("| t_c ps | taper | offsets | pol | energy left | THK/force (median per step) |");
-    for t_c in [0.25, 0.5, 1.0, 2.0] {
-        for taper in [Taper::Abrupt, Taper::Parzen] {
-            for offs in [None, Some([1usize, 1usize]), Some([0, 0])] {
-                let cut =
-                    |k: &ThkLayeredKernel| k.truncated(Some(t_c), offs).unwrap().tapered(taper);
-                let (kb, kt) = (cut(&full.bottom), cut(&full.top));
-                for pol in [1usize, 0usize] {
-                    let mut slab = Slab::new(r, FE_MD_LAYERS);
-                    slab.set_packet(pol, 1e-3, PACKET_S, PACKET_LAMBDA);
-                    let (left, ts, fs) = slab.run(
-                        FE_STEPS,
-                        Some((LayeredThk::new(&kb).unwrap(), LayeredThk::new(&kt).unwrap())),
-                    );
-                    println!(
-                        "| {t_c} | {taper:?} | {} | {} | {left:.3e} | {:.2} |",
-                        kb.n_offsets(),
-                        if pol == 1 { "L" } else { "T" },
-                        ts / fs
-                    );
-                }
-            }
+    println!("| t_c ps | taper | offsets kept | evaluation | L left | T left | THK ms/step | EAM ms/step | ratio |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let cases: Vec<(f64, Taper, Option<[usize; 2]>)> = vec![
+        (0.25, Taper::Abrupt, None),
+        (0.5, Taper::Abrupt, None),
+        (1.0, Taper::Abrupt, None),
+        (2.0, Taper::Abrupt, None),
+        (0.5, Taper::Parzen, None),
+        (1.0, Taper::Parzen, None),
+        (1.0, Taper::Abrupt, Some([1, 1])),
+        (1.0, Taper::Abrupt, Some([0, 0])),
+    ];
+    for (t_c, taper, offs) in cases {
+        let cut = |k: &ThkLayeredKernel| k.truncated(Some(t_c), offs).unwrap().tapered(taper);
+        let (kb, kt) = (cut(&full.bottom), cut(&full.top));
+        let mut left = [0.0; 2];
+        let mut med = (0.0, 0.0);
+        for (i, pol) in [1usize, 0usize].into_iter().enumerate() {
+            let mut slab = Slab::new(r, FE_MD_LAYERS);
+            slab.set_packet(pol, 1e-3, PACKET_S, PACKET_LAMBDA);
+            let (l, _, _) = slab.run(
+                FE_STEPS,
+                Some((LayeredThk::new(&kb).unwrap(), LayeredThk::new(&kt).unwrap())),
+            );
+            left[i] = l;
+            med = slab.medians;
         }
+        let eval = if kb.n_offsets() == kb.n_cells() {
+            "Fourier"
+        } else {
+            "real"
+        };
+        println!(
+            "| {t_c} | {taper:?} | {} | {eval} | {:.2e} | {:.2e} | {:.2} | {:.2} | {:.2} |",
+            kb.n_offsets(),
+            left[0],
+            left[1],
+            1e3 * med.0,
+            1e3 * med.1,
+            med.0 / med.1
+        );
     }
 }
 

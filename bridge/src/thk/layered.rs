@@ -46,7 +46,16 @@
 //! - Real space: S_{k,Δ} = (1/N) Σ_q Ŝ_k(q) e^{iq·Δ} (real; only one of each pair q, −q is computed).
 //!
 //! Cost of the build: per mode and lag, (2R+1)·(basis·c)²·w complex products per active layer; the modes
-//! run in parallel (rayon), each independent: the result does not depend on the thread count.
+//! run in parallel (rayon), each independent: the result does not depend on the thread count. Measured
+//! (tests/layered.rs, 2 cores shared): bcc Fe EAM slab, 6 × 4 cells, R = 4, δt = 2 fs, t_c = 1 ps
+//! (K = 500): both sides in 2.5 s; the hexagonal strip of scenes/lattice2d.toml (M = 32, K = 402) in
+//! 0.03 s per side.
+//!
+//! Verified (tests/layered.rs): from the analytic hexagonal blocks the kernel equals
+//! [`super::ThkKernel2d::numeric_split`] to 3e-15 (from finite-difference constants to 5e-11 relative);
+//! the Fe step response equals the dense integrator of [`ThkKernel::numeric`] to 7e-14.
+//!
+//! [`ThkKernel::numeric`]: super::ThkKernel::numeric
 //!
 //! # Evaluation
 //!
@@ -168,8 +177,10 @@ impl LayeredLattice {
         Ok(lat)
     }
 
-    /// From plain blocks (o, Φ_o) (e.g. `atomistic::LayeredForceConstants::blocks`), `mass` [mass],
-    /// `components` per site; Φ_o as in [`LayerCoupling`] [energy/length²].
+    /// From plain blocks (o, Φ_o) (e.g. `atomistic::LayeredForceConstants::blocks`), `components` per
+    /// site; Φ_o as in [`LayerCoupling`] [energy/length²]. `mass` is the m of m ü = −Φ u in
+    /// energy·time²/length² (`atomistic::LayeredForceConstants::inertia`: the atomic mass in `lj`, the
+    /// mass in amu × 1.0364e-4 in `metal`, where the MD converts force/mass with ftm2v).
     pub fn from_blocks(
         mass: f64,
         components: usize,
