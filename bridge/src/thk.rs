@@ -19,6 +19,7 @@
 //! differences of the MD engine's forces): [`LayeredLattice`], [`ThkLayeredKernel`] (static-split kernels
 //! per Fourier mode along the interface directions) and [`LayeredThk`] (the per-step convolution).
 
+mod bath;
 pub mod cache;
 pub(crate) mod fourier;
 mod half_lattice;
@@ -32,6 +33,10 @@ mod report;
 mod sparse;
 mod statics;
 
+pub use bath::{
+    clamped_covariance, splitmix64, stream_seed, BathConfig, BathState, NormalRng, PhononBath,
+    FRONT_TOLERANCE,
+};
 pub use cache::{CacheProblem, CacheStatus, CachedKernel2d, KernelCache, KernelKey};
 pub use fourier::{RowThk, ThkFourier2d};
 pub use half_lattice::{HalfLattice, LayerCoupling};
