@@ -14,7 +14,11 @@
 //!
 //! Errors: the Debian library has no C++ exceptions, so any LAMMPS error ends the process with exit code
 //! 1; its message is then only in the log file ([`Lammps::log_tail`]). Callers validate their inputs
-//! first. Libraries built with exceptions report errors instead, and [`Lammps::command`] returns them.
+//! first. Libraries built with exceptions (the wheel) report errors instead: [`Lammps::command`] and
+//! [`Lammps::run_with`] return LAMMPS's message, one line ("LAMMPS: ERROR: …").
+//!
+//! The wheel's library needs `libmpi.so.12` (the PyPI `mpich` package, `<venv>/lib`): `LD_LIBRARY_PATH`
+//! suffices, since `dlopen` resolves a library's dependencies through it (`tests/lammps-wheel.sh`).
 
 #![allow(unsafe_code)]
 
@@ -56,6 +60,7 @@ struct Api {
     has_error: unsafe extern "C" fn(*mut c_void) -> c_int,
     get_last_error_message: unsafe extern "C" fn(*mut c_void, *mut c_char, c_int) -> c_int,
     config_has_exceptions: unsafe extern "C" fn() -> c_int,
+    config_has_package: unsafe extern "C" fn(*const c_char) -> c_int,
     has_style: unsafe extern "C" fn(*mut c_void, *const c_char, *const c_char) -> c_int,
     version: unsafe extern "C" fn(*mut c_void) -> c_int,
 }
@@ -66,7 +71,7 @@ pub const DEFAULT_LIBRARIES: [&str; 2] = ["/usr/lib/x86_64-linux-gnu/liblammps.s
 
 /// How to get LAMMPS, for the "not found" error.
 pub const INSTALL_HINT: &str =
-    "install it with `apt install liblammps0 lammps-data` (Debian/Ubuntu) or `pip install lammps`, or name the library with `md.lammps.library` / ATP_LAMMPS_LIBRARY";
+    "install it with `apt install liblammps0 lammps-data` (Debian/Ubuntu) or `pip install lammps mpich` (then the library is `site-packages/lammps/liblammps.so.0` and the venv's `lib`, which holds its libmpi.so.12, goes on LD_LIBRARY_PATH; tests/lammps-wheel.sh), or name the library with `md.lammps.library` / ATP_LAMMPS_LIBRARY";
 
 fn load(path: &Path) -> R<(libloading::Library, Api)> {
     // SAFETY: opening a shared library runs its initialisers; liblammps's are LAMMPS's own static
@@ -97,6 +102,7 @@ fn load(path: &Path) -> R<(libloading::Library, Api)> {
         has_error: sym!("lammps_has_error"),
         get_last_error_message: sym!("lammps_get_last_error_message"),
         config_has_exceptions: sym!("lammps_config_has_exceptions"),
+        config_has_package: sym!("lammps_config_has_package"),
         has_style: sym!("lammps_has_style"),
         version: sym!("lammps_version"),
     };
@@ -162,6 +168,16 @@ struct Ctx<'a, 'b> {
     error: Option<String>,
 }
 
+/// The context registered while no [`Lammps::run_with`] is in progress: recognised by address, never
+/// dereferenced. Not null, because LAMMPS 2025 (the PyPI wheel) refuses to run a `pf/callback` fix whose
+/// context pointer is null ("Fix external callback function not set"), where the 2021 library only
+/// checks the function.
+static IDLE: u8 = 0;
+
+fn idle_ptr() -> *mut c_void {
+    std::ptr::addr_of!(IDLE) as *mut c_void
+}
+
 unsafe extern "C" fn trampoline(
     ptr: *mut c_void,
     step: i64,
@@ -176,7 +192,7 @@ unsafe extern "C" fn trampoline(
     // `fexternal` starts unzeroed: clear it every call, the callback may then add forces.
     // SAFETY: fexternal has nlocal rows of 3, contiguous behind the row pointer.
     unsafe { std::slice::from_raw_parts_mut(*fext, 3 * nlocal as usize).fill(0.0) };
-    if ptr.is_null() {
+    if ptr.is_null() || ptr == idle_ptr() {
         return;
     }
     // SAFETY: `ptr` is the `Ctx` that `run_with` registered for the duration of its `run` command (and
@@ -270,28 +286,16 @@ impl Lammps {
     /// to `log` (screen output off). Errors: the library is missing or not a LAMMPS library (the message
     /// names every file tried and how to install one), or its integer sizes are not SMALLBIG.
     pub fn open(library: Option<&Path>, log: &Path) -> R<Lammps> {
-        let tried: Vec<PathBuf> = match library {
-            Some(p) => vec![p.to_path_buf()],
-            None => DEFAULT_LIBRARIES.iter().map(PathBuf::from).collect(),
-        };
-        let mut why = vec![];
-        let mut found = None;
-        for p in &tried {
-            match load(p) {
-                Ok(x) => {
-                    found = Some((p.clone(), x));
-                    break;
-                }
-                Err(e) => why.push(e.0),
-            }
-        }
-        let Some((path, (lib, api))) = found else {
-            return Err(LammpsError(format!(
-                "no LAMMPS library could be loaded ({}); {INSTALL_HINT}",
-                why.join("; ")
-            )));
-        };
-        let args = [
+        Lammps::open_with(library, log, &[])
+    }
+
+    /// [`Lammps::open`] with extra command-line arguments for the instance (after `-log … -screen none
+    /// -nocite`), e.g. `-sf omp -pk omp 2`: the settings that LAMMPS accepts only before the box exists.
+    /// A switch of a package the library lacks ends the process (libraries without exceptions): check
+    /// with [`has_package`] first.
+    pub fn open_with(library: Option<&Path>, log: &Path, extra: &[String]) -> R<Lammps> {
+        let (path, lib, api) = load_first(library)?;
+        let mut args = vec![
             "atp".to_string(),
             "-log".into(),
             log.display().to_string(),
@@ -299,6 +303,7 @@ impl Lammps {
             "none".into(),
             "-nocite".into(),
         ];
+        args.extend_from_slice(extra);
         let cargs: Vec<CString> = args
             .iter()
             .map(|a| CString::new(a.as_str()).map_err(|_| LammpsError(format!("NUL in {a:?}"))))
@@ -380,8 +385,11 @@ impl Lammps {
         unsafe { (self.api.extract_setting)(self.handle, c.as_ptr()) }
     }
 
+    /// The pending error of a library with exceptions (reading it clears it), as one line: LAMMPS 2025
+    /// appends "Last input line: …" and a caret line, which the callers' messages replace by the command.
     fn last_error(&self) -> Option<String> {
-        // SAFETY: live handle; the buffer is writable for its length.
+        // SAFETY: live handle; the buffer is writable for its length and LAMMPS NUL-terminates what it
+        // writes into it.
         unsafe {
             if (self.api.has_error)(self.handle) == 0 {
                 return None;
@@ -389,7 +397,8 @@ impl Lammps {
             let mut buf = vec![0 as c_char; 2048];
             (self.api.get_last_error_message)(self.handle, buf.as_mut_ptr(), buf.len() as c_int);
             let msg = CStr::from_ptr(buf.as_ptr()).to_string_lossy();
-            Some(msg.trim().to_string())
+            let first = msg.lines().map(str::trim).find(|l| !l.is_empty());
+            Some(first.unwrap_or("unknown LAMMPS error").to_string())
         }
     }
 
@@ -538,21 +547,20 @@ impl Lammps {
         })
     }
 
-    /// Registers the callback of the `fix external` named `fix_id` with no context: LAMMPS refuses to run
-    /// with a callback fix that has none (an exit in libraries without exceptions). The registered
-    /// function zeroes `fexternal` and does nothing else.
+    /// Registers the callback of the `fix external` named `fix_id` with the idle context: LAMMPS refuses
+    /// to run a callback fix without a callback (2021) or with a null context (2025), an exit in
+    /// libraries without exceptions. The registered function zeroes `fexternal` and does nothing else.
     pub fn idle_callback(&mut self, fix_id: &str) -> R<()> {
         let id = CString::new(fix_id).map_err(|_| LammpsError("NUL in fix id".into()))?;
-        // SAFETY: live handle; a null context makes the trampoline only clear fexternal.
+        // SAFETY: live handle, valid C string; the idle context is a static that the trampoline
+        // recognises by address and never dereferences.
         unsafe {
-            (self.api.set_fix_external_callback)(
-                self.handle,
-                id.as_ptr(),
-                trampoline,
-                std::ptr::null_mut(),
-            )
+            (self.api.set_fix_external_callback)(self.handle, id.as_ptr(), trampoline, idle_ptr())
         };
-        Ok(())
+        match self.last_error() {
+            Some(e) => Err(LammpsError(format!("LAMMPS: {e} (fix external callback of `{fix_id}`)"))),
+            None => Ok(()),
+        }
     }
 
     /// Copies of the local atoms' arrays (outside a run): (ids, positions, velocities, forces, packed
@@ -600,17 +608,12 @@ impl Lammps {
         let ctx_ptr = &mut ctx as *mut Ctx as *mut c_void;
         let cmd = CString::new(format!("run {n} pre no post no")).expect("no NUL");
         let _in = InLammps::enter();
-        // SAFETY: the context outlives the run; it is unregistered (null) before this function returns,
-        // so LAMMPS never calls back into a dead frame.
+        // SAFETY: the context outlives the run; it is replaced by the idle context (a static, never
+        // dereferenced) before this function returns, so LAMMPS never calls back into a dead frame.
         unsafe {
             (self.api.set_fix_external_callback)(self.handle, id.as_ptr(), trampoline, ctx_ptr);
             (self.api.command)(self.handle, cmd.as_ptr());
-            (self.api.set_fix_external_callback)(
-                self.handle,
-                id.as_ptr(),
-                trampoline,
-                std::ptr::null_mut(),
-            );
+            (self.api.set_fix_external_callback)(self.handle, id.as_ptr(), trampoline, idle_ptr());
         }
         if let Some(e) = ctx.error.take() {
             return Err(LammpsError(e));
@@ -634,6 +637,35 @@ pub fn log_tail(path: &Path, n: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();
     let lines: Vec<&str> = text.lines().collect();
     lines[lines.len().saturating_sub(n)..].join("\n")
+}
+
+/// The first library of `library` (or the [`DEFAULT_LIBRARIES`]) that loads.
+fn load_first(library: Option<&Path>) -> R<(PathBuf, libloading::Library, Api)> {
+    let tried: Vec<PathBuf> = match library {
+        Some(p) => vec![p.to_path_buf()],
+        None => DEFAULT_LIBRARIES.iter().map(PathBuf::from).collect(),
+    };
+    let mut why = vec![];
+    for p in &tried {
+        match load(p) {
+            Ok((lib, api)) => return Ok((p.clone(), lib, api)),
+            Err(e) => why.push(e.0),
+        }
+    }
+    Err(LammpsError(format!(
+        "no LAMMPS library could be loaded ({}); {INSTALL_HINT}",
+        why.join("; ")
+    )))
+}
+
+/// Whether the library that [`Lammps::open`] would load was built with the package `name` (e.g.
+/// `"OPENMP"`), and its path; asked without starting an instance.
+pub fn has_package(library: Option<&Path>, name: &str) -> R<(bool, PathBuf)> {
+    let (path, _lib, api) = load_first(library)?;
+    let c = CString::new(name).map_err(|_| LammpsError(format!("NUL in package name {name:?}")))?;
+    // SAFETY: a plain function of the library taking a valid C string; `_lib` keeps it loaded.
+    let yes = unsafe { (api.config_has_package)(c.as_ptr()) } != 0;
+    Ok((yes, path))
 }
 
 /// Whether a LAMMPS library can be opened (`library` or the defaults), with the reason when not.

@@ -4,7 +4,9 @@
 //! LAMMPS-backed recording replays `identical`; bad input is one line, exit 2, no recording.
 //!
 //! Needs a LAMMPS library (`apt install liblammps0`, or `ATP_LAMMPS_LIBRARY=…`); without one these tests
-//! skip with a message, and fail when `ATP_CI=1`.
+//! skip with a message, and fail when `ATP_CI=1`. They pass with the Debian library (LAMMPS 2021, no C++
+//! exceptions: an error ends the process) and with the PyPI wheel (LAMMPS 2025, exceptions: an error
+//! comes back), `tests/lammps-wheel.sh`; the error tests check each library's own path.
 
 use atp_tests::{atp, md_out_bodies, run_ok, scene, TempDir};
 use schemas::MdOut;
@@ -27,6 +29,17 @@ fn lammps(test: &str) -> bool {
 }
 
 /// Largest |a − b| over max |a| (0/0 = 0).
+/// Whether the library under test reports errors (built with C++ exceptions) instead of ending the process.
+fn has_exceptions() -> bool {
+    let lib = std::env::var_os("ATP_LAMMPS_LIBRARY").map(PathBuf::from);
+    let log = std::env::temp_dir().join(format!("atp-tests-{}-probe.log", std::process::id()));
+    let l = atomistic::lammps::Lammps::open(lib.as_deref(), &log).unwrap_or_else(|e| panic!("{e}"));
+    let x = l.has_exceptions();
+    drop(l);
+    let _ = std::fs::remove_file(&log);
+    x
+}
+
 fn rel(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len(), "arrays of different lengths");
     let d = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
@@ -137,12 +150,21 @@ fn assert_metrics_agree(name: &str, a: &serde_json::Value, b: &serde_json::Value
 }
 
 fn same_physics(name: &str) {
+    same_physics_with(name, &[]);
+}
+
+fn same_physics_with(name: &str, extra: &[&str]) {
     if !lammps(name) {
         return;
     }
-    let ((d, dpe), sa, sl) = both(name, &[]);
+    let ((d, dpe), sa, sl) = both(name, extra);
+    let with = if extra.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", extra.join(" "))
+    };
     eprintln!(
-        "{name}: md_out over the first 100 MD steps: largest relative difference {d:.2e}, interior potential energy |Δ| {dpe:.1e} per atom"
+        "{name}{with}: md_out over the first 100 MD steps: largest relative difference {d:.2e}, interior potential energy |Δ| {dpe:.1e} per atom"
     );
     assert!(d <= 1e-10, "{name}: md_out differs by {d:.2e} > 1e-10");
     assert!(
@@ -170,6 +192,25 @@ fn lattice2d_thermal_same_physics_both_engines() {
 #[test]
 fn lattice2d_all_atom_same_physics_both_engines() {
     same_physics("lattice2d-fullmd.toml");
+}
+
+/// LAMMPS's OPENMP styles on 2 threads (`md.lammps.omp_threads = 2`): the same physics to the same
+/// bounds (only the order of the force sums changes). Skips with a library without OPENMP (Debian's).
+#[test]
+fn lattice2d_same_physics_with_lammps_openmp() {
+    if !lammps("lattice2d_same_physics_with_lammps_openmp") {
+        return;
+    }
+    let lib = std::env::var_os("ATP_LAMMPS_LIBRARY").map(PathBuf::from);
+    let (omp, path) = atomistic::lammps::has_package(lib.as_deref(), "OPENMP").unwrap();
+    if !omp {
+        eprintln!(
+            "skipping lattice2d_same_physics_with_lammps_openmp: {} has no OPENMP package",
+            path.display()
+        );
+        return;
+    }
+    same_physics_with("lattice2d.toml", &["--set", "md.lammps.omp_threads=2"]);
 }
 
 #[test]
@@ -272,10 +313,18 @@ fn a_bad_lammps_command_is_one_line_with_lammps_message_exit_2_and_nothing_writt
     assert_eq!(o.status.code(), Some(2), "stderr: {err}");
     let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "expected one line, got: {err}");
+    // The same words from both libraries: the preflight child's exit (no exceptions) or the error the
+    // library returned (exceptions), with LAMMPS's own message.
     assert!(
-        lines[0].contains("Unrecognized fix style 'nve/nosuch'"),
+        lines[0].contains("LAMMPS refused the setup: ERROR: Unrecognized fix style 'nve/nosuch'"),
         "LAMMPS's own message expected: {err}"
     );
+    if has_exceptions() {
+        assert!(
+            lines[0].contains("(command `fix bad all nve/nosuch`)"),
+            "the refused command expected: {err}"
+        );
+    }
     assert!(!out.exists(), "the output directory was created");
 }
 
@@ -304,5 +353,23 @@ fn a_lammps_error_mid_run_names_md_and_shows_the_end_of_its_log() {
         err.contains("ERROR: Fix halt condition for fix-id halt met on step 40"),
         "{err}"
     );
+    if has_exceptions() {
+        // The error came back from `run`: the md role names the run and the log, which holds it too.
+        assert!(err.contains("on step 40 with value 40 (run 5)"), "{err}");
+        let log = err
+            .split("(LAMMPS log ")
+            .nth(1)
+            .and_then(|r| r.split(')').next())
+            .unwrap_or_else(|| panic!("no LAMMPS log named: {err}"));
+        let text = std::fs::read_to_string(log).unwrap_or_else(|e| panic!("{log}: {e}"));
+        assert!(
+            text.contains("ERROR: Fix halt condition for fix-id halt met on step 40"),
+            "{log} lacks the error"
+        );
+        let _ = std::fs::remove_file(log);
+    } else {
+        // LAMMPS ended the md process: the exit report shows the end of the log, through the last command.
+        assert!(err.contains("Last command: run 5 pre no post no"), "{err}");
+    }
     assert!(!dir.path().join("summary.json").exists());
 }

@@ -61,6 +61,13 @@ fn lerr(e: LammpsError) -> SceneError {
     SceneError(format!("md.engine = \"lammps\": {e}"))
 }
 
+/// A setup command refused by a library with exceptions, worded as `atp`'s preflight words the same
+/// refusal by a library without them ("LAMMPS refused the setup: ERROR: …").
+fn refused(e: LammpsError) -> SceneError {
+    let msg = e.0.strip_prefix("LAMMPS: ").unwrap_or(&e.0);
+    SceneError(format!("md.engine = \"lammps\": LAMMPS refused the setup: {msg}"))
+}
+
 /// The library named by the scene or `ATP_LAMMPS_LIBRARY` (`None`: the defaults).
 pub fn library(s: &Scene) -> Option<PathBuf> {
     let k = &s.md().lammps.library;
@@ -94,7 +101,27 @@ impl LammpsEngine {
         let a = hex.atoms();
         drop(hex);
         let log = log_path(s);
-        let mut lmp = Lammps::open(library(s).as_deref(), &log).map_err(lerr)?;
+        let omp = s.md().lammps.omp_threads;
+        // `package omp` is refused once the box exists: the OPENMP styles are asked for at open.
+        let args: Vec<String> = if omp > 0 {
+            ["-sf", "omp", "-pk", "omp", &omp.to_string()]
+                .map(String::from)
+                .to_vec()
+        } else {
+            vec![]
+        };
+        if omp > 0 {
+            // Checked before the instance starts: `-pk omp` without the package is a LAMMPS error.
+            let (yes, path) =
+                atomistic::lammps::has_package(library(s).as_deref(), "OPENMP").map_err(lerr)?;
+            if !yes {
+                return Err(SceneError(format!(
+                    "key `md.lammps.omp_threads` = {omp}: {} was built without the OPENMP package; use 0, or a library with it (e.g. the PyPI wheel `lammps`)",
+                    path.display()
+                )));
+            }
+        }
+        let mut lmp = Lammps::open_with(library(s).as_deref(), &log, &args).map_err(lerr)?;
         for (cat, style) in [("pair", "lj/cut"), ("fix", "external"), ("fix", "nve")] {
             if !lmp.has_style(cat, style) {
                 return Err(SceneError(format!(
@@ -126,7 +153,7 @@ mass * {}",
             num(hi[1]),
             num(a.mass)
         ))
-        .map_err(lerr)?;
+        .map_err(refused)?;
         let lengths = [hi[0] - lo[0], hi[1] - lo[1], 1.0];
         let n = a.ids.len();
         // Reference sites first (the zero of the potential energy), then the state.
@@ -181,8 +208,13 @@ fix nve mobile nve",
             sigma = num(sigma),
             skin = num(a.skin),
         );
+        let omp_header = if omp > 0 {
+            format!("package omp {omp}\nsuffix omp\n")
+        } else {
+            String::new()
+        };
         let header = format!(
-            "units {units}
+            "{omp_header}units {units}
 dimension 2
 boundary {} {} p
 atom_style atomic
@@ -200,12 +232,12 @@ thermo_style custom step pe
 thermo 0",
             dt = num(a.dt),
         ))
-        .map_err(lerr)?;
-        lmp.idle_callback("ext").map_err(lerr)?;
+        .map_err(refused)?;
+        lmp.idle_callback("ext").map_err(refused)?;
         for c in &s.md().lammps.commands {
-            lmp.command(c).map_err(lerr)?;
+            lmp.command(c).map_err(refused)?;
         }
-        lmp.command("run 0").map_err(lerr)?;
+        lmp.command("run 0").map_err(refused)?;
         let pe_ref = lmp.potential_energy().map_err(lerr)?;
         // The state: positions and image flags written in place, then forces (and energy) recomputed.
         let (xw, img) = wrap(&a.x);
@@ -217,7 +249,7 @@ thermo 0",
                 atoms.image[i] = img[k];
             }
         }
-        lmp.command("run 0").map_err(lerr)?;
+        lmp.command("run 0").map_err(refused)?;
         let pe = lmp.potential_energy().map_err(lerr)?;
         let ftm2v = lmp.global_f64("ftm2v").unwrap_or(1.0);
         // Slots, in ascending id (= tag order).
@@ -434,9 +466,15 @@ impl MdEngine for LammpsEngine {
             place_ghosts(atoms, map, g_sites, geo, upd);
             Ok(())
         };
-        self.lmp
-            .run_with(n, "ext", &mut cb)
-            .map_err(|e| format!("LAMMPS: {e}"))?;
+        // A LAMMPS error (a library with exceptions; "LAMMPS: ERROR: …") names the log holding the rest
+        // of LAMMPS's output; a callback error is the hook's own message.
+        self.lmp.run_with(n, "ext", &mut cb).map_err(|e| {
+            if e.0.starts_with("LAMMPS: ") {
+                format!("{e} (LAMMPS log {})", self.lmp.log().display())
+            } else {
+                e.0
+            }
+        })?;
         self.pe = self.lmp.potential_energy().map_err(|e| e.to_string())?;
         Ok(())
     }

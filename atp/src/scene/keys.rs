@@ -15,6 +15,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("md.lammps.library", "path", "lammps engine: the shared library; \"\" = ATP_LAMMPS_LIBRARY, else liblammps.so.0 (Debian path first)"),
     ("md.lammps.ghost_lag", "MD steps", "lammps engine: 1 = ghosts one step late (the cross-engine tests' negative control); 0 = correct"),
     ("md.lammps.commands", "—", "lammps engine: extra LAMMPS commands after the setup (dump, compute, fix halt; not the atoms, integrator or pair style)"),
+    ("md.lammps.omp_threads", "—", "lammps engine: 0 = serial styles; N ≥ 1 = OPENMP styles on N threads (-sf omp -pk omp N; a library with OPENMP, e.g. the PyPI wheel; round-off differences)"),
     ("md.lammps.log", "path", "lammps engine: LAMMPS's log file; \"\" = atp-lammps-<pid>.log in the temporary directory"),
     ("md.lattice.style", "—", "chain (1D) or hex (2D triangular, rows along x)"),
     ("md.lattice.a", "length", "nearest-neighbour distance; 0 = the potential's minimum"),

@@ -122,6 +122,10 @@ pub struct LammpsKeys {
     /// (`dump`, `compute`, `thermo_style`) or checks (`fix halt`); they must not change the atoms, the
     /// integrator, the pair style or `fix ext`. Default none.
     pub commands: Vec<String>,
+    /// 0 = LAMMPS's serial styles; N ≥ 1 = its OPENMP styles on N threads (`-sf omp -pk omp N`: needs a
+    /// library with the OPENMP package, e.g. the PyPI wheel; not the Debian one). Forces then differ from
+    /// the serial styles' at round-off. Default 0.
+    pub omp_threads: u32,
 }
 
 impl Default for LammpsKeys {
@@ -131,6 +135,7 @@ impl Default for LammpsKeys {
             log: String::new(),
             ghost_lag: 0,
             commands: vec![],
+            omp_threads: 0,
         }
     }
 }
