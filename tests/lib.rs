@@ -235,5 +235,12 @@ pub fn assert_resume_identical(dir: &Path, sets: &[&str]) -> serde_json::Value {
         data_bodies(&dir.join("run.mcap")) == data_bodies(&whole.join("run.mcap")),
         "the resumed run's messages differ from an uninterrupted run's"
     );
+    // The recorder checked every data envelope of the whole resumed run (prefill + live): consecutive.
+    let env = recording(&dir.join("run.mcap")).envelopes;
+    assert_eq!(
+        env.get("anomalies").map(String::as_str),
+        Some("0"),
+        "the resumed recording's envelope check: {env:?}"
+    );
     s
 }

@@ -11,6 +11,7 @@ mod metrics2d;
 mod roles;
 mod runner;
 mod scene;
+mod soak;
 
 use schemas::Role;
 use std::io::{BufRead, BufReader, IsTerminal, Write};
@@ -41,7 +42,8 @@ const USAGE: &str = "usage:
   atp md-run SCENE.toml [--out DIR] [--set key=value ...]
   atp bench md [REPEAT] [ours]
   atp bench thk2d [SCENE]
-  atp bench lammps [SCENE] [--set key=value ...]";
+  atp bench lammps [SCENE] [--set key=value ...]
+  atp bench soak [ROUNDS]";
 
 /// A failure: message and exit code (2 = bad input, 1 = the run failed).
 struct Fail(String, u8);
@@ -315,6 +317,62 @@ impl Progress {
     }
 }
 
+/// Resident memory of the children at a few points of the run (1 %, after 10 000 rounds on long runs,
+/// 50 %, the last step), written to `DIR/memory.json`: a long run's memory must stay flat.
+struct MemSamples {
+    marks: Vec<(u64, String)>,
+    next: usize,
+    rows: Vec<serde_json::Value>,
+}
+
+/// VmRSS of a process, KiB (None when /proc does not have it).
+fn rss_kib(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+}
+
+impl MemSamples {
+    fn new(total: u64) -> MemSamples {
+        let mut marks = vec![((total / 100).max(1), "1 %".to_string())];
+        if total >= 20_000 {
+            marks.push((10_000, "after 10 000 rounds".into()));
+        }
+        marks.push(((total / 2).max(1), "50 %".into()));
+        marks.push((total.saturating_sub(1).max(1), "100 %".into()));
+        marks.sort_by_key(|m| m.0);
+        MemSamples {
+            marks,
+            next: 0,
+            rows: vec![],
+        }
+    }
+
+    fn sample(&mut self, step: u64, children: &[ChildProc]) {
+        while self.next < self.marks.len() && step >= self.marks[self.next].0 {
+            let label = &self.marks[self.next].1;
+            for c in children.iter().filter(|c| c.done.is_none()) {
+                if let Some(k) = rss_kib(c.child.id()) {
+                    self.rows.push(serde_json::json!({
+                        "at": label, "step": step, "role": c.role.name(), "rss_kib": k
+                    }));
+                }
+            }
+            self.next += 1;
+        }
+    }
+
+    fn write(&self, out: &Path) {
+        if !self.rows.is_empty() {
+            let _ = std::fs::write(
+                out.join("memory.json"),
+                serde_json::to_string_pretty(&self.rows).unwrap_or_default(),
+            );
+        }
+    }
+}
+
 fn supervise(
     sc: &scene::Scene,
     out: &Path,
@@ -374,6 +432,7 @@ fn supervise(
     let mut failure: Option<(Role, String)> = None;
     let stop = runner::stop_flag();
     let mut last_step = 0;
+    let mut mem = MemSamples::new(sc.time.steps);
     loop {
         if stop.requested() {
             return Err(interrupted(&mut children, out, last_step, sc.time.steps));
@@ -384,6 +443,7 @@ fn supervise(
                 if let Ok(e) = schemas::peek_envelope(t, &b) {
                     last_step = e.step;
                     progress.show(e.step);
+                    mem.sample(e.step, &children);
                 }
                 if stop.requested() {
                     break;
@@ -439,6 +499,7 @@ fn supervise(
     if progress.tty {
         eprintln!();
     }
+    mem.write(out);
     if let Some((role, how)) = failure {
         // A stalled peer: every failed child lost the same peer, which is still running.
         let lost: Vec<Option<String>> = children
@@ -980,12 +1041,13 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
         }
         Some("md") => return md_run::bench(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
         Some("thk2d") => return bench2d::cli(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
+        Some("soak") => return soak::cli(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
         Some("lammps") => {
             return bench_lammps::cli(&a.positional[1..], &a.sets).map_err(|(m, c)| Fail(m, c))
         }
         _ => {
             return Err(bad(format!(
-                "atp bench: expected `bus`, `md`, `continuum`, `thk2d` or `lammps`\n{USAGE}"
+                "atp bench: expected `bus`, `md`, `continuum`, `thk2d`, `lammps` or `soak`\n{USAGE}"
             )))
         }
     }

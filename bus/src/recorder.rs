@@ -44,6 +44,62 @@ pub struct Recorder {
     sequence: u32,
     done: HashSet<Role>,
     last_step: u64,
+    envelopes: EnvelopeCheck,
+}
+
+/// The recorder's check of the lock-step envelopes: on every data topic each message's step must be the
+/// previous one's plus one (the first may be any step), so a lost, duplicated or reordered message shows
+/// as an anomaly. Written at the end of the recording as the MCAP metadata record `atp.envelopes`.
+#[derive(Debug, Clone, Default)]
+pub struct EnvelopeCheck {
+    /// Per data topic: messages seen and the last step.
+    per_topic: BTreeMap<String, (u64, u64)>,
+    /// Messages checked (data topics).
+    pub checked: u64,
+    /// Anomalies found.
+    pub anomalies: u64,
+    /// The first few anomalies, one line each.
+    pub first: Vec<String>,
+}
+
+impl EnvelopeCheck {
+    /// Checks one data message of `topic` at `step`.
+    pub fn check(&mut self, topic: Topic, step: u64) {
+        self.checked += 1;
+        let e = self.per_topic.entry(topic.path()).or_insert((0, u64::MAX));
+        let expected = e.1.wrapping_add(1);
+        if e.0 > 0 && step != expected {
+            self.anomalies += 1;
+            if self.first.len() < 10 {
+                let what = if step < expected {
+                    "duplicated or reordered"
+                } else {
+                    "lost before it"
+                };
+                self.first.push(format!(
+                    "{}: step {step} after step {} ({what})",
+                    topic.path(),
+                    e.1
+                ));
+            }
+        }
+        e.0 += 1;
+        e.1 = step;
+    }
+
+    /// The metadata record's entries: `checked`, `anomalies`, `count/<topic>`, `last/<topic>`,
+    /// `first_anomalies`.
+    pub fn metadata(&self) -> BTreeMap<String, String> {
+        let mut m = BTreeMap::new();
+        m.insert("checked".into(), self.checked.to_string());
+        m.insert("anomalies".into(), self.anomalies.to_string());
+        for (t, (n, last)) in &self.per_topic {
+            m.insert(format!("count/{t}"), n.to_string());
+            m.insert(format!("last/{t}"), last.to_string());
+        }
+        m.insert("first_anomalies".into(), self.first.join("; "));
+        m
+    }
 }
 
 fn now_ns() -> u64 {
@@ -124,6 +180,7 @@ impl Recorder {
             sequence: 0,
             done: HashSet::new(),
             last_step: 0,
+            envelopes: EnvelopeCheck::default(),
         })
     }
 
@@ -160,9 +217,26 @@ impl Recorder {
     /// an aborted run's recording is complete up to the abort.
     pub fn finish(&mut self) -> Result<(), ParticipantError> {
         if let Some(mut w) = self.writer.take() {
+            w.write_metadata(&mcap::records::Metadata {
+                name: "atp.envelopes".into(),
+                metadata: self.envelopes.metadata(),
+            })?;
             w.finish()?;
+            if self.envelopes.anomalies > 0 {
+                eprintln!(
+                    "atp record: {} envelope anomalies in {} data messages: {}",
+                    self.envelopes.anomalies,
+                    self.envelopes.checked,
+                    self.envelopes.first.join("; ")
+                );
+            }
         }
         Ok(())
+    }
+
+    /// The envelope check so far.
+    pub fn envelopes(&self) -> &EnvelopeCheck {
+        &self.envelopes
     }
 }
 
@@ -194,6 +268,9 @@ impl Participant for Recorder {
         };
         self.write(ch, bytes)?;
         let env = peek_envelope(topic, bytes)?;
+        if Topic::DATA.contains(&topic) {
+            self.envelopes.check(topic, env.step);
+        }
         if let Topic::Diag(r) = topic {
             let (_, d): (Envelope, Diag) = decode(topic, &self.cfg.run_id, bytes)?;
             let json = format!(
@@ -259,6 +336,9 @@ pub struct Recording {
     pub attachments: BTreeMap<String, Vec<u8>>,
     /// The `atp` metadata record.
     pub metadata: BTreeMap<String, String>,
+    /// The recorder's envelope check (`atp.envelopes`, [`EnvelopeCheck::metadata`]); empty in recordings
+    /// made before it existed or cut before their end.
+    pub envelopes: BTreeMap<String, String>,
     /// Why the file ends early (a recorder killed mid-write), if it does; the messages before the cut
     /// are all there.
     pub truncated: Option<String>,
@@ -426,6 +506,7 @@ fn handle_record(
             rec.attachments.insert(header.name, data.into_owned());
         }
         Record::Metadata(m) if m.name == "atp" => rec.metadata = m.metadata,
+        Record::Metadata(m) if m.name == "atp.envelopes" => rec.envelopes = m.metadata,
         _ => {}
     }
 }

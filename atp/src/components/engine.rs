@@ -720,3 +720,70 @@ impl MdEngine for HexEngine {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    /// The interior force is defined as the force on the real atoms with the ghosts removed; for a pair
+    /// potential `split_forces` computes it as the total minus the pair forces from the ghosts. Checked
+    /// against that definition directly: an `Md` of the real atoms alone, at the same positions, in the
+    /// same box (a strained strip, and a patch after its packet has reached the edges, so that the ghost
+    /// pairs carry forces).
+    #[test]
+    fn interior_force_is_the_force_with_the_ghosts_removed() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        for (name, sets) in [
+            ("scenes/lattice2d.toml", vec!["strain.gradient=[0.0, 0.01, 0.0, 0.006]"]),
+            // The patch takes no strain: its packet (amplitude ×10) reaches the edge atoms first.
+            ("scenes/lattice2d-patch.toml", vec!["packet.amplitude=0.01"]),
+        ] {
+            let sets: Vec<String> = sets.into_iter().map(String::from).collect();
+            let s = crate::scene::load(&root.join(name), &sets).expect("scene");
+            let (mut e, _) = HexEngine::new(&s).expect("engine");
+            let mut held = |_s: usize, _x: &[f64], g: &mut GhostUpdate| -> Result<(), String> {
+                g.set = false;
+                Ok(())
+            };
+            for _ in 0..20 {
+                e.steps(5, &mut held).expect("steps");
+            }
+            let snap = e.snapshot();
+            let a = e.atoms();
+            let real: Vec<usize> = (0..a.groups.len())
+                .filter(|&k| a.groups[k] != Group::Ghost)
+                .collect();
+            let x: Vec<f64> = real
+                .iter()
+                .flat_map(|&k| [a.x[2 * k], a.x[2 * k + 1]])
+                .collect();
+            let ids: Vec<i64> = real.iter().map(|&k| a.ids[k]).collect();
+            let n = real.len();
+            let mut sys =
+                System::new(2, x.clone(), vec![a.mass; n], vec![Group::Real; n], ids).unwrap();
+            sys.x = x;
+            let bx = SimBox::new(2, a.lo, a.hi, a.periodic).unwrap();
+            let pot = ManyBody::LjCut(LjCut::new(1, a.lj[0], a.lj[1], a.lj[2], false).unwrap());
+            let mut alone = Md::new(sys, bx, Units::Lj, pot, a.skin, a.dt, 1).unwrap();
+            alone.forces(false);
+            let f = alone.forces_by_id();
+            let scale = f.iter().map(|v| v.abs()).fold(0.0, f64::max);
+            let ghost_part = snap
+                .f_interior
+                .iter()
+                .zip(&e.real_forces().0)
+                .map(|(i, t)| (i - t).abs())
+                .fold(0.0, f64::max);
+            let d = f
+                .iter()
+                .zip(&snap.f_interior)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                ghost_part > 1e3 * d && d <= 1e-12 * scale.max(1.0),
+                "{name}: interior vs ghosts-removed force differ by {d:.2e} (force scale {scale:.2e}, ghost part {ghost_part:.2e})"
+            );
+        }
+    }
+}
