@@ -321,6 +321,15 @@ fn metrics2d_into(
             "cell_temperature_rel_error".into(),
             json!(m2::cell_temperature_rel_error(&bcs, &trace.out, from)?),
         );
+        // The whole Ω_md: |⟨T_md⟩ − ⟨T_grid⟩| / ⟨T_grid⟩ over the same window, cells averaged (the cells
+        // hold equal numbers of atoms): whether the boundary keeps the heat.
+        let (sm, sg): (f64, f64) = (tm.iter().sum(), tg.iter().sum());
+        if count > 0 && sg > 0.0 {
+            metrics.insert(
+                "md_temperature_rel_error".into(),
+                json!((sm - sg).abs() / sg),
+            );
+        }
     }
     Ok(())
 }

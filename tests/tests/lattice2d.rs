@@ -420,3 +420,39 @@ fn closed_patch_with_corners_absorbs() {
     println!("patch, fixed (coarse-field) ghosts: {f:.3e}");
     assert!(f >= 0.5, "{f}");
 }
+
+/// The finite-temperature boundary's phonon baths (`boundary.random_force`, experimental) are seeded from
+/// the scene: a run with them replays `identical` for every role and gives the same bytes on 1 and 2
+/// threads; without them the absorbing boundary drains the strip's heat (the figure the baths exist for).
+#[test]
+fn random_force_is_deterministic_and_without_it_the_thk_drains_the_heat() {
+    let dir = TempDir::new("lattice2d-random-force");
+    let cache = cache_set(dir.path());
+    let base = |rf: bool, threads: u32| {
+        vec![
+            cache.clone(),
+            "boundary.type=thk".to_string(),
+            "thermal.hot_temperature=0.01".to_string(),
+            format!("boundary.random_force={rf}"),
+            format!("threads={threads}"),
+            "time.steps=60".to_string(),
+        ]
+    };
+    let (one, two) = (dir.join("rf1"), dir.join("rf2"));
+    run("lattice2d-thermal.toml", &one, &base(true, 1), false);
+    run("lattice2d-thermal.toml", &two, &base(true, 2), true);
+    assert!(
+        data_bodies(&one.join("run.mcap")) == data_bodies(&two.join("run.mcap")),
+        "random force: 1 and 2 threads (Zenoh and memory) differ"
+    );
+    replay_identical(&one.join("run.mcap"));
+    let off = dir.join("off");
+    let s = run("lattice2d-thermal.toml", &off, &base(false, 1), true);
+    let on = atp_tests::summary(&one);
+    let (e_off, e_on) = (
+        metric(&s, "md_energy_left_fraction"),
+        metric(&on, "md_energy_left_fraction"),
+    );
+    eprintln!("energy left after 60 steps: THK alone {e_off:.3}, THK + random force {e_on:.3}");
+    assert!(e_off < 0.7 && e_on > e_off + 0.2, "off {e_off}, on {e_on}");
+}

@@ -323,6 +323,42 @@ impl Kernels {
     }
 }
 
+/// The phonon baths of the finite-temperature boundary (`boundary.random_force`), one per history block
+/// (`None` where there is none): a hex strip with THK kernels at `md.temperature` T0 > 0 gets one per
+/// interface, from the same half-lattice as its kernel, at k_B·T0, with the kernel's t_c, seeded from
+/// `md.seed` per side. Patches and the chain have none yet.
+pub fn baths(
+    s: &Scene,
+    region: &Region,
+    kernels: Option<&Kernels>,
+) -> Result<Vec<Option<bridge::thk::PhononBath>>, String> {
+    use bridge::thk::{stream_seed, BathConfig, PhononBath};
+    let md = s.md();
+    let (Region::Strip(h), Some(Kernels::Strip(kb, kt))) = (region, kernels) else {
+        return Ok(vec![]);
+    };
+    if !s.boundary.random_force || md.temperature <= 0.0 {
+        return Ok(vec![None, None]);
+    }
+    let kt_energy = super::kb(s) * md.temperature;
+    [(Side::Bottom, kb), (Side::Top, kt)]
+        .into_iter()
+        .enumerate()
+        .map(|(k, (side, kernel))| {
+            let lat = h.lattice().half_lattice(side).map_err(|e| e.to_string())?;
+            let cfg = BathConfig::new(
+                kt_energy,
+                s.md_dt(),
+                kernel.t_c(),
+                stream_seed(md.seed, k as u64),
+            );
+            PhononBath::new(&lat, &cfg)
+                .map(Some)
+                .map_err(|e| format!("boundary.random_force ({side:?} interface): {e}"))
+        })
+        .collect()
+}
+
 /// The closed patch's THK kernel (displacement form, all ghosts × all boundary atoms, ascending id as in
 /// setup/md): each edge uses the strip's kernel of its orientation — bottom edge (ghost row −1) the bottom
 /// kernel, top edge the top kernel, the left 60° edge (ghost column i = −1) the top kernel and the right

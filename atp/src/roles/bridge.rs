@@ -30,6 +30,8 @@ struct Coupling {
     a2p: AtomsToParticles,
     histories: Vec<Block>,
     kernels: Option<Kernels>,
+    /// The finite-temperature boundary's baths, per history block ([`crate::components::kernels::baths`]).
+    baths: Vec<Option<bridge::thk::PhononBath>>,
     thermal: Option<Thermal>,
     masses: Vec<f64>,
     x0: Vec<f64>,
@@ -126,6 +128,8 @@ impl BridgeRole {
         coarse_set.dedup();
         let kernels =
             Kernels::build(s, &self.region, sm, self.chain_kernel.take()).map_err(berr)?;
+        let baths = crate::components::kernels::baths(s, &self.region, kernels.as_ref())
+            .map_err(berr)?;
         let u_b0: Vec<f64> = sm
             .boundary
             .iter()
@@ -158,6 +162,7 @@ impl BridgeRole {
             a2p: AtomsToParticles::new(projection, overlap, dim, sm.x0.len()),
             histories: vec![],
             kernels,
+            baths,
             thermal,
             masses: sm.mass.clone(),
             x0: sm.x0.clone(),
@@ -262,9 +267,13 @@ impl Coupling {
                 self.histories = kernels.histories(&fine0, ngd).map_err(berr)?;
             }
             thk_history = vec![0.0; n_sub * ngd];
-            for b in self.histories.iter_mut() {
+            for (k, b) in self.histories.iter_mut().enumerate() {
                 let gk = b.ghosts.len();
-                let terms = b.terms(n_sub).map_err(berr)?;
+                let mut terms = b.terms(n_sub).map_err(berr)?;
+                if let Some(Some(bath)) = self.baths.get_mut(k) {
+                    // u_g = THK convolution + R: the bath's ghost displacements of the coming sub-steps.
+                    bath.add_next_into(&mut terms).map_err(berr)?;
+                }
                 for s in 0..n_sub {
                     thk_history[s * ngd + b.ghosts.start..s * ngd + b.ghosts.end]
                         .copy_from_slice(&terms[s * gk..(s + 1) * gk]);

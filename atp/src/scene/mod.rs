@@ -249,6 +249,14 @@ pub struct BoundaryKeys {
     /// Directory of the hex kernel cache (keyed by lattice, potential, δt and truncation; created when
     /// missing; relative to the working directory). Default `"out/kernels"`.
     pub cache_dir: PathBuf,
+    /// The finite-temperature (generalized Langevin) boundary: with `type = "thk"` on a hex strip and
+    /// `md.temperature` T0 > 0, add to each ghost row the random displacement R(t) of the eliminated
+    /// half-lattice at k_B·T0 (a phonon bath per interface, `bridge::thk::PhononBath`, seeded from
+    /// `md.seed`: replay and resume stay byte-exact), so that the absorbing boundary does not drain the
+    /// heat. Default false: measured on `lattice2d-thermal.toml` with `boundary.type = "thk"` at a uniform
+    /// T0 (README), the boundary without it drains the heat (⟨T⟩ 0.11 T0) and with it the strip heats
+    /// past T0 (1.13 T0 after 300 steps, 1.37 T0 after 600): not yet a boundary to rely on.
+    pub random_force: bool,
 }
 
 /// `boundary.neighbours`: a count or `"all"`.
@@ -423,6 +431,7 @@ impl Default for BoundaryKeys {
             taper: "abrupt".into(),
             probe_steps: 3000,
             cache_dir: PathBuf::from("out/kernels"),
+            random_force: false,
         }
     }
 }
