@@ -123,5 +123,21 @@ fn main() {
         t_build,
         t_bath / t_thk
     );
-    std::hint::black_box((&g, s));
+    for na in [4usize, 16, 34, 67] {
+        let mut b = PhononBath::new(
+            &half,
+            &BathConfig {
+                absorber_layers: Some(na),
+                ..BathConfig::new(0.01, dt, t_c, 1)
+            },
+        )
+        .expect("bath");
+        let t = median_time(11, 200, || b.step());
+        println!("  N_a = {na}: bath {:.1} µs", 1e6 * t);
+    }
+    let mut rng = bridge::thk::NormalRng::new(1);
+    let mut acc = 0.0;
+    let t_normal = median_time(11, 100_000, || acc += rng.normal());
+    println!("  one normal: {:.1} ns", 1e9 * t_normal);
+    std::hint::black_box((&g, s, acc));
 }

@@ -211,12 +211,12 @@ fn chain_fdt_is_exact_up_to_t_c() {
 /// power check: without the half-step average (C_n·k against k_BT B_n) the same data fail.
 #[test]
 fn chain_fdt_holds_for_the_sampled_sequence() {
-    let (k, m, kt, dt, t_c) = (1.0, 1.0, 0.5, 0.05, 6.0);
+    let (k, m, kt, dt, t_c) = (1.0, 1.0, 0.5, 0.1, 6.0);
     let lat = HalfLattice::chain(m, k);
     let mut bath = PhononBath::new(&lat, &BathConfig::new(kt, dt, t_c, 99)).expect("bath");
     let kernel = ThkKernel::numeric(&lat, dt, t_c, KernelForm::Velocity).expect("kernel");
     let kk = kernel.lags() - 1;
-    let (blocks, per) = (50, 40_000);
+    let (blocks, per) = (40, 100_000);
     let mut r: Vec<f64> = Vec::with_capacity(blocks * per + kk + 2);
     for _ in 0..blocks * per + kk + 2 {
         bath.step();

@@ -33,8 +33,9 @@
 //! Absolute (per-atom) friction was tried first: at any ramp length it reflects the long waves (ω below the
 //! friction), and the finite reservoir then rings: its noise spectrum at the ghost was 0.3–1.6 times the
 //! dissipation of the kernel for ω < 0.1ω₀ (chain, t_c = 20/ω₀), and the chain in contact settled at
-//! 0.976 ± 0.008 T. With the relative ramp and the matched end the ratio is 1 within 8 % at every ω and
-//! within 1.5 % below 0.1ω₀ (the `spectrum_report` test prints it).
+//! 0.976 ± 0.008 T. With the relative ramp and the matched end (defaults) the ratio is 1 within 8.5 % at every ω
+//! and within 1.9 % below 0.1ω₀ (t_c = 20/ω₀; 4.4 % and 1.5 % at t_c = 100/ω₀; the `spectrum_report` test
+//! prints it).
 //!
 //! - **Invariant distribution, exact.** Velocity Verlet conserves the quadratic "shadow" energy
 //!   H̃ = ½vᵀMv + ½xᵀΦ̃x with Φ̃ = Φ − (δt²/4)ΦM⁻¹Φ (Φ the reservoir's force constants) and preserves volume,
@@ -64,16 +65,24 @@
 //!   the front tolerance, 1e-10 relative) for n ≤ K = round(t_c/δt) when N_h ≥ the depth a disturbance at
 //!   the ghost layers reaches in ⌈(K+1)/2⌉ steps plus R ([`PhononBath::required_layers`]): C_n needs the state
 //!   at step m + n/2 propagated n/2 steps forward and back, which never meets the thermostat.
-//! - **Approximate.** Beyond t_c the correlation is that of the finite reservoir with its absorber (measured
-//!   against a longer reservoir in the tests), while the truncated kernel has none: the mismatch is the kernel's
-//!   truncation tail. A tapered kernel ([`super::Taper`]) has a smaller dissipation than this noise by
-//!   (1 − w_n)D_n and would heat the MD; the kernels of [`ThkKernel::exact_chain`] differ from the discrete
-//!   ones by O(δt²).
+//! - **Approximate.** Beyond t_c the noise keeps the correlation of the finite reservoir (≈ that of the
+//!   semi-infinite lattice: noise/dissipation within 8.5 % at every ω for the chain at t_c = 20/ω₀, within
+//!   4.4 % at t_c = 100/ω₀; `spectrum_report` in `tests/bath.rs`), while the truncated kernel dissipates
+//!   nothing beyond t_c. That tail is the residue of the contact temperature. Measured: the chain of 50 atoms
+//!   holds T within its ~1 % sampling error at t_c = 20/ω₀ (velocity and displacement forms, exact_chain and
+//!   numeric kernels); the hex strip (static split, all offsets, k = m = 1, δt = 0.2) settles at
+//!   1.053 T (t_c = 40), 1.016 T (t_c = 80), 0.998 T (t_c = 120): the 2D kernel's tail is longer, choose
+//!   t_c ≥ 80/ω. A tapered kernel ([`super::Taper`]) dissipates less than this noise by (1 − w_n)D_n and
+//!   heats more. The continuous-time kernels of [`ThkKernel::exact_chain`] differ from the discrete ones by
+//!   O(δt²) (6e-4 at δt = 0.05/ω₀).
+//! - **Displacement-form kernels** need a static gain G ≤ 1 with R on (not only |G − 1| ≤ 1e-3, what
+//!   [`ThkKernel::validate`] checks): G > 1 makes the rigid translation of Ω_md unstable (growth rate
+//!   √(2k(G − 1)/Nm) for a chain of N atoms) and R excites it (chain, t_c = 100: G = 1.00056, blew up).
 //!
 //! # Determinism
 //!
 //! Everything follows from the lattice, the [`BathConfig`] and the u64 seed: xoshiro256++ seeded by
-//! splitmix64, normals by Marsaglia's polar method (sqrt and ln only), fixed summation orders. The state
+//! splitmix64, normals by Doornik's ziggurat, fixed summation orders. The state
 //! ([`BathState`], serde) restores a bath bit-identically; so does re-seeding and [`PhononBath::fast_forward`].
 
 use serde::{Deserialize, Serialize};
@@ -109,15 +118,45 @@ pub fn stream_seed(seed: u64, stream: u64) -> u64 {
 }
 
 /// Deterministic normal random numbers: xoshiro256++ (Blackman & Vigna 2019) seeded through splitmix64, and
-/// Marsaglia's polar method (pairs of standard normals; the second is kept for the next call). Uses only
-/// integer arithmetic, sqrt (correctly rounded) and ln, so a given seed gives the same sequence on every run
-/// of the same build. The whole state is serializable.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// Doornik's ziggurat (ZIGNOR, 128 blocks; J. A. Doornik 2005, "An improved ziggurat method to generate
+/// normal random samples"): one 64-bit draw per normal in 98.8 % of the calls (53 bits for the abscissa, the
+/// low 7 for the block), exp/ln only in the wedges and the tail. Its tables are built once from exp, ln and
+/// sqrt, so a given seed gives the same sequence on every run of the same build. The whole state is the four
+/// words (serializable).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct NormalRng {
     /// xoshiro256++ state (never all zero).
     s: [u64; 4],
-    /// Second normal of the last polar pair, not yet returned.
-    spare: Option<f64>,
+}
+
+/// Ziggurat constants of ZIGNOR: the tail start R and the block area V for 128 blocks.
+const ZIG_R: f64 = 3.442_619_855_899;
+const ZIG_V: f64 = 9.912_563_035_262_17e-3;
+
+struct Zig {
+    /// Block edges x_0 = V/f(R), x_1 = R, …, x_128 = 0.
+    x: [f64; 129],
+    /// x_{i+1}/x_i: the fraction of block i inside the density.
+    r: [f64; 128],
+}
+
+fn ziggurat() -> &'static Zig {
+    static ZIG: std::sync::OnceLock<Zig> = std::sync::OnceLock::new();
+    ZIG.get_or_init(|| {
+        let mut x = [0.0; 129];
+        let mut f = (-0.5 * ZIG_R * ZIG_R).exp();
+        x[0] = ZIG_V / f;
+        x[1] = ZIG_R;
+        for i in 2..128 {
+            x[i] = (-2.0 * (ZIG_V / x[i - 1] + f).ln()).sqrt();
+            f = (-0.5 * x[i] * x[i]).exp();
+        }
+        let mut r = [0.0; 128];
+        for i in 0..128 {
+            r[i] = x[i + 1] / x[i];
+        }
+        Zig { x, r }
+    })
 }
 
 impl NormalRng {
@@ -131,7 +170,7 @@ impl NormalRng {
         if s == [0; 4] {
             s[0] = 1;
         }
-        Self { s, spare: None }
+        Self { s }
     }
 
     /// Next 64 random bits (xoshiro256++).
@@ -148,37 +187,50 @@ impl NormalRng {
         result
     }
 
-    /// The raw state: the four xoshiro256++ words and the pending second normal of a polar pair.
-    pub fn to_parts(&self) -> ([u64; 4], Option<f64>) {
-        (self.s, self.spare)
+    /// The raw state: the four xoshiro256++ words.
+    pub fn to_parts(&self) -> [u64; 4] {
+        self.s
     }
 
     /// A generator from [`NormalRng::to_parts`]. Errors: all words zero (not a xoshiro state).
-    pub fn from_parts(s: [u64; 4], spare: Option<f64>) -> Result<Self, BridgeError> {
+    pub fn from_parts(s: [u64; 4]) -> Result<Self, BridgeError> {
         if s == [0; 4] {
             return Err(invalid("random state of four zero words".into()));
         }
-        Ok(Self { s, spare })
+        Ok(Self { s })
     }
 
-    /// Uniform on [−1, 1) with 2⁻⁵² resolution.
-    fn symmetric(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 52) as f64) - 1.0
+    /// Uniform on (0, 1) [dimensionless].
+    pub fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 0.5) * (1.0 / (1u64 << 53) as f64)
     }
 
     /// A standard normal number (mean 0, variance 1) [dimensionless].
     pub fn normal(&mut self) -> f64 {
-        if let Some(z) = self.spare.take() {
-            return z;
-        }
+        let z = ziggurat();
         loop {
-            let u = self.symmetric();
-            let v = self.symmetric();
-            let s = u * u + v * v;
-            if s > 0.0 && s < 1.0 {
-                let f = (-2.0 * s.ln() / s).sqrt();
-                self.spare = Some(v * f);
-                return u * f;
+            let bits = self.next_u64();
+            let i = (bits & 0x7F) as usize;
+            let u = (bits >> 11) as f64 * (1.0 / (1u64 << 52) as f64) - 1.0;
+            if u.abs() < z.r[i] {
+                return u * z.x[i];
+            }
+            if i == 0 {
+                // Tail beyond R (Marsaglia 1964).
+                loop {
+                    let x = self.uniform().ln() / ZIG_R;
+                    let y = self.uniform().ln();
+                    if -2.0 * y >= x * x {
+                        return if u < 0.0 { x - ZIG_R } else { ZIG_R - x };
+                    }
+                }
+            }
+            // Wedge between blocks i and i + 1.
+            let x = u * z.x[i];
+            let f0 = (-0.5 * (z.x[i] * z.x[i] - x * x)).exp();
+            let f1 = (-0.5 * (z.x[i + 1] * z.x[i + 1] - x * x)).exp();
+            if f1 + self.uniform() * (f0 - f1) < 1.0 {
+                return x;
             }
         }
     }
@@ -202,11 +254,12 @@ impl Csr {
 
     /// out_i = scale · Σ_j A_ij x_j for rows 0..rows (ascending j).
     fn mul_into(&self, x: &[f64], scale: f64, rows: usize, out: &mut [f64]) {
-        for (i, o) in out[..rows].iter_mut().enumerate() {
-            let mut s = 0.0;
-            for p in self.start[i]..self.start[i + 1] {
-                s += self.val[p] * x[self.col[p]];
-            }
+        for (o, w) in out[..rows].iter_mut().zip(self.start.windows(2)) {
+            let (a, b) = (w[0], w[1]);
+            let s = self.val[a..b]
+                .iter()
+                .zip(&self.col[a..b])
+                .fold(0.0, |s, (v, &c)| s + v * x[c]);
             *o = scale * s;
         }
     }
@@ -500,10 +553,10 @@ pub struct BathConfig {
     /// that minimum is refused.
     pub layers: Option<usize>,
     /// Absorbing layers N_a ≥ 1 beyond (a relative-velocity friction ramp, then the matched end as the last
-    /// layer; module docs); `None`: max(16, N_h).
+    /// layer; module docs); `None`: max(16, ⌈N_h/2⌉).
     pub absorber_layers: Option<usize>,
-    /// Relative-velocity decay rate γ_max at the end of the ramp [1/time]; `None`: c, the measured front
-    /// speed [layers/time] of [`PhononBath::required_layers`] (≈ 2ω for the chain at t_c = 20/ω).
+    /// Relative-velocity decay rate γ_max at the end of the ramp [1/time]; `None`: c/2, c the measured front
+    /// speed [layers/time] of [`PhononBath::required_layers`] (≈ ω₀ for the chain at t_c = 20/ω₀).
     pub gamma: Option<f64>,
 }
 
@@ -540,10 +593,10 @@ const STATE_MAGIC: &[u8; 8] = b"ATPBATH1";
 
 impl BathState {
     /// Exact little-endian encoding: "ATPBATH1", step (u64), dof count (u64), x and v as f64 bit patterns, the
-    /// four random words, then 0 or 1 and the pending normal. Decoding it gives the same state bit for bit.
+    /// four random words. Decoding it gives the same state bit for bit.
     pub fn to_bytes(&self) -> Vec<u8> {
-        let (words, spare) = self.rng.to_parts();
-        let mut out = Vec::with_capacity(16 + 8 * (2 * self.x.len() + 7));
+        let words = self.rng.to_parts();
+        let mut out = Vec::with_capacity(8 * (2 * self.x.len() + 7));
         out.extend_from_slice(STATE_MAGIC);
         out.extend_from_slice(&self.step.to_le_bytes());
         out.extend_from_slice(&(self.x.len() as u64).to_le_bytes());
@@ -553,8 +606,6 @@ impl BathState {
         for w in words {
             out.extend_from_slice(&w.to_le_bytes());
         }
-        out.push(u8::from(spare.is_some()));
-        out.extend_from_slice(&spare.unwrap_or(0.0).to_bits().to_le_bytes());
         out
     }
 
@@ -573,7 +624,7 @@ impl BathState {
         let dofs = usize::try_from(word(16)).map_err(|_| bad("dof count"))?;
         let want = dofs
             .checked_mul(16)
-            .and_then(|x| x.checked_add(24 + 32 + 9))
+            .and_then(|x| x.checked_add(24 + 32))
             .ok_or_else(|| bad("dof count"))?;
         if bytes.len() != want {
             return Err(bad(&format!("{} bytes, want {want}", bytes.len())));
@@ -583,16 +634,11 @@ impl BathState {
         let v = (dofs..2 * dofs).map(f).collect();
         let base = 24 + 16 * dofs;
         let words = [word(base), word(base + 8), word(base + 16), word(base + 24)];
-        let spare = match bytes[base + 32] {
-            0 => None,
-            1 => Some(f64::from_bits(word(base + 33))),
-            _ => return Err(bad("spare flag")),
-        };
         Ok(Self {
             step,
             x,
             v,
-            rng: NormalRng::from_parts(words, spare)?,
+            rng: NormalRng::from_parts(words)?,
         })
     }
 }
@@ -606,8 +652,14 @@ enum Ou {
         e: Vec<f64>,
         l: Vec<f64>,
     },
-    /// Relative velocity w = v_a − v_b of two equal-mass dofs: w ← c w + s ξ, v_a + v_b kept.
-    Pair { a: usize, b: usize, c: f64, s: f64 },
+    /// Relative velocities w = v_a − v_{a+n} of the dofs a = first..first+n and the same dofs one layer
+    /// further (equal masses): w ← c w + s ξ, v_a + v_{a+n} kept.
+    Pairs {
+        first: usize,
+        n: usize,
+        c: f64,
+        s: f64,
+    },
 }
 
 /// The reservoir: force constants, masses and thermostat.
@@ -658,11 +710,14 @@ impl Reservoir {
                             }
                             site_ou(&mut v[*first..first + nc], e, l, &xi[..nc]);
                         }
-                        Ou::Pair { a, b, c, s } => {
-                            let (u, w) = (0.5 * (v[*a] + v[*b]), v[*a] - v[*b]);
-                            let w = c * w + s * rng.normal();
-                            v[*a] = u + 0.5 * w;
-                            v[*b] = u - 0.5 * w;
+                        Ou::Pairs { first, n, c, s } => {
+                            let (lo, hi) = v[*first..first + 2 * n].split_at_mut(*n);
+                            for (va, vb) in lo.iter_mut().zip(hi.iter_mut()) {
+                                let (u, w) = (0.5 * (*va + *vb), *va - *vb);
+                                let w = c * w + s * rng.normal();
+                                *va = u + 0.5 * w;
+                                *vb = u - 0.5 * w;
+                            }
                         }
                     }
                 }
@@ -673,10 +728,13 @@ impl Reservoir {
                         Ou::Site { first, e, .. } => {
                             site_ou(&mut v[*first..first + nc], e, &[], &[]);
                         }
-                        Ou::Pair { a, b, c, .. } => {
-                            let (u, w) = (0.5 * (v[*a] + v[*b]), v[*a] - v[*b]);
-                            v[*a] = u + 0.5 * c * w;
-                            v[*b] = u - 0.5 * c * w;
+                        Ou::Pairs { first, n, c, .. } => {
+                            let (lo, hi) = v[*first..first + 2 * n].split_at_mut(*n);
+                            for (va, vb) in lo.iter_mut().zip(hi.iter_mut()) {
+                                let (u, w) = (0.5 * (*va + *vb), *va - *vb);
+                                *va = u + 0.5 * c * w;
+                                *vb = u - 0.5 * c * w;
+                            }
                         }
                     }
                 }
@@ -801,14 +859,14 @@ impl PhononBath {
                 )))
             }
         };
-        let absorber = config.absorber_layers.unwrap_or(layers.max(16));
+        let absorber = config.absorber_layers.unwrap_or(layers.div_ceil(2).max(16));
         if absorber == 0 {
             return Err(invalid(
                 "absorber_layers = 0: the reservoir needs a thermostat (at least its matched end)"
                     .into(),
             ));
         }
-        let gamma = config.gamma.unwrap_or(speed);
+        let gamma = config.gamma.unwrap_or(0.5 * speed);
         positive("gamma", gamma)?;
         let total = layers + absorber;
         let (n, nc) = (lat.dofs_per_layer, lat.components);
@@ -824,14 +882,12 @@ impl PhononBath {
             let g = gamma * (i as f64 / pairs as f64).powi(2);
             let c = (-g * dt).exp();
             let s = ((1.0 - c * c) * 2.0 * kt / lat.mass).sqrt();
-            for p in 0..n {
-                ou.push(Ou::Pair {
-                    a: (layers + i - 1) * n + p,
-                    b: (layers + i) * n + p,
-                    c,
-                    s,
-                });
-            }
+            ou.push(Ou::Pairs {
+                first: (layers + i - 1) * n,
+                n,
+                c,
+                s,
+            });
         }
         // Matched end: last layer of mass m/2 with the friction matrix Γ = Z/(m/2), Z = √(m K) per site.
         let m_end = 0.5 * lat.mass;
@@ -1262,24 +1318,44 @@ mod tests {
 
     #[test]
     fn rng_is_reproducible_and_normal() {
+        let n = 4_000_000;
         let mut a = NormalRng::new(42);
         let mut b = NormalRng::new(42);
-        let xs: Vec<f64> = (0..200_000).map(|_| a.normal()).collect();
-        let ys: Vec<f64> = (0..200_000).map(|_| b.normal()).collect();
-        assert_eq!(xs, ys);
-        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
-        let var = xs.iter().map(|x| x * x).sum::<f64>() / xs.len() as f64;
-        let kurt = xs.iter().map(|x| x.powi(4)).sum::<f64>() / xs.len() as f64;
-        assert!(mean.abs() < 5.0 / (xs.len() as f64).sqrt(), "{mean}");
-        assert!(
-            (var - 1.0).abs() < 5.0 * (2.0 / xs.len() as f64).sqrt(),
-            "{var}"
-        );
-        assert!(
-            (kurt - 3.0).abs() < 5.0 * (96.0 / xs.len() as f64).sqrt(),
-            "{kurt}"
-        );
+        let xs: Vec<f64> = (0..n).map(|_| a.normal()).collect();
+        assert!((0..1000).all(|i| b.normal().to_bits() == xs[i].to_bits()));
+        let nf = n as f64;
+        let moment = |k: i32| xs.iter().map(|x| x.powi(k)).sum::<f64>() / nf;
+        // Moments 1..6 = 0, 1, 0, 3, 0, 15; standard errors √(m_2k − m_k²)/√n.
+        for (k, want, var) in [
+            (1, 0.0, 1.0),
+            (2, 1.0, 2.0),
+            (3, 0.0, 15.0),
+            (4, 3.0, 96.0),
+            (6, 15.0, 10395.0 - 225.0),
+        ] {
+            let m = moment(k);
+            assert!(
+                (m - want).abs() < 5.0 * (var / nf).sqrt(),
+                "moment {k}: {m}"
+            );
+        }
+        // CDF at points inside the blocks, in a wedge region and beyond the tail start R = 3.4426.
+        for (x, p) in [
+            (-2.5, 0.006_209_665_325_776),
+            (-1.0, 0.158_655_253_931_457),
+            (0.3, 0.617_911_422_188_953),
+            (1.7, 0.955_434_537_241_457),
+            (3.442_619_855_899, 0.999_711_912_574_658),
+            (4.0, 0.999_968_328_758_167),
+        ] {
+            let f = xs.iter().filter(|&&z| z < x).count() as f64 / nf;
+            assert!(
+                (f - p).abs() < 5.0 * (p * (1.0 - p) / nf).sqrt(),
+                "P(z < {x}) = {f}, want {p}"
+            );
+        }
         assert_ne!(NormalRng::new(1).next_u64(), NormalRng::new(2).next_u64());
         assert_ne!(stream_seed(7, 0), stream_seed(7, 1));
+        assert!(NormalRng::from_parts([0; 4]).is_err());
     }
 }
