@@ -533,15 +533,58 @@ pub enum PlaneMaterial {
     JohnsonCook(JohnsonCookPlane),
     /// Cauchy–Born hexagonal lattice (hyperelastic; stress per unit thickness, density m/A₀).
     CauchyBorn(crate::cauchy_born::CauchyBornHex),
+    /// Linear-elastic anisotropic plane strain ([`crate::anisotropic::AnisotropicPlane`]: a 3×3
+    /// Voigt stiffness in stress units, small strain or St. Venant–Kirchhoff), e.g. a cubic
+    /// crystal's Cauchy–Born constants in a chosen orientation. Purely elastic: no plasticity, no
+    /// heating — the point's temperature is carried along unchanged (ε_p = 0, `work` = strain
+    /// energy).
+    Anisotropic(crate::anisotropic::AnisotropicPlane),
 }
 
 impl PlaneMaterial {
-    /// Lamé constants (λ, μ) of the elastic part (stress).
+    /// Lamé constants (λ, μ) of the elastic part (stress). For [`PlaneMaterial::Anisotropic`] an
+    /// isotropic stand-in with the same largest longitudinal modulus: μ = c_xy,xy (the in-plane
+    /// shear stiffness `c[2][2]`), λ = [`PlaneMaterial::longitudinal_modulus`] − 2μ (may be
+    /// negative); the model's stiffness operator uses the full tangent instead
+    /// ([`PlaneMaterial::tangent`]).
     pub fn lame(&self) -> (f64, f64) {
         match self {
             Self::Elastic(e) => (e.lambda, e.mu),
             Self::JohnsonCook(j) => j.lame(),
             Self::CauchyBorn(c) => c.lame(),
+            Self::Anisotropic(a) => {
+                let mu = a.c[2][2];
+                (self.longitudinal_modulus() - 2.0 * mu, mu)
+            }
+        }
+    }
+
+    /// The largest longitudinal (quasi-P) modulus ρ c²_max over all in-plane directions (stress):
+    /// λ + 2μ of [`PlaneMaterial::lame`] for the isotropic laws, the largest eigenvalue of the
+    /// acoustic tensor over the directions for [`PlaneMaterial::Anisotropic`]
+    /// ([`crate::anisotropic::AnisotropicPlane::max_wave_speed`] at unit density, squared). The
+    /// bulk viscosity's sound speed is √(this / ρ₀).
+    pub fn longitudinal_modulus(&self) -> f64 {
+        match self {
+            Self::Anisotropic(a) => a.max_wave_speed(1.0).map_or(f64::NAN, |c| c * c),
+            _ => {
+                let (l, m) = self.lame();
+                l + 2.0 * m
+            }
+        }
+    }
+
+    /// The small-strain tangent at F = I as a Voigt 3×3 (stress), order (xx, yy, xy) with the
+    /// engineering shear γ_xy: `(σ_xx, σ_yy, σ_xy) = tangent · (ε_xx, ε_yy, γ_xy)`. Isotropic
+    /// laws: [[λ+2μ, λ, 0], [λ, λ+2μ, 0], [0, 0, μ]] from [`PlaneMaterial::lame`];
+    /// [`PlaneMaterial::Anisotropic`]: its `c`.
+    pub fn tangent(&self) -> [[f64; 3]; 3] {
+        match self {
+            Self::Anisotropic(a) => a.c,
+            _ => {
+                let (l, m) = self.lame();
+                [[l + 2.0 * m, l, 0.0], [l, l + 2.0 * m, 0.0], [0.0, 0.0, m]]
+            }
         }
     }
 
@@ -562,6 +605,13 @@ impl PlaneMaterial {
             }
             Self::CauchyBorn(c) => {
                 let (p, w, sig) = c.stress(f_new);
+                s.f = *f_new;
+                s.sigma = sig;
+                s.work = w;
+                p
+            }
+            Self::Anisotropic(a) => {
+                let (p, w, sig) = a.stress(f_new);
                 s.f = *f_new;
                 s.sigma = sig;
                 s.work = w;
@@ -822,5 +872,52 @@ mod shear_tests {
                 assert!(((e - e_cf) / e_cf).abs() < 1e-3);
             }
         }
+    }
+
+    /// `PlaneMaterial::Anisotropic`: the isotropic stiffness behaves exactly as `Elastic` (stress,
+    /// energy, Lamé, longitudinal modulus, tangent); a cubic crystal (Fe-like, C11 244, C12 145,
+    /// C44 116 GPa along [100]) has its largest longitudinal modulus along ⟨110⟩,
+    /// (C11 + C12 + 2 C44)/2, not C11; the update carries the temperature and leaves ε_p = 0.
+    #[test]
+    fn anisotropic_variant_matches_elastic_and_takes_the_directional_maximum() {
+        use crate::anisotropic::AnisotropicPlane;
+        let el = ElasticPlane::new(208e9, 0.3, false).expect("elastic");
+        let iso = AnisotropicPlane::isotropic(el.lambda, el.mu, false).expect("iso");
+        let (a, b) = (PlaneMaterial::Elastic(el), PlaneMaterial::Anisotropic(iso));
+        let rel = |x: f64, y: f64| (x - y).abs() / y.abs().max(1.0);
+        assert!(rel(a.longitudinal_modulus(), b.longitudinal_modulus()) < 1e-12);
+        assert!(rel(a.lame().0, b.lame().0) < 1e-12 && rel(a.lame().1, b.lame().1) < 1e-12);
+        for (ra, rb) in a.tangent().iter().zip(b.tangent()) {
+            for (x, y) in ra.iter().zip(rb) {
+                assert!((x - y).abs() <= 1e-12 * 208e9, "{x} {y}");
+            }
+        }
+        let f = [1.0 + 1e-3, 4e-4, -2e-4, 1.0 - 5e-4];
+        let (mut sa, mut sb) = (PointState::reference(300.0), PointState::reference(300.0));
+        let pa = a.update(&mut sa, &f, 1e-9);
+        let pb = b.update(&mut sb, &f, 1e-9);
+        for k in 0..4 {
+            assert!((pa[k] - pb[k]).abs() <= 1e-12 * 208e9 * 1e-3, "P[{k}]");
+            assert!(
+                (sa.sigma[k] - sb.sigma[k]).abs() <= 1e-12 * 208e9 * 1e-3,
+                "σ[{k}]"
+            );
+        }
+        assert!(rel(sa.work, sb.work) < 1e-10);
+        assert_eq!((sb.temperature, sb.eps_p), (300.0, 0.0));
+        let (c11, c12, c44) = (244e9, 145e9, 116e9);
+        let cubic = PlaneMaterial::Anisotropic(
+            AnisotropicPlane::new([[c11, c12, 0.0], [c12, c11, 0.0], [0.0, 0.0, c44]], false)
+                .expect("cubic"),
+        );
+        let m110 = 0.5 * (c11 + c12 + 2.0 * c44);
+        assert!(
+            rel(cubic.longitudinal_modulus(), m110) < 1e-10,
+            "{}",
+            cubic.longitudinal_modulus()
+        );
+        let (l, m) = cubic.lame();
+        assert!(rel(l + 2.0 * m, m110) < 1e-10 && m == c44);
+        assert_eq!(cubic.tangent()[0], [c11, c12, 0.0]);
     }
 }

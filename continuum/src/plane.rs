@@ -510,8 +510,9 @@ impl PlaneModel {
         let weights = &self.integration.quadrature.weights;
         let material = self.material;
         let visc = self.viscosity;
-        let (lam, mu) = material.lame();
-        let c = ((lam + 2.0 * mu) / self.density).sqrt();
+        // Sound speed of the bulk viscosity: the largest longitudinal one (anisotropic: over all
+        // directions).
+        let c = (material.longitudinal_modulus() / self.density).sqrt();
         let (rho0, ell) = (self.density, self.spacing);
         let fs = &mut self.f_scratch;
         fs.par_chunks_mut(CHUNK)
@@ -610,9 +611,15 @@ impl PlaneModel {
             });
     }
 
-    /// K v with the small-strain elastic tangent of the material at the reference state (force).
+    /// K v with the small-strain elastic tangent of the material at the reference state (force):
+    /// isotropic laws through their Lamé (λ, μ), [`PlaneMaterial::Anisotropic`] through its full
+    /// Voigt stiffness (so the [`PlaneModel::stable_dt`] limit is set by the fastest direction).
     pub fn stiffness_apply(&mut self, v: &[f64], out: &mut [f64]) {
         let (lam, mu) = self.material.lame();
+        let aniso = match &self.material {
+            PlaneMaterial::Anisotropic(a) => Some(a.c),
+            _ => None,
+        };
         let table = &self.integration.table;
         let weights = &self.integration.quadrature.weights;
         let excluded = &self.excluded;
@@ -630,11 +637,18 @@ impl PlaneModel {
                     let (exx, eyy, exy) = (f[0] - 1.0, f[3] - 1.0, 0.5 * (f[1] + f[2]));
                     let tr = exx + eyy;
                     let w = weights[q];
-                    let (sxx, syy, sxy) = (
-                        lam * tr + 2.0 * mu * exx,
-                        lam * tr + 2.0 * mu * eyy,
-                        2.0 * mu * exy,
-                    );
+                    let (sxx, syy, sxy) = match &aniso {
+                        Some(c) => {
+                            let e = [exx, eyy, 2.0 * exy];
+                            let row = |r: &[f64; 3]| r[0] * e[0] + r[1] * e[1] + r[2] * e[2];
+                            (row(&c[0]), row(&c[1]), row(&c[2]))
+                        }
+                        None => (
+                            lam * tr + 2.0 * mu * exx,
+                            lam * tr + 2.0 * mu * eyy,
+                            2.0 * mu * exy,
+                        ),
+                    };
                     *o = [w * sxx, w * sxy, w * sxy, w * syy];
                 }
             });
