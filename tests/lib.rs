@@ -244,3 +244,34 @@ pub fn assert_resume_identical(dir: &Path, sets: &[&str]) -> serde_json::Value {
     );
     s
 }
+
+/// `atp replay RECORDING --role R` for each of `roles`: exit 0, `identical (…)`, and more than 0 messages
+/// compared.
+pub fn assert_replays_identical(recording: &Path, roles: &[&str]) {
+    for &role in roles {
+        let o = atp([
+            "replay".as_ref(),
+            recording.as_os_str(),
+            "--role".as_ref(),
+            role.as_ref(),
+        ]);
+        let (out, err) = (
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr),
+        );
+        assert!(
+            o.status.success(),
+            "replay --role {role} of {}: {}\nstdout: {out}\nstderr: {err}",
+            recording.display(),
+            o.status
+        );
+        assert!(
+            out.starts_with("identical ("),
+            "replay --role {role}: expected `identical (...)`, got: {out}{err}"
+        );
+        assert!(
+            !out.contains("(0 messages"),
+            "replay --role {role} compared nothing: {out}"
+        );
+    }
+}

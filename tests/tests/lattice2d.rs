@@ -12,7 +12,7 @@
 //! * 1 vs 2 threads: identical bytes. Bad input: one line each; a corrupt or foreign kernel cache file is
 //!   recomputed, never used, and gives the same bytes.
 
-use atp_tests::{atp, data_bodies, metric, run_ok, scene, TempDir};
+use atp_tests::{assert_replays_identical, atp, data_bodies, metric, run_ok, scene, TempDir};
 use std::path::Path;
 
 fn cache_set(dir: &Path) -> String {
@@ -32,24 +32,7 @@ fn run(scene_name: &str, out: &Path, sets: &[String], memory: bool) -> serde_jso
 }
 
 fn replay_identical(recording: &Path) {
-    replay_roles(recording, &["continuum", "md", "bridge"]);
-}
-
-fn replay_roles(recording: &Path, roles: &[&str]) {
-    for &role in roles {
-        let o = atp([
-            "replay".as_ref(),
-            recording.as_os_str(),
-            "--role".as_ref(),
-            role.as_ref(),
-        ]);
-        let out = String::from_utf8_lossy(&o.stdout);
-        assert!(
-            o.status.success() && out.starts_with("identical (") && !out.contains("(0 messages"),
-            "replay --role {role}: {out}{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-    }
+    assert_replays_identical(recording, &["continuum", "md", "bridge"]);
 }
 
 #[test]
@@ -58,7 +41,7 @@ fn strip_full_kernels_absorb_fixed_reflect_and_replay_is_identical() {
     let cache = cache_set(dir.path());
     let reference = dir.join("ref");
     run("lattice2d-fullmd.toml", &reference, &[], true);
-    replay_roles(&reference.join("run.mcap"), &["md"]);
+    assert_replays_identical(&reference.join("run.mcap"), &["md"]);
     let r = format!("{}", reference.display());
     let with_ref = |out: &Path, sets: &[&str], memory: bool| {
         let mut extra: Vec<&str> = vec!["--reference", &r];

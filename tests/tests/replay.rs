@@ -1,7 +1,9 @@
 //! Replay and determinism: a recording replays bit-identically per role, the comparison can fail, and the
 //! transport and the run id do not change a single byte of any data message body.
 
-use atp_tests::{atp, data_bodies, fixture, md_out_bodies, run_ok, scene, TempDir};
+use atp_tests::{
+    assert_replays_identical, atp, data_bodies, fixture, md_out_bodies, run_ok, scene, TempDir,
+};
 use std::path::Path;
 
 fn replay(recording: &Path, role: &str) -> (Option<i32>, String, String) {
@@ -18,26 +20,6 @@ fn replay(recording: &Path, role: &str) -> (Option<i32>, String, String) {
     )
 }
 
-fn assert_replays_identical(recording: &Path) {
-    for role in ["continuum", "md", "bridge"] {
-        let (code, out, err) = replay(recording, role);
-        assert_eq!(
-            code,
-            Some(0),
-            "replay --role {role} of {}: exit {code:?}\nstdout: {out}\nstderr: {err}",
-            recording.display()
-        );
-        assert!(
-            out.starts_with("identical ("),
-            "replay --role {role}: expected `identical (...)`, got: {out}{err}"
-        );
-        assert!(
-            !out.contains("(0 messages"),
-            "replay --role {role} compared nothing: {out}"
-        );
-    }
-}
-
 #[test]
 fn committed_zenoh_recording_replays_identical_for_every_role() {
     let f = fixture("fixtures/chain1d-30steps.mcap");
@@ -47,7 +29,7 @@ fn committed_zenoh_recording_replays_identical_for_every_role() {
         len < 1_000_000,
         "fixture is {len} bytes; keep it under 1 MB"
     );
-    assert_replays_identical(&f);
+    assert_replays_identical(&f, &["continuum", "md", "bridge"]);
 }
 
 #[test]
@@ -58,7 +40,7 @@ fn fresh_zenoh_recording_replays_identical_for_every_role() {
         dir.path(),
         &["--set", "time.steps=30"],
     );
-    assert_replays_identical(&dir.join("run.mcap"));
+    assert_replays_identical(&dir.join("run.mcap"), &["continuum", "md", "bridge"]);
 }
 
 #[test]
