@@ -112,7 +112,7 @@ fn main() {
     let t0 = Instant::now();
     let mut bath = PhononBath::new(&half, &BathConfig::new(0.01, dt, t_c, 1)).expect("bath");
     let t_build = t0.elapsed().as_secs_f64();
-    let t_bath = median_time(11, 200, || bath.step());
+    let t_bath = median_time(31, 200, || bath.step());
     println!(
         "hex strip (LJ, M = 32, δt = {dt:.4}, t_c = {t_c}, static-split, all offsets, Fourier), one side:\n  \
          THK conv {:.1} µs, bath {:.1} µs ({} + {} layers of 64 dofs, built in {:.2} s): bath / THK = {:.2}",
@@ -132,7 +132,7 @@ fn main() {
             },
         )
         .expect("bath");
-        let t = median_time(11, 200, || b.step());
+        let t = median_time(31, 200, || b.step());
         println!("  N_a = {na}: bath {:.1} µs", 1e6 * t);
     }
     let mut rng = bridge::thk::NormalRng::new(1);

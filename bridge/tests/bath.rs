@@ -498,8 +498,9 @@ fn chain_without_r_drains_the_heat() {
 /// (≈ 80/ω as scenes/lattice2d.toml), evaluated per Fourier mode; one bath per side from the same
 /// half-lattices. From 0 K it heats to T; without R it stays cold. The residue is the kernel's truncation
 /// tail (the noise carries the correlation beyond t_c that the truncated kernel does not dissipate),
-/// measured (`hex_strip_probe`): ⟨T⟩/T = 1.053 ± 0.005 at t_c = 40 (1.038 ± 0.006 with a 200 + 200-row
-/// reservoir), 1.016 ± 0.005 at t_c = 80 (1.021 ± 0.005 with 300 + 300 rows), 0.998 ± 0.003 at t_c = 120.
+/// measured (`hex_strip_probe`, defaults): ⟨T⟩/T = 1.023 ± 0.007 at t_c = 40, 1.020 ± 0.004 at t_c = 80,
+/// 1.004 ± 0.004 at t_c = 120 (other seeds and absorbers: 1.038–1.053 at 40, 1.016–1.023 at 80, 0.998 at
+/// 120).
 #[test]
 fn hex_strip_with_r_holds_t() {
     let (with_r, _) = hex_strip_temperature(80.0, None, None, None, 20_000, true);

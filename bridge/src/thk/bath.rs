@@ -33,9 +33,11 @@
 //! Absolute (per-atom) friction was tried first: at any ramp length it reflects the long waves (ω below the
 //! friction), and the finite reservoir then rings: its noise spectrum at the ghost was 0.3–1.6 times the
 //! dissipation of the kernel for ω < 0.1ω₀ (chain, t_c = 20/ω₀), and the chain in contact settled at
-//! 0.976 ± 0.008 T. With the relative ramp and the matched end (defaults) the ratio is 1 within 8.5 % at every ω
-//! and within 1.9 % below 0.1ω₀ (t_c = 20/ω₀; 4.4 % and 1.5 % at t_c = 100/ω₀; the `spectrum_report` test
-//! prints it).
+//! 0.976 ± 0.008 T. With the relative ramp and the matched end (defaults) the ratio is 1 within 8.5 % at
+//! every ω and within 1.9 % below 0.1ω₀ (t_c = 20/ω₀; 4.4 % and 1.5 % at t_c = 100/ω₀; the `spectrum_report`
+//! test prints it).
+//!
+//! # What is exact, what is approximate
 //!
 //! - **Invariant distribution, exact.** Velocity Verlet conserves the quadratic "shadow" energy
 //!   H̃ = ½vᵀMv + ½xᵀΦ̃x with Φ̃ = Φ − (δt²/4)ΦM⁻¹Φ (Φ the reservoir's force constants) and preserves volume,
@@ -70,11 +72,12 @@
 //!   4.4 % at t_c = 100/ω₀; `spectrum_report` in `tests/bath.rs`), while the truncated kernel dissipates
 //!   nothing beyond t_c. That tail is the residue of the contact temperature. Measured: the chain of 50 atoms
 //!   holds T within its ~1 % sampling error at t_c = 20/ω₀ (velocity and displacement forms, exact_chain and
-//!   numeric kernels); the hex strip (static split, all offsets, k = m = 1, δt = 0.2) settles at
-//!   1.053 T (t_c = 40), 1.016 T (t_c = 80), 0.998 T (t_c = 120): the 2D kernel's tail is longer, choose
-//!   t_c ≥ 80/ω. A tapered kernel ([`super::Taper`]) dissipates less than this noise by (1 − w_n)D_n and
-//!   heats more. The continuous-time kernels of [`ThkKernel::exact_chain`] differ from the discrete ones by
-//!   O(δt²) (6e-4 at δt = 0.05/ω₀).
+//!   numeric kernels); the hex strip (static split, all offsets, k = m = 1, δt = 0.2, 24 rows) settles at
+//!   1.02–1.05 T at t_c = 40, 1.016–1.023 T at t_c = 80 and 0.998–1.004 T at t_c = 120 (the ranges span
+//!   seeds and absorber sizes, each run ±0.005): the 2D kernel's tail is longer, choose t_c ≥ 80/ω, better
+//!   120/ω for a 1 % temperature. A tapered kernel ([`super::Taper`]) dissipates less than this noise by
+//!   (1 − w_n)D_n and heats more. The continuous-time kernels of [`ThkKernel::exact_chain`] differ from the
+//!   discrete ones by O(δt²) (6e-4 at δt = 0.05/ω₀).
 //! - **Displacement-form kernels** need a static gain G ≤ 1 with R on (not only |G − 1| ≤ 1e-3, what
 //!   [`ThkKernel::validate`] checks): G > 1 makes the rigid translation of Ω_md unstable (growth rate
 //!   √(2k(G − 1)/Nm) for a chain of N atoms) and R excites it (chain, t_c = 100: G = 1.00056, blew up).
@@ -82,8 +85,9 @@
 //! # Determinism
 //!
 //! Everything follows from the lattice, the [`BathConfig`] and the u64 seed: xoshiro256++ seeded by
-//! splitmix64, normals by Doornik's ziggurat, fixed summation orders. The state
-//! ([`BathState`], serde) restores a bath bit-identically; so does re-seeding and [`PhononBath::fast_forward`].
+//! splitmix64, normals by Doornik's ziggurat, fixed summation orders. The state ([`BathState`]: serde, or the
+//! exact bytes of [`BathState::to_bytes`]) restores a bath bit-identically; so does re-seeding and
+//! [`PhononBath::fast_forward`].
 
 use serde::{Deserialize, Serialize};
 
