@@ -3,6 +3,9 @@
 //!
 //! Units: SI throughout (m, s, kg, K, Pa). Every key has a default; unknown keys are errors.
 
+use atomistic::elastic::{CubicLattice, EamCrystal, Equilibrium};
+use atomistic::{Eam, EamStyle};
+use continuum::anisotropic::AnisotropicPlane;
 use continuum::integrate::ContinuumState;
 use continuum::material2d::{adiabatic_jc_peak, simple_shear};
 use continuum::scni::{gauss, scni, Integration};
@@ -13,7 +16,9 @@ use continuum::{
 };
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+use crate::units;
 use std::time::Instant;
 
 /// Error: message and exit code (2 = bad input, 1 = the run failed).
@@ -43,6 +48,10 @@ pub struct Scene {
     pub asb: Asb,
     /// Output.
     pub output: Output,
+    /// The directory of the scene file (set by [`load`]; not a key): relative files of the scene
+    /// (`continuum.material.potential`) are looked up there first.
+    #[serde(skip)]
+    pub dir: std::path::PathBuf,
 }
 
 /// `[continuum]`.
@@ -147,16 +156,40 @@ pub struct Quad {
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Material {
-    /// `"elastic"` or `"johnson_cook"`. Default elastic.
+    /// `"elastic"`, `"johnson_cook"` or `"cauchy_born"` (linear-elastic anisotropic plane strain
+    /// with the Cauchy–Born constants of an EAM crystal: keys `potential`, `style`, `element`,
+    /// `lattice`, `lattice_constant`, `orientation_x`, `orientation_y`, `finite_strain`; no
+    /// plasticity or heating). Default elastic.
     pub kind: String,
-    /// Reference density ρ₀ (kg/m³). Default 7830.
+    /// Reference density ρ₀ (kg/m³). Default 7830. Not with `cauchy_born` (the crystal's
+    /// density is used; giving the key is an error).
     pub density: f64,
     /// Young's modulus E (Pa). Default 208e9.
     pub youngs: f64,
     /// Poisson's ratio ν. Default 0.3.
     pub poisson: f64,
-    /// Elastic only: St. Venant–Kirchhoff (true) or small strain (false). Default false.
+    /// `elastic` and `cauchy_born`: St. Venant–Kirchhoff (true) or small strain (false). Default
+    /// false.
     pub finite_strain: bool,
+    /// `cauchy_born`: the EAM potential file (LAMMPS setfl): a path relative to the scene's
+    /// directory or absolute; a name not found there is looked up in `$LAMMPS_POTENTIALS`, then
+    /// `/usr/share/lammps/potentials`. Default `Fe_mm.eam.fs` (Mendelev et al. 2003).
+    pub potential: String,
+    /// `cauchy_born`: the file's pair style, `"eam/fs"` or `"eam/alloy"` (a file named `*.eam.fs`
+    /// / `*.eam.alloy` must be read with that style). Default `eam/fs`.
+    pub style: String,
+    /// `cauchy_born`: the element of the file the crystal is made of. Default `Fe`.
+    pub element: String,
+    /// `cauchy_born`: `"bcc"` or `"fcc"`. Default `bcc`.
+    pub lattice: String,
+    /// `cauchy_born`: lattice constant a (Å); 0 = the potential's zero-pressure value (found by
+    /// Newton's method). Default 0.
+    pub lattice_constant: f64,
+    /// `cauchy_born`: the crystal direction (Miller indices) along the plate's x. Default [1, 0, 0].
+    pub orientation_x: [i32; 3],
+    /// `cauchy_born`: the crystal direction along the plate's y, orthogonal to `orientation_x`;
+    /// z = x × y is the plane-strain axis. Default [0, 1, 0].
+    pub orientation_y: [i32; 3],
     /// JC A (Pa). Default 792e6 (AISI 4340).
     pub a: f64,
     /// JC B (Pa). Default 510e6.
@@ -273,6 +306,12 @@ pub struct Output {
     pub vtu_every: u64,
     /// Whether to write VTU files at all. Default true.
     pub vtu: bool,
+    /// Probe points: reference positions (m) inside the region where the displacement and the
+    /// velocity (the RK fields u_h, v_h there) are written to `probes.csv` every `probe_every`
+    /// steps (and at t = 0). Default none (no file).
+    pub probes: Vec<[f64; 2]>,
+    /// Steps between rows of `probes.csv` (≥ 1). Default 1.
+    pub probe_every: u64,
 }
 
 /// `[continuum.simple_shear]`.
@@ -296,6 +335,7 @@ impl Default for Scene {
             continuum: Continuum::default(),
             asb: Asb::default(),
             output: Output::default(),
+            dir: std::path::PathBuf::new(),
         }
     }
 }
@@ -358,6 +398,13 @@ impl Default for Material {
             youngs: 208e9,
             poisson: 0.3,
             finite_strain: false,
+            potential: "Fe_mm.eam.fs".into(),
+            style: "eam/fs".into(),
+            element: "Fe".into(),
+            lattice: "bcc".into(),
+            lattice_constant: 0.0,
+            orientation_x: [1, 0, 0],
+            orientation_y: [0, 1, 0],
             a: 792e6,
             b: 510e6,
             n: 0.26,
@@ -432,6 +479,8 @@ impl Default for Output {
         Self {
             vtu_every: 0,
             vtu: true,
+            probes: Vec::new(),
+            probe_every: 1,
         }
     }
 }
@@ -471,11 +520,18 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("continuum.quadrature.order", "—", "Gauss points per cell per axis (1..=8)"),
     ("continuum.quadrature.cell_factor", "—", "Gauss background cell side / finest spacing"),
     ("continuum.quadrature.subcells", "—", "SCNI sub-cells per finest spacing per axis (even, ≥ 2)"),
-    ("continuum.material.kind", "—", "\"elastic\" or \"johnson_cook\""),
-    ("continuum.material.density", "kg/m³", "reference density ρ₀"),
+    ("continuum.material.kind", "—", "\"elastic\", \"johnson_cook\" or \"cauchy_born\" (anisotropic elastic, constants of an EAM crystal)"),
+    ("continuum.material.density", "kg/m³", "reference density ρ₀ (not with cauchy_born: the crystal's)"),
     ("continuum.material.youngs", "Pa", "Young's modulus E"),
     ("continuum.material.poisson", "—", "Poisson's ratio ν"),
-    ("continuum.material.finite_strain", "—", "elastic only: St. Venant–Kirchhoff (true) or small strain (false)"),
+    ("continuum.material.finite_strain", "—", "elastic, cauchy_born: St. Venant–Kirchhoff (true) or small strain (false)"),
+    ("continuum.material.potential", "—", "cauchy_born: EAM setfl file, relative to the scene, else in $LAMMPS_POTENTIALS, /usr/share/lammps/potentials"),
+    ("continuum.material.style", "—", "cauchy_born: \"eam/fs\" or \"eam/alloy\" (the file's pair style)"),
+    ("continuum.material.element", "—", "cauchy_born: element of the file the crystal is made of"),
+    ("continuum.material.lattice", "—", "cauchy_born: \"bcc\" or \"fcc\""),
+    ("continuum.material.lattice_constant", "Å", "cauchy_born: lattice constant a; 0 = the potential's zero-pressure value"),
+    ("continuum.material.orientation_x", "—", "cauchy_born: crystal direction (Miller indices) along the plate's x"),
+    ("continuum.material.orientation_y", "—", "cauchy_born: crystal direction along y (⊥ orientation_x); z = x × y"),
     ("continuum.material.a", "Pa", "Johnson–Cook A"),
     ("continuum.material.b", "Pa", "Johnson–Cook B"),
     ("continuum.material.n", "—", "Johnson–Cook n"),
@@ -514,6 +570,8 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("asb.t_c", "K", "ASB criterion: temperature T_c"),
     ("output.vtu_every", "—", "write a VTU file every N steps (and the last); 0 = only the last"),
     ("output.vtu", "—", "write VTU files at all"),
+    ("output.probes", "m", "probe points (reference positions in the region): u and v written to probes.csv"),
+    ("output.probe_every", "—", "steps between rows of probes.csv (≥ 1)"),
 ];
 
 /// Pre-issue-10 top-level keys of a continuum-run scene: (old key, its place in `[continuum]`, how the
@@ -762,7 +820,22 @@ fn check_units(table: &toml::Table, path: &str) -> Result<(), RunError> {
 /// stderr); errors name the key (and line for the file's own keys).
 pub fn load(path: &str, sets: &[String]) -> Result<Scene, RunError> {
     let (text, table) = resolved_table(path, sets)?;
-    from_table(table, path, &text).map_err(bad)
+    let density_given = table
+        .get("continuum")
+        .and_then(|c| c.get("material"))
+        .and_then(|m| m.get("density"))
+        .is_some();
+    let mut sc: Scene = from_table(table, path, &text).map_err(bad)?;
+    if density_given && sc.continuum.material.kind == "cauchy_born" {
+        return Err(bad(format!(
+            "{path}: key `continuum.material.density`: not with kind = \"cauchy_born\" (the density is the crystal's, from the potential's mass and the lattice constant): remove the key"
+        )));
+    }
+    sc.dir = Path::new(path)
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    Ok(sc)
 }
 
 /// For `atp check`: (the resolved scene, every key filled in; the all-defaults scene), as TOML tables.
@@ -779,7 +852,372 @@ pub fn resolved(path: &str, sets: &[String]) -> Result<(toml::Table, toml::Table
     Ok((table(&sc)?, defaults))
 }
 
-fn plane_material(m: &Material) -> Result<PlaneMaterial, RunError> {
+/// The material law of a scene with its reference density, and for `kind = "cauchy_born"` what was
+/// computed from the potential.
+pub struct PlateMaterial {
+    /// The law (stress in Pa).
+    pub material: PlaneMaterial,
+    /// Reference density ρ₀ (kg/m³): `continuum.material.density`, or the crystal's.
+    pub density: f64,
+    /// `kind = "cauchy_born"`: the crystal and its constants.
+    pub crystal: Option<Crystal>,
+}
+
+/// The Cauchy–Born constants of `kind = "cauchy_born"`, computed from the potential
+/// (`atomistic::elastic`) and converted to SI by [`crate::units`].
+#[derive(Debug, Clone)]
+pub struct Crystal {
+    /// The potential file read.
+    pub file: PathBuf,
+    /// Element, lattice name (`bcc`/`fcc`) and pair style, as given.
+    pub element: String,
+    /// `bcc` or `fcc`.
+    pub lattice: &'static str,
+    /// Pair style as given (`eam/fs`, `eam/alloy`).
+    pub style: String,
+    /// Lattice constant a (Å).
+    pub a: f64,
+    /// Whether `a` is the potential's zero-pressure value (`lattice_constant = 0`).
+    pub zero_pressure: bool,
+    /// Pressure of the crystal at `a` (GPa; ~1e-12 at the zero-pressure a).
+    pub pressure_gpa: f64,
+    /// C11, C12, C44 in the cubic crystal frame (GPa).
+    pub cubic_gpa: [f64; 3],
+    /// Crystal directions along the plate's x, y and the plane-strain axis z = x × y (Miller).
+    pub orientation: [[i32; 3]; 3],
+    /// Plane-strain stiffness in the plate's frame (Pa), Voigt (xx, yy, xy), engineering γ_xy.
+    pub c_pa: [[f64; 3]; 3],
+    /// σ_zz row (Pa).
+    pub zz_pa: [f64; 3],
+    /// Mass density (kg/m³).
+    pub density: f64,
+    /// (quasi-P, quasi-S) plane-wave speeds along x and along y (m/s).
+    pub speeds: [(f64, f64); 2],
+    /// The largest in-plane wave speed over all directions (m/s; sets the stable step).
+    pub max_speed: f64,
+}
+
+impl Crystal {
+    /// Lines for `atp check` (units in each line).
+    pub fn describe(&self) -> Vec<String> {
+        let o = &self.orientation;
+        let mut v = vec![
+            format!(
+                "material cauchy_born: {} {} from {} ({}), a = {:.6} Å ({}, p = {:.2e} GPa), density {:.3} kg/m³; cubic C11 {:.3}, C12 {:.3}, C44 {:.3} GPa",
+                self.lattice,
+                self.element,
+                self.file.display(),
+                self.style,
+                self.a,
+                if self.zero_pressure { "zero pressure" } else { "given" },
+                self.pressure_gpa,
+                self.density,
+                self.cubic_gpa[0],
+                self.cubic_gpa[1],
+                self.cubic_gpa[2]
+            ),
+            format!(
+                "  orientation x = {:?}, y = {:?}, z = {:?}; plane-strain C (GPa; rows σ_xx, σ_yy, σ_xy; columns ε_xx, ε_yy, γ_xy):",
+                o[0], o[1], o[2]
+            ),
+        ];
+        // Entries below 1e-12 of the largest are rotation round-off: shown as 0.
+        let big = self
+            .c_pa
+            .iter()
+            .flatten()
+            .fold(0.0f64, |m, x| m.max(x.abs()));
+        let gpa = |x: f64| {
+            if x.abs() <= 1e-12 * big {
+                0.0
+            } else {
+                x / units::PA_PER_GPA
+            }
+        };
+        for row in &self.c_pa {
+            v.push(format!(
+                "    [{:>10.4} {:>10.4} {:>10.4}]",
+                gpa(row[0]),
+                gpa(row[1]),
+                gpa(row[2])
+            ));
+        }
+        v.push(format!(
+            "  wave speeds (m/s): along x P {:.2} S {:.2}, along y P {:.2} S {:.2}, fastest in-plane {:.2}",
+            self.speeds[0].0, self.speeds[0].1, self.speeds[1].0, self.speeds[1].1, self.max_speed
+        ));
+        v
+    }
+
+    /// The block of summary.json (SI, with the crystal-frame constants in GPa).
+    fn summary(&self) -> serde_json::Value {
+        serde_json::json!({
+            "kind": "cauchy_born",
+            "potential": self.file.display().to_string(),
+            "element": self.element,
+            "lattice": self.lattice,
+            "lattice_constant_angstrom": self.a,
+            "zero_pressure": self.zero_pressure,
+            "pressure_gpa": self.pressure_gpa,
+            "cubic_c11_c12_c44_gpa": self.cubic_gpa,
+            "orientation_xyz": self.orientation,
+            "c_pa": self.c_pa,
+            "zz_pa": self.zz_pa,
+            "density_kg_m3": self.density,
+            "wave_speed_x_m_s": [self.speeds[0].0, self.speeds[0].1],
+            "wave_speed_y_m_s": [self.speeds[1].0, self.speeds[1].1],
+            "wave_speed_max_m_s": self.max_speed,
+        })
+    }
+}
+
+/// The potential file of `continuum.material.potential`: relative to the scene directory `dir`
+/// (or absolute), else in `$LAMMPS_POTENTIALS`, else in `/usr/share/lammps/potentials`.
+fn potential_path(name: &str, dir: &Path) -> Result<PathBuf, RunError> {
+    if name.is_empty() {
+        return Err(bad(
+            "continuum.material.potential: empty (kind = \"cauchy_born\" needs an EAM file)",
+        ));
+    }
+    let p = Path::new(name);
+    let mut tried = Vec::new();
+    let here = if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        dir.join(p)
+    };
+    if here.is_file() {
+        return Ok(here);
+    }
+    tried.push(here.display().to_string());
+    if !p.is_absolute() {
+        for d in [
+            std::env::var("LAMMPS_POTENTIALS").unwrap_or_default(),
+            "/usr/share/lammps/potentials".to_string(),
+        ] {
+            if d.is_empty() {
+                continue;
+            }
+            let q = Path::new(&d).join(p);
+            if q.is_file() {
+                return Ok(q);
+            }
+            tried.push(q.display().to_string());
+        }
+    }
+    Err(bad(format!(
+        "continuum.material.potential `{name}`: no such file (looked for {})",
+        tried.join(", ")
+    )))
+}
+
+/// z = x × y of integer directions, divided by the gcd of its components (lowest Miller indices).
+fn cross_i(x: [i32; 3], y: [i32; 3]) -> [i32; 3] {
+    let z = [
+        x[1] * y[2] - x[2] * y[1],
+        x[2] * y[0] - x[0] * y[2],
+        x[0] * y[1] - x[1] * y[0],
+    ];
+    let gcd = |mut a: i32, mut b: i32| {
+        (a, b) = (a.abs(), b.abs());
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        a
+    };
+    let g = gcd(gcd(z[0], z[1]), z[2]);
+    if g > 1 {
+        z.map(|v| v / g)
+    } else {
+        z
+    }
+}
+
+/// The zero-pressure lattice constant (Å): the energy per atom scanned over nearest-neighbour
+/// distances from 1.5 Å to 0.95 × the cutoff (400 samples), Newton from the lowest sample.
+fn zero_pressure(
+    x: &EamCrystal,
+    lattice: CubicLattice,
+    cutoff: f64,
+) -> Result<Equilibrium, String> {
+    let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let nn = lattice.nearest_neighbour();
+    let (r0, r1) = (1.5, 0.95 * cutoff);
+    if r1 <= r0 {
+        return Err(format!("cutoff {cutoff} Å too short for a crystal"));
+    }
+    let mut best: Option<(f64, f64)> = None;
+    for k in 0..=400 {
+        let a = (r0 + (r1 - r0) * k as f64 / 400.0) / nn;
+        let e = x.energy(a, &id).map_err(|e| e.to_string())?;
+        if e.is_finite() && best.is_none_or(|(_, b)| e < b) {
+            best = Some((a, e));
+        }
+    }
+    let (a, _) = best.ok_or("no finite energy")?;
+    x.equilibrium(a).map_err(|e| e.to_string())
+}
+
+/// `kind = "cauchy_born"`: reads the potential, builds the crystal, computes its elastic constants
+/// (GPa, `atomistic::elastic`), rotates them to the plate's axes and converts them to SI. Every
+/// failure is one line naming the key.
+fn cauchy_born_crystal(m: &Material, dir: &Path) -> Result<Crystal, RunError> {
+    let one = |s: String| s.replace('\n', " ");
+    let style = match m.style.as_str() {
+        "eam/fs" => EamStyle::Fs,
+        "eam/alloy" => EamStyle::Alloy,
+        k => {
+            return Err(bad(format!(
+                "continuum.material.style `{k}`: expected `eam/fs` or `eam/alloy`"
+            )))
+        }
+    };
+    let lattice = match m.lattice.as_str() {
+        "bcc" => CubicLattice::Bcc,
+        "fcc" => CubicLattice::Fcc,
+        k => {
+            return Err(bad(format!(
+                "continuum.material.lattice `{k}`: expected `bcc` or `fcc`"
+            )))
+        }
+    };
+    if !(m.lattice_constant.is_finite() && m.lattice_constant >= 0.0) {
+        return Err(bad(format!(
+            "continuum.material.lattice_constant = {}: must be ≥ 0 Å (0 = the zero-pressure value)",
+            m.lattice_constant
+        )));
+    }
+    let (x, y) = (m.orientation_x, m.orientation_y);
+    for (v, key) in [(x, "orientation_x"), (y, "orientation_y")] {
+        if v == [0, 0, 0] {
+            return Err(bad(format!(
+                "continuum.material.{key} = {v:?}: the zero vector is no direction"
+            )));
+        }
+    }
+    let dot: i64 = (0..3).map(|k| x[k] as i64 * y[k] as i64).sum();
+    if dot != 0 {
+        return Err(bad(format!(
+            "continuum.material.orientation_y = {y:?}: not orthogonal to orientation_x = {x:?} (x·y = {dot})"
+        )));
+    }
+    let z = cross_i(x, y);
+    let file = potential_path(&m.potential, dir)?;
+    let fname = file
+        .file_name()
+        .map(|f| f.to_string_lossy().to_string())
+        .unwrap_or_default();
+    for (suffix, named) in [(".eam.fs", "eam/fs"), (".eam.alloy", "eam/alloy")] {
+        if fname.ends_with(suffix) && m.style != named {
+            return Err(bad(format!(
+                "continuum.material.style = \"{}\": the file {} is named as `{named}` (*{suffix}); give style = \"{named}\"",
+                m.style,
+                file.display()
+            )));
+        }
+    }
+    let eam = Eam::setfl(&file, style, std::slice::from_ref(&m.element)).map_err(|e| {
+        let key = if matches!(e, atomistic::AtomisticError::UnknownElement { .. }) {
+            "element"
+        } else {
+            "potential"
+        };
+        bad(one(format!(
+            "continuum.material.{key} ({} as {}): {e}",
+            file.display(),
+            m.style
+        )))
+    })?;
+    let pot = |e: String| {
+        bad(one(format!(
+            "continuum.material.potential ({} {} of {}): {e}",
+            m.lattice,
+            m.element,
+            file.display()
+        )))
+    };
+    let xtal = EamCrystal::new(&eam, lattice, 0).map_err(|e| pot(e.to_string()))?;
+    let (a, zero) = if m.lattice_constant == 0.0 {
+        (
+            zero_pressure(&xtal, lattice, eam.cutoff).map_err(pot)?.a,
+            true,
+        )
+    } else {
+        (m.lattice_constant, false)
+    };
+    let cubic = xtal.elastic_constants(a).map_err(|e| pot(e.to_string()))?;
+    let oriented = cubic.oriented(x, y, z).map_err(|e| {
+        bad(one(format!(
+            "continuum.material.orientation_x/orientation_y: {e}"
+        )))
+    })?;
+    let ps = oriented.plane_strain();
+    let c_pa = units::gpa_to_pa_3x3(ps.c);
+    let zz_pa = ps.zz.map(units::gpa_to_pa);
+    let density = units::amu_per_a3_to_kg_per_m3(xtal.density(a));
+    let law = AnisotropicPlane::new(c_pa, false).map_err(|e| {
+        bad(format!(
+            "continuum.material (cauchy_born of {}): {e}",
+            file.display()
+        ))
+    })?;
+    let speeds = law
+        .wave_speeds_xy(density)
+        .map_err(|e| bad(format!("continuum.material: {e}")))?;
+    let max_speed = law
+        .max_wave_speed(density)
+        .map_err(|e| bad(format!("continuum.material: {e}")))?;
+    let pressure_gpa = xtal.pressure(a).map_err(|e| pot(e.to_string()))?;
+    Ok(Crystal {
+        file,
+        element: m.element.clone(),
+        lattice: lattice.name(),
+        style: m.style.clone(),
+        a,
+        zero_pressure: zero,
+        pressure_gpa,
+        cubic_gpa: [cubic.c11(), cubic.c12(), cubic.c44()],
+        orientation: [x, y, z],
+        c_pa,
+        zz_pa,
+        density,
+        speeds,
+        max_speed,
+    })
+}
+
+/// For `atp check`: the lines describing what the scene's material computes (the Cauchy–Born
+/// constants and density of `kind = "cauchy_born"`; nothing for the other kinds).
+pub fn describe_material(path: &str, sets: &[String]) -> Result<Vec<String>, RunError> {
+    let sc = load(path, sets)?;
+    if sc.continuum.material.kind != "cauchy_born" {
+        return Ok(Vec::new());
+    }
+    Ok(cauchy_born_crystal(&sc.continuum.material, &sc.dir)?.describe())
+}
+
+fn plane_material(m: &Material, dir: &Path) -> Result<PlateMaterial, RunError> {
+    if m.kind == "cauchy_born" {
+        if m.eos != "linear" {
+            return Err(bad(
+                "continuum.material.eos = \"mie_gruneisen\" needs continuum.material.kind = \"johnson_cook\"".to_string(),
+            ));
+        }
+        let crystal = cauchy_born_crystal(m, dir)?;
+        let law = AnisotropicPlane::new(crystal.c_pa, m.finite_strain)
+            .and_then(|a| a.with_zz(crystal.zz_pa))
+            .map_err(|e| {
+                bad(format!(
+                    "continuum.material (cauchy_born of {}): {e}",
+                    crystal.file.display()
+                ))
+            })?;
+        return Ok(PlateMaterial {
+            material: PlaneMaterial::Anisotropic(law),
+            density: crystal.density,
+            crystal: Some(crystal),
+        });
+    }
     if !(m.density.is_finite() && m.density > 0.0) {
         return Err(bad(format!(
             "continuum.material.density must be positive, got {} kg/m³",
@@ -810,11 +1248,11 @@ fn plane_material(m: &Material) -> Result<PlaneMaterial, RunError> {
             "continuum.material.eos = \"mie_gruneisen\" needs continuum.material.kind = \"johnson_cook\"".to_string(),
         ));
     }
-    match m.kind.as_str() {
-        "elastic" => Ok(PlaneMaterial::Elastic(
+    let material = match m.kind.as_str() {
+        "elastic" => PlaneMaterial::Elastic(
             ElasticPlane::new(m.youngs, m.poisson, m.finite_strain).map_err(e)?,
-        )),
-        "johnson_cook" => Ok(PlaneMaterial::JohnsonCook(
+        ),
+        "johnson_cook" => PlaneMaterial::JohnsonCook(
             JohnsonCookPlane::new(
                 ElasticPlane::new(m.youngs, m.poisson, false).map_err(e)?,
                 JohnsonCook {
@@ -833,11 +1271,18 @@ fn plane_material(m: &Material) -> Result<PlaneMaterial, RunError> {
             )
             .and_then(|j| j.with_eos(eos))
             .map_err(e)?,
-        )),
-        k => Err(bad(format!(
-            "continuum.material.kind `{k}`: expected `elastic` or `johnson_cook`"
-        ))),
-    }
+        ),
+        k => {
+            return Err(bad(format!(
+                "continuum.material.kind `{k}`: expected `elastic`, `johnson_cook` or `cauchy_born`"
+            )))
+        }
+    };
+    Ok(PlateMaterial {
+        material,
+        density: m.density,
+        crystal: None,
+    })
 }
 
 /// FNV-1a over the bits of the given arrays (the determinism fingerprint in summary.json).
@@ -874,7 +1319,8 @@ pub fn run(path: &str, sets: &[String], out: &Path) -> Result<(), RunError> {
 }
 
 fn run_simple_shear(sc: &Scene, out: &Path) -> Result<(), RunError> {
-    let PlaneMaterial::JohnsonCook(m) = plane_material(&sc.continuum.material)? else {
+    let PlaneMaterial::JohnsonCook(m) = plane_material(&sc.continuum.material, &sc.dir)?.material
+    else {
         return Err(bad(
             "continuum.model = \"simple_shear\" needs continuum.material.kind = \"johnson_cook\""
                 .to_string(),
@@ -962,6 +1408,8 @@ pub struct Built {
     pub bc: Essential,
     /// Region.
     pub region: Region,
+    /// `kind = "cauchy_born"`: the crystal's constants.
+    pub crystal: Option<Crystal>,
 }
 
 /// The finest particle spacing: `particles.spacing` or the smallest `particles.refine[].spacing` (m).
@@ -1008,7 +1456,11 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         sc.continuum.geometry.holes.clone(),
     )
     .map_err(|e| bad(format!("continuum.geometry: {e}")))?;
-    let material = plane_material(&sc.continuum.material)?;
+    let PlateMaterial {
+        material,
+        density,
+        crystal,
+    } = plane_material(&sc.continuum.material, &sc.dir)?;
     let h = sc.continuum.particles.spacing;
     let zones: Vec<RefineZone> = sc
         .continuum
@@ -1086,7 +1538,7 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         p,
         integration,
         material,
-        sc.continuum.material.density,
+        density,
         finest_spacing(sc),
         viscosity,
         sc.continuum.material.t_initial,
@@ -1120,6 +1572,7 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         at_particles,
         bc,
         region,
+        crystal,
     })
 }
 
@@ -1208,6 +1661,75 @@ fn vtu(b: &Built, s: &ContinuumState, asb: &Asb, time: f64) -> String {
     x
 }
 
+/// `output.probes`: the RK shape functions at the probe points, for `probes.csv`.
+struct Probes {
+    points: Vec<[f64; 2]>,
+    table: ShapeTable,
+}
+
+impl Probes {
+    /// `None` without probes; errors (one line, the key) for `probe_every` = 0 or a point outside
+    /// the region.
+    fn new(sc: &Scene, b: &Built) -> Result<Option<Self>, RunError> {
+        let pts = &sc.output.probes;
+        if pts.is_empty() {
+            return Ok(None);
+        }
+        if sc.output.probe_every == 0 {
+            return Err(bad("output.probe_every must be ≥ 1"));
+        }
+        let h = finest_spacing(sc);
+        for (k, p) in pts.iter().enumerate() {
+            if !(p[0].is_finite() && p[1].is_finite() && b.region.contains(*p, 1e-9 * h)) {
+                return Err(bad(format!(
+                    "output.probes[{k}] = {p:?} m: not inside the region"
+                )));
+            }
+        }
+        let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+        let table = ShapeFunctions::evaluate(b.model.particles(), &flat, false)
+            .map_err(|e| bad(format!("output.probes: {e}")))?;
+        Ok(Some(Self {
+            points: pts.clone(),
+            table,
+        }))
+    }
+
+    fn header(&self, out: &mut String) {
+        let _ = writeln!(
+            out,
+            "# probes at reference positions (m): {}; u (m) at t, v (m/s) the leapfrog velocity at t - dt/2 (0 at t = 0)",
+            self.points
+                .iter()
+                .map(|p| format!("[{:e}, {:e}]", p[0], p[1]))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+        out.push_str("t_s");
+        for k in 0..self.points.len() {
+            let _ = write!(out, ",u_x_{k},u_y_{k},v_x_{k},v_y_{k}");
+        }
+        out.push('\n');
+    }
+
+    fn row(&self, out: &mut String, s: &ContinuumState, t: f64) {
+        let u = interp(&self.table, &s.d);
+        let v = interp(&self.table, &s.v_half);
+        let _ = write!(out, "{t:e}");
+        for k in 0..self.points.len() {
+            let _ = write!(
+                out,
+                ",{:e},{:e},{:e},{:e}",
+                u[2 * k],
+                u[2 * k + 1],
+                v[2 * k],
+                v[2 * k + 1]
+            );
+        }
+        out.push('\n');
+    }
+}
+
 fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     let t_wall = Instant::now();
     let mut b = build(sc)?;
@@ -1256,6 +1778,12 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
         b.model.n_points(),
         sc.continuum.quadrature.kind
     );
+    let probes = Probes::new(sc, &b)?;
+    let mut probe_rows = String::new();
+    if let Some(pr) = &probes {
+        pr.header(&mut probe_rows);
+        pr.row(&mut probe_rows, &s, 0.0);
+    }
     let every = sc.output.vtu_every;
     let mut files = Vec::new();
     let mut flagged_history: Vec<(f64, usize)> = Vec::new();
@@ -1292,6 +1820,11 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
                 let name = format!("particles_{:06}.vtu", k + 1);
                 write(&out.join(&name), &vtu(&b, &s, &sc.asb, t))?;
                 files.push(name);
+            }
+        }
+        if let Some(pr) = &probes {
+            if (k + 1) % sc.output.probe_every == 0 || last {
+                pr.row(&mut probe_rows, &s, t);
             }
         }
         if (k + 1) % progress == 0 {
@@ -1340,7 +1873,10 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
             sc.asb.eps_c, sc.asb.t_c
         ),
     }
-    let summary = serde_json::json!({
+    if probes.is_some() {
+        write(&out.join("probes.csv"), &probe_rows)?;
+    }
+    let mut summary = serde_json::json!({
         "kind": "plane",
         "particles": n,
         "integration_points": b.model.n_points(),
@@ -1374,6 +1910,9 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
         "vtu": files,
         "state_hash": fnv(&[&s.d, &s.v_half, &st]),
     });
+    if let Some(c) = &b.crystal {
+        summary["material"] = c.summary();
+    }
     write(
         &out.join("summary.json"),
         &serde_json::to_string_pretty(&summary).unwrap_or_default(),
@@ -1891,6 +2430,161 @@ vtu_every = 500
         assert!(check_t_end_steps(1e-6, 5, " s", false).is_err());
         assert!(check_t_end_steps(0.0, 0, " s", false).is_err());
         assert!(check_t_end_steps(0.0, 0, "", true).is_ok());
+    }
+
+    /// `kind = "cauchy_born"`: for a small uniform strain the law's Cauchy stress is C·ε, with C the
+    /// 6×6 of `atomistic::elastic` (computed here independently: setfl, zero-pressure a, rotation to
+    /// the Miller axes) × 1e9 — rows σ_xx, σ_yy, σ_zz, σ_xy of C·(ε_xx, ε_yy, 0, 0, 0, γ_xy); the
+    /// density is the file's mass per atomic volume in kg/m³. Small strain (ε ~ 1e-3, the law is
+    /// linear): to 1e-12 of the largest stress; St. Venant–Kirchhoff at ε ~ 1e-6: to 1e-5 (its
+    /// difference is O(ε)). Bcc Fe (eam/fs)
+    /// in three orientations and fcc Cu (eam/alloy).
+    #[test]
+    fn cauchy_born_material_stress_is_c_times_strain() {
+        let pot = "/usr/share/lammps/potentials";
+        let cases = [
+            (
+                "Fe_mm.eam.fs",
+                "eam/fs",
+                "Fe",
+                "bcc",
+                2.8,
+                [1, 0, 0],
+                [0, 1, 0],
+                false,
+            ),
+            (
+                "Fe_mm.eam.fs",
+                "eam/fs",
+                "Fe",
+                "bcc",
+                2.8,
+                [1, -1, 0],
+                [1, 1, 0],
+                false,
+            ),
+            (
+                "Fe_mm.eam.fs",
+                "eam/fs",
+                "Fe",
+                "bcc",
+                2.8,
+                [1, 1, 1],
+                [1, -1, 0],
+                false,
+            ),
+            (
+                "Fe_mm.eam.fs",
+                "eam/fs",
+                "Fe",
+                "bcc",
+                2.8,
+                [1, 1, 1],
+                [1, -1, 0],
+                true,
+            ),
+            (
+                "Cu_mishin1.eam.alloy",
+                "eam/alloy",
+                "Cu",
+                "fcc",
+                3.7,
+                [1, 1, 2],
+                [-1, 1, 0],
+                false,
+            ),
+        ];
+        for (file, style, el, lat, guess, x, y, finite) in cases {
+            let m = Material {
+                kind: "cauchy_born".into(),
+                potential: file.into(),
+                style: style.into(),
+                element: el.into(),
+                lattice: lat.into(),
+                orientation_x: x,
+                orientation_y: y,
+                finite_strain: finite,
+                ..Material::default()
+            };
+            let got = plane_material(&m, Path::new(".")).unwrap_or_else(|e| panic!("{}", e.0));
+            // Independent: straight from atomistic.
+            let eam = Eam::setfl(
+                &Path::new(pot).join(file),
+                if style == "eam/fs" {
+                    EamStyle::Fs
+                } else {
+                    EamStyle::Alloy
+                },
+                &[el.to_string()],
+            )
+            .expect("potential");
+            let lattice = if lat == "bcc" {
+                CubicLattice::Bcc
+            } else {
+                CubicLattice::Fcc
+            };
+            let xt = EamCrystal::new(&eam, lattice, 0).expect("crystal");
+            let a = xt.equilibrium(guess).expect("a0").a;
+            let z = cross_i(x, y);
+            let c6 = xt
+                .elastic_constants(a)
+                .expect("C")
+                .oriented(x, y, z)
+                .expect("orientation")
+                .c;
+            let atoms = if lat == "bcc" { 2.0 } else { 4.0 };
+            let rho = eam.masses[0] / (a * a * a / atoms) * 1660.5390666;
+            assert!(
+                (got.density - rho).abs() <= 1e-12 * rho,
+                "{file}: ρ {} vs {rho}",
+                got.density
+            );
+            let cr = got.crystal.as_ref().expect("crystal block");
+            assert!((cr.a - a).abs() <= 1e-12 * a, "{file}: a {} vs {a}", cr.a);
+            // The small-strain law is linear: a strain of 1e-3 keeps the round-off of F − I at
+            // ~1e-13; St. Venant–Kirchhoff differs from C·ε by O(ε): 1e-6.
+            let eps = if finite { 1e-6 } else { 1e-3 };
+            let (exx, eyy, gxy) = (0.9 * eps, -0.55 * eps, 0.7 * eps);
+            let f = [1.0 + exx, 0.5 * gxy, 0.5 * gxy, 1.0 + eyy];
+            let mut st = continuum::PointState::reference(300.0);
+            got.material.update(&mut st, &f, 1e-9);
+            let e6 = [exx, eyy, 0.0, 0.0, 0.0, gxy];
+            let want: Vec<f64> = [0usize, 1, 2, 5]
+                .iter()
+                .map(|&v| (0..6).map(|d| c6[v][d] * e6[d]).sum::<f64>() * 1e9)
+                .collect();
+            let big = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let tol = if finite { 1e-5 } else { 1e-12 };
+            for k in 0..4 {
+                let err = (st.sigma[k] - want[k]).abs() / big;
+                println!(
+                    "{file} x={x:?} y={y:?} finite={finite}: σ[{k}] {:.9e} Pa, C·ε {:.9e} Pa, rel {err:.1e}",
+                    st.sigma[k], want[k]
+                );
+                assert!(
+                    err <= tol,
+                    "{file} x={x:?} y={y:?}: σ[{k}] rel {err:e} > {tol:e}"
+                );
+            }
+            // Elastic only: temperature carried, no plastic strain.
+            assert_eq!((st.temperature, st.eps_p), (300.0, 0.0));
+        }
+        // The [110] longitudinal speed of Fe with x = [1-10]: √((C11 + C12 + 2 C44) / 2ρ).
+        let m = Material {
+            kind: "cauchy_born".into(),
+            orientation_x: [1, -1, 0],
+            orientation_y: [1, 1, 0],
+            ..Material::default()
+        };
+        let cr = plane_material(&m, Path::new("."))
+            .unwrap_or_else(|e| panic!("{}", e.0))
+            .crystal
+            .expect("crystal");
+        let [c11, c12, c44] = cr.cubic_gpa;
+        let c110 = ((c11 + c12 + 2.0 * c44) * 0.5e9 / cr.density).sqrt();
+        for s in [cr.speeds[0].0, cr.speeds[1].0, cr.max_speed] {
+            assert!((s - c110).abs() <= 1e-9 * c110, "{s} vs {c110}");
+        }
     }
 
     /// `resolved`: every key of the scene, and the defaults without the required `units`.

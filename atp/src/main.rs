@@ -12,6 +12,7 @@ mod roles;
 mod runner;
 mod scene;
 mod soak;
+mod units;
 
 use schemas::Role;
 use std::io::{BufRead, BufReader, IsTerminal, Write};
@@ -882,18 +883,21 @@ fn cmd_check(a: &Args) -> Result<(), Fail> {
         scene::SceneKind::ContinuumOnly => {
             let (resolved, defaults) =
                 continuum_run::resolved(&path, &a.sets).map_err(|e| Fail(e.0, e.1))?;
+            let material =
+                continuum_run::describe_material(&path, &a.sets).map_err(|e| Fail(e.0, e.1))?;
             return check_solo(
                 &path,
                 "continuum",
                 &resolved,
                 &defaults,
                 continuum_run::KEY_DOCS,
+                &material,
             );
         }
         scene::SceneKind::MdOnly => {
             let (resolved, defaults) =
                 md_run::resolved(&path, &a.sets).map_err(|(m, c)| Fail(m, c))?;
-            return check_solo(&path, "md", &resolved, &defaults, md_run::KEY_DOCS);
+            return check_solo(&path, "md", &resolved, &defaults, md_run::KEY_DOCS, &[]);
         }
         scene::SceneKind::Roles => {}
     }
@@ -922,14 +926,16 @@ fn cmd_check(a: &Args) -> Result<(), Fail> {
     Ok(())
 }
 
-/// `atp check` of a continuum-only or MD-only scene: what it composes (from its resolved keys), then
-/// every key.
+/// `atp check` of a continuum-only or MD-only scene: what it composes (from its resolved keys; `extra`:
+/// lines computed from them, printed after the component line — the Cauchy–Born constants of a
+/// continuum `cauchy_born` material), then every key.
 fn check_solo(
     path: &str,
     what: &str,
     resolved: &toml::Table,
     defaults: &toml::Table,
     docs: &[(&str, &str, &str)],
+    extra: &[String],
 ) -> Result<(), Fail> {
     let get = |k: &str| -> String {
         let mut v = Some(toml::Value::Table(resolved.clone()));
@@ -978,6 +984,9 @@ fn check_solo(
             get("continuum.viscosity.enabled"),
             get("continuum.boundary_method")
         );
+        for line in extra {
+            out!("{line}");
+        }
         out!(
             "essential boundaries: {}",
             if essential.is_empty() {
