@@ -116,11 +116,7 @@ impl Recorder {
     pub fn create(cfg: RecorderConfig) -> Result<Recorder, ParticipantError> {
         let file = File::create(&cfg.path)
             .map_err(|e| format!("cannot create {}: {e}", cfg.path.display()))?;
-        // Chunks of up to 8 MiB (mcap's default is 768 KiB): the writer keeps every chunk's index in
-        // memory for the summary, ~0.7 KiB each, so small chunks make a long run's recorder grow (measured:
-        // +21 % RSS over 10⁶ soak rounds with the default). Chunks still close at every `bus.flush_every`.
         let opts = mcap::WriteOptions::new()
-            .chunk_size(Some(8 << 20))
             .compression(Some(mcap::Compression::Zstd))
             .profile("atp")
             .library(format!("atp {}", env!("CARGO_PKG_VERSION")));
