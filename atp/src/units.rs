@@ -1,6 +1,8 @@
 //! The one place where quantities computed on the MD side (LAMMPS `metal` units: Å, eV, amu;
 //! elastic constants in GPa as `atomistic::elastic` reports them) become the continuum's SI
-//! quantities (Pa, kg/m³). Every crossing of that border in `atp` goes through these functions.
+//! quantities (Pa, kg/m³). The `cauchy_born` plate material of `atp continuum-run` converts
+//! through these functions only (the unit tests and tests/tests/cauchy_born_plate.rs convert
+//! independently, by hand, to check them); further MD ↔ continuum conversions belong here too.
 
 use atomistic::elastic::AMU_PER_A3_IN_KG_PER_M3;
 
