@@ -511,11 +511,24 @@ fn hex_strip_with_r_holds_t() {
 }
 
 /// `TC=40 NH=200 NA=200 cargo test --release -p bridge --test bath hex_strip_probe -- --ignored --nocapture`
+/// (`LJ=1`: the LJ lattice and δt of scenes/lattice2d.toml; measured 1.0145 ± 0.0056 at TC=10.6 and
+/// 0.9921 ± 0.0037 at TC=39.6).
 #[test]
 #[ignore]
 fn hex_strip_probe() {
     let env = |k: &str| std::env::var(k).ok().map(|s| s.parse::<f64>().unwrap());
-    let (r, se) = hex_strip_temperature(
+    // LJ=1: the LJ lattice of scenes/lattice2d.toml (ε = σ = m = 1, a = 2^{1/6}σ, δt = 0.132/5).
+    let (lat, dt) = if env("LJ").is_some() {
+        (
+            HexLattice::lennard_jones(1.0, 1.0, 2f64.powf(1.0 / 6.0), 1.0, 32),
+            0.132 / 5.0,
+        )
+    } else {
+        (common::hex_strip::lattice(), common::hex_strip::DT)
+    };
+    let (r, se) = hex_strip_temperature_of(
+        &lat,
+        dt,
         env("TC").unwrap(),
         env("NH").map(|x| x as usize),
         env("NA").map(|x| x as usize),
@@ -534,12 +547,37 @@ fn hex_strip_temperature(
     steps: usize,
     bath: bool,
 ) -> (f64, f64) {
-    use common::hex_strip::{lattice, Strip, DT, M, ROWS};
+    let lat = common::hex_strip::lattice();
+    hex_strip_temperature_of(
+        &lat,
+        common::hex_strip::DT,
+        t_c,
+        layers,
+        absorber,
+        gamma,
+        steps,
+        bath,
+    )
+}
+
+/// [`hex_strip_temperature`] for any hex lattice and MD step `dt`.
+#[allow(clippy::too_many_arguments)]
+fn hex_strip_temperature_of(
+    lat: &HexLattice,
+    dt: f64,
+    t_c: f64,
+    layers: Option<usize>,
+    absorber: Option<usize>,
+    gamma: Option<f64>,
+    steps: usize,
+    bath: bool,
+) -> (f64, f64) {
+    use common::hex_strip::{Strip, M, ROWS};
     let kt = 0.01;
-    let lat = lattice();
+    let lat = lat.clone();
     let strip = Strip::new(lat.clone(), 0, ROWS);
     let kernels = [Side::Bottom, Side::Top]
-        .map(|s| ThkKernel2d::numeric_split(&lat, s, DT, t_c).expect("kernel"));
+        .map(|s| ThkKernel2d::numeric_split(&lat, s, dt, t_c).expect("kernel"));
     let run = |with_bath: bool, steps: usize| -> (f64, f64) {
         let mut thk = kernels
             .clone()
@@ -552,7 +590,7 @@ fn hex_strip_temperature(
                     layers,
                     absorber_layers: absorber,
                     gamma,
-                    ..BathConfig::new(kt, DT, t_c, seed)
+                    ..BathConfig::new(kt, dt, t_c, seed)
                 };
                 PhononBath::new(&half, &cfg).expect("bath")
             })
@@ -585,7 +623,7 @@ fn hex_strip_temperature(
         let mut temps = Vec::new();
         for step in 1..=steps {
             for p in 0..nd {
-                u[p] += DT * v[p] + 0.5 * DT * DT * a[p];
+                u[p] += dt * v[p] + 0.5 * dt * dt * a[p];
             }
             if let Some(b) = baths.as_mut() {
                 b[0].step();
@@ -594,7 +632,7 @@ fn hex_strip_temperature(
             ghosts(&u, &mut gb, &mut gt, &mut baths);
             strip.accel(&u, &gb, &gt, &mut an);
             for p in 0..nd {
-                v[p] += 0.5 * DT * (a[p] + an[p]);
+                v[p] += 0.5 * dt * (a[p] + an[p]);
             }
             std::mem::swap(&mut a, &mut an);
             if step > steps / 2 {

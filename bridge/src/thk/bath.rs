@@ -75,7 +75,8 @@
 //!   numeric kernels); the hex strip (static split, all offsets, k = m = 1, δt = 0.2, 24 rows) settles at
 //!   1.02–1.05 T at t_c = 40, 1.016–1.023 T at t_c = 80 and 0.998–1.004 T at t_c = 120 (the ranges span
 //!   seeds and absorber sizes, each run ±0.005): the 2D kernel's tail is longer, choose t_c ≥ 80/ω, better
-//!   120/ω for a 1 % temperature. A tapered kernel ([`super::Taper`]) dissipates less than this noise by
+//!   120/ω for a 1 % temperature. The harmonic LJ strip at scenes/lattice2d.toml's lattice and δt = 0.0264:
+//!   1.015 ± 0.006 T at t_c = 10.6 (≈ 80/ω), 0.992 ± 0.004 T at t_c = 39.6 (the whole 300-step run). A tapered kernel ([`super::Taper`]) dissipates less than this noise by
 //!   (1 − w_n)D_n and heats more. The continuous-time kernels of [`ThkKernel::exact_chain`] differ from the
 //!   discrete ones by O(δt²) (6e-4 at δt = 0.05/ω₀).
 //! - **Displacement-form kernels** need a static gain G ≤ 1 with R on (not only |G − 1| ≤ 1e-3, what
