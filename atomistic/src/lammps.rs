@@ -668,20 +668,10 @@ pub fn has_package(library: Option<&Path>, name: &str) -> R<(bool, PathBuf)> {
     Ok((yes, path))
 }
 
-/// Whether a LAMMPS library can be opened (`library` or the defaults), with the reason when not.
+/// Whether a LAMMPS library can be opened (`library` or the defaults): its path, or why not (every file
+/// tried, one line).
 pub fn available(library: Option<&Path>) -> Result<PathBuf, String> {
-    let tried: Vec<PathBuf> = match library {
-        Some(p) => vec![p.to_path_buf()],
-        None => DEFAULT_LIBRARIES.iter().map(PathBuf::from).collect(),
-    };
-    let mut why = vec![];
-    for p in &tried {
-        match load(p) {
-            Ok(_) => return Ok(p.clone()),
-            Err(e) => why.push(e.0),
-        }
-    }
-    Err(why.join("; "))
+    load_first(library).map(|(p, _, _)| p).map_err(|e| e.0)
 }
 
 #[cfg(test)]

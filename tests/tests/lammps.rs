@@ -8,7 +8,7 @@
 //! exceptions: an error ends the process) and with the PyPI wheel (LAMMPS 2025, exceptions: an error
 //! comes back), `tests/lammps-wheel.sh`; the error tests check each library's own path.
 
-use atp_tests::{atp, md_out_bodies, run_ok, scene, TempDir};
+use atp_tests::{assert_replays_identical, atp, md_out_bodies, run_ok, scene, TempDir};
 use schemas::MdOut;
 use std::path::{Path, PathBuf};
 
@@ -42,7 +42,11 @@ fn has_exceptions() -> bool {
 
 fn rel(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len(), "arrays of different lengths");
-    let d = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let d = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
     let m = a.iter().map(|x| x.abs()).fold(0.0, f64::max);
     if m == 0.0 {
         d
@@ -237,21 +241,7 @@ fn a_lammps_recording_replays_identical() {
         dir.path(),
         &["--set", "md.engine=lammps", "--set", "time.steps=40"],
     );
-    let rec = dir.path().join("run.mcap");
-    for role in ["md", "bridge", "continuum"] {
-        let o = atp([
-            "replay".as_ref(),
-            rec.as_os_str(),
-            "--role".as_ref(),
-            role.as_ref(),
-        ]);
-        let out = String::from_utf8_lossy(&o.stdout);
-        assert!(
-            o.status.success() && out.starts_with("identical (") && !out.contains("(0 messages"),
-            "replay --role {role}: {out}{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-    }
+    assert_replays_identical(&dir.path().join("run.mcap"), &["md", "bridge", "continuum"]);
 }
 
 #[test]
@@ -289,7 +279,10 @@ fn the_chain_is_refused_for_lammps_in_one_line() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "stderr: {err}");
-    assert!(err.contains("md.engine") && err.lines().count() == 1, "{err}");
+    assert!(
+        err.contains("md.engine") && err.lines().count() == 1,
+        "{err}"
+    );
 }
 
 #[test]

@@ -236,12 +236,8 @@ pub fn check(s: &Scene) -> Result<(), SceneError> {
             check_hex(s)?;
             if s.md().engine == "lammps" {
                 let lib = lammps::library(s);
-                atomistic::lammps::available(lib.as_deref()).map_err(|why| {
-                    err(format!(
-                        "md.engine = \"lammps\": no LAMMPS library could be loaded ({why}); {}",
-                        atomistic::lammps::INSTALL_HINT
-                    ))
-                })?;
+                atomistic::lammps::available(lib.as_deref())
+                    .map_err(|why| err(format!("md.engine = \"lammps\": {why}")))?;
             }
             Ok(())
         }
