@@ -106,7 +106,7 @@ pub struct MdKeys {
 }
 
 /// `[md.lammps]`: the LAMMPS-backed engine (`md.engine = "lammps"`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LammpsKeys {
     /// The LAMMPS shared library to load; "" = `ATP_LAMMPS_LIBRARY`, else the Debian package's
@@ -126,18 +126,6 @@ pub struct LammpsKeys {
     /// library with the OPENMP package, e.g. the PyPI wheel; not the Debian one). Forces then differ from
     /// the serial styles' at round-off. Default 0.
     pub omp_threads: u32,
-}
-
-impl Default for LammpsKeys {
-    fn default() -> Self {
-        LammpsKeys {
-            library: String::new(),
-            log: String::new(),
-            ghost_lag: 0,
-            commands: vec![],
-            omp_threads: 0,
-        }
-    }
 }
 
 /// `[md.lattice]`.
