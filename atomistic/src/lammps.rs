@@ -34,7 +34,8 @@ type R<T> = std::result::Result<T, LammpsError>;
 
 /// The `fix external` callback of a `-DLAMMPS_SMALLBIG` library: (context, timestep, nlocal, ids,
 /// x, fexternal).
-type ExternalFn = unsafe extern "C" fn(*mut c_void, i64, c_int, *mut i32, *mut *mut f64, *mut *mut f64);
+type ExternalFn =
+    unsafe extern "C" fn(*mut c_void, i64, c_int, *mut i32, *mut *mut f64, *mut *mut f64);
 
 struct Api {
     open_no_mpi: unsafe extern "C" fn(c_int, *mut *mut c_char, *mut *mut c_void) -> *mut c_void,
@@ -67,7 +68,8 @@ struct Api {
 
 /// The library file names tried, in order, when no path is given: the Debian package's and the generic
 /// soname (found through `LD_LIBRARY_PATH` and the loader's cache).
-pub const DEFAULT_LIBRARIES: [&str; 2] = ["/usr/lib/x86_64-linux-gnu/liblammps.so.0", "liblammps.so.0"];
+pub const DEFAULT_LIBRARIES: [&str; 2] =
+    ["/usr/lib/x86_64-linux-gnu/liblammps.so.0", "liblammps.so.0"];
 
 /// How to get LAMMPS, for the "not found" error.
 pub const INSTALL_HINT: &str =
@@ -498,7 +500,9 @@ impl Lammps {
     ) -> R<usize> {
         let n = id.len();
         if kind.len() != n || x.len() != 3 * n || v.len() != 3 * n || image.len() != n {
-            return Err(LammpsError("create_atoms: arrays of different lengths".into()));
+            return Err(LammpsError(
+                "create_atoms: arrays of different lengths".into(),
+            ));
         }
         // SAFETY: live handle; every array has n entries (× 3) as checked; LAMMPS copies them.
         let made = unsafe {
@@ -527,10 +531,18 @@ impl Lammps {
             // SAFETY: live handle, known name.
             unsafe { (self.api.extract_atom)(self.handle, c.as_ptr()) }
         };
-        let (id, kind, x, v, f, image) =
-            (get("id"), get("type"), get("x"), get("v"), get("f"), get("image"));
+        let (id, kind, x, v, f, image) = (
+            get("id"),
+            get("type"),
+            get("x"),
+            get("v"),
+            get("f"),
+            get("image"),
+        );
         if [id, kind, x, v, f, image].iter().any(|p| p.is_null()) {
-            return Err(LammpsError("LAMMPS returned no per-atom arrays (no atoms yet?)".into()));
+            return Err(LammpsError(
+                "LAMMPS returned no per-atom arrays (no atoms yet?)".into(),
+            ));
         }
         // SAFETY: the arrays have nlocal rows (× 3, contiguous behind the row pointers) and are not
         // reallocated while `self` is borrowed (no command can run).
@@ -558,7 +570,9 @@ impl Lammps {
             (self.api.set_fix_external_callback)(self.handle, id.as_ptr(), trampoline, idle_ptr())
         };
         match self.last_error() {
-            Some(e) => Err(LammpsError(format!("LAMMPS: {e} (fix external callback of `{fix_id}`)"))),
+            Some(e) => Err(LammpsError(format!(
+                "LAMMPS: {e} (fix external callback of `{fix_id}`)"
+            ))),
             None => Ok(()),
         }
     }
@@ -574,7 +588,9 @@ impl Lammps {
         };
         let (id, x, v, f, image) = (get("id"), get("x"), get("v"), get("f"), get("image"));
         if [id, x, v, f, image].iter().any(|p| p.is_null()) {
-            return Err(LammpsError("LAMMPS returned no per-atom arrays (no atoms yet?)".into()));
+            return Err(LammpsError(
+                "LAMMPS returned no per-atom arrays (no atoms yet?)".into(),
+            ));
         }
         // SAFETY: as in `atoms`; the data are copied out at once.
         Ok(unsafe {
@@ -687,9 +703,12 @@ mod tests {
 
     #[test]
     fn a_missing_library_is_one_line_with_the_install_hint() {
-        let e = Lammps::open(Some(Path::new("/nonexistent/liblammps.so.0")), Path::new("/tmp/x"))
-            .err()
-            .unwrap();
+        let e = Lammps::open(
+            Some(Path::new("/nonexistent/liblammps.so.0")),
+            Path::new("/tmp/x"),
+        )
+        .err()
+        .unwrap();
         assert!(e.0.contains("/nonexistent/liblammps.so.0"), "{e}");
         assert!(e.0.contains("apt install liblammps0"), "{e}");
         assert!(!e.0.contains('\n'), "{e}");

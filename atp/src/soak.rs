@@ -112,7 +112,10 @@ pub fn cli(args: &[String]) -> Result<(), Fail> {
         println!("  {k}: {v}");
     }
     if anomalies != Some(0) || checked.is_none() {
-        println!("FAIL: envelope anomalies: {}", env.get("first_anomalies").cloned().unwrap_or_default());
+        println!(
+            "FAIL: envelope anomalies: {}",
+            env.get("first_anomalies").cloned().unwrap_or_default()
+        );
         ok = false;
     }
     let data = rec
@@ -208,7 +211,10 @@ pub fn cli(args: &[String]) -> Result<(), Fail> {
         Ok(o) => {
             println!(
                 "FAIL: the Python reader failed: {}",
-                String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
+                String::from_utf8_lossy(&o.stderr)
+                    .lines()
+                    .last()
+                    .unwrap_or("")
             );
             ok = false;
         }
@@ -222,7 +228,10 @@ pub fn cli(args: &[String]) -> Result<(), Fail> {
         println!("soak: all checks passed");
         Ok(())
     } else {
-        Err((format!("atp bench soak: checks failed (kept {})", dir.display()), 1))
+        Err((
+            format!("atp bench soak: checks failed (kept {})", dir.display()),
+            1,
+        ))
     }
 }
 

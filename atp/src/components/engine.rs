@@ -735,7 +735,10 @@ mod tests {
     fn interior_force_is_the_force_with_the_ghosts_removed() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
         for (name, sets) in [
-            ("scenes/lattice2d.toml", vec!["strain.gradient=[0.0, 0.01, 0.0, 0.006]"]),
+            (
+                "scenes/lattice2d.toml",
+                vec!["strain.gradient=[0.0, 0.01, 0.0, 0.006]"],
+            ),
             // The patch takes no strain: its packet (amplitude ×10) reaches the edge atoms first.
             ("scenes/lattice2d-patch.toml", vec!["packet.amplitude=0.01"]),
         ] {

@@ -65,7 +65,9 @@ fn lerr(e: LammpsError) -> SceneError {
 /// refusal by a library without them ("LAMMPS refused the setup: ERROR: …").
 fn refused(e: LammpsError) -> SceneError {
     let msg = e.0.strip_prefix("LAMMPS: ").unwrap_or(&e.0);
-    SceneError(format!("md.engine = \"lammps\": LAMMPS refused the setup: {msg}"))
+    SceneError(format!(
+        "md.engine = \"lammps\": LAMMPS refused the setup: {msg}"
+    ))
 }
 
 /// The library named by the scene or `ATP_LAMMPS_LIBRARY` (`None`: the defaults).

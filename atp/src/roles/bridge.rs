@@ -128,8 +128,8 @@ impl BridgeRole {
         coarse_set.dedup();
         let kernels =
             Kernels::build(s, &self.region, sm, self.chain_kernel.take()).map_err(berr)?;
-        let baths = crate::components::kernels::baths(s, &self.region, kernels.as_ref())
-            .map_err(berr)?;
+        let baths =
+            crate::components::kernels::baths(s, &self.region, kernels.as_ref()).map_err(berr)?;
         let u_b0: Vec<f64> = sm
             .boundary
             .iter()
