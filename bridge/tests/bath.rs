@@ -510,12 +510,12 @@ fn hex_strip_with_r_holds_t() {
     assert!(without < 1e-12);
 }
 
-/// `TC=40 NH=200 NA=200 cargo test --release -p bridge --test bath hex_strip_probe -- --ignored --nocapture`
+/// `TC=40 NH=200 NA=200 cargo run --release -p bridge --example bath_tables -- probe`
 /// (`LJ=1`: the LJ lattice and δt of scenes/lattice2d.toml; measured 1.0145 ± 0.0056 at TC=10.6 and
 /// 0.9921 ± 0.0037 at TC=39.6).
-#[test]
-#[ignore]
-fn hex_strip_probe() {
+/// A table, not a test: run it as an example (module docs).
+#[allow(dead_code)]
+pub fn hex_strip_probe() {
     let env = |k: &str| std::env::var(k).ok().map(|s| s.parse::<f64>().unwrap());
     // LJ=1: the LJ lattice of scenes/lattice2d.toml (ε = σ = m = 1, a = 2^{1/6}σ, δt = 0.132/5).
     let (lat, dt) = if env("LJ").is_some() {
@@ -848,10 +848,10 @@ fn bad_parameters_are_refused_with_one_clear_error() {
 
 /// Noise/dissipation ratio S(ω)cos(ωδt/2) / (2k_BT/k · Re B̂(ω)) of the chain (k = m = 1, δt = 0.05) for the
 /// default bath and a 1200 + 400-layer reference, t_c = 20 and 100 (1 = the MD in contact sits at T mode by
-/// mode). `cargo test --release -p bridge --test bath spectrum_report -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn spectrum_report() {
+/// mode). `cargo run --release -p bridge --example bath_tables -- spectrum`.
+/// A table, not a test: run it as an example (module docs).
+#[allow(dead_code)]
+pub fn spectrum_report() {
     let (dt, kt) = (0.05, 1.0);
     let lat = HalfLattice::chain(1.0, 1.0);
     for t_c in [20.0, 100.0] {

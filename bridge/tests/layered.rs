@@ -12,9 +12,10 @@
 //!   static rigid-translation gain, and absorption in a 3D slab MD with the layered kernels on both ends
 //!   (a longitudinal and a transverse packet, energy left vs fixed ghosts).
 //!
-//! `cargo test --release -p bridge --test layered -- --nocapture` prints the figures; the `#[ignore]`d
-//! `fe_absorption_table` prints the table against t_c, taper and offsets kept with the THK's cost per MD
-//! step over the EAM force computation (medians).
+//! `cargo test --release -p bridge --test layered -- --nocapture` prints the figures. The tables are not
+//! tests: `cargo run --release -p bridge --example layered_fe_tables -- absorption|harmonic|decay` runs
+//! `fe_absorption_table` (against t_c, taper and offsets kept, with the THK's cost per MD step over the EAM
+//! force computation, medians; ~5 min), `fe_harmonic_check` and `fe_kernel_decay` of this file.
 
 use std::path::Path;
 
@@ -704,9 +705,9 @@ fn fe_eam_slab_kernels_absorb() {
     }
 }
 
-#[test]
-#[ignore]
-fn fe_absorption_table() {
+/// A table, not a test: run it as an example (module docs).
+#[allow(dead_code)]
+pub fn fe_absorption_table() {
     let fc = fe_fc();
     let r = fc.range();
     let full = fe_kernels(&fc, 2.0);
@@ -763,9 +764,9 @@ fn fe_absorption_table() {
 
 /// Harmonic layered chain with the FD blocks (real space, all sites): the same packet and kernels as the
 /// slab MD, to separate the kernel from the EAM engine.
-#[test]
-#[ignore]
-fn fe_harmonic_check() {
+/// A table, not a test: run it as an example (module docs).
+#[allow(dead_code)]
+pub fn fe_harmonic_check() {
     let fc = fe_fc();
     let r = fc.range();
     let t_c: f64 = std::env::var("FE_TC")
@@ -932,9 +933,9 @@ fn fe_layered_step_response_equals_the_dense_one() {
 
 /// Diagnostic: how the dynamic part B_k of the Fe kernel decays (t_c = 2 ps). Some zone-boundary modes
 /// (q_z = π/a or q_x = π/a with the other component not) ring for several ps around their static value.
-#[test]
-#[ignore]
-fn fe_kernel_decay() {
+/// A table, not a test: run it as an example (module docs).
+#[allow(dead_code)]
+pub fn fe_kernel_decay() {
     let fc = fe_fc();
     let ks = fe_kernels(&fc, 2.0);
     let k = &ks.top;
