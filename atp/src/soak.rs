@@ -123,6 +123,7 @@ pub fn cli(args: &[String]) -> Result<(), Fail> {
         .iter()
         .filter(|m| schemas::Topic::DATA.contains(&m.topic))
         .count() as u64;
+    let all = rec.messages.len() as u64;
     if Some(data) != checked {
         println!("FAIL: the file holds {data} data messages, the recorder checked {checked:?}");
         ok = false;
@@ -200,11 +201,8 @@ pub fn cli(args: &[String]) -> Result<(), Fail> {
                 "Python MCAP reader: {} bincode messages, footer read: {complete}",
                 n.map_or("?".into(), |n| n.to_string())
             );
-            let all = bus::recorder::read_recording(&out.join("run.mcap"))
-                .map(|r| r.messages.len() as u64)
-                .ok();
-            if !complete || n != all {
-                println!("FAIL: the Python reader saw {n:?} messages, ours {all:?}");
+            if !complete || n != Some(all) {
+                println!("FAIL: the Python reader saw {n:?} messages, ours {all}");
                 ok = false;
             }
         }

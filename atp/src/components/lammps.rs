@@ -482,18 +482,7 @@ impl MdEngine for LammpsEngine {
     }
     fn state(&self) -> (Vec<f64>, Vec<f64>) {
         let (x, v, _) = self.by_id();
-        let (mut u, mut vr) = (vec![], vec![]);
-        for (k, g) in self.a.groups.iter().enumerate() {
-            if *g == Group::Ghost {
-                continue;
-            }
-            u.extend_from_slice(&[
-                x[2 * k] - self.a.x0[2 * k],
-                x[2 * k + 1] - self.a.x0[2 * k + 1],
-            ]);
-            vr.extend_from_slice(&v[2 * k..2 * k + 2]);
-        }
-        (u, vr)
+        self.real_state(&x, &v)
     }
     fn set_velocities(&mut self, v: &[f64]) -> PResult<()> {
         if v.len() != 2 * self.n_real {
@@ -515,6 +504,7 @@ impl MdEngine for LammpsEngine {
     }
     fn snapshot(&self) -> Snapshot {
         let (x, vall, f) = self.by_id();
+        let (u, v) = self.real_state(&x, &vall);
         let (total, f_interior) = split_forces(
             &self.a.groups,
             &f,
@@ -523,7 +513,6 @@ impl MdEngine for LammpsEngine {
             self.a.alone,
             self.a.lj,
         );
-        let (u, v) = self.state();
         let m = self.a.mass;
         let accel_max = total
             .chunks_exact(2)
@@ -534,7 +523,6 @@ impl MdEngine for LammpsEngine {
             * v.chunks_exact(2)
                 .map(|v| v[0] * v[0] + v[1] * v[1])
                 .sum::<f64>();
-        drop(vall);
         Snapshot {
             u,
             v,
@@ -550,6 +538,23 @@ impl MdEngine for LammpsEngine {
 }
 
 impl LammpsEngine {
+    /// (displacements, velocities) of the real atoms, ascending id, from every atom's unwrapped positions
+    /// and velocities ([`Self::by_id`]).
+    fn real_state(&self, x: &[f64], v: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let (mut u, mut vr) = (vec![], vec![]);
+        for (k, g) in self.a.groups.iter().enumerate() {
+            if *g == Group::Ghost {
+                continue;
+            }
+            u.extend_from_slice(&[
+                x[2 * k] - self.a.x0[2 * k],
+                x[2 * k + 1] - self.a.x0[2 * k + 1],
+            ]);
+            vr.extend_from_slice(&v[2 * k..2 * k + 2]);
+        }
+        (u, vr)
+    }
+
     /// Unwrapped positions, velocities and forces of every atom, ascending id, 2 per atom.
     fn by_id(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
         let n = self.slots.len();
