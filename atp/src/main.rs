@@ -35,6 +35,7 @@ const USAGE: &str = "usage:
   atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--engine atp|lammps] [--out FILE] [--resume RECORDING]
   atp replay RECORDING --role continuum|md|bridge [--set key=value ...]
   atp summary RECORDING [--reference DIR]
+  atp layout
   atp check SCENE [--set key=value ...]
   atp continuum-run SCENE.toml [--out DIR] [--set key=value ...]
   atp kernel SCENE [--set key=value ...]
@@ -1125,6 +1126,12 @@ fn main() -> ExitCode {
         "check" => cmd_check(&a),
         "replay" => cmd_replay(&a),
         "summary" => cmd_summary(&a),
+        "layout" => schemas::layout::layout_json()
+            .map(|j| {
+                use std::io::Write as _;
+                let _ = write!(std::io::stdout(), "{j}");
+            })
+            .map_err(failed),
         "bench" => cmd_bench(&a),
         "continuum-run" => {
             continuum_run::cli(&a.positional, a.out.as_deref(), &a.sets).map_err(|e| Fail(e.0, e.1))

@@ -11,6 +11,7 @@
 #![deny(missing_docs)]
 
 pub mod codec;
+pub mod layout;
 pub mod messages;
 pub mod topics;
 
