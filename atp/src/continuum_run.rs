@@ -1786,6 +1786,7 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     }
     let every = sc.output.vtu_every;
     let mut files = Vec::new();
+    let mut series: Vec<(f64, String)> = Vec::new();
     let mut flagged_history: Vec<(f64, usize)> = Vec::new();
     let mut onset: Option<(f64, [f64; 2])> = None;
     let mut t = 0.0;
@@ -1819,7 +1820,10 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
             if sc.output.vtu {
                 let name = format!("particles_{:06}.vtu", k + 1);
                 write(&out.join(&name), &vtu(&b, &s, &sc.asb, t))?;
+                series.push((t, name.clone()));
                 files.push(name);
+                // The series so far (ParaView opens it while the run goes on), time values in s.
+                write(&out.join("particles.pvd"), &crate::export::pvd(&series))?;
             }
         }
         if let Some(pr) = &probes {

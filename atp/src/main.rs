@@ -4,6 +4,8 @@ mod bench2d;
 mod bench_lammps;
 mod components;
 mod continuum_run;
+mod export;
+mod extxyz;
 mod kernel;
 mod md_run;
 mod metrics;
@@ -36,6 +38,7 @@ const USAGE: &str = "usage:
   atp replay RECORDING --role continuum|md|bridge [--set key=value ...]
   atp summary RECORDING [--reference DIR]
   atp layout
+  atp export RECORDING --to extxyz|vtu|csv [--out DIR]
   atp check SCENE [--set key=value ...]
   atp continuum-run SCENE.toml [--out DIR] [--set key=value ...]
   atp kernel SCENE [--set key=value ...]
@@ -67,6 +70,7 @@ struct Args {
     connect: Option<String>,
     role: Option<String>,
     resume: Option<String>,
+    to: Option<String>,
     memory: bool,
 }
 
@@ -89,6 +93,7 @@ fn parse_args(args: &[String]) -> Result<Args, Fail> {
             "--connect" => a.connect = Some(val("--connect")?),
             "--role" => a.role = Some(val("--role")?),
             "--resume" => a.resume = Some(val("--resume")?),
+            "--to" => a.to = Some(val("--to")?),
             "--memory" => a.memory = true,
             s if s.starts_with("--") => return Err(bad(format!("unknown option {s}\n{USAGE}"))),
             s => a.positional.push(s.to_string()),
@@ -222,6 +227,9 @@ fn spawn_child(
         .arg(scene_path);
     if role == Role::Record {
         cmd.arg("--out").arg(out.join("run.mcap"));
+    }
+    if role == Role::Md {
+        cmd.arg("--out").arg(out.join("atoms.xyz"));
     }
     if let Some(r) = resume {
         cmd.arg("--resume").arg(r);
@@ -807,7 +815,13 @@ fn cmd_role(role: Role, a: &Args) -> Result<(), Fail> {
         .clone()
         .ok_or_else(|| bad(format!("atp {role}: --connect is required")))?;
     let (sc, text) = load_scene(&path, &a.sets)?;
-    let out = PathBuf::from(a.out.clone().unwrap_or_else(|| "run.mcap".into()));
+    // --out: the recorder's file, the md role's trajectory (`output.atoms_every`).
+    let default_out = if role == Role::Md {
+        "atoms.xyz"
+    } else {
+        "run.mcap"
+    };
+    let out = PathBuf::from(a.out.clone().unwrap_or_else(|| default_out.into()));
     let resume = match &a.resume {
         None => None,
         Some(f) => {
@@ -1043,6 +1057,23 @@ fn cmd_summary(a: &Args) -> Result<(), Fail> {
     Ok(())
 }
 
+fn cmd_export(a: &Args) -> Result<(), Fail> {
+    let path = one_positional(a, "RECORDING")?;
+    let to =
+        a.to.as_deref()
+            .ok_or_else(|| bad("atp export: --to extxyz|vtu|csv is required"))?;
+    let out = match &a.out {
+        Some(o) => PathBuf::from(o),
+        None => Path::new(&path)
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default(),
+    };
+    let what = export::export(Path::new(&path), to, &out).map_err(|(m, c)| Fail(m, c))?;
+    out!("atp export: {what}");
+    Ok(())
+}
+
 fn cmd_bench(a: &Args) -> Result<(), Fail> {
     match a.positional.first().map(|s| s.as_str()) {
         Some("bus") => {}
@@ -1126,6 +1157,7 @@ fn main() -> ExitCode {
         "check" => cmd_check(&a),
         "replay" => cmd_replay(&a),
         "summary" => cmd_summary(&a),
+        "export" => cmd_export(&a),
         "layout" => schemas::layout::layout_json()
             .map(|j| {
                 use std::io::Write as _;

@@ -107,14 +107,23 @@ impl Resume {
     }
 }
 
-/// The solver of `role`, caught up to the resume point when resuming.
+/// The solver of `role`, caught up to the resume point when resuming. The md role writes its
+/// extended-XYZ trajectory to `atoms` when the scene asks for one (`output.atoms_every`).
 fn solver(
     scene: &Scene,
     role: Role,
     run_id: &str,
     resume: Option<&Resume>,
+    atoms: Option<&Path>,
 ) -> Result<Box<dyn Participant + Send>, String> {
-    let mut p = participant(scene, role, run_id).map_err(|e| e.to_string())?;
+    let mut p: Box<dyn Participant + Send> = match atoms {
+        Some(path) if role == Role::Md && scene.output.atoms_every > 0 => {
+            let mut m = crate::roles::md_role(scene, run_id).map_err(|e| e.to_string())?;
+            m.write_atoms(path, scene.output.atoms_every)?;
+            Box::new(m)
+        }
+        _ => participant(scene, role, run_id).map_err(|e| e.to_string())?,
+    };
     Ok(match resume {
         None => p,
         Some(r) => {
@@ -163,7 +172,8 @@ pub fn run_in_memory(
     let cfg = loop_config(scene, run_id);
     let mut parts: Vec<Box<dyn Participant + Send>> = Vec::new();
     for r in scene.roles() {
-        parts.push(solver(scene, r, run_id, resume)?);
+        let atoms = mcap.with_file_name("atoms.xyz");
+        parts.push(solver(scene, r, run_id, resume, Some(&atoms))?);
     }
     parts.push(Box::new(resumed_recorder(
         scene, scene_text, run_id, mcap, resume,
@@ -199,7 +209,7 @@ pub fn run_in_memory(
 
 /// Runs one role as this process over Zenoh. The recorder listens on `endpoint`; the others connect to
 /// it and listen on an ephemeral loopback port. With `resume`, the role first catches up to the resume
-/// point from the interrupted recording.
+/// point from the interrupted recording. `out` is the recorder's file, the md role's trajectory.
 pub fn run_role(
     scene: &Scene,
     scene_text: &str,
@@ -211,7 +221,7 @@ pub fn run_role(
 ) -> Result<LoopStats, String> {
     let mut p: Box<dyn Participant> = match role {
         Role::Record => Box::new(resumed_recorder(scene, scene_text, run_id, out, resume)?),
-        r => solver(scene, r, run_id, resume)?,
+        r => solver(scene, r, run_id, resume, Some(out))?,
     };
     let (listen, connect) = if role == Role::Record {
         (vec![endpoint.to_string()], vec![])

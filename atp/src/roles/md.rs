@@ -123,6 +123,52 @@ pub enum GhostMode {
     Fixed,
 }
 
+/// The extended-XYZ trajectory the md role writes (`output.atoms_every`, [`crate::extxyz`]).
+pub struct AtomsOut {
+    /// The file (flushed after every frame, so that an interrupted run keeps its frames).
+    pub file: std::io::BufWriter<std::fs::File>,
+    /// Its path, for messages.
+    pub path: std::path::PathBuf,
+    /// A frame every this many particle steps (and step 0 and the last).
+    pub every: u64,
+    /// The run's `setup/md`, once sent.
+    pub setup: Option<SetupMd>,
+    /// k_B in the scene's units.
+    pub kb: f64,
+}
+
+impl AtomsOut {
+    fn write(
+        &mut self,
+        k: u64,
+        time: f64,
+        u: &[f64],
+        v: &[f64],
+        f: &[f64],
+        e: &schemas::MdEnergy,
+    ) -> PResult<()> {
+        use std::io::Write;
+        let Some(setup) = &self.setup else {
+            return Ok(());
+        };
+        let units = match setup.units {
+            schemas::Units::Lj => "lj",
+            schemas::Units::Metal => "metal",
+        };
+        let a = crate::extxyz::Atoms {
+            setup,
+            kb: self.kb,
+            units,
+        };
+        let text = crate::extxyz::frame(&a, k, time, u, v, f, e)?;
+        self.file
+            .write_all(text.as_bytes())
+            .and_then(|_| self.file.flush())
+            .map_err(|e| format!("{}: {e}", self.path.display()))?;
+        Ok(())
+    }
+}
+
 /// The `md` process.
 pub struct MdRole {
     run_id: String,
@@ -141,9 +187,28 @@ pub struct MdRole {
     dt: f64,
     steps: u64,
     next: u64,
+    atoms: Option<AtomsOut>,
 }
 
 impl MdRole {
+    /// Writes an extended-XYZ frame of the atoms to `path` every `every` particle steps (and at step 0
+    /// and the last); `every` = 0 writes nothing and creates no file.
+    pub fn write_atoms(&mut self, path: &std::path::Path, every: u64) -> Result<(), String> {
+        if every == 0 {
+            return Ok(());
+        }
+        let file = std::fs::File::create(path)
+            .map_err(|e| format!("output.atoms_every: cannot create {}: {e}", path.display()))?;
+        self.atoms = Some(AtomsOut {
+            file: std::io::BufWriter::new(file),
+            path: path.to_path_buf(),
+            every,
+            setup: None,
+            kb: self.kb,
+        });
+        Ok(())
+    }
+
     /// The role over an engine and its layout. `alone`: an all-atom run (no bridge).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
@@ -174,6 +239,7 @@ impl MdRole {
             dt,
             steps,
             next: 0,
+            atoms: None,
         }
     }
 
@@ -264,6 +330,12 @@ impl MdRole {
         };
         let n = self.next;
         self.next += 1;
+        if let Some(a) = &mut self.atoms {
+            if crate::extxyz::wanted(n + 1, a.every, self.steps) {
+                let t = (n + 1) as f64 * self.dt;
+                a.write(n + 1, t, &body.u, &body.v, &body.f_interior, &body.energy)?;
+            }
+        }
         msg(
             Topic::MdOut,
             &self.run_id,
@@ -382,6 +454,10 @@ impl Participant for MdRole {
             f0_interior: snap.f_interior,
             period: l.period.clone(),
         };
+        if let Some(a) = &mut self.atoms {
+            a.setup = Some(body.clone());
+            a.write(0, 0.0, &body.u0, &body.v0, &body.f0_interior, &body.energy0)?;
+        }
         Ok(vec![msg(
             Topic::SetupMd,
             &self.run_id,

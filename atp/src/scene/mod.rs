@@ -45,6 +45,17 @@ pub struct Scene {
     pub strain: StrainKeys,
     /// Bus settings.
     pub bus: BusKeys,
+    /// Files the roles write beside the recording.
+    pub output: OutputKeys,
+}
+
+/// `[output]`: files the roles write beside the recording (`atp run --out DIR`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputKeys {
+    /// The md role writes an extended-XYZ frame of the atoms (OVITO, ASE) every N particle steps, and at
+    /// step 0 and the last, to `DIR/atoms.xyz` (`atp md --out FILE` by hand); 0 = none. Default 0.
+    pub atoms_every: u64,
 }
 
 /// Unit system key.
@@ -335,6 +346,7 @@ impl Default for Scene {
             packet: PacketKeys::default(),
             strain: StrainKeys::default(),
             bus: BusKeys::default(),
+            output: OutputKeys::default(),
         }
     }
 }
@@ -680,7 +692,9 @@ pub fn kind(t: &toml::Table) -> SceneKind {
     });
     if t.get("continuum").is_none()
         && (scale
-            || t.get("output").is_some()
+            || t.get("output")
+                .and_then(|o| o.as_table())
+                .is_some_and(|o| o.keys().any(|k| k != "atoms_every"))
             || md.is_some_and(|m| md_run_keys.iter().any(|k| m.contains_key(*k))))
     {
         return SceneKind::MdOnly;

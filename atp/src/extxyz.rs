@@ -1,0 +1,126 @@
+//! Extended-XYZ trajectories of the atoms of Ω_md (OVITO, ASE): one frame per written particle step,
+//! written by the md role (`output.atoms_every`) and by `atp export --to extxyz` from a recording — the
+//! same function on the same values, so the two files are identical.
+//!
+//! Frame k (the state at t_k = k·Δt; k = 0 is `setup/md`, k ≥ 1 is `md_out(k−1)`):
+//! ```text
+//! N
+//! Lattice="Lx 0 0 0 Ly 0 0 0 Lz" Properties=species:S:1:pos:R:3:velo:R:3:f_interior:R:3:id:I:1:group:I:1:mass:R:1:temperature:R:1 Time=t step=k pbc="T F F" kinetic=… potential_interior=… potential_boundary=… units=lj
+//! X x y z vx vy vz fx fy fz id group m T
+//! ```
+//! `pos` is x0 + u, wrapped into the period along periodic axes; `f_interior` the force among real atoms;
+//! `group` 1 = interior atom, 2 = boundary atom (next to the ghosts; ghosts are not written);
+//! `temperature` the atom's kinetic temperature m|v|²/(d·k_B), d the dimension; the cell is the period
+//! along periodic axes and the atoms' extent plus one spacing on the others (1 along unused axes). No
+//! per-atom potential energy: neither engine reports it through the md role.
+
+use schemas::SetupMd;
+use std::fmt::Write as _;
+
+/// The atoms' fixed data for the frames.
+pub struct Atoms<'a> {
+    /// The `setup/md` of the run.
+    pub setup: &'a SetupMd,
+    /// Boltzmann's constant in the scene's units.
+    pub kb: f64,
+    /// The unit system's name (`lj`, `metal`).
+    pub units: &'a str,
+}
+
+/// One frame as text. `u`, `v`, `f` flat `[atom][dim]` in `setup/md` order; `energy` of the real atoms.
+#[allow(clippy::too_many_arguments)]
+pub fn frame(
+    a: &Atoms,
+    step: u64,
+    time: f64,
+    u: &[f64],
+    v: &[f64],
+    f: &[f64],
+    energy: &schemas::MdEnergy,
+) -> Result<String, String> {
+    let s = a.setup;
+    let d = s.dim as usize;
+    let n = s.atom_id.len();
+    if !(1..=3).contains(&d) {
+        return Err(format!("setup/md has dim {d}"));
+    }
+    for (what, x) in [("x0", &s.x0), ("u", &u.to_vec()), ("v", &v.to_vec())] {
+        if x.len() != n * d {
+            return Err(format!(
+                "{what} has {} values for {n} atoms of dim {d}",
+                x.len()
+            ));
+        }
+    }
+    let period = |k: usize| s.period.get(k).copied().unwrap_or(0.0);
+    let mut boundary = vec![false; n];
+    for &b in &s.boundary {
+        if let Some(x) = boundary.get_mut(b as usize) {
+            *x = true;
+        }
+    }
+    let mut cell = [1.0f64; 3];
+    let mut pbc = ["F"; 3];
+    for k in 0..d {
+        if period(k) > 0.0 {
+            cell[k] = period(k);
+            pbc[k] = "T";
+        } else {
+            let (lo, hi) = (0..n).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), i| {
+                (lo.min(s.x0[i * d + k]), hi.max(s.x0[i * d + k]))
+            });
+            cell[k] = if n > 0 {
+                hi - lo + s.lattice_constant
+            } else {
+                1.0
+            };
+        }
+    }
+    let mut out = String::with_capacity(160 * n + 400);
+    let _ = writeln!(out, "{n}");
+    let _ = writeln!(
+        out,
+        "Lattice=\"{} 0 0 0 {} 0 0 0 {}\" Properties=species:S:1:pos:R:3:velo:R:3:f_interior:R:3:id:I:1:group:I:1:mass:R:1:temperature:R:1 \
+         Time={time:?} step={step} pbc=\"{} {} {}\" kinetic={:?} potential_interior={:?} potential_boundary={:?} units={}",
+        cell[0], cell[1], cell[2], pbc[0], pbc[1], pbc[2], energy.kinetic, energy.potential_interior,
+        energy.potential_boundary, a.units
+    );
+    let comp = |x: &[f64], i: usize, k: usize| if k < d { x[i * d + k] } else { 0.0 };
+    for i in 0..n {
+        let mut p = [0.0; 3];
+        for k in 0..3 {
+            p[k] = comp(&s.x0, i, k) + comp(u, i, k);
+            if k < d && period(k) > 0.0 {
+                p[k] = p[k].rem_euclid(period(k));
+            }
+        }
+        let v2: f64 = (0..d).map(|k| v[i * d + k] * v[i * d + k]).sum();
+        let m = s.mass.get(i).copied().unwrap_or(0.0);
+        let t = m * v2 / (d as f64 * a.kb);
+        let fi = |k: usize| if f.len() == n * d { comp(f, i, k) } else { 0.0 };
+        let _ = writeln!(
+            out,
+            "X {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {} {} {:?} {:?}",
+            p[0],
+            p[1],
+            p[2],
+            comp(v, i, 0),
+            comp(v, i, 1),
+            comp(v, i, 2),
+            fi(0),
+            fi(1),
+            fi(2),
+            s.atom_id[i],
+            if boundary[i] { 2 } else { 1 },
+            m,
+            t
+        );
+    }
+    Ok(out)
+}
+
+/// Whether frame k of a run of `steps` particle steps is written for `every`: k = 0, every `every`
+/// particle steps, and the last (none when `every` = 0).
+pub fn wanted(k: u64, every: u64, steps: u64) -> bool {
+    every > 0 && (k % every == 0 || k == steps)
+}
