@@ -1791,6 +1791,13 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     let mut onset: Option<(f64, [f64; 2])> = None;
     let mut t = 0.0;
     let progress = (steps / 10).max(1);
+    // On a terminal a progress bar (steps, rate, ETA); otherwise a line every 10 %.
+    let bar = {
+        use std::io::IsTerminal;
+        std::io::stderr()
+            .is_terminal()
+            .then(|| crate::progress_bar(steps))
+    };
     for k in 0..steps {
         b.model
             .step(&mut s, dt, t, k, &b.bc)
@@ -1831,13 +1838,20 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
                 pr.row(&mut probe_rows, &s, t);
             }
         }
-        if (k + 1) % progress == 0 {
+        if let Some(b) = &bar {
+            b.set_position(k + 1);
+            crate::progress_rate(b, k + 1, t_wall);
+            b.set_message(format!("t = {t:.4e} s"));
+        } else if (k + 1) % progress == 0 {
             eprintln!(
                 "continuum-run: step {}/{steps}, t = {t:.4e} s, {:.1} s",
                 k + 1,
                 t_wall.elapsed().as_secs_f64()
             );
         }
+    }
+    if let Some(b) = bar {
+        b.abandon();
     }
     // Velocity at t_n needs a_n: one more force evaluation without advancing is not taken; report
     // the half-step kinetic energy.

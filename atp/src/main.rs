@@ -293,27 +293,78 @@ fn free_port() -> Result<u16, Fail> {
         .map_err(|e| failed(e.to_string()))
 }
 
+/// Progress of `atp run`: on a terminal an `indicatif` bar (steps, rate, ETA, and each role's share of
+/// its wall time spent waiting in the bus, from the roles' `diag` messages); otherwise one line per 10 %.
 struct Progress {
     total: u64,
     t0: Instant,
-    tty: bool,
     last_pct: u64,
+    bar: Option<indicatif::ProgressBar>,
+    /// Per role: (Σ wait_s, Σ compute_s) of its diag messages.
+    wait: std::collections::BTreeMap<Role, (f64, f64)>,
+}
+
+/// A terminal progress bar of `total` steps (also `atp continuum-run`'s); [`progress_rate`] sets its rate.
+pub(crate) fn progress_bar(total: u64) -> indicatif::ProgressBar {
+    let b = indicatif::ProgressBar::with_draw_target(
+        Some(total),
+        indicatif::ProgressDrawTarget::stderr_with_hz(4),
+    );
+    if let Ok(s) = indicatif::ProgressStyle::with_template(
+        "[{bar:30}] {pos}/{len} steps  {prefix}  {elapsed} ETA {eta}  {msg}",
+    ) {
+        b.set_style(s.progress_chars("=> "));
+    }
+    b
+}
+
+/// Sets the bar's rate, steps per second since `t0`.
+pub(crate) fn progress_rate(b: &indicatif::ProgressBar, step: u64, t0: Instant) {
+    let el = t0.elapsed().as_secs_f64();
+    if el > 0.0 {
+        b.set_prefix(format!("{:.0} steps/s", step as f64 / el));
+    }
 }
 
 impl Progress {
+    fn new(total: u64) -> Progress {
+        Progress {
+            total,
+            t0: Instant::now(),
+            last_pct: 0,
+            bar: std::io::stderr().is_terminal().then(|| progress_bar(total)),
+            wait: Default::default(),
+        }
+    }
+
+    /// A role's diag message: its wait share goes into the bar's message.
+    fn diag(&mut self, role: Role, d: &schemas::Diag) {
+        let w = self.wait.entry(role).or_default();
+        w.0 += d.wait_s;
+        w.1 += d.compute_s;
+        if let Some(b) = &self.bar {
+            let parts: Vec<String> = self
+                .wait
+                .iter()
+                .map(|(r, (w, c))| format!("{r} {:.0} %", 100.0 * w / (w + c).max(1e-300)))
+                .collect();
+            b.set_message(format!("waiting: {}", parts.join(", ")));
+        }
+    }
+
+    fn finish(&mut self) {
+        if let Some(b) = self.bar.take() {
+            b.abandon();
+        }
+    }
+
     fn show(&mut self, step: u64) {
         let el = self.t0.elapsed().as_secs_f64();
         let frac = (step as f64 / self.total.max(1) as f64).min(1.0);
         let eta = if step > 0 { el / frac - el } else { f64::NAN };
-        if self.tty {
-            let w = 30;
-            let filled = (frac * w as f64) as usize;
-            eprint!(
-                "\r[{}{}] {step}/{} steps  {el:.1} s  ETA {eta:.1} s ",
-                "=".repeat(filled),
-                " ".repeat(w - filled),
-                self.total
-            );
+        if let Some(b) = &self.bar {
+            b.set_position(step.min(self.total));
+            progress_rate(b, step, self.t0);
         } else {
             let pct = (frac * 10.0) as u64 * 10;
             if pct > self.last_pct {
@@ -427,29 +478,39 @@ fn supervise(
             role: Role::Supervisor,
             listen: vec!["tcp/127.0.0.1:0".into()],
             connect: vec![ep.clone()],
-            inputs: Some(vec![schemas::Topic::Diag(clock)]),
+            inputs: Some(
+                [Role::Continuum, Role::Md, Role::Bridge]
+                    .into_iter()
+                    .filter(|r| sc.roles().contains(r))
+                    .map(schemas::Topic::Diag)
+                    .collect(),
+            ),
             outputs: vec![],
             declare_token: false,
             lease: Some(Duration::from_secs_f64(sc.bus.stall_s)),
         })
         .ok();
-    let mut progress = Progress {
-        total: sc.time.steps,
-        t0: Instant::now(),
-        tty: std::io::stderr().is_terminal(),
-        last_pct: 0,
-    };
+    let mut progress = Progress::new(sc.time.steps);
     let mut failure: Option<(Role, String)> = None;
     let stop = runner::stop_flag();
     let mut last_step = 0;
     let mut mem = MemSamples::new(sc.time.steps);
     loop {
         if stop.requested() {
+            progress.finish();
             return Err(interrupted(&mut children, out, last_step, sc.time.steps));
         }
         if let Some(o) = observer.as_mut() {
             use bus::Transport;
             while let Ok((t, b)) = o.recv(Duration::from_millis(50)) {
+                if let (schemas::Topic::Diag(r), Ok((_, d))) =
+                    (t, schemas::decode::<schemas::Diag>(t, run_id, &b))
+                {
+                    progress.diag(r, &d);
+                }
+                if t != schemas::Topic::Diag(clock) {
+                    continue;
+                }
                 if let Ok(e) = schemas::peek_envelope(t, &b) {
                     last_step = e.step;
                     progress.show(e.step);
@@ -506,9 +567,7 @@ fn supervise(
             failure = Some((c.role, describe_exit(st)));
         }
     }
-    if progress.tty {
-        eprintln!();
-    }
+    progress.finish();
     mem.write(out);
     if let Some((role, how)) = failure {
         // A stalled peer: every failed child lost the same peer, which is still running.
