@@ -35,6 +35,14 @@ pub struct RecorderConfig {
     pub metadata: BTreeMap<String, String>,
 }
 
+/// Uncompressed bytes after which a chunk is closed even before `flush_every` steps. Chunks are normally
+/// closed by `flush_every`; this bounds the per-chunk message index (16 bytes a message) when a scene sets
+/// a large `flush_every`. The MCAP writer keeps one chunk index per chunk in memory until the summary
+/// is written (≈ 0.3 kB of heap with the recorder's 10–15 channels, bus/examples/recorder_rss.rs),
+/// so the number of chunks — one per `flush_every` steps here — is what a long run's recorder memory grows
+/// by: 10⁶ soak rounds with `flush_every` = 1000 are 1000 chunks, ≈ 0.3 MB.
+pub const CHUNK_LIMIT: u64 = 4 << 20;
+
 /// The recorder as a bus participant.
 pub struct Recorder {
     cfg: RecorderConfig,
@@ -118,6 +126,13 @@ impl Recorder {
             .map_err(|e| format!("cannot create {}: {e}", cfg.path.display()))?;
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            // One zstd context on the recorder's thread: mcap's default (one worker per physical
+            // core) makes a new multithreaded context of ≈ 40 MB per chunk, mapped afresh each time, so
+            // the resident memory swung by up to 1.4 MB with where in its chunk a sample fell and the
+            // workers' malloc arenas grew; single-threaded, the context is reused from the heap and the
+            // recorder's memory is flat (bus/examples/recorder_rss.rs, atp bench soak).
+            .compression_threads(0)
+            .chunk_size(Some(CHUNK_LIMIT))
             .profile("atp")
             .library(format!("atp {}", env!("CARGO_PKG_VERSION")));
         let mut writer = opts.create(BufWriter::new(file))?;
