@@ -35,6 +35,8 @@ const USAGE: &str = "usage:
   atp run SCENE [--out DIR] [--set key=value ...] [--reference DIR] [--memory]
   atp run --resume DIR [--reference DIR] [--memory]
   atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--engine atp|lammps] [--out FILE] [--resume RECORDING]
+  atp continuum|md|bridge|record --run-id ID --router ENDPOINT SCENE [...]    (password, if the router asks: ATP_RUN_PASSWORD)
+  atp router --listen ENDPOINT [--listen ENDPOINT ...] [--credentials FILE]
   atp replay RECORDING --role continuum|md|bridge [--set key=value ...]
   atp summary RECORDING [--reference DIR]
   atp layout
@@ -68,6 +70,9 @@ struct Args {
     reference: Option<String>,
     run_id: Option<String>,
     connect: Option<String>,
+    router: Option<String>,
+    listen: Vec<String>,
+    credentials: Option<String>,
     role: Option<String>,
     resume: Option<String>,
     to: Option<String>,
@@ -91,6 +96,9 @@ fn parse_args(args: &[String]) -> Result<Args, Fail> {
             "--reference" => a.reference = Some(val("--reference")?),
             "--run-id" => a.run_id = Some(val("--run-id")?),
             "--connect" => a.connect = Some(val("--connect")?),
+            "--router" => a.router = Some(val("--router")?),
+            "--listen" => a.listen.push(val("--listen")?),
+            "--credentials" => a.credentials = Some(val("--credentials")?),
             "--role" => a.role = Some(val("--role")?),
             "--resume" => a.resume = Some(val("--resume")?),
             "--to" => a.to = Some(val("--to")?),
@@ -488,6 +496,8 @@ fn supervise(
             outputs: vec![],
             declare_token: false,
             lease: Some(Duration::from_secs_f64(sc.bus.stall_s)),
+            via_router: false,
+            credentials: None,
         })
         .ok();
     let mut progress = Progress::new(sc.time.steps);
@@ -869,10 +879,20 @@ fn cmd_role(role: Role, a: &Args) -> Result<(), Fail> {
         .run_id
         .clone()
         .ok_or_else(|| bad(format!("atp {role}: --run-id is required")))?;
-    let ep = a
-        .connect
-        .clone()
-        .ok_or_else(|| bad(format!("atp {role}: --connect is required")))?;
+    let (ep, via_router) = match (&a.connect, &a.router) {
+        (Some(c), None) => (c.clone(), false),
+        (None, Some(r)) => (r.clone(), true),
+        (Some(_), Some(_)) => {
+            return Err(bad(format!(
+                "atp {role}: give --connect (the loopback mesh) or --router, not both"
+            )))
+        }
+        (None, None) => {
+            return Err(bad(format!(
+                "atp {role}: --connect or --router is required"
+            )))
+        }
+    };
     let (sc, text) = load_scene(&path, &a.sets)?;
     // --out: the recorder's file, the md role's trajectory (`output.atoms_every`).
     let default_out = if role == Role::Md {
@@ -894,7 +914,57 @@ fn cmd_role(role: Role, a: &Args) -> Result<(), Fail> {
             Some(runner::Resume::new(&sc, rec.messages).map_err(bad)?)
         }
     };
-    runner::run_role(&sc, &text, role, &run_id, &ep, &out, resume.as_ref()).map_err(failed)?;
+    runner::run_role(
+        &sc,
+        &text,
+        role,
+        &run_id,
+        &ep,
+        via_router,
+        &out,
+        resume.as_ref(),
+    )
+    .map_err(failed)?;
+    Ok(())
+}
+
+/// `atp router`: a Zenoh router in this process until SIGINT/SIGTERM. With `--credentials FILE`
+/// (`run-id:password` lines) every session must authenticate as one of those runs and may use only its
+/// own run's keys (`bus::zenoh_transport::open_router`).
+fn cmd_router(a: &Args) -> Result<(), Fail> {
+    if !a.positional.is_empty() {
+        return Err(bad(format!(
+            "atp router takes no positional argument (got {:?})\n{USAGE}",
+            a.positional[0]
+        )));
+    }
+    if a.listen.is_empty() {
+        return Err(bad(
+            "atp router: --listen ENDPOINT is required (e.g. tcp/127.0.0.1:7447)",
+        ));
+    }
+    let stop = runner::stop_flag();
+    let creds = a.credentials.as_ref().map(PathBuf::from);
+    if let Some(c) = &creds {
+        let text = std::fs::read_to_string(c)
+            .map_err(|e| bad(format!("atp router: --credentials {}: {e}", c.display())))?;
+        bus::zenoh_transport::run_users(&text)
+            .map_err(|e| bad(format!("atp router: --credentials {}: {e}", c.display())))?;
+    }
+    let _session =
+        bus::zenoh_transport::open_router(&a.listen, creds.as_deref()).map_err(failed)?;
+    eprintln!(
+        "atp router: listening on {}{}",
+        a.listen.join(", "),
+        if creds.is_some() {
+            " (access control: each run its own keys)"
+        } else {
+            ""
+        }
+    );
+    while !stop.requested() {
+        std::thread::sleep(Duration::from_millis(100));
+    }
     Ok(())
 }
 
@@ -1224,6 +1294,7 @@ fn main() -> ExitCode {
             })
             .map_err(failed),
         "bench" => cmd_bench(&a),
+        "router" => cmd_router(&a),
         "continuum-run" => {
             continuum_run::cli(&a.positional, a.out.as_deref(), &a.sets).map_err(|e| Fail(e.0, e.1))
         }

@@ -207,15 +207,26 @@ pub fn run_in_memory(
     Ok(())
 }
 
+/// The environment variable holding the run's password for a router with access control
+/// (`atp router --credentials`); the user name is the run id, or [`USER_VAR`] when that is set.
+pub const PASSWORD_VAR: &str = "ATP_RUN_PASSWORD";
+/// The environment variable naming the router user when it is not the run id (a session of one run
+/// trying another run's keys: tests/tests/router.rs's intruder).
+pub const USER_VAR: &str = "ATP_RUN_USER";
+
 /// Runs one role as this process over Zenoh. The recorder listens on `endpoint`; the others connect to
-/// it and listen on an ephemeral loopback port. With `resume`, the role first catches up to the resume
-/// point from the interrupted recording. `out` is the recorder's file, the md role's trajectory.
+/// it and listen on an ephemeral loopback port. With `via_router`, every role (the recorder too) is a
+/// client of the router at `endpoint`, authenticated as the run id with the password in
+/// [`PASSWORD_VAR`] when that is set. With `resume`, the role first catches up to the resume point from
+/// the interrupted recording. `out` is the recorder's file, the md role's trajectory.
+#[allow(clippy::too_many_arguments)]
 pub fn run_role(
     scene: &Scene,
     scene_text: &str,
     role: Role,
     run_id: &str,
     endpoint: &str,
+    via_router: bool,
     out: &Path,
     resume: Option<&Resume>,
 ) -> Result<LoopStats, String> {
@@ -223,7 +234,9 @@ pub fn run_role(
         Role::Record => Box::new(resumed_recorder(scene, scene_text, run_id, out, resume)?),
         r => solver(scene, r, run_id, resume, Some(out))?,
     };
-    let (listen, connect) = if role == Role::Record {
+    let (listen, connect) = if via_router {
+        (vec![], vec![endpoint.to_string()])
+    } else if role == Role::Record {
         (vec![endpoint.to_string()], vec![])
     } else {
         (
@@ -240,6 +253,14 @@ pub fn run_role(
         outputs: p.outputs(),
         declare_token: true,
         lease: Some(Duration::from_secs_f64(scene.bus.stall_s)),
+        via_router,
+        credentials: std::env::var(PASSWORD_VAR)
+            .ok()
+            .filter(|p| !p.is_empty())
+            .map(|p| {
+                let user = std::env::var(USER_VAR).unwrap_or_else(|_| run_id.to_string());
+                (user, p)
+            }),
     })
     .map_err(|e| e.to_string())?;
     run_participant(p.as_mut(), &mut t, &loop_config(scene, run_id)).map_err(|e| e.to_string())

@@ -50,7 +50,18 @@ pub struct ZenohOptions {
     /// threads send while the participant computes) for this long is disconnected, its token lost, and
     /// the others stop with [`BusError::PeerLost`] after [`LOSS_GRACE`]. `None`: Zenoh's default, 10 s.
     pub lease: Option<Duration>,
+    /// Through a router (`atp router`): a Zenoh client session that connects to `connect` only and
+    /// listens on nothing, so every message passes the router (and its access control). `false`: the
+    /// loopback peer mesh above.
+    pub via_router: bool,
+    /// The run's credentials for a router with access control (`atp router --credentials`): user name
+    /// and password (Zenoh's usrpwd authentication). `None`: no authentication.
+    pub credentials: Option<(String, String)>,
 }
+
+/// How long a session through a router tries to reach it (and to pass its authentication) before
+/// [`ZenohTransport::open`] fails.
+pub const ROUTER_CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// A participant's Zenoh session.
 pub struct ZenohTransport {
@@ -82,35 +93,156 @@ fn json_list(v: &[String]) -> String {
     serde_json::to_string(v).unwrap_or_else(|_| "[]".into())
 }
 
+fn json_str(v: &str) -> String {
+    serde_json::to_string(v).unwrap_or_else(|_| "\"\"".into())
+}
+
+/// A Zenoh router (`atp router`): listens on `listen`, routes between the sessions that connect to it.
+/// With `credentials` — a file of `run-id:password` lines, Zenoh's usrpwd dictionary — every session
+/// must authenticate as one of those users, and access control (default deny) lets user `X` declare,
+/// publish and receive on `atp/X/**` only: a session of another run, or with no or a wrong password,
+/// cannot publish into a run's keys nor see them.
+pub fn open_router(
+    listen: &[String],
+    credentials: Option<&std::path::Path>,
+) -> Result<Session, String> {
+    let mut config = zenoh::Config::default();
+    let mut sets = vec![
+        ("mode", "\"router\"".to_string()),
+        ("scouting/multicast/enabled", "false".to_string()),
+        ("listen/endpoints", json_list(listen)),
+    ];
+    if let Some(path) = credentials {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("--credentials {}: {e}", path.display()))?;
+        let users =
+            run_users(&text).map_err(|e| format!("--credentials {}: {e}", path.display()))?;
+        sets.push((
+            "transport/auth/usrpwd/dictionary_file",
+            json_str(&path.display().to_string()),
+        ));
+        sets.push(("access_control", acl_config(&users)));
+    }
+    for (k, v) in sets {
+        config
+            .insert_json5(k, &v)
+            .map_err(|e| format!("router config {k}: {e}"))?;
+    }
+    zenoh::open(config)
+        .wait()
+        .map_err(|e| format!("cannot start the router: {e}"))
+}
+
+/// The run ids of a credentials file (`run-id:password` lines; blank lines and `#` comments skipped).
+pub fn run_users(text: &str) -> Result<Vec<String>, String> {
+    let mut users = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let (u, p) = line
+            .split_once(':')
+            .ok_or_else(|| format!("line {}: expected run-id:password", i + 1))?;
+        let ok = !u.is_empty()
+            && u.chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.');
+        if !ok || p.is_empty() {
+            return Err(format!(
+                "line {}: expected run-id:password (run id of letters, digits, - _ .; a password)",
+                i + 1
+            ));
+        }
+        users.push(u.to_string());
+    }
+    if users.is_empty() {
+        return Err("no run-id:password line".into());
+    }
+    Ok(users)
+}
+
+/// Zenoh's `access_control` section: default deny; user `X` may do everything on `atp/X/**`, both ways.
+fn acl_config(users: &[String]) -> String {
+    let messages = r#"["put","delete","declare_subscriber","query","declare_queryable","reply","liveliness_token","declare_liveliness_subscriber","liveliness_query"]"#;
+    let mut rules = Vec::new();
+    let mut subjects = Vec::new();
+    let mut policies = Vec::new();
+    for u in users {
+        rules.push(format!(
+            r#"{{"id":"run-{u}","messages":{messages},"flows":["ingress","egress"],"permission":"allow","key_exprs":["atp/{u}/**"]}}"#
+        ));
+        subjects.push(format!(r#"{{"id":"user-{u}","usernames":["{u}"]}}"#));
+        policies.push(format!(
+            r#"{{"rules":["run-{u}"],"subjects":["user-{u}"]}}"#
+        ));
+    }
+    format!(
+        r#"{{"enabled":true,"default_permission":"deny","rules":[{}],"subjects":[{}],"policies":[{}]}}"#,
+        rules.join(","),
+        subjects.join(","),
+        policies.join(",")
+    )
+}
+
 impl ZenohTransport {
     /// Opens the session, declares subscribers, publishers and then the liveliness token (in that
     /// order, so a peer that sees the token also sees the subscriptions).
     pub fn open(opts: &ZenohOptions) -> Result<ZenohTransport, BusError> {
         let role = opts.role;
         let mut config = zenoh::Config::default();
-        let sets = [
-            ("mode", "\"peer\"".to_string()),
-            ("scouting/multicast/enabled", "false".to_string()),
-            ("scouting/gossip/enabled", "true".to_string()),
-            ("listen/endpoints", json_list(&opts.listen)),
-            ("connect/endpoints", json_list(&opts.connect)),
-            ("connect/timeout_ms", "-1".to_string()),
-            ("connect/exit_on_failure", "false".to_string()),
-        ];
+        let sets = if opts.via_router {
+            vec![
+                ("mode", "\"client\"".to_string()),
+                ("scouting/multicast/enabled", "false".to_string()),
+                ("connect/endpoints", json_list(&opts.connect)),
+                (
+                    "connect/timeout_ms",
+                    ROUTER_CONNECT_TIMEOUT.as_millis().to_string(),
+                ),
+                ("connect/exit_on_failure", "true".to_string()),
+            ]
+        } else {
+            vec![
+                ("mode", "\"peer\"".to_string()),
+                ("scouting/multicast/enabled", "false".to_string()),
+                ("scouting/gossip/enabled", "true".to_string()),
+                ("listen/endpoints", json_list(&opts.listen)),
+                ("connect/endpoints", json_list(&opts.connect)),
+                ("connect/timeout_ms", "-1".to_string()),
+                ("connect/exit_on_failure", "false".to_string()),
+            ]
+        };
+        let auth = opts.credentials.iter().flat_map(|(u, p)| {
+            [
+                ("transport/auth/usrpwd/user", json_str(u)),
+                ("transport/auth/usrpwd/password", json_str(p)),
+            ]
+        });
         let lease = opts.lease.map(|l| {
             (
                 "transport/link/tx/lease",
                 (l.as_millis().max(100) as u64).to_string(),
             )
         });
-        for (k, v) in sets.into_iter().chain(lease) {
+        for (k, v) in sets.into_iter().chain(lease).chain(auth) {
             config
                 .insert_json5(k, &v)
                 .map_err(|e| zerr(role, format!("config {k}: {e}")))?;
         }
-        let session = zenoh::open(config)
-            .wait()
-            .map_err(|e| zerr(role, format!("cannot open session: {e}")))?;
+        let session = zenoh::open(config).wait().map_err(|e| {
+            if opts.via_router {
+                zerr(
+                    role,
+                    format!(
+                        "cannot open a session through the router at {}: not reached within {} s, or it refused this session's credentials (ATP_RUN_PASSWORD)",
+                        opts.connect.join(", "),
+                        ROUTER_CONNECT_TIMEOUT.as_secs()
+                    ),
+                )
+            } else {
+                zerr(role, format!("cannot open session: {e}"))
+            }
+        })?;
         let (tx, rx) = channel();
         let mut subscribers = Vec::new();
         let run_prefix = format!("atp/{}/", opts.run_id);

@@ -257,6 +257,8 @@ fn zenoh_transports(
                 outputs: p.outputs(),
                 declare_token: true,
                 lease: None,
+                via_router: false,
+                credentials: None,
             })
             .unwrap();
             Box::new(t) as Box<dyn Transport + Send>
