@@ -86,6 +86,13 @@ pub fn recorder(
         },
         flush_every: scene.bus.flush_every,
         metadata,
+        viz_every: scene.output.viz_every,
+        // The atoms are coloured by temperature in thermal scenes, by |u| otherwise (k_B = 0).
+        kb: if scene.thermal.enabled || scene.md.as_ref().is_some_and(|m| m.temperature > 0.0) {
+            crate::components::kb(scene)
+        } else {
+            0.0
+        },
     })
     .map_err(|e| e.to_string())
 }

@@ -67,6 +67,8 @@ fn main() {
         clock: Topic::Coarse,
         flush_every,
         metadata: Default::default(),
+        viz_every: 0,
+        kb: 1.0,
     })
     .expect("recorder");
     let body = vec![0.5f64; 40];

@@ -11,6 +11,7 @@ pub mod participant;
 pub mod recorder;
 pub mod replay;
 pub mod resume;
+pub mod viz;
 pub mod zenoh_transport;
 
 pub use participant::{

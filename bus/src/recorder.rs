@@ -33,6 +33,12 @@ pub struct RecorderConfig {
     pub flush_every: u64,
     /// Extra metadata (versions, scene hash, …).
     pub metadata: BTreeMap<String, String>,
+    /// Foxglove visual channels every this many particle steps (`viz/atoms`, `viz/particles`,
+    /// [`crate::viz`]); 0 = none.
+    pub viz_every: u64,
+    /// Boltzmann's constant in the scene's units: the visual channels colour the atoms by their kinetic
+    /// temperature; 0 = by their displacement.
+    pub kb: f64,
 }
 
 /// Uncompressed bytes after which a chunk is closed even before `flush_every` steps. Chunks are normally
@@ -53,6 +59,8 @@ pub struct Recorder {
     done: HashSet<Role>,
     last_step: u64,
     envelopes: EnvelopeCheck,
+    viz: crate::viz::Viz,
+    viz_channels: HashMap<&'static str, u16>,
 }
 
 /// The recorder's check of the lock-step envelopes: on every data topic each message's step must be the
@@ -186,8 +194,22 @@ impl Recorder {
             )?;
             json_channels.insert(*r, id);
         }
+        let mut viz_channels = HashMap::new();
+        if cfg.viz_every > 0 {
+            let vsid = writer.add_schema(
+                "foxglove.SceneUpdate",
+                "jsonschema",
+                crate::viz::SCENE_UPDATE_SCHEMA.as_bytes(),
+            )?;
+            for t in crate::viz::VIZ_TOPICS {
+                viz_channels.insert(t, writer.add_channel(vsid, t, "json", &BTreeMap::new())?);
+            }
+        }
         writer.flush()?;
+        let viz = crate::viz::Viz::new(cfg.viz_every, cfg.kb);
         Ok(Recorder {
+            viz,
+            viz_channels,
             cfg,
             writer: Some(writer),
             channels,
@@ -282,6 +304,11 @@ impl Participant for Recorder {
             return Ok(vec![]); // diag of a role that is not part of this run: not ours to record
         };
         self.write(ch, bytes)?;
+        for (t, json) in self.viz.on(&self.cfg.run_id, topic, bytes)? {
+            if let Some(&vc) = self.viz_channels.get(t) {
+                self.write(vc, json.as_bytes())?;
+            }
+        }
         let env = peek_envelope(topic, bytes)?;
         if Topic::DATA.contains(&topic) {
             self.envelopes.check(topic, env.step);

@@ -9,8 +9,9 @@
 
 Every channel is read: the bincode channels (`setup/*`, `coarse`, `md_bc`, `md_out`, `correction`,
 `diag/<role>`, `ctl/done`) decode into the dataclasses of `layout.json` (generated from the Rust schemas:
-field names and order as in `schemas/src/messages.rs`, flat `[site][component]` arrays); the JSON copies
-`diag/<role>.json` yield their parsed object as body, with `step` from it and `time` None.
+field names and order as in `schemas/src/messages.rs`, flat `[site][component]` arrays); the JSON channels
+(`diag/<role>.json`, and the Foxglove `viz/*` SceneUpdates with `output.viz_every`) yield their parsed
+object as body, with `step` from it (a SceneUpdate: its entities' metadata) and `time` None.
 
 The file is read front to back (the official `mcap` stream reader, CRCs checked), so a recording cut
 short by a crash yields every message before the cut, then raises the reader's error.
@@ -95,9 +96,13 @@ def _decode(codec: Codec, ch: Channel, r: _McapMessage) -> Message:
         )
     if ch.message_encoding == "json":
         body = json.loads(r.data)
+        step = body.get("step")
+        if step is None:  # a foxglove.SceneUpdate (viz/*): the step is in its entities' metadata
+            meta = (body.get("entities") or [{}])[0].get("metadata", [])
+            step = next((m["value"] for m in meta if m.get("key") == "step"), 0)
         return Message(
             topic=ch.topic,
-            step=int(body.get("step", 0)),
+            step=int(step),
             time=None,
             sender=str(body.get("role", "")),
             body=body,

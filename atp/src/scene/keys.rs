@@ -76,6 +76,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("bus.timeout_s", "s", "timeout of every wait"),
     ("bus.flush_every", "steps", "the recorder flushes its MCAP chunk this often"),
     ("output.atoms_every", "steps", "md role: an extended-XYZ frame of the atoms every N particle steps (and step 0 and the last) to DIR/atoms.xyz; 0 = none"),
+    ("output.viz_every", "steps", "recorder: Foxglove visual channels viz/atoms, viz/particles (foxglove.SceneUpdate JSON) every N particle steps and at step 0; 0 = none"),
     ("bus.stall_s", "s", "a role silent this long (no keep-alive either: stopped, hung) is reported by name and the run stops"),
 ];
 

@@ -56,6 +56,9 @@ pub struct OutputKeys {
     /// The md role writes an extended-XYZ frame of the atoms (OVITO, ASE) every N particle steps, and at
     /// step 0 and the last, to `DIR/atoms.xyz` (`atp md --out FILE` by hand); 0 = none. Default 0.
     pub atoms_every: u64,
+    /// The recorder writes Foxglove visual channels (`viz/atoms`, `viz/particles`: `foxglove.SceneUpdate`
+    /// JSON) every N particle steps, and at step 0; 0 = none. Default 0.
+    pub viz_every: u64,
 }
 
 /// Unit system key.
@@ -694,7 +697,7 @@ pub fn kind(t: &toml::Table) -> SceneKind {
         && (scale
             || t.get("output")
                 .and_then(|o| o.as_table())
-                .is_some_and(|o| o.keys().any(|k| k != "atoms_every"))
+                .is_some_and(|o| o.keys().any(|k| k != "atoms_every" && k != "viz_every"))
             || md.is_some_and(|m| md_run_keys.iter().any(|k| m.contains_key(*k))))
     {
         return SceneKind::MdOnly;
