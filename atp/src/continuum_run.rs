@@ -1035,7 +1035,7 @@ fn cross_i(x: [i32; 3], y: [i32; 3]) -> [i32; 3] {
 
 /// The zero-pressure lattice constant (Å): the energy per atom scanned over nearest-neighbour
 /// distances from 1.5 Å to 0.95 × the cutoff (400 samples), Newton from the lowest sample.
-fn zero_pressure(
+pub(crate) fn zero_pressure(
     x: &EamCrystal,
     lattice: CubicLattice,
     cutoff: f64,

@@ -750,6 +750,7 @@ fn cmd_run(a: &Args) -> Result<(), Fail> {
         ("md_displacement_rel_l2", "md displacement rel L2"),
         ("md_energy_left_fraction", "energy left in Ω_md"),
         ("spurious_energy_fraction", "spurious energy fraction"),
+        ("spurious_kinetic_fraction", "spurious kinetic fraction"),
         ("ghost_force_rel_accel", "ghost-force rel accel"),
         ("thermal_ledger_rel_error", "thermal ledger rel error"),
     ] {

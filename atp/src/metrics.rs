@@ -85,7 +85,13 @@ pub fn displacement_rel_l2(
     run: &MdTrace,
     reference: &MdTrace,
 ) -> Result<(f64, usize, usize), String> {
-    let map = atom_map(run, reference)?;
+    let atoms = atom_map(run, reference)?;
+    // Dofs: every component of every atom (the chain 1, the slab 3).
+    let d = run.setup.dim as usize;
+    let map: Vec<usize> = atoms
+        .iter()
+        .flat_map(|&j| (0..d).map(move |c| d * j + c))
+        .collect();
     let s = |u: &[f64]| map.iter().map(|&j| u[j] * u[j]).sum::<f64>();
     let s0 = s(&reference.setup.u0);
     let n = run.out.len().min(reference.out.len());
@@ -108,6 +114,31 @@ pub fn displacement_rel_l2(
         }
     }
     Ok(((num / den).sqrt(), first, last))
+}
+
+/// Kinetic energy of the velocity difference between the run and the reference on the run's real atoms
+/// at the last common step, ½ Σ m |v − v_ref|² (in the units' energy: amu·Å²/ps² × mvv2e in metal), over
+/// the run's initial MD energy: what the coupling left behind (reflections, noise) that the all-atom
+/// body does not have, for any lattice (the slab's; the 2D scenes use the linearised lattice energy,
+/// [`crate::metrics2d::spurious_energy_fraction`]).
+pub fn spurious_kinetic_fraction(run: &MdTrace, reference: &MdTrace) -> Result<f64, String> {
+    let atoms = atom_map(run, reference)?;
+    let d = run.setup.dim as usize;
+    let (Some(a), Some(b)) = (run.out.last(), reference.out.get(run.out.len() - 1)) else {
+        return Err("the reference is shorter than the run".into());
+    };
+    let mvv = match run.setup.units {
+        schemas::Units::Metal => atomistic::Units::Metal.mvv_to_energy(),
+        schemas::Units::Lj => 1.0,
+    };
+    let mut ke = 0.0;
+    for (i, &j) in atoms.iter().enumerate() {
+        for c in 0..d {
+            let dv = a.v[d * i + c] - b.v[d * j + c];
+            ke += 0.5 * run.setup.mass[i] * dv * dv;
+        }
+    }
+    Ok(ke * mvv / run.setup.energy0.total())
 }
 
 /// Builds the summary of a run.
@@ -159,6 +190,17 @@ pub fn summary(
     let coupled = rec.messages.iter().any(|m| m.topic == Topic::SetupBridge);
     if trace.setup.dim == 2 {
         metrics2d_into(rec, &run, &trace, reference, coupled, &mut metrics)?;
+    } else if let (true, Some(last), 3) = (coupled, trace.out.last(), trace.setup.dim) {
+        // The slab: the ghosts' own EAM energy (in `potential_boundary`) changes with the ghost field;
+        // what stays in Ω_md is the real atoms' kinetic + interior energy.
+        let inner = |e: &schemas::MdEnergy| e.kinetic + e.potential_interior;
+        let e0 = inner(&trace.setup.energy0);
+        metrics.insert(
+            "md_energy_left_fraction".into(),
+            json!(inner(&last.energy) / e0),
+        );
+        metrics.insert("md_energy_initial".into(), json!(e0));
+        metrics.insert("md_energy_final".into(), json!(inner(&last.energy)));
     } else if let (true, Some(last)) = (coupled, trace.out.last()) {
         metrics.insert(
             "reflected_energy_fraction".into(),
@@ -167,11 +209,17 @@ pub fn summary(
         metrics.insert("md_energy_initial".into(), json!(e0));
         metrics.insert("md_energy_final".into(), json!(last.energy.total()));
     }
-    if let (Some(r), 1) = (reference, trace.setup.dim) {
+    if let (Some(r), 1 | 3) = (reference, trace.setup.dim) {
         let rt = md_trace(r)?;
         let (err, first, last) = displacement_rel_l2(&trace, &rt)?;
         metrics.insert("md_displacement_rel_l2".into(), json!(err));
         metrics.insert("md_displacement_window_steps".into(), json!([first, last]));
+        if trace.setup.dim == 3 {
+            metrics.insert(
+                "spurious_kinetic_fraction".into(),
+                json!(spurious_kinetic_fraction(&trace, &rt)?),
+            );
+        }
     }
     let scene_hash = rec.metadata.get("scene_hash").cloned().unwrap_or_default();
     Ok(json!({

@@ -3,8 +3,23 @@
 //! quantities (Pa, kg/m³). The `cauchy_born` plate material of `atp continuum-run` converts
 //! through these functions only (the unit tests and tests/tests/cauchy_born_plate.rs convert
 //! independently, by hand, to check them); further MD ↔ continuum conversions belong here too.
+//!
+//! The coupled metal scenes (a bcc/fcc slab across the plate, issue 11) run the plate in the MD's own
+//! units so that nothing on the wire is converted: lengths Å, times ps, forces eV/Å, stresses eV/Å³,
+//! and masses in eV·ps²/Å² (the inertia that makes m·a = f hold with a in Å/ps² and f in eV/Å:
+//! [`amu_to_metal_inertia`]); stiffnesses GPa → eV/Å³ by [`GPA_PER_EV_PER_A3`].
 
-use atomistic::elastic::AMU_PER_A3_IN_KG_PER_M3;
+use atomistic::elastic::{AMU_PER_A3_IN_KG_PER_M3, EV_PER_A3_IN_GPA};
+use atomistic::Units;
+
+/// GPa per eV/Å³ (160.21766208).
+pub const GPA_PER_EV_PER_A3: f64 = EV_PER_A3_IN_GPA;
+
+/// A mass (or mass density per Å³) in amu → the metal-unit inertia eV·ps²/Å² (× 1.0364269e-4, LAMMPS
+/// `mvv2e`): m·a = f with a in Å/ps² and f in eV/Å.
+pub fn amu_to_metal_inertia(m: f64) -> f64 {
+    m * Units::Metal.mvv_to_energy()
+}
 
 /// 1 GPa in Pa.
 pub const PA_PER_GPA: f64 = 1e9;

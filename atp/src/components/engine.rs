@@ -41,6 +41,10 @@ pub fn build(s: &Scene) -> Result<(Box<dyn MdEngine>, Layout), SceneError> {
             let (e, l) = HexEngine::new(s)?;
             Ok((Box::new(e), l))
         }
+        Lattice::Slab => {
+            let (e, l) = super::slab::SlabEngine::new(s)?;
+            Ok((Box::new(e), l))
+        }
     }
 }
 

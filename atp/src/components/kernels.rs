@@ -11,8 +11,8 @@
 use super::region::{Hex, Region};
 use crate::scene::{positive_key, Neighbours, Scene, SceneError};
 use bridge::thk::{
-    HalfLattice, KernelForm, KernelKind, KernelSpec, RowThk, Side, SparseThkHistory, Taper,
-    ThkHistory, ThkKernel, ThkKernel2d,
+    HalfLattice, KernelForm, KernelKind, KernelSpec, LayeredLattice, LayeredThk, RowThk, Side,
+    SparseThkHistory, Taper, ThkHistory, ThkKernel, ThkKernel2d, ThkLayeredKernel,
 };
 use bridge::BridgeError;
 use schemas::SetupMd;
@@ -136,8 +136,53 @@ pub fn prepare(s: &Scene, region: &Region) -> Result<Option<ThkKernel>, SceneErr
     }
     match region {
         Region::Chain => chain_kernel(s).map(Some),
+        Region::Slab(_) => slab_options(s).map(|_| None),
         _ => hex_spec(s).map(|_| None),
     }
+}
+
+/// The slab's kernel options, checked: (kept in-layer offsets [J, J] or all, taper).
+pub fn slab_options(s: &Scene) -> Result<(Option<[usize; 2]>, Taper), SceneError> {
+    positive_key("boundary.t_c", s.t_c())?;
+    if !["auto", "static_split"].contains(&s.boundary.kernel.as_str()) {
+        return Err(err(format!(
+            "key `boundary.kernel` = {:?}: the bcc/fcc slab takes \"auto\" or \"static_split\"",
+            s.boundary.kernel
+        )));
+    }
+    Ok((neighbours(s)?.map(|j| [j, j]), taper(s)?))
+}
+
+/// The slab's two kernels (bottom, top) from the potential's FD force constants
+/// ([`super::slab::Slab::force_constants`]; the bottom face sees the reversed constants), static-split,
+/// through the disk cache in `boundary.cache_dir`, then truncated to the kept offsets and tapered.
+pub fn slab_kernels(
+    s: &Scene,
+    slab: &super::slab::Slab,
+) -> Result<(ThkLayeredKernel, ThkLayeredKernel), String> {
+    let (offsets, tap) = slab_options(s).map_err(|e| e.0)?;
+    let fc = slab.force_constants().map_err(|e| e.0)?;
+    let dir = &s.boundary.cache_dir;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| format!("key `boundary.cache_dir` = {}: {e}", dir.display()))?;
+    let one = |fc: &atomistic::LayeredForceConstants| -> Result<ThkLayeredKernel, String> {
+        let lat =
+            LayeredLattice::from_blocks(fc.inertia, fc.components, fc.cells, fc.basis, &fc.blocks)
+                .map_err(|e| format!("slab kernel lattice: {e}"))?;
+        let (k, status, path) = ThkLayeredKernel::cached(dir, &lat, s.md_dt(), s.t_c())
+            .map_err(|e| format!("slab kernel: {e}"))?;
+        if !matches!(status, bridge::thk::CacheStatus::Hit) {
+            eprintln!("atp bridge: slab kernel {status:?}: {}", path.display());
+        }
+        let k = match offsets {
+            Some(o) => k
+                .truncated(None, Some(o))
+                .map_err(|e| format!("key `boundary.neighbours`: {e}"))?,
+            None => k,
+        };
+        Ok(k.tapered(tap))
+    };
+    Ok((one(&fc.reversed())?, one(&fc)?))
 }
 
 /// The kernels of a coupled run.
@@ -148,6 +193,8 @@ pub enum Kernels {
     Strip(ThkKernel2d, ThkKernel2d),
     /// Patch: one dense displacement-form kernel over every ghost and boundary dof.
     Patch(ThkKernel),
+    /// The metal slab: bottom and top faces, layered kernels per Fourier mode.
+    Slab(ThkLayeredKernel, ThkLayeredKernel),
 }
 
 /// A THK history and the ghost and boundary dofs it maps.
@@ -164,6 +211,8 @@ enum BlockHist {
     Row(RowThk),
     /// The patch: only the (ghost, boundary) pairs of each ghost's own edge are non-zero.
     Sparse(SparseThkHistory),
+    /// A slab face.
+    Layered(LayeredThk),
 }
 
 impl Block {
@@ -182,6 +231,11 @@ impl Block {
                 h.history_terms_into(n_sub, &mut t)?;
                 t
             }
+            BlockHist::Layered(h) => {
+                let mut t = vec![0.0; n_sub * gk];
+                h.history_terms_into(n_sub, &mut t)?;
+                t
+            }
         })
     }
 
@@ -196,6 +250,12 @@ impl Block {
                 Ok(())
             }
             BlockHist::Sparse(h) => h.push(fine),
+            BlockHist::Layered(h) => {
+                for row in fine.chunks_exact(self.boundary.len()) {
+                    h.push(row)?;
+                }
+                Ok(())
+            }
         }
     }
 }
@@ -224,6 +284,18 @@ impl Kernels {
             Region::Patch(h) => {
                 let (kb, kt) = hex_kernels(s)?;
                 Kernels::Patch(patch_kernel(h, &kb, &kt, sm)?)
+            }
+            Region::Slab(slab) => {
+                let (kb, kt) = slab_kernels(s, slab)?;
+                let n = 2 * kb.n_dofs();
+                if sm.ghost_x0.len() != n || 3 * sm.boundary.len() != n {
+                    return Err(format!(
+                        "setup/md: {} ghost and {} boundary dofs, the slab's kernels map {n}",
+                        sm.ghost_x0.len(),
+                        3 * sm.boundary.len()
+                    ));
+                }
+                Kernels::Slab(kb, kt)
             }
         }))
     }
@@ -259,6 +331,18 @@ impl Kernels {
                     form: schemas::KernelForm::Displacement,
                     n_ghost: n as u32,
                     n_boundary: n as u32,
+                    coeffs,
+                }
+            }
+            Some(Kernels::Slab(kb, kt)) => {
+                let mut coeffs = vec![];
+                for k in [kb, kt] {
+                    coeffs.extend_from_slice(&k.near_field(n_sub).coeffs);
+                }
+                schemas::NearField {
+                    form: schemas::KernelForm::Displacement,
+                    n_ghost: kb.n_dofs() as u32,
+                    n_boundary: kb.n_dofs() as u32,
                     coeffs,
                 }
             }
@@ -319,6 +403,21 @@ impl Kernels {
                 ghosts: 0..ngd,
                 boundary: 0..nb,
             }],
+            Kernels::Slab(kb, kt) => {
+                let half = nb / 2;
+                let mut v = vec![];
+                for (side, k) in [kb, kt].into_iter().enumerate() {
+                    let r = side * half..(side + 1) * half;
+                    let mut h = LayeredThk::new(k)?;
+                    h.push(&fine0[r.clone()])?;
+                    v.push(Block {
+                        hist: BlockHist::Layered(h),
+                        ghosts: side * half..(side + 1) * half,
+                        boundary: r,
+                    });
+                }
+                v
+            }
         })
     }
 }

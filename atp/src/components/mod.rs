@@ -9,6 +9,7 @@ pub mod kernels;
 pub mod lammps;
 pub mod model;
 pub mod region;
+pub mod slab;
 pub mod thermal;
 
 use crate::scene::{positive_key, Lattice, Scene, SceneError, UnitsKey};
@@ -33,6 +34,9 @@ pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
     out.push(format!("roles: {}", roles.join(", ")));
     let md = s.md();
     let lattice = s.lattice()?;
+    if lattice == Lattice::Slab {
+        return describe_slab(s);
+    }
     let region = match (lattice, md.columns) {
         (Lattice::Chain, _) => format!(
             "chain, atoms {}..={} ({} atoms), a = {}",
@@ -53,9 +57,11 @@ pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
             md.rows,
             s.lattice_constant()
         ),
+        (Lattice::Slab, _) => unreachable!("described by describe_slab"),
     };
     let engine = match lattice {
         Lattice::Chain => "atp chain bonds + velocity Verlet",
+        Lattice::Slab => "atp atomistic::Md (EAM, 3D)",
         Lattice::Hex if md.engine == "lammps" => {
             "LAMMPS through liblammps (lj/cut, fix nve, ghosts from fix external)"
         }
@@ -70,7 +76,7 @@ pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
     if !s.coupled() {
         out.push(match lattice {
             Lattice::Chain => "all-atom run: ghosts at both ends held".into(),
-            Lattice::Hex => format!(
+            _ => format!(
                 "all-atom run: Ω_md padded by {} rows, outer ring held",
                 Hex::new(s).pad_rows()
             ),
@@ -114,7 +120,7 @@ pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
                 b.form,
                 s.t_c()
             ),
-            Lattice::Hex => format!(
+            _ => format!(
                 "THK static-split kernels, t_c = {}, neighbours {}, taper {}{}",
                 s.t_c(),
                 match kernels::neighbours(s)? {
@@ -150,11 +156,92 @@ pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
     Ok(out)
 }
 
+/// `describe` for the metal slab.
+fn describe_slab(s: &Scene) -> Result<Vec<String>, SceneError> {
+    let md = s.md();
+    let slab = slab::Slab::new(s)?;
+    let mut out = vec![format!(
+        "roles: {}",
+        s.roles()
+            .iter()
+            .map(|r| r.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    )];
+    out.push(format!(
+        "md: engine atp atomistic::Md (EAM, 3D, neighbour lists); potential {} {} ({}); Ω_md {}; δt = {} ps ({} sub-steps), ω_max ≤ {:.1}/ps",
+        md.potential.style,
+        md.potential.element,
+        md.potential.file,
+        slab.describe(),
+        s.md_dt(),
+        md.n_sub,
+        slab.omega_max_bound()?
+    ));
+    if !s.coupled() {
+        out.push(format!(
+            "all-atom run: Ω_md padded by {} layers per side, the outer {} held",
+            slab.pad_layers, slab.ghost_layers
+        ));
+        return Ok(out);
+    }
+    let g = model::PlateGeometry::new(s)?;
+    let c = slab.cubic_constants_gpa()?;
+    out.push(format!(
+        "continuum: plane-strain RKPM plate, {} × {} particles (h = {:.4} × {:.4} Å), periodic along x, anisotropic Cauchy–Born of the same potential (C11 {:.1}, C12 {:.1}, C44 {:.1} GPa at a = {:.5} Å; metal units), Gauss {}², edges {}, stiffness off inside Ω_md",
+        g.counts[0],
+        g.counts[1],
+        g.h[0],
+        g.h[1],
+        c[0],
+        c[1],
+        c[2],
+        slab.a,
+        s.continuum().gauss,
+        s.continuum().edges
+    ));
+    let boundary = match s.boundary.kind.as_str() {
+        "thk" => format!(
+            "THK layered static-split kernels of the FD force constants (both faces), t_c = {} ps, offsets {}, taper {}",
+            s.t_c(),
+            match kernels::neighbours(s)? {
+                Some(j) => format!("|Δ| ≤ {j}"),
+                None => "all (per Fourier mode)".into(),
+            },
+            s.boundary.taper
+        ),
+        "coarse" => "ghosts follow the coarse field (u_z = 0; no fine part: reflecting)".into(),
+        _ => "ghosts held (reflecting)".into(),
+    };
+    out.push(format!(
+        "bridge: ghost atoms from the particles' field (x, y; u_z = 0) plus the fine part in x, y, z; boundary {boundary}; projection + overlap force of the x, y components"
+    ));
+    out.push("thermal: off".into());
+    Ok(out)
+}
+
 /// Whether the components this scene selects leave key `k` unread (`atp check` marks it `(unused)`).
 pub fn unused(s: &Scene, k: &str) -> bool {
     let md = s.md();
     let chain = md.lattice.style == "chain";
+    let slab = matches!(md.lattice.style.as_str(), "bcc" | "fcc");
     let patch = !chain && md.columns > 0;
+    if slab {
+        if let Some(p) = k.strip_prefix("md.potential.") {
+            return !["style", "file", "element"].contains(&p);
+        }
+        if one_of_slab_unused(k) {
+            return true;
+        }
+    } else if [
+        "md.potential.file",
+        "md.potential.element",
+        "md.thickness_cells",
+    ]
+    .contains(&k)
+    {
+        return true;
+    }
     let under = |p: &str| k.starts_with(p);
     let one_of = |keys: &[&str]| keys.contains(&k);
     let pot = match md.potential.style.as_str() {
@@ -228,10 +315,31 @@ pub fn unused(s: &Scene, k: &str) -> bool {
     false
 }
 
+/// Keys the slab does not read.
+fn one_of_slab_unused(k: &str) -> bool {
+    [
+        "md.lattice.mass",
+        "md.columns",
+        "md.first",
+        "md.last",
+        "strain.gradient",
+        "continuum.beside",
+        "continuum.x_min",
+        "continuum.x_max",
+        "continuum.spacing",
+        "boundary.form",
+        "boundary.random_force",
+    ]
+    .contains(&k)
+        || k.starts_with("md.lammps.")
+        || k.starts_with("thermal.") && k != "thermal.enabled"
+}
+
 /// Checks of the scene's components: one line naming the key on error.
 pub fn check(s: &Scene) -> Result<(), SceneError> {
     match s.lattice()? {
         Lattice::Chain => check_chain(s),
+        Lattice::Slab => check_slab(s),
         Lattice::Hex => {
             check_hex(s)?;
             if s.md().engine == "lammps" {
@@ -242,6 +350,116 @@ pub fn check(s: &Scene) -> Result<(), SceneError> {
             Ok(())
         }
     }
+}
+
+fn check_slab(s: &Scene) -> Result<(), SceneError> {
+    let md = s.md();
+    let pos = |name: &str, v: f64| positive_key(name, v).map(|_| ());
+    if md.engine != "atp" {
+        return Err(err(format!(
+            "key `md.engine` = {:?}: the bcc/fcc slab runs on the atp engine (LAMMPS: hex lattices so far)",
+            md.engine
+        )));
+    }
+    if md.columns != 0 {
+        return Err(err(format!(
+            "key `md.columns` = {}: the bcc/fcc slab is a strip (0); closed metal patches are not built yet",
+            md.columns
+        )));
+    }
+    if s.strain.gradient.iter().any(|g| *g != 0.0) {
+        return Err(err(
+            "key `strain.gradient`: the ghost-force test runs on the hex strip",
+        ));
+    }
+    if s.thermal.enabled {
+        return Err(err(
+            "key `thermal.enabled`: the thermal coupling runs on the hex lattice (not the slab yet)",
+        ));
+    }
+    if s.boundary.random_force {
+        return Err(err(
+            "key `boundary.random_force`: the phonon bath runs on the hex strip (not the slab yet)",
+        ));
+    }
+    if !(md.temperature.is_finite() && md.temperature >= 0.0) {
+        return Err(err(format!(
+            "key `md.temperature` = {}: must be ≥ 0",
+            md.temperature
+        )));
+    }
+    pos("md.skin", md.skin)?;
+    let p = &s.packet;
+    if p.amplitude >= 0.1 {
+        return Err(err(format!(
+            "key `packet.amplitude` = {}: must be in [0, 0.1) lattice constants",
+            p.amplitude
+        )));
+    }
+    if !(p.center.is_empty() || p.center.len() == 2) {
+        return Err(err(format!(
+            "key `packet.center`: {} values, expected 2 ([x, y]) or none",
+            p.center.len()
+        )));
+    }
+    let slab = slab::Slab::new(s)?;
+    let r = slab.ghost_layers;
+    if md.rows < 2 * r + 2 {
+        return Err(err(format!(
+            "key `md.rows` = {}: the slab needs at least 2R + 2 = {} layers (R = {r} boundary layers per face, the potential's range)",
+            md.rows,
+            2 * r + 2
+        )));
+    }
+    let w = slab.omega_max_bound()?;
+    if s.md_dt() * w >= 2.0 {
+        return Err(err(format!(
+            "keys `time.dt`/`md.n_sub`: MD step δt = {} ps is not below the velocity-Verlet limit 2/ω_max ≥ {:.5} ps",
+            s.md_dt(),
+            2.0 / w
+        )));
+    }
+    if !s.coupled() {
+        return Ok(());
+    }
+    let c = s.continuum();
+    if c.model != "plate" {
+        return Err(err(format!(
+            "key `continuum.model` = {:?}: the slab couples to the \"plate\"",
+            c.model
+        )));
+    }
+    let (m, n) = (slab.cells[0], c.atoms_per_spacing);
+    if n == 0 || !m.is_multiple_of(n) || m / n < 4 {
+        return Err(err(format!(
+            "key `continuum.atoms_per_spacing` = {n}: must divide md.lattice.atoms_per_row = {m} (cubic cells along x) and leave at least 4 particles per period"
+        )));
+    }
+    if c.edges != "held" && c.edges != "free" {
+        return Err(err(format!(
+            "key `continuum.edges` = {:?}: expected \"held\" or \"free\"",
+            c.edges
+        )));
+    }
+    pos("continuum.dt_safety", c.dt_safety)?;
+    let b = &s.boundary;
+    if b.kind == "free" {
+        return Err(err(
+            "key `boundary.type` = \"free\": the slab needs ghosts (\"thk\", \"coarse\" or \"fixed\")",
+        ));
+    }
+    if b.kind == "thk" {
+        kernels::slab_options(s)?;
+        if s.t_c() < s.md_dt() {
+            return Err(err(format!(
+                "key `boundary.t_c` = {}: shorter than one MD step δt = {}",
+                b.t_c,
+                s.md_dt()
+            )));
+        }
+    }
+    model::PlateGeometry::new(s)?;
+    Ok(())
 }
 
 fn check_chain(s: &Scene) -> Result<(), SceneError> {

@@ -27,6 +27,9 @@ pub fn build(s: &Scene) -> Result<Box<dyn ContinuumModel>, SceneError> {
         "bar" => Ok(Box::new(Bar {
             bar: build_bar(s, true)?,
         })),
+        "plate" if s.lattice()? == crate::scene::Lattice::Slab => {
+            Ok(Box::new(PlaneBody::around_slab(s)?))
+        }
         "plate" => Ok(Box::new(PlaneBody::around_lattice(s)?)),
         m => Err(SceneError(format!(
             "key `continuum.model` = {m:?}: expected \"bar\" or \"plate\""
@@ -120,26 +123,42 @@ impl PlateGeometry {
     pub fn new(s: &Scene) -> Result<PlateGeometry, SceneError> {
         let hx_ = Hex::new(s);
         let c = s.continuum();
-        let rows = hx_.rows;
-        let h_r = hx_.row_spacing();
-        let y_top = (rows - 1) as f64 * h_r;
+        // Along x: the atoms' spacing unit and count per period; along y: the top boundary row (or layer)
+        // and how far the ghosts reach beyond it.
+        let (a_x, m_x, y_top, reach) = match s.lattice()? {
+            crate::scene::Lattice::Slab => {
+                let slab = super::slab::Slab::new(s)?;
+                let d = slab.spacing();
+                (
+                    slab.a,
+                    slab.cells[0],
+                    (slab.layers - 1) as f64 * d,
+                    slab.ghost_layers as f64 * d,
+                )
+            }
+            _ => {
+                let h_r = hx_.row_spacing();
+                (hx_.a, hx_.atoms_per_row, (hx_.rows - 1) as f64 * h_r, h_r)
+            }
+        };
         let n = c.atoms_per_spacing;
-        let hx = n as f64 * hx_.a;
+        let hx = n as f64 * a_x;
         let k = (y_top / hx).round().max(1.0);
         let hy = y_top / k;
         let support = c.support_factor * hy;
         let (below, above) = (c.below, c.above);
         // The ghost rows and a support radius around them must lie inside the plate.
-        let need = h_r + support;
+        let need = reach + support;
         for (key, v) in [("continuum.below", below), ("continuum.above", above)] {
             if v < need {
                 return Err(SceneError(format!(
-                    "key `{key}` = {v}: Ω_md is not covered by particles: the plate must reach at least {need:.3} beyond the boundary row (ghost row {h_r:.3} + one support radius {support:.3})"
+                    "key `{key}` = {v}: Ω_md is not covered by particles: the plate must reach at least {need:.3} beyond the boundary row (ghosts {reach:.3} + one support radius {support:.3})"
                 )));
             }
         }
         let j_lo = (below / hy).ceil() as usize;
         let j_hi = (above / hy).ceil() as usize;
+        let rows = hx_.rows;
         let (x_min, nx) = if hx_.is_patch() {
             // The patch's corners, the ghost columns one spacing beyond them, and a support radius.
             let cc = hx_.columns as i64;
@@ -166,10 +185,14 @@ impl PlateGeometry {
             let i_hi = ((hi + beside) / hx).ceil();
             (i_lo * hx, (i_hi - i_lo) as usize + 1)
         } else {
-            (0.0, hx_.atoms_per_row / n)
+            (0.0, m_x / n)
         };
         Ok(PlateGeometry {
-            period: if hx_.is_patch() { 0.0 } else { hx_.period() },
+            period: if hx_.is_patch() {
+                0.0
+            } else {
+                m_x as f64 * a_x
+            },
             y_top,
             h: [hx, hy],
             counts: [nx, j_lo + k as usize + j_hi + 1],
@@ -242,6 +265,73 @@ impl PlaneBody {
             initial,
             pool: continuum::Threads::new(threads).map_err(|e| scene_err("threads", e))?,
         })
+    }
+
+    /// The plate around the metal slab (periodic along x with the slab's period): the anisotropic
+    /// plane-strain Cauchy–Born stiffness of the slab's potential at its lattice constant (computed, in
+    /// the slab's axes), density from the crystal, both in metal units ([`crate::units`]: eV/Å³ and
+    /// eV·ps²/Å⁵), stiffness off between the two boundary faces, outer edges held or free. The plate is
+    /// as thick along z as the slab (t_z = N_z·a): its stiffness and density are per unit area of the
+    /// x–y plane (C·t_z, ρ·t_z), so that the atoms' summed forces and masses and the plate's agree. No
+    /// conduction (the thermal coupling runs on the hex lattice so far), no initial strain.
+    pub fn around_slab(s: &Scene) -> Result<PlaneBody, SceneError> {
+        let g = PlateGeometry::new(s)?;
+        let slab = super::slab::Slab::new(s)?;
+        let c = s.continuum();
+        let particles = g.particles(c.support_factor)?;
+        let yb: Vec<f64> = (0..g.counts[1])
+            .map(|j| g.y_min + j as f64 * g.h[1])
+            .collect();
+        let xb: Vec<f64> = (0..=g.counts[0]).map(|i| i as f64 * g.h[0]).collect();
+        let integration = gauss_periodic_x(&particles, &xb, &yb, c.gauss, g.period)
+            .map_err(|e| scene_err("continuum", e))?;
+        let ps = slab.plane_strain_gpa()?;
+        let t_z = slab.period()[1];
+        let per_area = |x: f64| x / crate::units::GPA_PER_EV_PER_A3 * t_z;
+        let law =
+            continuum::anisotropic::AnisotropicPlane::new(ps.c.map(|r| r.map(per_area)), false)
+                .and_then(|l| l.with_zz(ps.zz.map(per_area)))
+                .map_err(|e| scene_err("md.potential (Cauchy–Born plate)", e))?;
+        let density = crate::units::amu_to_metal_inertia(slab.mass / slab.atomic_volume()) * t_z;
+        let mut model = PlaneModel::new(
+            particles,
+            integration,
+            PlaneMaterial::Anisotropic(law),
+            density,
+            g.h[0].min(g.h[1]),
+            None,
+            0.0,
+        )
+        .map_err(|e| scene_err("continuum", e))?;
+        let y_top = g.y_top;
+        model.exclude_stiffness(|x| x[1] > 0.0 && x[1] < y_top);
+        let np = model.particles().len();
+        let nx = g.counts[0];
+        let held: Vec<usize> = if c.edges == "held" {
+            (0..nx).chain(np - nx..np).collect()
+        } else {
+            vec![]
+        };
+        let constraints: Vec<Constraint> = held
+            .iter()
+            .flat_map(|&p| {
+                (0..2).map(move |k| Constraint {
+                    dof: 2 * p + k,
+                    velocity: 0.0,
+                    ramp: 0.0,
+                })
+            })
+            .collect();
+        let bc = Essential::new(&model, &constraints, EssentialMethod::Coefficient)
+            .map_err(|e| scene_err("continuum.edges", e))?;
+        let limit = model.stable_dt(&bc);
+        if s.time.dt > c.dt_safety * limit {
+            return Err(SceneError(format!(
+                "key `time.dt` = {}: above the plate's stable step {:.4} ps (× continuum.dt_safety = {})",
+                s.time.dt, limit, c.dt_safety
+            )));
+        }
+        PlaneBody::new(model, bc, false, vec![0.0; 2 * np], s.worker_threads())
     }
 
     /// The plate around a hex Ω_md: Cauchy–Born of the potential, stiffness off inside Ω_md, held or

@@ -246,6 +246,9 @@ pub enum Region {
     Strip(Hex),
     /// The closed hex patch.
     Patch(Hex),
+    /// The 3D metal slab, periodic along x (and z): a strip of the plate; its atoms carry 3 components,
+    /// the plate 2 ([`Region::plane`]).
+    Slab(Box<super::slab::Slab>),
 }
 
 impl Region {
@@ -261,7 +264,25 @@ impl Region {
                     Region::Strip(h)
                 }
             }
+            Lattice::Slab => Region::Slab(Box::new(super::slab::Slab::new(s)?)),
         })
+    }
+
+    /// Components per atom of the MD messages (the slab: 3; else the plate's dimension).
+    pub fn md_dim(&self) -> usize {
+        match self {
+            Region::Slab(_) => 3,
+            r => r.dim(),
+        }
+    }
+
+    /// The in-plane part of MD vectors (`md_dim` components per atom → `dim`): x, y of the slab's atoms
+    /// (z is the plane-strain axis: the particles do not see it); other regions as they are.
+    pub fn plane(&self, x: &[f64]) -> Vec<f64> {
+        match self {
+            Region::Slab(_) => x.chunks_exact(3).flat_map(|p| [p[0], p[1]]).collect(),
+            _ => x.to_vec(),
+        }
     }
 
     /// Spatial dimension of the messages.
@@ -275,7 +296,7 @@ impl Region {
     /// Shape table of the particles at points `x` (flat): periodic along x with `period` for the strip.
     pub fn table(&self, particles: &ParticleSet, x: &[f64], period: f64) -> PResult<ShapeTable> {
         match self {
-            Region::Strip(_) => {
+            Region::Strip(_) | Region::Slab(_) => {
                 shape_table_periodic_x(particles, x, period, false).map_err(crate::roles::berr)
             }
             _ => {
@@ -301,10 +322,10 @@ impl Region {
                     .map(|i| i as u32)
                     .collect()
             }
-            Region::Strip(_) => {
+            Region::Strip(_) | Region::Slab(_) => {
                 let (lo, hi) = sm
                     .x0
-                    .chunks_exact(2)
+                    .chunks_exact(self.md_dim())
                     .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
                         (l.min(x[1]), h.max(x[1]))
                     });

@@ -55,7 +55,9 @@ impl Thermal {
         let t = &s.thermal;
         let h = match region {
             Region::Strip(h) | Region::Patch(h) => h,
-            Region::Chain => return Err("the thermal coupling runs on the hex lattice".into()),
+            Region::Chain | Region::Slab(_) => {
+                return Err("the thermal coupling runs on the hex lattice".into())
+            }
         };
         let h_r = h.row_spacing();
         let area = 3f64.sqrt() / 2.0 * h.a * h.a;

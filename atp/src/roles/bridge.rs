@@ -23,6 +23,8 @@ use schemas::{
 
 struct Coupling {
     dim: usize,
+    /// Components per atom of the MD messages (the slab: 3, its u_z not seen by the plate).
+    mdim: usize,
     coarse_set: Vec<u32>,
     ghost_field: CoarseField,
     boundary_field: CoarseField,
@@ -85,10 +87,10 @@ impl BridgeRole {
         let (Some(sc), Some(sm)) = (self.setup_c.as_ref(), self.setup_m.as_ref()) else {
             return Ok(vec![]);
         };
-        let dim = self.region.dim();
-        if sc.dim as usize != dim || sm.dim as usize != dim {
+        let (dim, mdim) = (self.region.dim(), self.region.md_dim());
+        if sc.dim as usize != dim || sm.dim as usize != mdim {
             return Err(format!(
-                "the bridge of this scene needs dim = {dim} setups (got continuum {}, md {})",
+                "the bridge of this scene needs continuum dim = {dim} and md dim = {mdim} setups (got continuum {}, md {})",
                 sc.dim, sm.dim
             )
             .into());
@@ -96,13 +98,13 @@ impl BridgeRole {
         let period = sm.period.first().copied().unwrap_or(0.0);
         let particles = ParticleSet::new(dim, sc.x.clone(), sc.support.clone()).map_err(berr)?;
         let n_particles = particles.len();
-        let table = |x: &[f64]| self.region.table(&particles, x, period);
+        let table = |x: &[f64]| self.region.table(&particles, &self.region.plane(x), period);
         let atoms = table(&sm.x0)?;
         let ghost_table = table(&sm.ghost_x0)?;
         let bx: Vec<f64> = sm
             .boundary
             .iter()
-            .flat_map(|&b| (0..dim).map(move |d| sm.x0[dim * b as usize + d]))
+            .flat_map(|&b| (0..mdim).map(move |d| sm.x0[mdim * b as usize + d]))
             .collect();
         let boundary_table = table(&bx)?;
         let projected = self.region.projected(sc, sm);
@@ -133,7 +135,7 @@ impl BridgeRole {
         let u_b0: Vec<f64> = sm
             .boundary
             .iter()
-            .flat_map(|&b| (0..dim).map(move |d| sm.u0[dim * b as usize + d]))
+            .flat_map(|&b| (0..mdim).map(move |d| sm.u0[mdim * b as usize + d]))
             .collect();
         let near_field = Kernels::near_field(kernels.as_ref(), &self.region, n_sub)?;
         let setup = SetupBridge {
@@ -155,11 +157,12 @@ impl BridgeRole {
         let nb = u_b0.len();
         let mut c = Coupling {
             dim,
+            mdim,
             coarse_set,
             ghost_field: CoarseField::new(ghost_table, n_particles).map_err(berr)?,
             boundary_field: CoarseField::new(boundary_table.clone(), n_particles).map_err(berr)?,
             boundary_table,
-            a2p: AtomsToParticles::new(projection, overlap, dim, sm.x0.len()),
+            a2p: AtomsToParticles::new(projection, overlap, dim, dim * sm.mass.len()),
             histories: vec![],
             kernels,
             baths,
@@ -177,7 +180,8 @@ impl BridgeRole {
             u_b0,
             boundary_coarse: vec![0.0; n_sub * nb],
         };
-        let (u0, v0, f0) = (sm.u0.clone(), sm.v0.clone(), sm.f0_interior.clone());
+        let plane = |x: &[f64]| self.region.plane(x);
+        let (u0, v0, f0) = (plane(&sm.u0), plane(&sm.v0), plane(&sm.f0_interior));
         let corr = c.correction(&u0, &v0, &f0, false)?;
         self.c = Some(c);
         Ok(vec![
@@ -234,6 +238,7 @@ impl Coupling {
         let nb = self.u_b0.len();
         let n_sub = self.n_sub;
         let mut ghost_coarse = vec![0.0; n_sub * dim * self.ghost_field.n_sites()];
+        let mut boundary_plane = vec![0.0; n_sub * dim * self.boundary_field.n_sites()];
         self.ghost_field
             .trajectory_into(
                 &self.d,
@@ -251,18 +256,22 @@ impl Coupling {
                 &self.a,
                 self.md_dt,
                 n_sub,
-                &mut self.boundary_coarse,
+                &mut boundary_plane,
             )
             .map_err(berr)?;
+        // The slab's atoms: u_z of the coarse field = 0 (plane strain).
+        let ghost_coarse = lift(dim, self.mdim, &ghost_coarse);
+        self.boundary_coarse = lift(dim, self.mdim, &boundary_plane);
         let mut thk_history = vec![];
         if let Some(kernels) = &self.kernels {
             let ngd = ghost_coarse.len() / n_sub;
             if self.histories.is_empty() {
                 // Fine-scale part of the boundary atoms at t_0.
-                let mut ubar = vec![0.0; nb];
+                let mut ubar = vec![0.0; nb / self.mdim * dim];
                 self.boundary_table
                     .interpolate(&self.d, dim, &mut ubar)
                     .ok_or("boundary table")?;
+                let ubar = lift(dim, self.mdim, &ubar);
                 let fine0: Vec<f64> = self.u_b0.iter().zip(&ubar).map(|(u, b)| u - b).collect();
                 self.histories = kernels.histories(&fine0, ngd).map_err(berr)?;
             }
@@ -296,7 +305,7 @@ impl Coupling {
 
     fn md_out(&mut self, m: MdOut) -> PResult<Correction> {
         let nb = self.u_b0.len();
-        let na = self.masses.len() * self.dim;
+        let na = self.masses.len() * self.mdim;
         if m.u_boundary.len() != self.n_sub * nb
             || m.u.len() != na
             || m.v.len() != na
@@ -318,8 +327,31 @@ impl Coupling {
         if let Some(t) = self.thermal.as_mut() {
             t.atoms_moved(&self.x0, &m.u, &m.v);
         }
-        self.correction(&m.u, &m.v, &m.f_interior, true)
+        if self.mdim == self.dim {
+            return self.correction(&m.u, &m.v, &m.f_interior, true);
+        }
+        let plane = |x: &[f64]| -> Vec<f64> {
+            x.chunks_exact(self.mdim)
+                .flat_map(|p| p[..self.dim].to_vec())
+                .collect()
+        };
+        let (u, v, f) = (plane(&m.u), plane(&m.v), plane(&m.f_interior));
+        self.correction(&u, &v, &f, true)
     }
+}
+
+/// Vectors of `dim` components per site lifted to `mdim` (the extra components 0: the slab's u_z).
+fn lift(dim: usize, mdim: usize, x: &[f64]) -> Vec<f64> {
+    if dim == mdim {
+        return x.to_vec();
+    }
+    x.chunks_exact(dim)
+        .flat_map(|p| {
+            let mut q = p.to_vec();
+            q.resize(mdim, 0.0);
+            q
+        })
+        .collect()
 }
 
 impl Participant for BridgeRole {

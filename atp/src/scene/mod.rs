@@ -99,8 +99,13 @@ pub struct MdKeys {
     pub first: i64,
     /// Chain: lattice index of the last real atom. Default 100.
     pub last: i64,
-    /// Hex: rows of Ω_md (≥ 4; rows 0 and rows−1 are the boundary rows). Default 24.
+    /// Hex: rows of Ω_md (≥ 4; rows 0 and rows−1 are the boundary rows). bcc/fcc: atomic layers of Ω_md
+    /// along y, spacing a/2 (at least 2R + 2, R the potential's range in layers; the R layers at each
+    /// face are the boundary atoms). Default 24.
     pub rows: usize,
+    /// bcc/fcc: cubic cells of the slab along z, its periodic thickness N_z·a (plane strain: the plate is
+    /// 2D). Default 4.
+    pub thickness_cells: usize,
     /// Hex: 0 = Ω_md is a strip across the body, periodic along x with `md.lattice.atoms_per_row` atoms
     /// per row; S > 0 = a closed patch of S atoms per row (a parallelogram with edges along the rows and
     /// the 60° lattice direction) inside a non-periodic plate. Default 0.
@@ -146,15 +151,17 @@ pub struct LammpsKeys {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LatticeKeys {
-    /// `"chain"` (1D, atoms at i·a) or `"hex"` (2D triangular, rows along x). Default `"chain"`.
+    /// `"chain"` (1D, atoms at i·a), `"hex"` (2D triangular, rows along x), or `"bcc"`/`"fcc"` (a 3D
+    /// metal slab across the plate, periodic along x and z, x = \[100\], y = \[010\]; units metal, EAM).
+    /// Default `"chain"`.
     pub style: String,
     /// Nearest-neighbour distance a, length; 0 = the potential's minimum (r0, or 2^{1/6}σ for LJ).
-    /// Default 0.
+    /// bcc/fcc: the cubic lattice constant, Å; 0 = the potential's zero-pressure value. Default 0.
     pub a: f64,
-    /// Atom mass, mass. Default 1.
+    /// Atom mass, mass (bcc/fcc: the potential file's mass is used). Default 1.
     pub mass: f64,
     /// Hex: atoms per row along x, M (even; the strip's period L = M·a; a patch's edge kernels are
-    /// computed on this period, ≥ 2 × columns). Default 32.
+    /// computed on this period, ≥ 2 × columns). bcc/fcc: cubic cells along x (period M·a). Default 32.
     pub atoms_per_row: usize,
 }
 
@@ -181,6 +188,12 @@ pub struct PotentialKeys {
     pub d0: f64,
     /// Morse width α, 1/length. Default 1/√2 (φ''(r0) = 2D0α² = 1).
     pub alpha: f64,
+    /// bcc/fcc (`eam/fs`, `eam/alloy`): the LAMMPS setfl potential file, as given (absolute or relative
+    /// to the working directory), else in `$LAMMPS_POTENTIALS`, else `/usr/share/lammps/potentials`.
+    /// Default `Fe_mm.eam.fs` (Mendelev et al. 2003).
+    pub file: String,
+    /// bcc/fcc: the element of the file the slab is made of. Default `Fe`.
+    pub element: String,
 }
 
 /// `[continuum]`: the particle body.
@@ -371,6 +384,7 @@ impl Default for MdKeys {
             first: -100,
             last: 100,
             rows: 24,
+            thickness_cells: 4,
             columns: 0,
             n_sub: 1,
             skin: 0.2,
@@ -401,6 +415,8 @@ impl Default for PotentialKeys {
             cutoff: 1.5,
             d0: 1.0,
             alpha: std::f64::consts::FRAC_1_SQRT_2,
+            file: "Fe_mm.eam.fs".into(),
+            element: "Fe".into(),
         }
     }
 }
@@ -687,11 +703,18 @@ pub fn kind(t: &toml::Table) -> SceneKind {
         "threads",
         "steps",
     ];
+    // A bcc/fcc lattice is the md-run's (LAMMPS-style) unless it has the keys of the slab of the one
+    // scene language (its all-atom reference has no `[continuum]` either).
+    let slab = md.is_some_and(|m| m.contains_key("rows") || m.contains_key("thickness_cells"))
+        || md
+            .and_then(|m| m.get("lattice"))
+            .is_some_and(|l| l.get("a").is_some() || l.get("atoms_per_row").is_some());
     let scale = md.and_then(|m| m.get("lattice")).is_some_and(|l| {
         l.get("scale").is_some()
-            || l.get("style")
-                .and_then(|s| s.as_str())
-                .is_some_and(|s| ["fcc", "bcc", "sc"].contains(&s))
+            || !slab
+                && l.get("style")
+                    .and_then(|s| s.as_str())
+                    .is_some_and(|s| ["fcc", "bcc", "sc"].contains(&s))
     });
     if t.get("continuum").is_none()
         && (scale
@@ -730,6 +753,8 @@ pub enum Lattice {
     Chain,
     /// 2D hexagonal lattice.
     Hex,
+    /// 3D cubic metal slab (bcc or fcc, EAM) across the plane-strain plate.
+    Slab,
 }
 
 impl Scene {
@@ -770,8 +795,9 @@ impl Scene {
         match self.md().lattice.style.as_str() {
             "chain" => Ok(Lattice::Chain),
             "hex" => Ok(Lattice::Hex),
+            "bcc" | "fcc" => Ok(Lattice::Slab),
             s => Err(err(format!(
-                "key `md.lattice.style` = {s:?}: expected \"chain\" or \"hex\""
+                "key `md.lattice.style` = {s:?}: expected \"chain\", \"hex\", \"bcc\" or \"fcc\""
             ))),
         }
     }

@@ -1,0 +1,826 @@
+//! A cubic metal (bcc or fcc, EAM) as Ω_md across the plane-strain plate (issue 11): a 3D slab, periodic
+//! along x and z, a strip of the plate along x. The continuum is 2D (x, y); the atoms are 3D.
+//!
+//! # Geometry
+//!
+//! Crystal axes x = \[100\], y = \[010\], z = \[001\] (the only orientation so far). The slab is cut into
+//! atomic layers normal to y, spacing d = a/2, each a periodic grid of `cells = [M, N_z]` cubic cells
+//! (`md.lattice.atoms_per_row` = M along x, `md.thickness_cells` = N_z along z) with `basis` sites per
+//! cell (bcc 1, fcc 2). Site s = (i0·N_z + i1)·basis + b of layer L sits at
+//! basis_b + i0·a e_x + i1·a e_z + L·t, t = (a/2, a/2, a/2) (bcc) or (a/2, a/2, 0) (fcc), wrapped into
+//! the box [−a/4, M·a − a/4) × [−a/4, N_z·a − a/4): every site of every layer has the same
+//! neighbourhood (the sheared labelling of `atomistic::force_constants` and of the layered kernels).
+//!
+//! Layers L = 0..`md.rows` are the atoms of Ω_md; the R layers next to each face (L < R,
+//! L ≥ rows − R) are the boundary atoms, the R layers beyond each face the ghosts. R is the range of
+//! the potential's harmonic force constants in layers ([`Slab::force_constants`]: finite differences of
+//! the engine's own forces), so that the ghosts complete every real atom's neighbourhood (EAM
+//! included: the embedding of a ghost needs its own neighbours) and the kernels map R boundary layers
+//! to R ghost layers.
+//!
+//! # Order of the boundary and ghost dofs
+//!
+//! Side by side (bottom, top), layer q = 0..R from the face outward (ghosts) or inward (boundary),
+//! site s, component: `[side][q][s][c]`, the order of [`bridge::thk::ThkLayeredKernel`] (bottom side:
+//! the reversed force constants). Atom ids: (L + 10⁶)·S + s + 1 (S sites per layer), the same in the
+//! coupled run and in its all-atom reference.
+//!
+//! # Units
+//!
+//! Metal (Å, ps, eV, amu, K) throughout. The plate runs in the same units: its density is converted once
+//! from amu/Å³ to eV·ps²/Å⁵ ([`crate::units::amu_to_metal_inertia`]) so that its forces (eV/Å) and the
+//! atoms' agree without a conversion on the wire.
+
+use super::err;
+use crate::roles::md::{GhostHook, GhostUpdate, Layout, MdEngine, Snapshot};
+use crate::roles::PResult;
+use crate::scene::{Scene, SceneError, UnitsKey};
+use atomistic::elastic::{CubicLattice, EamCrystal};
+use atomistic::{
+    layered_force_constants, Eam, EamStyle, Group, LayerSpec, LayeredForceConstants, ManyBody, Md,
+    SimBox, Stencil, System, Units,
+};
+use schemas::MdEnergy;
+use std::path::{Path, PathBuf};
+
+/// FD step of the force constants, Å (EAM tables: a few grid steps; `atomistic::force_constants`).
+const FC_STEP: f64 = 2e-3;
+/// Verlet skin of the force-constant crystal, Å (≥ 4 × FC_STEP).
+const FC_SKIN: f64 = 0.3;
+
+/// Where a potential file named in a scene is found: the name as given (absolute, or relative to the
+/// working directory), else in `$LAMMPS_POTENTIALS`, else in `/usr/share/lammps/potentials`.
+pub fn potential_file(name: &str) -> Result<PathBuf, SceneError> {
+    if name.is_empty() {
+        return Err(err(
+            "key `md.potential.file` is empty: an EAM style needs a potential file",
+        ));
+    }
+    let p = Path::new(name);
+    let mut tried = vec![p.display().to_string()];
+    if p.is_file() {
+        return Ok(p.to_path_buf());
+    }
+    if !p.is_absolute() {
+        for d in [
+            std::env::var("LAMMPS_POTENTIALS").unwrap_or_default(),
+            "/usr/share/lammps/potentials".to_string(),
+        ] {
+            if d.is_empty() {
+                continue;
+            }
+            let q = Path::new(&d).join(p);
+            if q.is_file() {
+                return Ok(q);
+            }
+            tried.push(q.display().to_string());
+        }
+    }
+    Err(err(format!(
+        "key `md.potential.file` = {name:?}: no such file (tried {}; the Debian package lammps-data installs the LAMMPS potentials)",
+        tried.join(", ")
+    )))
+}
+
+/// The metal slab of a scene (module docs).
+#[derive(Debug, Clone)]
+pub struct Slab {
+    /// bcc or fcc.
+    pub lattice: CubicLattice,
+    /// Cubic lattice constant a, Å.
+    pub a: f64,
+    /// Cubic cells per layer along x and z.
+    pub cells: [usize; 2],
+    /// Atomic layers of Ω_md (`md.rows`).
+    pub layers: usize,
+    /// The potential.
+    pub eam: Eam,
+    /// Its file.
+    pub file: PathBuf,
+    /// Atom mass, amu (from the potential file).
+    pub mass: f64,
+    /// Ghost (and boundary) layers per face, R = the range of `fc`.
+    pub ghost_layers: usize,
+    /// The harmonic force constants of the perfect crystal ([`Slab::force_constants`]).
+    pub fc: Option<LayeredForceConstants>,
+    /// Padding layers per side in an all-atom run.
+    pub pad_layers: usize,
+    packet: crate::scene::PacketKeys,
+}
+
+impl Slab {
+    /// The slab of a scene: reads the potential, finds a (0: the zero-pressure value) and R.
+    pub fn new(s: &Scene) -> Result<Slab, SceneError> {
+        let md = s.md();
+        if s.units != UnitsKey::Metal {
+            return Err(err(format!(
+                "key `units` = {:?}: the bcc/fcc slab runs in \"metal\" units",
+                s.units
+            )));
+        }
+        let lattice = match md.lattice.style.as_str() {
+            "bcc" => CubicLattice::Bcc,
+            "fcc" => CubicLattice::Fcc,
+            o => return Err(err(format!("key `md.lattice.style` = {o:?}: not a slab"))),
+        };
+        let style = match md.potential.style.as_str() {
+            "eam/fs" => EamStyle::Fs,
+            "eam/alloy" => EamStyle::Alloy,
+            o => {
+                return Err(err(format!(
+                    "key `md.potential.style` = {o:?}: the bcc/fcc slab takes \"eam/fs\" or \"eam/alloy\""
+                )))
+            }
+        };
+        let file = potential_file(&md.potential.file)?;
+        let eam =
+            Eam::setfl(&file, style, std::slice::from_ref(&md.potential.element)).map_err(|e| {
+                err(format!(
+                    "key `md.potential.file` = {:?} (as {} with element {:?}): {}",
+                    md.potential.file,
+                    md.potential.style,
+                    md.potential.element,
+                    e.to_string().replace('\n', " ")
+                ))
+            })?;
+        let a = if md.lattice.a > 0.0 {
+            md.lattice.a
+        } else {
+            let x =
+                EamCrystal::new(&eam, lattice, 0).map_err(|e| err(format!("md.potential: {e}")))?;
+            crate::continuum_run::zero_pressure(&x, lattice, eam.cutoff)
+                .map_err(|e| err(format!("key `md.lattice.a` = 0 (zero-pressure value): {e}")))?
+                .a
+        };
+        let cells = [md.lattice.atoms_per_row, md.thickness_cells];
+        let mass = eam.masses[0];
+        let mut slab = Slab {
+            lattice,
+            a,
+            cells,
+            layers: md.rows,
+            eam,
+            file,
+            mass,
+            ghost_layers: 0,
+            fc: None,
+            pad_layers: md.pad_rows,
+            packet: s.packet.clone(),
+        };
+        slab.check_cells(md.skin)?;
+        let fc = slab.force_constants()?;
+        slab.ghost_layers = fc.range();
+        slab.fc = Some(fc);
+        if slab.pad_layers == 0 {
+            // Longitudinal sound speed along [010]: √(C11/ρ) from Cauchy–Born.
+            let c = slab.cubic_constants_gpa()?;
+            let rho = slab.mass / slab.atomic_volume(); // amu/Å³
+            let c11 = c[0] / crate::units::GPA_PER_EV_PER_A3; // eV/Å³
+            let speed = (c11 / (rho * crate::units::amu_to_metal_inertia(1.0))).sqrt(); // Å/ps
+            let t = s.time.dt * s.time.steps as f64;
+            slab.pad_layers = (0.5 * speed * t / slab.spacing()).ceil() as usize + 4;
+        }
+        Ok(slab)
+    }
+
+    /// The periodic edges must hold twice the neighbour reach (cutoff + skin: minimum image).
+    fn check_cells(&self, skin: f64) -> Result<(), SceneError> {
+        let reach = 2.0 * (self.eam.cutoff + skin);
+        let need = (reach / self.a).ceil() as usize;
+        for (key, n) in [
+            ("md.lattice.atoms_per_row", self.cells[0]),
+            ("md.thickness_cells", self.cells[1]),
+        ] {
+            if n < need {
+                return Err(err(format!(
+                    "key `{key}` = {n}: the slab's periodic edge {n}·a = {:.3} Å must hold 2 × (cutoff {:.2} + md.skin {skin}) = {reach:.3} Å: at least {need} cubic cells",
+                    n as f64 * self.a,
+                    self.eam.cutoff
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Layer spacing d = a/2, Å.
+    pub fn spacing(&self) -> f64 {
+        0.5 * self.a
+    }
+
+    /// Volume per atom, Å³.
+    pub fn atomic_volume(&self) -> f64 {
+        self.a.powi(3) / self.lattice.basis().len() as f64
+    }
+
+    /// Layer advance t, Å.
+    fn advance(&self) -> [f64; 3] {
+        let h = 0.5 * self.a;
+        match self.lattice {
+            CubicLattice::Bcc => [h, h, h],
+            CubicLattice::Fcc => [h, h, 0.0],
+        }
+    }
+
+    /// In-layer basis of layer 0, Å.
+    fn basis(&self) -> Vec<[f64; 3]> {
+        let h = 0.5 * self.a;
+        match self.lattice {
+            CubicLattice::Bcc => vec![[0.0; 3]],
+            CubicLattice::Fcc => vec![[0.0; 3], [h, 0.0, h]],
+        }
+    }
+
+    /// Sites per layer S.
+    pub fn sites(&self) -> usize {
+        self.cells[0] * self.cells[1] * self.basis().len()
+    }
+
+    /// Periods along x and z, Å.
+    pub fn period(&self) -> [f64; 2] {
+        [self.cells[0] as f64 * self.a, self.cells[1] as f64 * self.a]
+    }
+
+    /// Reference site of site s of layer L (module docs), Å.
+    pub fn site(&self, l: i64, s: usize) -> [f64; 3] {
+        let nb = self.basis().len();
+        let (cell, b) = (s / nb, s % nb);
+        let (i0, i1) = (cell / self.cells[1], cell % self.cells[1]);
+        let t = self.advance();
+        let bb = self.basis()[b];
+        let [px, pz] = self.period();
+        let q = 0.25 * self.a;
+        let wrap = |v: f64, p: f64| (v + q).rem_euclid(p) - q;
+        [
+            wrap(bb[0] + i0 as f64 * self.a + l as f64 * t[0], px),
+            bb[1] + l as f64 * t[1],
+            wrap(bb[2] + i1 as f64 * self.a + l as f64 * t[2], pz),
+        ]
+    }
+
+    /// Atom id of site s of layer L.
+    pub fn atom_id(&self, l: i64, s: usize) -> i64 {
+        (l + 1_000_000) * self.sites() as i64 + s as i64 + 1
+    }
+
+    /// The cubic elastic constants [C11, C12, C44] of the potential at a (Cauchy–Born), GPa.
+    pub fn cubic_constants_gpa(&self) -> Result<[f64; 3], SceneError> {
+        let x = EamCrystal::new(&self.eam, self.lattice, 0)
+            .map_err(|e| err(format!("md.potential: {e}")))?;
+        let c = x
+            .elastic_constants(self.a)
+            .map_err(|e| err(format!("md.potential (Cauchy–Born at a = {}): {e}", self.a)))?;
+        Ok([c.c11(), c.c12(), c.c44()])
+    }
+
+    /// The plane-strain stiffness (x, y; GPa) and the σ_zz row of the crystal in the slab's axes.
+    pub fn plane_strain_gpa(&self) -> Result<atomistic::elastic::PlaneStrain, SceneError> {
+        let x = EamCrystal::new(&self.eam, self.lattice, 0)
+            .map_err(|e| err(format!("md.potential: {e}")))?;
+        let c = x
+            .elastic_constants(self.a)
+            .map_err(|e| err(format!("md.potential (Cauchy–Born at a = {}): {e}", self.a)))?;
+        Ok(c.plane_strain())
+    }
+
+    /// The layer description of the force constants and kernels.
+    pub fn layer_spec(&self) -> LayerSpec {
+        LayerSpec {
+            normal: 1,
+            advance: self.advance(),
+            cell: [self.a, self.a],
+            cells: self.cells,
+            basis: self.basis(),
+        }
+    }
+
+    fn box_xz(&self, y: [f64; 2], periodic_y: bool) -> Result<SimBox, SceneError> {
+        let [px, pz] = self.period();
+        let q = 0.25 * self.a;
+        SimBox::new(
+            3,
+            [-q, y[0], -q],
+            [px - q, y[1], pz - q],
+            [true, periodic_y, true],
+        )
+        .map_err(|e| err(format!("key `md`: {e}")))
+    }
+
+    /// The harmonic force constants of the perfect crystal from the engine's forces (central differences,
+    /// h = 2e-3 Å, acoustic sum rule enforced), layers normal to y, in a periodic box of enough layers
+    /// that the range found is at most a third of it. `range()` is R.
+    pub fn force_constants(&self) -> Result<LayeredForceConstants, SceneError> {
+        if let Some(fc) = &self.fc {
+            return Ok(fc.clone());
+        }
+        let d = self.spacing();
+        // Dependence reaches 2 × cutoff (EAM: the embedding of a common neighbour).
+        let p = 2 * ((2.0 * self.eam.cutoff / d).ceil() as usize + 1);
+        let sites = self.sites();
+        let mut x = vec![];
+        for l in 0..p as i64 {
+            for s in 0..sites {
+                x.extend_from_slice(&self.site(l, s));
+            }
+        }
+        let n = x.len() / 3;
+        let e = |x: atomistic::AtomisticError| err(format!("md (force constants): {x}"));
+        let sys = System::new(
+            3,
+            x,
+            vec![self.mass; n],
+            vec![Group::Real; n],
+            (1..=n as i64).collect(),
+        )
+        .map_err(e)?;
+        let bx = self.box_xz([-0.5 * d, (p as f64 - 0.5) * d], true)?;
+        let mut md = Md::new(
+            sys,
+            bx,
+            Units::Metal,
+            ManyBody::Eam(self.eam.clone()),
+            FC_SKIN,
+            1e-3,
+            1,
+        )
+        .map_err(e)?;
+        let mut fc =
+            layered_force_constants(&mut md, &self.layer_spec(), FC_STEP, Stencil::Central4)
+                .map_err(e)?;
+        fc.enforce_acoustic_sum_rule();
+        if fc.range() == 0 || 2 * fc.range() >= p {
+            return Err(err(format!(
+                "md (force constants): range {} layers found in a box of {p}",
+                fc.range()
+            )));
+        }
+        Ok(fc)
+    }
+
+    /// Packet displacement at a site (x, y), Å: the radial Wagner–Liu packet of the hex strip in the
+    /// x–y plane (uniform along z, periodic along x), in units of a (`packet.*`).
+    fn packet(&self, x: [f64; 3]) -> [f64; 3] {
+        let p = &self.packet;
+        if p.amplitude == 0.0 {
+            return [0.0; 3];
+        }
+        let a = self.a;
+        let l = self.period()[0];
+        let (xc, yc) = match p.center.as_slice() {
+            [x, y] => (*x, *y),
+            _ => (0.5 * l, 0.5 * (self.layers as f64 - 1.0) * self.spacing()),
+        };
+        let dx = (x[0] - xc + 0.5 * l).rem_euclid(l) - 0.5 * l;
+        let dy = x[1] - yc;
+        let rho = (dx * dx + dy * dy).sqrt();
+        if rho == 0.0 {
+            return [0.0; 3];
+        }
+        let h = if p.wavelength > 0.0 {
+            p.wavelength
+        } else {
+            p.sigma / 4.0
+        };
+        let w = p.amplitude
+            * a
+            * (1.0 + p.modulation * (2.0 * std::f64::consts::PI * rho / (h * a)).cos())
+            * (-(rho / (p.sigma * a)).powi(2)).exp();
+        [w * dx / rho, w * dy / rho, 0.0]
+    }
+
+    /// Layers of the MD system and their groups: coupled, Ω_md's layers (boundary at the faces) and R
+    /// ghost layers per face; all-atom, Ω_md padded by `pad_layers` per side, the outer R layers held.
+    fn layers_and_groups(&self, alone: bool) -> Vec<(i64, Group)> {
+        let (n, r) = (self.layers as i64, self.ghost_layers as i64);
+        let p = if alone { self.pad_layers as i64 } else { 0 };
+        (-p - r..n + p + r)
+            .map(|l| {
+                let g = if l < -p || l >= n + p {
+                    Group::Ghost
+                } else if !alone && (l < r || l >= n - r) {
+                    Group::Boundary
+                } else {
+                    Group::Real
+                };
+                (l, g)
+            })
+            .collect()
+    }
+
+    /// An upper bound of the lattice's largest angular frequency, 1/ps: Gershgorin on the dynamical
+    /// matrix, ω_max² ≤ max over rows of Σ |Φ| / m.
+    pub fn omega_max_bound(&self) -> Result<f64, SceneError> {
+        let fc = self.force_constants()?;
+        let n = fc.dofs_per_layer();
+        let mut rows = vec![0.0; n];
+        for (o, b) in &fc.blocks {
+            let w = if *o == 0 { 1.0 } else { 2.0 };
+            for (i, r) in rows.iter_mut().enumerate() {
+                *r += w * b[i * n..(i + 1) * n].iter().map(|x| x.abs()).sum::<f64>();
+            }
+        }
+        let m = rows.iter().cloned().fold(0.0, f64::max);
+        Ok((m / fc.inertia).sqrt())
+    }
+
+    /// One line for `atp check`.
+    pub fn describe(&self) -> String {
+        let [m, nz] = self.cells;
+        format!(
+            "{} slab, {m} × {nz} cubic cells (x × z, periodic) × {} layers of d = a/2 along y ({} atoms), a = {:.5} Å, R = {} boundary and ghost layers per face (the force constants' range), EAM from {}",
+            self.lattice.name(),
+            self.layers,
+            self.layers * self.sites(),
+            self.a,
+            self.ghost_layers,
+            self.file.display()
+        )
+    }
+
+    /// Layer of the boundary (ghost: `ghost`) layer q of a side (0 bottom, 1 top).
+    pub fn face_layer(&self, side: usize, q: usize, ghost: bool) -> i64 {
+        let (n, q) = (self.layers as i64, q as i64);
+        match (side, ghost) {
+            (0, false) => q,
+            (0, true) => -1 - q,
+            (_, false) => n - 1 - q,
+            (_, true) => n + q,
+        }
+    }
+}
+
+/// The slab Ω_md on `atomistic::Md` (EAM, 3D, neighbour lists, threads).
+pub struct SlabEngine {
+    md: Md,
+    /// The real atoms alone (the interior forces), positions copied in after each particle step.
+    inner: Md,
+    /// Total and interior forces on the real atoms (ascending id) after the last particle step.
+    f_total: Vec<f64>,
+    f_interior: Vec<f64>,
+    /// The real atoms alone at their reference sites: the cut crystal's surface forces (subtracted from
+    /// the interior force) and energy.
+    f_inner_ref: Vec<f64>,
+    pe_inner_ref: f64,
+    /// Interior potential energy (the real atoms alone, from the reference, the surface forces' work
+    /// removed: −∂/∂u of it is the interior force), eV.
+    e_interior: f64,
+    units: Units,
+    mass: f64,
+    /// Rank (in the ascending-id order of all atoms) of each boundary atom, layout order.
+    b_rank: Vec<usize>,
+    /// Rank among the ghosts (ascending id) of each layout ghost.
+    g_slot: Vec<usize>,
+    g_sites: Vec<f64>,
+    /// Ranks of the real atoms among all atoms (ascending id).
+    real_rank: Vec<usize>,
+    xb: Vec<f64>,
+    gx: Vec<f64>,
+    upd: GhostUpdate,
+    pe_ref: f64,
+}
+
+impl SlabEngine {
+    /// The slab of the scene with the packet as initial displacement (and `md.temperature`).
+    pub fn new(s: &Scene) -> Result<(SlabEngine, Layout), SceneError> {
+        let slab = Slab::new(s)?;
+        let md_keys = s.md();
+        let alone = !s.coupled();
+        let sites = slab.sites();
+        let e = |x: atomistic::AtomisticError| err(format!("key `md`: {x}"));
+        let (mut x0, mut x, mut group, mut ids) = (vec![], vec![], vec![], vec![]);
+        let lg = slab.layers_and_groups(alone);
+        for &(l, g) in &lg {
+            for k in 0..sites {
+                let site = slab.site(l, k);
+                let u = if g == Group::Real {
+                    slab.packet(site)
+                } else {
+                    [0.0; 3]
+                };
+                x0.extend_from_slice(&site);
+                x.extend_from_slice(&[site[0] + u[0], site[1] + u[1], site[2] + u[2]]);
+                group.push(g);
+                ids.push(slab.atom_id(l, k));
+            }
+        }
+        let n = group.len();
+        let d = slab.spacing();
+        let (l_lo, l_hi) = (lg[0].0 as f64, lg[lg.len() - 1].0 as f64);
+        let bx = slab.box_xz([l_lo * d - 3.0, l_hi * d + 3.0], false)?;
+        // Wrap the displaced positions into the periodic x, z of the box.
+        let [px, pz] = slab.period();
+        let q = 0.25 * slab.a;
+        for p in x.chunks_exact_mut(3) {
+            p[0] = (p[0] + q).rem_euclid(px) - q;
+            p[2] = (p[2] + q).rem_euclid(pz) - q;
+        }
+        let pot = || ManyBody::Eam(slab.eam.clone());
+        let reference = System::new(
+            3,
+            x0.clone(),
+            vec![slab.mass; n],
+            vec![Group::Real; n],
+            ids.clone(),
+        )
+        .map_err(e)?;
+        let mut md_ref = Md::new(
+            reference,
+            bx,
+            Units::Metal,
+            pot(),
+            md_keys.skin,
+            s.md_dt(),
+            1,
+        )
+        .map_err(e)?;
+        md_ref.forces(true);
+        let pe_ref = md_ref.pe;
+        let mut sys = System::new(
+            3,
+            x0.clone(),
+            vec![slab.mass; n],
+            group.clone(),
+            ids.clone(),
+        )
+        .map_err(e)?;
+        sys.x = x.clone();
+        let real: Vec<usize> = (0..n).filter(|&i| group[i] != Group::Ghost).collect();
+        if md_keys.temperature > 0.0 {
+            let mut sub = System::new(
+                3,
+                real.iter()
+                    .flat_map(|&i| [x0[3 * i], x0[3 * i + 1], x0[3 * i + 2]])
+                    .collect(),
+                vec![slab.mass; real.len()],
+                vec![Group::Real; real.len()],
+                real.iter().map(|&i| ids[i]).collect(),
+            )
+            .map_err(e)?;
+            atomistic::create_velocities(
+                &mut sub,
+                Units::Metal,
+                2.0 * md_keys.temperature,
+                md_keys.seed,
+            );
+            for (k, &i) in real.iter().enumerate() {
+                sys.v[3 * i..3 * i + 3].copy_from_slice(&sub.v[3 * k..3 * k + 3]);
+            }
+        }
+        let md = Md::new(
+            sys,
+            bx,
+            Units::Metal,
+            pot(),
+            md_keys.skin,
+            s.md_dt(),
+            s.worker_threads(),
+        )
+        .map_err(e)?;
+        // The real atoms alone: interior forces.
+        let inner_sys = System::new(
+            3,
+            real.iter()
+                .flat_map(|&i| [x0[3 * i], x0[3 * i + 1], x0[3 * i + 2]])
+                .collect(),
+            vec![slab.mass; real.len()],
+            vec![Group::Real; real.len()],
+            real.iter().map(|&i| ids[i]).collect(),
+        )
+        .map_err(e)?;
+        let mut inner = Md::new(
+            inner_sys,
+            bx,
+            Units::Metal,
+            pot(),
+            md_keys.skin,
+            s.md_dt(),
+            s.worker_threads(),
+        )
+        .map_err(e)?;
+        inner.forces(true);
+        let (f_inner_ref, pe_inner_ref) = (inner.forces_by_id(), inner.pe);
+        // Ranks by id (ids ascend with the build order: layer, then site).
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by_key(|&i| ids[i]);
+        let rank_of: std::collections::HashMap<i64, usize> = order
+            .iter()
+            .enumerate()
+            .map(|(r, &i)| (ids[i], r))
+            .collect();
+        let ghost_ids: Vec<i64> = order
+            .iter()
+            .filter(|&&i| group[i] == Group::Ghost)
+            .map(|&i| ids[i])
+            .collect();
+        let ghost_slot: std::collections::HashMap<i64, usize> = ghost_ids
+            .iter()
+            .enumerate()
+            .map(|(k, &id)| (id, k))
+            .collect();
+        let real_ids: Vec<i64> = order
+            .iter()
+            .filter(|&&i| group[i] != Group::Ghost)
+            .map(|&i| ids[i])
+            .collect();
+        let real_pos: std::collections::HashMap<i64, usize> = real_ids
+            .iter()
+            .enumerate()
+            .map(|(k, &id)| (id, k))
+            .collect();
+        let real_rank: Vec<usize> = real_ids.iter().map(|id| rank_of[id]).collect();
+        let x0r: Vec<f64> = order
+            .iter()
+            .filter(|&&i| group[i] != Group::Ghost)
+            .flat_map(|&i| [x0[3 * i], x0[3 * i + 1], x0[3 * i + 2]])
+            .collect();
+        let (mut boundary, mut b_rank, mut b_sites, mut g_slot, mut g_sites) =
+            (vec![], vec![], vec![], vec![], vec![]);
+        if !alone {
+            for side in 0..2 {
+                for q in 0..slab.ghost_layers {
+                    let lb = slab.face_layer(side, q, false);
+                    for k in 0..sites {
+                        let id = slab.atom_id(lb, k);
+                        boundary.push(real_pos[&id] as u32);
+                        b_rank.push(rank_of[&id]);
+                        b_sites.extend_from_slice(&slab.site(lb, k));
+                    }
+                }
+            }
+            for side in 0..2 {
+                for q in 0..slab.ghost_layers {
+                    let lgh = slab.face_layer(side, q, true);
+                    for k in 0..sites {
+                        let id = slab.atom_id(lgh, k);
+                        g_slot.push(ghost_slot[&id]);
+                        g_sites.extend_from_slice(&slab.site(lgh, k));
+                    }
+                }
+            }
+        }
+        let nr = real_ids.len();
+        let layout = Layout {
+            dim: 3,
+            a: slab.a,
+            ids: real_ids,
+            x0: x0r,
+            masses: vec![slab.mass; nr],
+            boundary,
+            b_sites,
+            g_sites: g_sites.clone(),
+            period: vec![px, 0.0, pz],
+            linear_k: 0.0,
+        };
+        let mut engine = SlabEngine {
+            md,
+            inner,
+            f_total: vec![],
+            f_interior: vec![],
+            f_inner_ref,
+            pe_inner_ref,
+            e_interior: 0.0,
+            units: Units::Metal,
+            mass: slab.mass,
+            gx: vec![0.0; 3 * ghost_ids.len()],
+            xb: vec![],
+            b_rank,
+            g_slot,
+            g_sites,
+            real_rank,
+            upd: GhostUpdate::default(),
+            pe_ref,
+        };
+        engine.md.update_forces().map_err(e)?;
+        engine
+            .refresh_forces()
+            .map_err(|x| err(format!("key `md`: {x}")))?;
+        Ok((engine, layout))
+    }
+
+    /// Unwrapped position of the atom of rank `r` (ascending id), Å.
+    fn unwrapped(md: &Md, r: usize, out: &mut [f64]) {
+        let i = md.index_by_id()[r];
+        let l = md.simbox.lengths();
+        for k in 0..3 {
+            let mut p = md.sys.x[3 * i + k];
+            if md.simbox.periodic[k] {
+                p += md.sys.image[3 * i + k] as f64 * l[k];
+            }
+            out[k] = p;
+        }
+    }
+
+    fn step(&mut self, s: usize, energy: bool, hook: &mut GhostHook) -> PResult<()> {
+        let (b_rank, g_slot, g_sites) = (&self.b_rank, &self.g_slot, &self.g_sites);
+        let (xb, gx, upd) = (&mut self.xb, &mut self.gx, &mut self.upd);
+        xb.resize(3 * b_rank.len(), 0.0);
+        let result = self.md.step_with(energy, |md| {
+            for (k, &r) in b_rank.iter().enumerate() {
+                Self::unwrapped(md, r, &mut xb[3 * k..3 * k + 3]);
+            }
+            hook(s, xb, upd).map_err(atomistic::AtomisticError::Unsupported)?;
+            if !upd.set {
+                return Ok(());
+            }
+            for (k, &slot) in g_slot.iter().enumerate() {
+                for c in 0..3 {
+                    let j = 3 * k + c;
+                    let f = if upd.has_fine { upd.fine[j] } else { 0.0 };
+                    gx[3 * slot + c] = g_sites[j] + upd.coarse[j] + f;
+                }
+            }
+            md.set_ghost_positions(gx, None)
+        });
+        result.map_err(|e| e.to_string().into())
+    }
+
+    /// Total and interior forces on the real atoms, ascending id, into `f_total` and `f_interior`. The
+    /// interior force of a many-body potential: the force on the real atoms with the ghosts removed (the
+    /// real atoms alone, same positions, same box) minus its value at the reference sites — the cut
+    /// crystal's surface forces, which the ghosts balance in the perfect lattice; so it vanishes in the
+    /// undeformed crystal, as the Cauchy–Born plate's stress does (for the nearest-neighbour LJ hexagon at
+    /// its minimum the reference value is 0 and the definition is the hex engine's).
+    fn refresh_forces(&mut self) -> PResult<()> {
+        let f_all = self.md.forces_by_id();
+        self.f_total = self
+            .real_rank
+            .iter()
+            .flat_map(|&r| [f_all[3 * r], f_all[3 * r + 1], f_all[3 * r + 2]])
+            .collect();
+        let by_id: Vec<usize> = self.inner.index_by_id().to_vec();
+        let main = self.md.index_by_id();
+        for (k, &r) in self.real_rank.iter().enumerate() {
+            let (i, j) = (main[r], by_id[k]);
+            for c in 0..3 {
+                self.inner.sys.x[3 * j + c] = self.md.sys.x[3 * i + c];
+                self.inner.sys.image[3 * j + c] = self.md.sys.image[3 * i + c];
+            }
+        }
+        self.inner
+            .update_forces()
+            .map_err(|e| format!("interior forces: {e}"))?;
+        self.f_interior = self.inner.forces_by_id();
+        for (f, r) in self.f_interior.iter_mut().zip(&self.f_inner_ref) {
+            *f -= r;
+        }
+        let u = self.inner.displacements_by_id();
+        let work: f64 = u.iter().zip(&self.f_inner_ref).map(|(u, f)| u * f).sum();
+        self.e_interior = self.inner.pe - self.pe_inner_ref + work;
+        Ok(())
+    }
+}
+
+impl MdEngine for SlabEngine {
+    fn dt(&self) -> f64 {
+        self.md.dt
+    }
+    fn steps(&mut self, n: usize, hook: &mut GhostHook) -> PResult<()> {
+        for s in 1..=n {
+            self.step(s, s == n, hook)?;
+        }
+        self.refresh_forces()
+    }
+    fn state(&self) -> (Vec<f64>, Vec<f64>) {
+        let (u_all, v_all) = (self.md.displacements_by_id(), self.md.velocities_by_id());
+        let pick = |a: &[f64]| -> Vec<f64> {
+            self.real_rank
+                .iter()
+                .flat_map(|&r| [a[3 * r], a[3 * r + 1], a[3 * r + 2]])
+                .collect()
+        };
+        (pick(&u_all), pick(&v_all))
+    }
+    fn set_velocities(&mut self, v: &[f64]) -> PResult<()> {
+        let by_id = self.md.index_by_id().to_vec();
+        for (k, &r) in self.real_rank.iter().enumerate() {
+            let i = by_id[r];
+            self.md.sys.v[3 * i..3 * i + 3].copy_from_slice(&v[3 * k..3 * k + 3]);
+        }
+        Ok(())
+    }
+    fn snapshot(&self) -> Snapshot {
+        let (u, v) = self.state();
+        let (total, f_interior) = (&self.f_total, self.f_interior.clone());
+        let (conv_a, conv_e) = (self.units.force_to_accel(), self.units.mvv_to_energy());
+        let accel_max = total
+            .chunks_exact(3)
+            .map(|f| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt() / self.mass * conv_a)
+            .fold(0.0, f64::max);
+        let kinetic = 0.5
+            * self.mass
+            * conv_e
+            * v.chunks_exact(3)
+                .map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+                .sum::<f64>();
+        Snapshot {
+            u,
+            v,
+            f_interior,
+            accel_max,
+            energy: MdEnergy {
+                kinetic,
+                potential_interior: self.e_interior,
+                potential_boundary: self.md.pe - self.pe_ref - self.e_interior,
+            },
+        }
+    }
+}
