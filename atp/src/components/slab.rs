@@ -824,3 +824,105 @@ impl MdEngine for SlabEngine {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn fe_scene(sets: &[&str]) -> Option<Scene> {
+        if !Path::new("/usr/share/lammps/potentials/Fe_mm.eam.fs").is_file()
+            && std::env::var("LAMMPS_POTENTIALS").is_err()
+        {
+            assert!(
+                std::env::var("ATP_CI").is_err(),
+                "ATP_CI is set and Fe_mm.eam.fs is missing (apt install lammps-data)"
+            );
+            eprintln!("skipping: Fe_mm.eam.fs is missing (apt install lammps-data)");
+            return None;
+        }
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        Some(crate::scene::load(&root.join("scenes/fe-strip.toml"), &sets).expect("scene"))
+    }
+
+    /// The ghosts complete the bulk: at the reference every real atom's total force vanishes (the
+    /// ghost layers R cover the potential's whole reach), and the interior force is exactly 0.
+    #[test]
+    fn at_the_reference_the_ghosts_complete_the_bulk() {
+        let Some(s) = fe_scene(&["packet.amplitude=0.0"]) else {
+            return;
+        };
+        let (e, layout) = SlabEngine::new(&s).expect("engine");
+        let f = e.f_total.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        let fi = e.f_interior.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        let surface = e.f_inner_ref.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        println!(
+            "{} real atoms, {} boundary atoms: max |f| {f:.2e} eV/Å, interior {fi:.2e}, the cut crystal's surface force {surface:.3} eV/Å",
+            layout.ids.len(),
+            layout.b_sites.len() / 3
+        );
+        assert!(f < 1e-9, "{f}");
+        assert_eq!(fi, 0.0);
+        // What the reference subtraction removes is not small: the test could fail without it.
+        assert!(surface > 1e-3, "{surface}");
+    }
+
+    /// The interior force is −∂/∂u of the interior energy (the real atoms alone from the reference, the
+    /// surface forces' work removed): central differences along a seeded random direction, after the
+    /// packet (amplitude ×20) has moved the atoms for 20 MD steps with held ghosts.
+    #[test]
+    fn interior_force_is_minus_the_gradient_of_the_interior_energy() {
+        let Some(s) = fe_scene(&["packet.amplitude=0.02"]) else {
+            return;
+        };
+        let (mut e, _) = SlabEngine::new(&s).expect("engine");
+        let mut held = |_s: usize, _x: &[f64], g: &mut GhostUpdate| -> Result<(), String> {
+            g.set = false;
+            Ok(())
+        };
+        for _ in 0..4 {
+            e.steps(5, &mut held).expect("steps");
+        }
+        let f = e.f_interior.clone();
+        let n = f.len();
+        // xorshift direction, unit length.
+        let mut r = 0x9E37_79B9_7F4A_7C15_u64;
+        let mut dir: Vec<f64> = (0..n)
+            .map(|_| {
+                r ^= r << 13;
+                r ^= r >> 7;
+                r ^= r << 17;
+                (r >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect();
+        let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt();
+        dir.iter_mut().for_each(|x| *x /= norm);
+        let x0: Vec<f64> = e.inner.sys.x.clone();
+        let by_id = e.inner.index_by_id().to_vec();
+        let mut energy = |h: f64| -> f64 {
+            for (k, &j) in by_id.iter().enumerate() {
+                for c in 0..3 {
+                    e.inner.sys.x[3 * j + c] = x0[3 * j + c] + h * dir[3 * k + c];
+                }
+            }
+            e.inner.update_forces().expect("forces");
+            let u = e.inner.displacements_by_id();
+            let work: f64 = u.iter().zip(&e.f_inner_ref).map(|(u, f)| u * f).sum();
+            e.inner.pe - e.pe_inner_ref + work
+        };
+        let h = 2e-3;
+        let fd = -(-energy(2.0 * h) + 8.0 * energy(h) - 8.0 * energy(-h) + energy(-2.0 * h))
+            / (12.0 * h);
+        let analytic: f64 = f.iter().zip(&dir).map(|(f, d)| f * d).sum();
+        let scale = f.iter().map(|x| x * x).sum::<f64>().sqrt();
+        println!(
+            "directional interior force: analytic {analytic:.6e} eV/Å, central differences {fd:.6e} (|f| = {scale:.3e})"
+        );
+        assert!(scale > 1e-3, "the packet moved nothing: {scale}");
+        assert!(
+            (fd - analytic).abs() <= 1e-5 * scale,
+            "{fd} vs {analytic} (|f| {scale})"
+        );
+    }
+}

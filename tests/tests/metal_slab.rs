@@ -1,0 +1,172 @@
+//! Issue 11 through the three processes: a 3D EAM metal slab (bcc Fe, fcc Cu) as Ω_md across the
+//! plane-strain plate (`scenes/fe-strip.toml`, `scenes/cu-strip.toml` and their all-atom references).
+//!
+//! * Against the all-atom reference: with the layered THK kernels (from the engine's own FD force
+//!   constants) the coupled run's MD region follows the reference (space–time relative L2 of the
+//!   displacements while the packet crosses the faces ≤ 0.12, kinetic energy of the velocity difference
+//!   at the end ≤ 5e-3 of the initial energy); ghosts that carry the coarse field only (no fine part)
+//!   reflect (≥ 0.1) — the control that makes the test able to fail.
+//! * Fe over Zenoh processes with every role's replay `identical`; 1 and 2 threads give identical bytes.
+//! * Bad input: one line naming the key, exit 2.
+//!
+//! Needs the LAMMPS potentials (`Fe_mm.eam.fs`, `Cu_mishin1.eam.alloy` of the Debian package
+//! `lammps-data`): without them the tests skip with a message, and fail under `ATP_CI=1`.
+
+use atp_tests::{assert_replays_identical, atp, data_bodies, metric, run_ok, scene, TempDir};
+use std::path::Path;
+
+fn potentials(files: &[&str]) -> bool {
+    let dirs = [
+        std::env::var("LAMMPS_POTENTIALS").unwrap_or_default(),
+        "/usr/share/lammps/potentials".into(),
+    ];
+    let have = files.iter().all(|f| {
+        dirs.iter()
+            .any(|d| !d.is_empty() && Path::new(d).join(f).is_file())
+    });
+    if !have {
+        assert!(
+            std::env::var("ATP_CI").is_err(),
+            "ATP_CI is set and the LAMMPS potentials {files:?} are missing (apt install lammps-data)"
+        );
+        eprintln!(
+            "skipping: the LAMMPS potentials {files:?} are missing (apt install lammps-data)"
+        );
+    }
+    have
+}
+
+fn sets_args(sets: &[String]) -> Vec<&str> {
+    let mut v = vec![];
+    for s in sets {
+        v.push("--set");
+        v.push(s.as_str());
+    }
+    v
+}
+
+/// Runs the reference, the THK run and the coarse-only control of a metal strip; returns
+/// (THK L2, THK spurious kinetic, control spurious kinetic).
+fn against_reference(name: &str, dir: &Path, zenoh: bool) -> (f64, f64, f64) {
+    let cache = format!("boundary.cache_dir=\"{}\"", dir.join("kernels").display());
+    let reference = dir.join("ref");
+    run_ok(
+        &scene(&format!("{name}-fullmd.toml")),
+        &reference,
+        &["--memory"],
+    );
+    let r = reference.display().to_string();
+    let run = |out: &Path, extra: &[String], memory: bool| {
+        let mut sets = vec![cache.clone()];
+        sets.extend_from_slice(extra);
+        let mut args = sets_args(&sets);
+        args.extend(["--reference", r.as_str()]);
+        if memory {
+            args.push("--memory");
+        }
+        run_ok(&scene(&format!("{name}.toml")), out, &args)
+    };
+    let thk = dir.join("thk");
+    let s = run(&thk, &[], !zenoh);
+    let (l2, ke) = (
+        metric(&s, "md_displacement_rel_l2"),
+        metric(&s, "spurious_kinetic_fraction"),
+    );
+    println!(
+        "{name}: THK: md displacement rel L2 {l2:.3e}, spurious kinetic fraction {ke:.3e}, energy left in Ω_md {:.3e}",
+        metric(&s, "md_energy_left_fraction")
+    );
+    if zenoh {
+        assert_replays_identical(&thk.join("run.mcap"), &["continuum", "md", "bridge"]);
+    }
+    let s = run(
+        &dir.join("coarse"),
+        &["boundary.type=\"coarse\"".to_string()],
+        true,
+    );
+    let control = metric(&s, "spurious_kinetic_fraction");
+    println!(
+        "{name}: coarse-only ghosts: md displacement rel L2 {:.3e}, spurious kinetic fraction {control:.3e}",
+        metric(&s, "md_displacement_rel_l2")
+    );
+    (l2, ke, control)
+}
+
+#[test]
+fn fe_slab_follows_the_all_atom_reference_and_replays_identical() {
+    if !potentials(&["Fe_mm.eam.fs"]) {
+        return;
+    }
+    let dir = TempDir::new("metal-fe");
+    let (l2, ke, control) = against_reference("fe-strip", dir.path(), true);
+    assert!(l2 <= 0.12, "Fe THK md displacement rel L2 {l2}");
+    assert!(ke <= 5e-3, "Fe THK spurious kinetic fraction {ke}");
+    assert!(control >= 0.1, "Fe coarse-only control {control}");
+}
+
+#[test]
+fn cu_slab_follows_the_all_atom_reference() {
+    if !potentials(&["Cu_mishin1.eam.alloy"]) {
+        return;
+    }
+    let dir = TempDir::new("metal-cu");
+    let (l2, ke, control) = against_reference("cu-strip", dir.path(), false);
+    assert!(l2 <= 0.12, "Cu THK md displacement rel L2 {l2}");
+    assert!(ke <= 5e-3, "Cu THK spurious kinetic fraction {ke}");
+    assert!(control >= 0.1, "Cu coarse-only control {control}");
+}
+
+#[test]
+fn fe_slab_one_and_two_threads_give_identical_bytes() {
+    if !potentials(&["Fe_mm.eam.fs"]) {
+        return;
+    }
+    let dir = TempDir::new("metal-threads");
+    let mut bodies = vec![];
+    for t in [1, 2] {
+        let out = dir.join(&format!("threads{t}"));
+        let sets = [
+            format!("threads={t}"),
+            "time.steps=30".into(),
+            format!("boundary.cache_dir=\"{}\"", dir.join("kernels").display()),
+        ];
+        let mut args = sets_args(&sets);
+        args.push("--memory");
+        run_ok(&scene("fe-strip.toml"), &out, &args);
+        bodies.push(data_bodies(&out.join("run.mcap")));
+    }
+    assert!(!bodies[0].is_empty());
+    assert!(bodies[0] == bodies[1], "1 and 2 threads differ");
+}
+
+#[test]
+fn fe_slab_bad_input_is_one_line() {
+    if !potentials(&["Fe_mm.eam.fs"]) {
+        return;
+    }
+    for (set, want) in [
+        ("md.thickness_cells=3", "md.thickness_cells"),
+        ("md.rows=9", "md.rows"),
+        ("md.potential.file=\"no-such.eam.fs\"", "md.potential.file"),
+        ("md.potential.element=\"Xx\"", "md.potential"),
+        ("units=\"lj\"", "units"),
+        ("thermal.enabled=true", "thermal.enabled"),
+        ("md.engine=\"lammps\"", "md.engine"),
+        (
+            "continuum.atoms_per_spacing=3",
+            "continuum.atoms_per_spacing",
+        ),
+        ("time.dt=0.2", "time.dt"),
+    ] {
+        let o = atp([
+            "check".as_ref(),
+            scene("fe-strip.toml").as_os_str(),
+            "--set".as_ref(),
+            set.as_ref(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{set}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{set}: {err}");
+        assert!(err.contains(want), "{set}: {err}");
+    }
+}
