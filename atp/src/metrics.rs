@@ -201,6 +201,16 @@ pub fn summary(
         );
         metrics.insert("md_energy_initial".into(), json!(e0));
         metrics.insert("md_energy_final".into(), json!(inner(&last.energy)));
+        // Kinetic temperature 2K/(3 N k_B) of the real atoms, averaged over the second half of the run.
+        let kb = match trace.setup.units {
+            schemas::Units::Metal => atomistic::Units::Metal.boltz(),
+            schemas::Units::Lj => 1.0,
+        };
+        let n = trace.setup.mass.len() as f64;
+        let half = &trace.out[trace.out.len() / 2..];
+        let t_mean = half.iter().map(|o| o.energy.kinetic).sum::<f64>() / half.len() as f64 * 2.0
+            / (3.0 * n * kb);
+        metrics.insert("md_kinetic_temperature_second_half".into(), json!(t_mean));
     } else if let (true, Some(last)) = (coupled, trace.out.last()) {
         metrics.insert(
             "reflected_energy_fraction".into(),

@@ -7,6 +7,9 @@
 //!   at the end ≤ 5e-3 of the initial energy); ghosts that carry the coarse field only (no fine part)
 //!   reflect (≥ 0.1) — the control that makes the test able to fail.
 //! * Fe over Zenoh processes with every role's replay `identical`; 1 and 2 threads give identical bytes.
+//! * Finite temperature (Fe at T0 = 100 K, no packet): with the phonon bath's random ghost displacement
+//!   (`boundary.random_force`) the slab's kinetic temperature over the second half of 3 ps stays within
+//!   10 % of T0; without it the absorbing boundary drains the heat (below 0.85 T0).
 //! * Bad input: one line naming the key, exit 2.
 //!
 //! Needs the LAMMPS potentials (`Fe_mm.eam.fs`, `Cu_mishin1.eam.alloy` of the Debian package
@@ -114,6 +117,36 @@ fn cu_slab_follows_the_all_atom_reference() {
     assert!(l2 <= 0.12, "Cu THK md displacement rel L2 {l2}");
     assert!(ke <= 5e-3, "Cu THK spurious kinetic fraction {ke}");
     assert!(control >= 0.1, "Cu coarse-only control {control}");
+}
+
+#[test]
+fn fe_slab_at_100_k_keeps_its_temperature_with_the_bath() {
+    if !potentials(&["Fe_mm.eam.fs"]) {
+        return;
+    }
+    let dir = TempDir::new("metal-bath");
+    let t0 = 100.0;
+    let mut t = vec![];
+    for rf in [true, false] {
+        let sets = [
+            "packet.amplitude=0.0".to_string(),
+            format!("md.temperature={t0}"),
+            format!("boundary.random_force={rf}"),
+            format!("boundary.cache_dir=\"{}\"", dir.join("kernels").display()),
+        ];
+        let mut args = sets_args(&sets);
+        args.push("--memory");
+        let s = run_ok(
+            &scene("fe-strip.toml"),
+            &dir.join(&format!("rf-{rf}")),
+            &args,
+        );
+        let tk = metric(&s, "md_kinetic_temperature_second_half");
+        println!("Fe slab at T0 = {t0} K, random force {rf}: kinetic temperature over the second half {tk:.2} K");
+        t.push(tk);
+    }
+    assert!((t[0] - t0).abs() <= 0.1 * t0, "with the bath: {} K", t[0]);
+    assert!(t[1] < 0.85 * t0, "without the bath: {} K", t[1]);
 }
 
 #[test]

@@ -433,6 +433,37 @@ pub fn baths(
 ) -> Result<Vec<Option<bridge::thk::PhononBath>>, String> {
     use bridge::thk::{stream_seed, BathConfig, PhononBath};
     let md = s.md();
+    if let (Region::Slab(slab), Some(Kernels::Slab(kb, kt))) = (region, kernels) {
+        if !s.boundary.random_force || md.temperature <= 0.0 {
+            return Ok(vec![None, None]);
+        }
+        // The same half-lattices as the kernels: the FD force constants, reversed for the bottom face.
+        let fc = slab.force_constants().map_err(|e| e.0)?;
+        let kt_energy = super::kb(s) * md.temperature;
+        return [(fc.reversed(), kb), (fc, kt)]
+            .into_iter()
+            .enumerate()
+            .map(|(k, (fc, kernel))| {
+                let lat = LayeredLattice::from_blocks(
+                    fc.inertia,
+                    fc.components,
+                    fc.cells,
+                    fc.basis,
+                    &fc.blocks,
+                )
+                .map_err(|e| format!("slab bath lattice: {e}"))?;
+                let cfg = BathConfig::new(
+                    kt_energy,
+                    s.md_dt(),
+                    kernel.t_c(),
+                    stream_seed(md.seed, k as u64),
+                );
+                PhononBath::new(&lat.half, &cfg)
+                    .map(Some)
+                    .map_err(|e| format!("boundary.random_force (slab face {k}): {e}"))
+            })
+            .collect();
+    }
     let (Region::Strip(h), Some(Kernels::Strip(kb, kt))) = (region, kernels) else {
         return Ok(vec![]);
     };

@@ -328,7 +328,6 @@ fn one_of_slab_unused(k: &str) -> bool {
         "continuum.x_max",
         "continuum.spacing",
         "boundary.form",
-        "boundary.random_force",
     ]
     .contains(&k)
         || k.starts_with("md.lammps.")
@@ -377,9 +376,9 @@ fn check_slab(s: &Scene) -> Result<(), SceneError> {
             "key `thermal.enabled`: the thermal coupling runs on the hex lattice (not the slab yet)",
         ));
     }
-    if s.boundary.random_force {
+    if s.boundary.random_force && (s.boundary.kind != "thk" || md.temperature <= 0.0) {
         return Err(err(
-            "key `boundary.random_force`: the phonon bath runs on the hex strip (not the slab yet)",
+            "key `boundary.random_force`: the phonon bath needs `boundary.type = \"thk\"` and `md.temperature` > 0",
         ));
     }
     if !(md.temperature.is_finite() && md.temperature >= 0.0) {

@@ -62,7 +62,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("boundary.taper", "—", "hex static_split: abrupt, bartlett or parzen window after t_c"),
     ("boundary.probe_steps", "—", "atp kernel: MD steps of the stability probe"),
     ("boundary.cache_dir", "path", "hex kernel cache directory"),
-    ("boundary.random_force", "—", "experimental (default off: heats the strip, README): thk on a hex strip at md.temperature > 0, add the phonon bath's random ghost displacement at k_B·T0 (GLE boundary)"),
+    ("boundary.random_force", "—", "experimental (default off: heats the strip, README): thk on a hex strip or a bcc/fcc slab at md.temperature > 0, add the phonon bath's random ghost displacement at k_B·T0 (GLE boundary)"),
     ("thermal.enabled", "—", "thermal coupling across Γ_md"),
     ("thermal.cells", "—", "rescaling cells [nx, ny] (≥ 8 atoms each)"),
     ("thermal.nodes_per_cell", "—", "grid cells per rescaling cell [x, y]"),

@@ -265,7 +265,7 @@ pub struct BoundaryKeys {
     /// missing; relative to the working directory). Default `"out/kernels"`.
     pub cache_dir: PathBuf,
     /// The finite-temperature (generalized Langevin) boundary: with `type = "thk"` on a hex strip and
-    /// `md.temperature` T0 > 0, add to each ghost row the random displacement R(t) of the eliminated
+    /// `md.temperature` T0 > 0 (hex strip, or bcc/fcc slab: each face), add to each ghost row the random displacement R(t) of the eliminated
     /// half-lattice at k_B·T0 (a phonon bath per interface, `bridge::thk::PhononBath`, seeded from
     /// `md.seed`: replay and resume stay byte-exact), so that the absorbing boundary does not drain the
     /// heat. Default false: measured on `lattice2d-thermal.toml` with `boundary.type = "thk"` at a uniform
