@@ -10,7 +10,7 @@
 //! * Finite temperature (Fe at T0 = 100 K, no packet): with the phonon bath's random ghost displacement
 //!   (`boundary.random_force`) the slab's kinetic temperature over the second half of 3 ps stays within
 //!   10 % of T0; without it the absorbing boundary drains the heat (below 0.85 T0).
-//! * Bad input: one line naming the key, exit 2.
+//! * `atp kernel` reports the slab's force constants and kernels. Bad input: one line naming the key, exit 2.
 //!
 //! Needs the LAMMPS potentials (`Fe_mm.eam.fs`, `Cu_mishin1.eam.alloy` of the Debian package
 //! `lammps-data`): without them the tests skip with a message, and fail under `ATP_CI=1`.
@@ -170,6 +170,28 @@ fn fe_slab_one_and_two_threads_give_identical_bytes() {
     }
     assert!(!bodies[0].is_empty());
     assert!(bodies[0] == bodies[1], "1 and 2 threads differ");
+}
+
+/// `atp kernel` on the slab: the FD force constants' range and both faces' kernels, with their uniform
+/// gain defect (≤ 1e-8, else exit 2).
+#[test]
+fn atp_kernel_reports_the_slab_kernels() {
+    if !potentials(&["Fe_mm.eam.fs"]) {
+        return;
+    }
+    let dir = TempDir::new("metal-kernel");
+    let cache = format!("boundary.cache_dir=\"{}\"", dir.join("k").display());
+    let o = atp([
+        "kernel".as_ref(),
+        scene("fe-strip.toml").as_os_str(),
+        "--set".as_ref(),
+        cache.as_ref(),
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    println!("{out}");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("range R = 4 layers"), "{out}");
+    assert_eq!(out.matches("uniform gain defect").count(), 2, "{out}");
 }
 
 #[test]

@@ -172,7 +172,7 @@ pub fn slab_kernels(
         let (k, status, path) = ThkLayeredKernel::cached(dir, &lat, s.md_dt(), s.t_c())
             .map_err(|e| format!("slab kernel: {e}"))?;
         if !matches!(status, bridge::thk::CacheStatus::Hit) {
-            eprintln!("atp bridge: slab kernel {status:?}: {}", path.display());
+            eprintln!("atp: slab kernel {status:?}: {}", path.display());
         }
         let k = match offsets {
             Some(o) => k
