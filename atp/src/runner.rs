@@ -177,11 +177,26 @@ pub fn run_in_memory(
 ) -> Result<(), String> {
     let bus = MemoryBus::new();
     let cfg = loop_config(scene, run_id);
-    let mut parts: Vec<Box<dyn Participant + Send>> = Vec::new();
-    for r in scene.roles() {
-        let atoms = mcap.with_file_name("atoms.xyz");
-        parts.push(solver(scene, r, run_id, resume, Some(&atoms))?);
-    }
+    // The solvers are built (and, resuming, caught up) each on its own thread, as their processes do
+    // over Zenoh: the catch-ups of the three roles take as long as the slowest, not their sum.
+    let atoms = mcap.with_file_name("atoms.xyz");
+    let mut parts: Vec<Box<dyn Participant + Send>> = std::thread::scope(|s| {
+        let handles: Vec<_> = scene
+            .roles()
+            .into_iter()
+            .map(|r| {
+                let atoms = &atoms;
+                s.spawn(move || solver(scene, r, run_id, resume, Some(atoms)))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err("a participant panicked while it was built".into()))
+            })
+            .collect::<Result<Vec<_>, String>>()
+    })?;
     parts.push(Box::new(resumed_recorder(
         scene, scene_text, run_id, mcap, resume,
     )?));
