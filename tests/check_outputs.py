@@ -7,6 +7,7 @@ usage:
   check_outputs.py vtu RUN.mcap DIR                  atp export --to vtu: DIR/coarse.pvd + coarse_*.vtu
   check_outputs.py csv RUN.mcap STEPS.csv            atp export --to csv
   check_outputs.py pvd DIR                           atp continuum-run: DIR/particles.pvd + particles_*.vtu
+  check_outputs.py vtu-binary ASCII_DIR BINARY_DIR   the same run with output.vtu_binary: equal arrays
 Prints one line of what was checked; exit 1 with the first failure.
 """
 import json
@@ -151,6 +152,29 @@ def check_pvd(d):
     print(f"pvd {d}: meshio read the {len(entries)} VTU files of particles.pvd ({s['particles']} particles), times k·dt up to t_end")
 
 
+def check_vtu_binary(da, db):
+    import meshio
+
+    ea, eb = pvd_entries(os.path.join(da, "particles.pvd")), pvd_entries(os.path.join(db, "particles.pvd"))
+    if ea != eb:
+        fail(f"the two series differ: {ea} / {eb}")
+    size = [0, 0]
+    for t, f in ea:
+        if b"AppendedData" not in open(os.path.join(db, f), "rb").read():
+            fail(f"{db}/{f} has no appended data")
+        a, b = meshio.read(os.path.join(da, f)), meshio.read(os.path.join(db, f))
+        if not np.array_equal(a.points, b.points) or sorted(a.point_data) != sorted(b.point_data):
+            fail(f"{f}: points or fields differ")
+        for k in a.point_data:
+            if not np.array_equal(a.point_data[k], b.point_data[k]):
+                fail(f"{f}: {k} differs between ASCII and binary")
+        if b.field_data["TimeValue"][0] != t:
+            fail(f"{f}: TimeValue {b.field_data['TimeValue']} against the pvd's {t}")
+        size[0] += os.path.getsize(os.path.join(da, f))
+        size[1] += os.path.getsize(os.path.join(db, f))
+    print(f"vtu-binary: {len(ea)} files, every array equal to the ASCII files' (meshio), {size[1] / size[0]:.2f} of their bytes")
+
+
 if __name__ == "__main__":
     mode = sys.argv[1] if len(sys.argv) > 1 else ""
     if mode == "extxyz" and len(sys.argv) == 5:
@@ -159,6 +183,8 @@ if __name__ == "__main__":
         check_vtu(sys.argv[2], sys.argv[3])
     elif mode == "csv" and len(sys.argv) == 4:
         check_csv(sys.argv[2], sys.argv[3])
+    elif mode == "vtu-binary" and len(sys.argv) == 4:
+        check_vtu_binary(sys.argv[2], sys.argv[3])
     elif mode == "pvd" and len(sys.argv) == 3:
         check_pvd(sys.argv[2])
     else:

@@ -306,6 +306,8 @@ pub struct Output {
     pub vtu_every: u64,
     /// Whether to write VTU files at all. Default true.
     pub vtu: bool,
+    /// VTU data as raw binary appended data (the same values in about half the bytes) instead of ASCII. Default false.
+    pub vtu_binary: bool,
     /// Probe points: reference positions (m) inside the region where the displacement and the
     /// velocity (the RK fields u_h, v_h there) are written to `probes.csv` every `probe_every`
     /// steps (and at t = 0). Default none (no file).
@@ -479,6 +481,7 @@ impl Default for Output {
         Self {
             vtu_every: 0,
             vtu: true,
+            vtu_binary: false,
             probes: Vec::new(),
             probe_every: 1,
         }
@@ -570,6 +573,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("asb.t_c", "K", "ASB criterion: temperature T_c"),
     ("output.vtu_every", "—", "write a VTU file every N steps (and the last); 0 = only the last"),
     ("output.vtu", "—", "write VTU files at all"),
+    ("output.vtu_binary", "—", "VTU data as raw binary appended data (same values, fewer bytes) instead of ASCII"),
     ("output.probes", "m", "probe points (reference positions in the region): u and v written to probes.csv"),
     ("output.probe_every", "—", "steps between rows of probes.csv (≥ 1)"),
 ];
@@ -1661,6 +1665,100 @@ fn vtu(b: &Built, s: &ContinuumState, asb: &Asb, time: f64) -> String {
     x
 }
 
+/// The VTU of [`vtu`] with every array as raw binary appended data (`output.vtu_binary`): the same
+/// fields and values, each block an 8-byte little-endian length then the data (`header_type="UInt64"`).
+fn vtu_binary(b: &Built, s: &ContinuumState, asb: &Asb, time: f64) -> Vec<u8> {
+    let m = &b.model;
+    let p = m.particles();
+    let n = p.len();
+    let u = interp(&b.at_particles, &s.d);
+    let v = interp(&b.at_particles, &s.v_half);
+    let ep = m.at_particles(|s| s.eps_p);
+    let tt = m.at_particles(|s| s.temperature);
+    let sig: Vec<Vec<f64>> = (0..4).map(|k| m.at_particles(|s| s.sigma[k])).collect();
+    let mises = m.at_particles(|s| s.mises());
+    let mut xml = String::new();
+    let mut data: Vec<u8> = Vec::new();
+    let mut array = |xml: &mut String, ty: &str, attrs: &str, bytes: Vec<u8>| {
+        let _ = writeln!(
+            xml,
+            "<DataArray type=\"{ty}\"{attrs} format=\"appended\" offset=\"{}\"/>",
+            data.len()
+        );
+        data.extend_from_slice(&(bytes.len() as u64).to_le_bytes());
+        data.extend_from_slice(&bytes);
+    };
+    let f64s =
+        |it: &mut dyn Iterator<Item = f64>| -> Vec<u8> { it.flat_map(f64::to_le_bytes).collect() };
+    let i32s =
+        |it: &mut dyn Iterator<Item = i32>| -> Vec<u8> { it.flat_map(i32::to_le_bytes).collect() };
+    xml.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n<UnstructuredGrid>\n<FieldData>\n");
+    array(
+        &mut xml,
+        "Float64",
+        " Name=\"TimeValue\" NumberOfTuples=\"1\"",
+        time.to_le_bytes().to_vec(),
+    );
+    let _ = writeln!(
+        xml,
+        "</FieldData>\n<Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">\n<Points>"
+    );
+    let pts = f64s(&mut (0..n).flat_map(|i| {
+        let q = p.position(i);
+        [q[0] + u[2 * i], q[1] + u[2 * i + 1], 0.0]
+    }));
+    array(&mut xml, "Float64", " NumberOfComponents=\"3\"", pts);
+    xml.push_str("</Points>\n<Cells>\n");
+    array(
+        &mut xml,
+        "Int32",
+        " Name=\"connectivity\"",
+        i32s(&mut (0..n as i32)),
+    );
+    array(
+        &mut xml,
+        "Int32",
+        " Name=\"offsets\"",
+        i32s(&mut (1..=n as i32)),
+    );
+    array(&mut xml, "UInt8", " Name=\"types\"", vec![1u8; n]);
+    xml.push_str("</Cells>\n<PointData>\n");
+    for (name, f) in [("u", &u), ("v", &v)] {
+        let bytes = f64s(&mut (0..n).flat_map(|i| [f[2 * i], f[2 * i + 1], 0.0]));
+        array(
+            &mut xml,
+            "Float64",
+            &format!(" Name=\"{name}\" NumberOfComponents=\"3\""),
+            bytes,
+        );
+    }
+    for (name, f) in [("eps_p", &ep), ("T", &tt), ("sigma_mises", &mises)] {
+        array(
+            &mut xml,
+            "Float64",
+            &format!(" Name=\"{name}\""),
+            f64s(&mut f.iter().copied()),
+        );
+    }
+    let sigma =
+        f64s(&mut (0..n).flat_map(|i| [sig[0][i], sig[1][i], sig[2][i], sig[3][i], 0.0, 0.0]));
+    array(
+        &mut xml,
+        "Float64",
+        " Name=\"sigma\" NumberOfComponents=\"6\"",
+        sigma,
+    );
+    let flagged: Vec<u8> = (0..n)
+        .map(|i| u8::from(ep[i] >= asb.eps_c && tt[i] >= asb.t_c))
+        .collect();
+    array(&mut xml, "UInt8", " Name=\"flagged\"", flagged);
+    xml.push_str("</PointData>\n</Piece>\n</UnstructuredGrid>\n<AppendedData encoding=\"raw\">\n_");
+    let mut out = xml.into_bytes();
+    out.extend_from_slice(&data);
+    out.extend_from_slice(b"\n</AppendedData>\n</VTKFile>\n");
+    out
+}
+
 /// `output.probes`: the RK shape functions at the probe points, for `probes.csv`.
 struct Probes {
     points: Vec<[f64; 2]>,
@@ -1826,7 +1924,13 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
             flagged_history.push((t, nflag));
             if sc.output.vtu {
                 let name = format!("particles_{:06}.vtu", k + 1);
-                write(&out.join(&name), &vtu(&b, &s, &sc.asb, t))?;
+                if sc.output.vtu_binary {
+                    let p = out.join(&name);
+                    std::fs::write(&p, vtu_binary(&b, &s, &sc.asb, t))
+                        .map_err(|e| failed(format!("{}: {e}", p.display())))?;
+                } else {
+                    write(&out.join(&name), &vtu(&b, &s, &sc.asb, t))?;
+                }
                 series.push((t, name.clone()));
                 files.push(name);
                 // The series so far (ParaView opens it while the run goes on), time values in s.

@@ -131,21 +131,29 @@ fn the_md_role_writes_the_trajectory_that_export_writes_and_ase_reads_it() {
 #[test]
 fn the_continuum_run_writes_a_pvd_series_that_meshio_follows() {
     let dir = TempDir::new("outputs-pvd");
-    let o = atp([
-        "continuum-run".as_ref(),
-        scene("continuum/copper_wall.toml").as_os_str(),
-        "--out".as_ref(),
-        dir.path().as_os_str(),
-        "--set".as_ref(),
-        "time.t_end=2e-6".as_ref(),
-        "--set".as_ref(),
-        "output.vtu_every=10".as_ref(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let pvd = std::fs::read_to_string(dir.join("particles.pvd")).expect("particles.pvd");
-    assert_eq!(pvd.matches("<DataSet").count(), 15, "{pvd}");
+    let (ascii, binary) = (dir.join("ascii"), dir.join("binary"));
+    for (out, bin) in [(&ascii, "false"), (&binary, "true")] {
+        let b = format!("output.vtu_binary={bin}");
+        let o = atp([
+            "continuum-run".as_ref(),
+            scene("continuum/copper_wall.toml").as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--set".as_ref(),
+            "time.t_end=2e-6".as_ref(),
+            "--set".as_ref(),
+            "output.vtu_every=10".as_ref(),
+            "--set".as_ref(),
+            b.as_ref(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let pvd = std::fs::read_to_string(out.join("particles.pvd")).expect("particles.pvd");
+        assert_eq!(pvd.matches("<DataSet").count(), 15, "{pvd}");
+    }
     if readers_ready() {
-        check(&["pvd".as_ref(), dir.path().as_os_str()]);
+        check(&["pvd".as_ref(), ascii.as_os_str()]);
+        check(&["pvd".as_ref(), binary.as_os_str()]);
+        check(&["vtu-binary".as_ref(), ascii.as_os_str(), binary.as_os_str()]);
     }
 }
 
