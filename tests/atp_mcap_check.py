@@ -83,6 +83,8 @@ def main() -> int:
     step_lists = {}
     for m in atp_mcap.read(path):
         by_topic[m.topic] = by_topic.get(m.topic, 0) + 1
+        if m.encoding == "json" and not m.topic.startswith("diag/"):
+            continue  # the Foxglove viz/* channels: tests/check_foxglove.py
         if m.encoding == "json":
             role = m.topic[len("diag/") : -len(".json")]
             d = last_diag.get(role)

@@ -72,7 +72,7 @@ def main():
     coarse = {m.step: m.body for m in rec.topic("coarse")}
     pad = lambda a: np.hstack([a, np.zeros((len(a), 3 - a.shape[1]))])
     x0 = pad(setup.x0.reshape(-1, dim))
-    X = pad(sc.x.reshape(-1, dim)[np.asarray(sb.coarse_set, dtype=int)])
+    X = pad(sc.x.reshape(-1, sc.dim)[np.asarray(sb.coarse_set, dtype=int)])
     seen = {"viz/atoms": [], "viz/particles": []}
     last = {}
     for m in rec.messages:
@@ -98,7 +98,7 @@ def main():
             if ids != "atoms" or not m.body["entities"][1]["lines"]:
                 fail(f"viz/atoms step {k}: entities {[e['id'] for e in m.body['entities']]}")
         else:
-            want = X + pad(coarse[k].d.reshape(-1, dim))
+            want = X + pad(coarse[k].d.reshape(-1, sc.dim))
         if pos.shape != want.shape or not np.array_equal(pos, want):
             fail(f"{m.topic} step {k}: sphere positions differ from the recording")
         seen[m.topic].append(k)

@@ -76,9 +76,11 @@ def check_extxyz(mcap, xyz, every):
         groups[np.asarray(setup.boundary, dtype=int)] = 2
         if not np.array_equal(fr.arrays["group"], groups):
             fail(f"step {k}: groups differ")
-        tk = setup.mass * (vel**2).sum(axis=1) / dim  # k_B = 1 in lj units
-        if setup.units == "Lj" and np.abs(fr.arrays["temperature"] - tk).max() > 1e-12 * max(1.0, tk.max()):
-            fail(f"step {k}: per-atom temperatures differ")
+        # m|v|²/(d k_B): lj k_B = 1; metal amu·Å²/ps² → eV (mvv2e), k_B in eV/K (bridge::thermal::KB_METAL).
+        mvv, kb = (1.0364269e-4, 8.617333262e-5) if setup.units == "Metal" else (1.0, 1.0)
+        tk = setup.mass * (vel**2).sum(axis=1) * mvv / (dim * kb)
+        if np.abs(fr.arrays["temperature"] - tk).max() > 1e-12 * max(1.0, tk.max()):
+            fail(f"step {k}: per-atom temperatures differ by {np.abs(fr.arrays['temperature'] - tk).max()}")
     pbc = "".join("T" if p else "F" for p in frames[0].pbc)
     print(f"extxyz {xyz}: ase read {len(frames)} frames of {len(frames[0])} atoms (steps {want[0]}..{want[-1]}, pbc {pbc}); positions, velocities, ids, groups, Time, energies = recording exactly")
 

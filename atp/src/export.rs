@@ -114,7 +114,7 @@ pub fn export(recording: &Path, to: &str, out: &Path) -> Result<String, (String,
             };
             let a = crate::extxyz::Atoms {
                 setup,
-                kb: crate::components::kb(&sc),
+                kb: crate::components::kinetic_kb(&sc),
                 units,
             };
             let mut s = crate::extxyz::frame(

@@ -10,7 +10,7 @@
 //! ```
 //! `pos` is x0 + u, wrapped into the period along periodic axes; `f_interior` the force among real atoms;
 //! `group` 1 = interior atom, 2 = boundary atom (next to the ghosts; ghosts are not written);
-//! `temperature` the atom's kinetic temperature m|v|²/(d·k_B), d the dimension; the cell is the period
+//! `temperature` the atom's kinetic temperature m|v|²/(d·k_B), d the dimension (metal: K, with mvv2e); the cell is the period
 //! along periodic axes and the atoms' extent plus one spacing on the others (1 along unused axes). No
 //! per-atom potential energy: neither engine reports it through the md role.
 
@@ -21,7 +21,8 @@ use std::fmt::Write as _;
 pub struct Atoms<'a> {
     /// The `setup/md` of the run.
     pub setup: &'a SetupMd,
-    /// Boltzmann's constant in the scene's units.
+    /// Boltzmann's constant over the units' kinetic-energy factor ([`crate::components::kinetic_kb`]), so
+    /// that m|v|²/(d·kb) is a temperature.
     pub kb: f64,
     /// The unit system's name (`lj`, `metal`).
     pub units: &'a str,

@@ -89,7 +89,7 @@ pub fn recorder(
         viz_every: scene.output.viz_every,
         // The atoms are coloured by temperature in thermal scenes, by |u| otherwise (k_B = 0).
         kb: if scene.thermal.enabled || scene.md.as_ref().is_some_and(|m| m.temperature > 0.0) {
-            crate::components::kb(scene)
+            crate::components::kinetic_kb(scene)
         } else {
             0.0
         },

@@ -36,8 +36,8 @@ pub struct RecorderConfig {
     /// Foxglove visual channels every this many particle steps (`viz/atoms`, `viz/particles`,
     /// [`crate::viz`]); 0 = none.
     pub viz_every: u64,
-    /// Boltzmann's constant in the scene's units: the visual channels colour the atoms by their kinetic
-    /// temperature; 0 = by their displacement.
+    /// Boltzmann's constant over the units' kinetic-energy factor (m|v|²/(d·kb) is a temperature): the
+    /// visual channels colour the atoms by their kinetic temperature; 0 = by their displacement.
     pub kb: f64,
 }
 

@@ -165,7 +165,7 @@ class Recording:
 def summary(path, reference=None) -> dict:
     """The summary of a recording: the JSON object `atp summary PATH [--reference DIR]` prints (parsed).
     `reference` is the reference run's recording (a path to its run.mcap) or a `Recording`."""
-    from .summary import summary as _summary
+    from ._summary import summary as _summary
 
     rec = path if isinstance(path, Recording) else Recording(path)
     ref = None

@@ -66,9 +66,11 @@ fn the_md_role_writes_the_trajectory_that_export_writes_and_ase_reads_it() {
     let ready = readers_ready();
     // Through the supervisor and Zenoh (thermal strip: per-atom temperatures are not all zero), and in
     // memory (the chain, 1D); 12 and 30 steps are not multiples of `every`: the last frame is written.
+    // The Fe slab (3D, metal units: per-atom temperatures in K through mvv2e), in memory, 3 steps.
     for (name, every, steps, memory) in [
         ("lattice2d-thermal", 5u64, 12u64, false),
         ("chain1d", 7, 30, true),
+        ("fe-strip", 2, 3, true),
     ] {
         let out = dir.join(name);
         let (e, s) = (

@@ -125,20 +125,23 @@ fn the_python_package_decodes_every_message_of_every_coupled_scene() {
         return;
     }
     let dir = TempDir::new("python-reader");
-    for name in [
-        "chain1d",
-        "lattice2d",
-        "lattice2d-thermal",
-        "lattice2d-patch",
-        "lattice2d-patch-thermal",
+    // The 3D metal slabs (issue 11) take seconds per step: 3 steps each.
+    for (name, steps) in [
+        ("chain1d", STEPS),
+        ("lattice2d", STEPS),
+        ("lattice2d-thermal", STEPS),
+        ("lattice2d-patch", STEPS),
+        ("lattice2d-patch-thermal", STEPS),
+        ("fe-strip", 3),
+        ("cu-strip", 3),
     ] {
         let out = dir.join(name);
         let cache = format!("boundary.cache_dir=\"{}\"", dir.join("kernels").display());
-        let steps = format!("time.steps={STEPS}");
+        let steps_set = format!("time.steps={steps}");
         run_ok(
             &scene(&format!("{name}.toml")),
             &out,
-            &["--set", &steps, "--set", &cache],
+            &["--set", &steps_set, "--set", &cache],
         );
         let mcap = out.join("run.mcap");
         let o = atp(["summary".as_ref(), mcap.as_os_str()]);
@@ -146,7 +149,7 @@ fn the_python_package_decodes_every_message_of_every_coupled_scene() {
         let rust_summary = out.join("atp-summary.json");
         std::fs::write(&rust_summary, &o.stdout).expect("write summary");
         let dump = out.join("python-dump.json");
-        let steps_s = STEPS.to_string();
+        let steps_s = steps.to_string();
         let o = python(&[
             fixture("atp_mcap_check.py").as_os_str(),
             mcap.as_os_str(),
@@ -173,7 +176,7 @@ fn the_python_package_decodes_every_message_of_every_coupled_scene() {
             Some(diags as u64),
             "{name}: {counts}"
         );
-        assert!(n > 4 * STEPS as usize, "{name}: only {n} messages");
+        assert!(n > 4 * steps as usize, "{name}: only {n} messages");
         eprintln!(
             "{name}: {} messages decoded by atp_mcap ({n} bincode, {diags} JSON), identical to schemas; summary identical to `atp summary`",
             counts["messages"]

@@ -27,6 +27,20 @@ pub fn kb(s: &Scene) -> f64 {
     }
 }
 
+/// Boltzmann's constant over the units' kinetic-energy factor (m|v|² in energy: 1 in lj, mvv2e in
+/// metal): m|v|²/(d·kinetic_kb) is an atom's kinetic temperature.
+pub fn kinetic_kb(s: &Scene) -> f64 {
+    kb(s) / units_mvv(s.units())
+}
+
+/// The kinetic-energy factor of a unit system (mass·velocity² → energy).
+pub fn units_mvv(u: schemas::Units) -> f64 {
+    match u {
+        schemas::Units::Lj => atomistic::Units::Lj.mvv_to_energy(),
+        schemas::Units::Metal => atomistic::Units::Metal.mvv_to_energy(),
+    }
+}
+
 /// What the scene models, one line per role and component (`atp check`).
 pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
     let mut out = vec![];

@@ -133,7 +133,7 @@ pub struct AtomsOut {
     pub every: u64,
     /// The run's `setup/md`, once sent.
     pub setup: Option<SetupMd>,
-    /// k_B in the scene's units.
+    /// k_B over the units' kinetic-energy factor ([`crate::components::kinetic_kb`]).
     pub kb: f64,
 }
 
@@ -204,7 +204,7 @@ impl MdRole {
             path: path.to_path_buf(),
             every,
             setup: None,
-            kb: self.kb,
+            kb: self.kb / crate::components::units_mvv(self.units),
         });
         Ok(())
     }

@@ -103,7 +103,9 @@ def _atom_map(run: _Trace, ref: _Trace) -> List[int]:
 
 
 def _displacement_rel_l2(run: _Trace, ref: _Trace):
-    mp = _atom_map(run, ref)
+    # Dofs: every component of every atom (the chain 1, the slab 3).
+    d = run.setup.dim
+    mp = [d * j + c for j in _atom_map(run, ref) for c in range(d)]
 
     def s(u):
         acc = 0.0
@@ -139,6 +141,24 @@ def _powi(x: float, n: int) -> float:
         if n == 0:
             return r
         x *= x
+
+
+_METAL_MVV2E = 1.0364269e-4  # amu·Å²/ps² in eV (atomistic::Units::Metal.mvv_to_energy)
+
+
+def _spurious_kinetic_fraction(run: _Trace, ref: _Trace) -> float:
+    atoms = _atom_map(run, ref)
+    d = run.setup.dim
+    if not run.out or len(ref.out) < len(run.out):
+        raise ValueError("the reference is shorter than the run")
+    a, b = run.out[-1], ref.out[len(run.out) - 1]
+    mvv = _METAL_MVV2E if run.setup.units == "Metal" else 1.0
+    ke = 0.0
+    for i, j in enumerate(atoms):
+        for c in range(d):
+            dv = float(a.v[d * i + c]) - float(b.v[d * j + c])
+            ke += 0.5 * float(run.setup.mass[i]) * dv * dv
+    return ke * mvv / _energy_total(run.setup.energy0)
 
 
 def _lj_lattice(epsilon: float, sigma: float, a: float):
@@ -316,15 +336,33 @@ def summary(rec, ref=None) -> dict:
     rt = _Trace(ref) if ref is not None else None
     if trace.setup.dim == 2:
         _metrics2d(rec, trace, rt, coupled, metrics)
+    elif coupled and trace.out and trace.setup.dim == 3:
+        # The slab: the ghosts' own EAM energy (in potential_boundary) changes with the ghost field; what
+        # stays in Ω_md is the real atoms' kinetic + interior energy.
+        inner = lambda e: e.kinetic + e.potential_interior
+        e0i, last = inner(trace.setup.energy0), inner(trace.out[-1].energy)
+        metrics["md_energy_left_fraction"] = last / e0i
+        metrics["md_energy_initial"] = e0i
+        metrics["md_energy_final"] = last
+        # Kinetic temperature 2K/(3 N k_B) of the real atoms over the second half of the run (k_B as
+        # atomistic::Units::boltz: LAMMPS's 8.617343e-5 eV/K in metal).
+        kb = 8.617343e-5 if trace.setup.units == "Metal" else 1.0
+        half = trace.out[len(trace.out) // 2 :]
+        ksum = 0.0
+        for o in half:
+            ksum += o.energy.kinetic
+        metrics["md_kinetic_temperature_second_half"] = ksum / len(half) * 2.0 / (3.0 * len(trace.setup.mass) * kb)
     elif coupled and trace.out:
         last = _energy_total(trace.out[-1].energy)
         metrics["reflected_energy_fraction"] = last / e0
         metrics["md_energy_initial"] = e0
         metrics["md_energy_final"] = last
-    if rt is not None and trace.setup.dim == 1:
+    if rt is not None and trace.setup.dim in (1, 3):
         err, first, last = _displacement_rel_l2(trace, rt)
         metrics["md_displacement_rel_l2"] = err
         metrics["md_displacement_window_steps"] = [first, last]
+        if trace.setup.dim == 3:
+            metrics["spurious_kinetic_fraction"] = _spurious_kinetic_fraction(trace, rt)
     return {
         "run_id": run,
         "scene_hash": rec.metadata.get("atp", {}).get("scene_hash", ""),
