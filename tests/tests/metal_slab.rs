@@ -9,14 +9,19 @@
 //! * Fe over Zenoh processes with every role's replay `identical`; 1 and 2 threads give identical bytes.
 //! * Finite temperature (Fe at T0 = 100 K, no packet): with the phonon bath's random ghost displacement
 //!   (`boundary.random_force`) the slab's kinetic temperature over the second half of 3 ps stays within
-//!   10 % of T0; without it the absorbing boundary drains the heat (below 0.85 T0).
+//!   10 % of T0; without it the absorbing boundary drains the heat (below 0.85 T0). The same run at 50 K
+//!   interrupted by SIGINT mid-run and finished by `atp run --resume` has the bytes of an uninterrupted one
+//!   (the baths' random streams included).
 //! * `atp kernel` reports the slab's force constants and kernels. Bad input: one line naming the key, exit 2.
 //!
 //! Needs the LAMMPS potentials (`Fe_mm.eam.fs`, `Cu_mishin1.eam.alloy` of the Debian package
 //! `lammps-data`): without them the tests skip with a message, and fail under `ATP_CI=1`.
 
-use atp_tests::{assert_replays_identical, atp, data_bodies, metric, run_ok, scene, TempDir};
+use atp_tests::{
+    assert_replays_identical, atp, atp_cmd, data_bodies, metric, run_ok, scene, TempDir,
+};
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 fn potentials(files: &[&str]) -> bool {
     let dirs = [
@@ -147,6 +152,81 @@ fn fe_slab_at_100_k_keeps_its_temperature_with_the_bath() {
     }
     assert!((t[0] - t0).abs() <= 0.1 * t0, "with the bath: {} K", t[0]);
     assert!(t[1] < 0.85 * t0, "without the bath: {} K", t[1]);
+}
+
+#[test]
+fn fe_slab_with_the_bath_resumes_byte_identically() {
+    if !potentials(&["Fe_mm.eam.fs"]) {
+        return;
+    }
+    let dir = TempDir::new("metal-resume");
+    let sets = [
+        "packet.amplitude=0.0005".to_string(),
+        "md.temperature=50.0".into(),
+        "boundary.random_force=true".into(),
+        "time.steps=200".into(),
+        "bus.flush_every=5".into(),
+        format!("boundary.cache_dir=\"{}\"", dir.join("kernels").display()),
+    ];
+    let args = sets_args(&sets);
+    let cut = dir.join("cut");
+    let mut cmd = atp_cmd([
+        "run".as_ref(),
+        scene("fe-strip.toml").as_os_str(),
+        "--out".as_ref(),
+        cut.as_os_str(),
+    ]);
+    cmd.args(&args)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null());
+    let mut child = cmd.spawn().expect("atp run");
+    // Under way: the setup messages (the near field alone is ~12 MB) and some steps are recorded.
+    let t0 = Instant::now();
+    loop {
+        let len = std::fs::metadata(cut.join("run.mcap"))
+            .map(|m| m.len())
+            .unwrap_or(0);
+        if len > 14_000_000 {
+            break;
+        }
+        assert!(
+            child.try_wait().expect("try_wait").is_none(),
+            "atp run ended before it was cut"
+        );
+        assert!(
+            t0.elapsed() < Duration::from_secs(240),
+            "the run did not get under way"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let st = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(st.success());
+    let status = child.wait().expect("wait");
+    assert_eq!(status.code(), Some(130), "the interrupted run's exit");
+    let o = atp(["run", "--resume", &cut.display().to_string()]);
+    assert!(
+        o.status.success(),
+        "resume: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let whole = dir.join("whole");
+    let mut args = sets_args(&sets);
+    args.push("--memory");
+    run_ok(&scene("fe-strip.toml"), &whole, &args);
+    let (a, b) = (
+        data_bodies(&cut.join("run.mcap")),
+        data_bodies(&whole.join("run.mcap")),
+    );
+    assert!(a.len() > 800, "{} messages", a.len());
+    assert!(
+        a == b,
+        "the resumed run's messages differ from an uninterrupted run's"
+    );
 }
 
 #[test]
