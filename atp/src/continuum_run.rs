@@ -975,14 +975,9 @@ impl Crystal {
     }
 }
 
-/// The potential file of `continuum.material.potential`: relative to the scene directory `dir`
-/// (or absolute), else in `$LAMMPS_POTENTIALS`, else in `/usr/share/lammps/potentials`.
-fn potential_path(name: &str, dir: &Path) -> Result<PathBuf, RunError> {
-    if name.is_empty() {
-        return Err(bad(
-            "continuum.material.potential: empty (kind = \"cauchy_born\" needs an EAM file)",
-        ));
-    }
+/// Where a LAMMPS potential file named `name` is: relative to `dir` (or absolute), else in
+/// `$LAMMPS_POTENTIALS`, else in `/usr/share/lammps/potentials`. Err: the places looked at, in order.
+pub(crate) fn find_potential(name: &str, dir: &Path) -> Result<PathBuf, Vec<String>> {
     let p = Path::new(name);
     let mut tried = Vec::new();
     let here = if p.is_absolute() {
@@ -1009,10 +1004,22 @@ fn potential_path(name: &str, dir: &Path) -> Result<PathBuf, RunError> {
             tried.push(q.display().to_string());
         }
     }
-    Err(bad(format!(
-        "continuum.material.potential `{name}`: no such file (looked for {})",
-        tried.join(", ")
-    )))
+    Err(tried)
+}
+
+/// The potential file of `continuum.material.potential` ([`find_potential`] from the scene directory).
+fn potential_path(name: &str, dir: &Path) -> Result<PathBuf, RunError> {
+    if name.is_empty() {
+        return Err(bad(
+            "continuum.material.potential: empty (kind = \"cauchy_born\" needs an EAM file)",
+        ));
+    }
+    find_potential(name, dir).map_err(|tried| {
+        bad(format!(
+            "continuum.material.potential `{name}`: no such file (looked for {})",
+            tried.join(", ")
+        ))
+    })
 }
 
 /// z = x × y of integer directions, divided by the gcd of its components (lowest Miller indices).

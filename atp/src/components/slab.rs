@@ -56,30 +56,12 @@ pub fn potential_file(name: &str) -> Result<PathBuf, SceneError> {
             "key `md.potential.file` is empty: an EAM style needs a potential file",
         ));
     }
-    let p = Path::new(name);
-    let mut tried = vec![p.display().to_string()];
-    if p.is_file() {
-        return Ok(p.to_path_buf());
-    }
-    if !p.is_absolute() {
-        for d in [
-            std::env::var("LAMMPS_POTENTIALS").unwrap_or_default(),
-            "/usr/share/lammps/potentials".to_string(),
-        ] {
-            if d.is_empty() {
-                continue;
-            }
-            let q = Path::new(&d).join(p);
-            if q.is_file() {
-                return Ok(q);
-            }
-            tried.push(q.display().to_string());
-        }
-    }
-    Err(err(format!(
-        "key `md.potential.file` = {name:?}: no such file (tried {}; the Debian package lammps-data installs the LAMMPS potentials)",
-        tried.join(", ")
-    )))
+    crate::continuum_run::find_potential(name, Path::new("")).map_err(|tried| {
+        err(format!(
+            "key `md.potential.file` = {name:?}: no such file (tried {}; the Debian package lammps-data installs the LAMMPS potentials)",
+            tried.join(", ")
+        ))
+    })
 }
 
 /// The metal slab of a scene (module docs).
@@ -544,8 +526,10 @@ impl SlabEngine {
         .map_err(e)?;
         sys.x = x.clone();
         let real: Vec<usize> = (0..n).filter(|&i| group[i] != Group::Ghost).collect();
-        if md_keys.temperature > 0.0 {
-            let mut sub = System::new(
+        // The real atoms alone at their reference sites (velocities are drawn over them; the interior
+        // forces are theirs).
+        let real_system = || {
+            System::new(
                 3,
                 real.iter()
                     .flat_map(|&i| [x0[3 * i], x0[3 * i + 1], x0[3 * i + 2]])
@@ -554,7 +538,10 @@ impl SlabEngine {
                 vec![Group::Real; real.len()],
                 real.iter().map(|&i| ids[i]).collect(),
             )
-            .map_err(e)?;
+            .map_err(e)
+        };
+        if md_keys.temperature > 0.0 {
+            let mut sub = real_system()?;
             atomistic::create_velocities(
                 &mut sub,
                 Units::Metal,
@@ -575,19 +562,8 @@ impl SlabEngine {
             s.worker_threads(),
         )
         .map_err(e)?;
-        // The real atoms alone: interior forces.
-        let inner_sys = System::new(
-            3,
-            real.iter()
-                .flat_map(|&i| [x0[3 * i], x0[3 * i + 1], x0[3 * i + 2]])
-                .collect(),
-            vec![slab.mass; real.len()],
-            vec![Group::Real; real.len()],
-            real.iter().map(|&i| ids[i]).collect(),
-        )
-        .map_err(e)?;
         let mut inner = Md::new(
-            inner_sys,
+            real_system()?,
             bx,
             Units::Metal,
             pot(),
