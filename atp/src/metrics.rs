@@ -211,6 +211,26 @@ pub fn summary(
         let t_mean = half.iter().map(|o| o.energy.kinetic).sum::<f64>() / half.len() as f64 * 2.0
             / (3.0 * n * kb);
         metrics.insert("md_kinetic_temperature_second_half".into(), json!(t_mean));
+        // Ghost-force test of the slab (a uniform strain): the largest acceleration after the first
+        // particle step over a force scale |Φ|_max·a·|ε|/m (the FD force constants' largest entry).
+        if let Some(text) = rec.scene() {
+            let sc = crate::scene::parse_attachment(&text, "scene attachment").map_err(|e| e.0)?;
+            let eps = sc
+                .strain
+                .gradient
+                .iter()
+                .fold(0.0_f64, |m, e| m.max(e.abs()));
+            if eps > 0.0 {
+                let slab = crate::components::slab::Slab::new(&sc).map_err(|e| e.0)?;
+                let fc = slab.force_constants().map_err(|e| e.0)?;
+                let scale =
+                    fc.scale * slab.a * eps / slab.mass * atomistic::Units::Metal.force_to_accel();
+                metrics.insert(
+                    "ghost_force_rel_accel".into(),
+                    json!(crate::metrics2d::ghost_force_rel_accel(&trace, scale)?),
+                );
+            }
+        }
     } else if let (true, Some(last)) = (coupled, trace.out.last()) {
         metrics.insert(
             "reflected_energy_fraction".into(),

@@ -12,6 +12,9 @@
 //!   10 % of T0; without it the absorbing boundary drains the heat (below 0.85 T0). The same run at 50 K
 //!   interrupted by SIGINT mid-run and finished by `atp run --resume` has the bytes of an uninterrupted one
 //!   (the baths' random streams included).
+//! * Ghost force: a uniform strain through the plate and the slab leaves the atoms near rest after one
+//!   particle step (measured 4.6e-5 of |Φ|_max·a·|ε|/m; bound 1e-4 — not the 1e-6: the residue is
+//!   the EAM interior force at the cut, not the plate's interpolation, see README).
 //! * `atp kernel` reports the slab's force constants and kernels. Bad input: one line naming the key, exit 2.
 //!
 //! Needs the LAMMPS potentials (`Fe_mm.eam.fs`, `Cu_mishin1.eam.alloy` of the Debian package
@@ -250,6 +253,28 @@ fn fe_slab_one_and_two_threads_give_identical_bytes() {
     }
     assert!(!bodies[0].is_empty());
     assert!(bodies[0] == bodies[1], "1 and 2 threads differ");
+}
+
+#[test]
+fn fe_slab_uniform_strain_ghost_force() {
+    if !potentials(&["Fe_mm.eam.fs"]) {
+        return;
+    }
+    let dir = TempDir::new("metal-ghost-force");
+    let sets = [
+        "strain.gradient=[0.0, 1e-3, 0.0, -5e-4]".to_string(),
+        "packet.amplitude=0.0".into(),
+        "time.steps=1".into(),
+        format!("boundary.cache_dir=\"{}\"", dir.join("k").display()),
+    ];
+    let mut args = sets_args(&sets);
+    args.push("--memory");
+    let s = run_ok(&scene("fe-strip.toml"), &dir.join("g"), &args);
+    let g = metric(&s, "ghost_force_rel_accel");
+    println!(
+        "Fe slab ghost-force test: max |a| after one particle step / (|Φ|max a |ε| / m) = {g:.3e}"
+    );
+    assert!(g > 0.0 && g <= 1e-4, "{g}");
 }
 
 /// `atp kernel` on the slab: the FD force constants' range and both faces' kernels, with their uniform

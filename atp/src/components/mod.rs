@@ -336,7 +336,6 @@ fn one_of_slab_unused(k: &str) -> bool {
         "md.columns",
         "md.first",
         "md.last",
-        "strain.gradient",
         "continuum.beside",
         "continuum.x_min",
         "continuum.x_max",
@@ -380,10 +379,16 @@ fn check_slab(s: &Scene) -> Result<(), SceneError> {
             md.columns
         )));
     }
-    if s.strain.gradient.iter().any(|g| *g != 0.0) {
-        return Err(err(
-            "key `strain.gradient`: the ghost-force test runs on the hex strip",
-        ));
+    let g = &s.strain.gradient;
+    if g.iter().any(|x| !x.is_finite() || x.abs() > 0.05) {
+        return Err(err(format!(
+            "key `strain.gradient` = {g:?}: entries must be finite and at most 0.05 in magnitude"
+        )));
+    }
+    if g[0] != 0.0 || g[2] != 0.0 {
+        return Err(err(format!(
+            "key `strain.gradient` = {g:?}: ∂u/∂x (entries 0 and 2) must be 0: the slab is periodic along x"
+        )));
     }
     if s.thermal.enabled {
         return Err(err(

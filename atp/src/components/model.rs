@@ -273,7 +273,8 @@ impl PlaneBody {
     /// eV·ps²/Å⁵), stiffness off between the two boundary faces, outer edges held or free. The plate is
     /// as thick along z as the slab (t_z = N_z·a): its stiffness and density are per unit area of the
     /// x–y plane (C·t_z, ρ·t_z), so that the atoms' summed forces and masses and the plate's agree. No
-    /// conduction (the thermal coupling runs on the hex lattice so far), no initial strain.
+    /// conduction (the thermal coupling runs on the hex lattice so far); the initial displacement is the
+    /// uniform strain of `strain.gradient`, as the atoms'.
     pub fn around_slab(s: &Scene) -> Result<PlaneBody, SceneError> {
         let g = PlateGeometry::new(s)?;
         let slab = super::slab::Slab::new(s)?;
@@ -331,7 +332,14 @@ impl PlaneBody {
                 s.time.dt, limit, c.dt_safety
             )));
         }
-        PlaneBody::new(model, bc, false, vec![0.0; 2 * np], s.worker_threads())
+        let mut initial = vec![0.0; 2 * np];
+        for p in 0..np {
+            let x = model.particles().position(p);
+            let u = slab.strained([x[0], x[1], 0.0]);
+            initial[2 * p] = u[0];
+            initial[2 * p + 1] = u[1];
+        }
+        PlaneBody::new(model, bc, false, initial, s.worker_threads())
     }
 
     /// The plate around a hex Ω_md: Cauchy–Born of the potential, stiffness off inside Ω_md, held or

@@ -88,6 +88,8 @@ pub struct Slab {
     /// Padding layers per side in an all-atom run.
     pub pad_layers: usize,
     packet: crate::scene::PacketKeys,
+    /// `strain.gradient` [xx, xy, yx, yy] (x, y only; z is the plane-strain axis).
+    strain: [f64; 4],
 }
 
 impl Slab {
@@ -148,6 +150,7 @@ impl Slab {
             fc: None,
             pad_layers: md.pad_rows,
             packet: s.packet.clone(),
+            strain: s.strain.gradient,
         };
         slab.check_cells(md.skin)?;
         let fc = slab.force_constants()?;
@@ -369,6 +372,12 @@ impl Slab {
         [w * dx / rho, w * dy / rho, 0.0]
     }
 
+    /// Uniform-strain displacement at a site (x, y in the plane; u_z = 0), Å.
+    pub fn strained(&self, x: [f64; 3]) -> [f64; 3] {
+        let g = &self.strain;
+        [g[0] * x[0] + g[1] * x[1], g[2] * x[0] + g[3] * x[1], 0.0]
+    }
+
     /// Layers of the MD system and their groups: coupled, Ω_md's layers (boundary at the faces) and R
     /// ghost layers per face; all-atom, Ω_md padded by `pad_layers` per side, the outer R layers held.
     fn layers_and_groups(&self, alone: bool) -> Vec<(i64, Group)> {
@@ -473,11 +482,15 @@ impl SlabEngine {
         for &(l, g) in &lg {
             for k in 0..sites {
                 let site = slab.site(l, k);
-                let u = if g == Group::Real {
+                // The strain on every atom (ghosts too: the plate carries it to them), the packet on the
+                // integrated interior.
+                let e = slab.strained(site);
+                let p = if g == Group::Real {
                     slab.packet(site)
                 } else {
                     [0.0; 3]
                 };
+                let u = [e[0] + p[0], e[1] + p[1], e[2] + p[2]];
                 x0.extend_from_slice(&site);
                 x.extend_from_slice(&[site[0] + u[0], site[1] + u[1], site[2] + u[2]]);
                 group.push(g);

@@ -75,7 +75,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("packet.wavelength", "lattice spacings", "modulation wavelength H; 0 = σ/4"),
     ("packet.modulation", "—", "modulation depth b"),
     ("packet.center", "length", "centre [x] or [x, y]; empty = the centre of Ω_md"),
-    ("strain.gradient", "—", "hex strip: initial ∂u_i/∂X_j, row-major [xx, xy, yx, yy]"),
+    ("strain.gradient", "—", "hex strip or bcc/fcc slab (in the x–y plane): initial ∂u_i/∂X_j, row-major [xx, xy, yx, yy]"),
     ("bus.timeout_s", "s", "timeout of every wait"),
     ("bus.flush_every", "steps", "the recorder flushes its MCAP chunk this often"),
     ("output.atoms_every", "steps", "md role: an extended-XYZ frame of the atoms every N particle steps (and step 0 and the last) to DIR/atoms.xyz; 0 = none"),

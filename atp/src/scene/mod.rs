@@ -306,7 +306,7 @@ pub struct PacketKeys {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StrainKeys {
-    /// Hex strip: initial uniform displacement gradient ∂u_i/∂X_j, row-major [∂u_x/∂x, ∂u_x/∂y, ∂u_y/∂x,
+    /// Hex strip or bcc/fcc slab (x, y; u_z = 0): initial uniform displacement gradient ∂u_i/∂X_j, row-major [∂u_x/∂x, ∂u_x/∂y, ∂u_y/∂x,
     /// ∂u_y/∂y], dimensionless, on every particle and atom (ghosts included) at rest; the x-derivatives
     /// must be 0. Default [0, 0, 0, 0].
     pub gradient: [f64; 4],
