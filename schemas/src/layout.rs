@@ -409,17 +409,7 @@ mod tests {
         assert!(
             committed == layout_json().unwrap(),
             "{path} differs from the Rust schemas: regenerate it with \
-             `atp layout > python/atp_mcap/layout.json` (or cargo test -p schemas -- --ignored write_python_layout)"
+             `atp layout > python/atp_mcap/layout.json`"
         );
-    }
-
-    #[test]
-    #[ignore = "writes python/atp_mcap/layout.json"]
-    fn write_python_layout() {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../python/atp_mcap/layout.json"
-        );
-        std::fs::write(path, layout_json().unwrap()).unwrap();
     }
 }
