@@ -112,10 +112,12 @@ pub fn export(recording: &Path, to: &str, out: &Path) -> Result<String, (String,
                 schemas::Units::Lj => "lj",
                 schemas::Units::Metal => "metal",
             };
+            let species = crate::components::species(&sc);
             let a = crate::extxyz::Atoms {
                 setup,
                 kb: crate::components::kinetic_kb(&sc),
                 units,
+                species: &species,
             };
             let mut s = crate::extxyz::frame(
                 &a,

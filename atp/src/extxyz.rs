@@ -6,7 +6,7 @@
 //! ```text
 //! N
 //! Lattice="Lx 0 0 0 Ly 0 0 0 Lz" Properties=species:S:1:pos:R:3:velo:R:3:f_interior:R:3:id:I:1:group:I:1:mass:R:1:temperature:R:1 Time=t step=k pbc="T F F" kinetic=… potential_interior=… potential_boundary=… units=lj
-//! X x y z vx vy vz fx fy fz id group m T
+//! S x y z vx vy vz fx fy fz id group m T      (S: the slab's element, e.g. Fe; X for the model lattices)
 //! ```
 //! `pos` is x0 + u, wrapped into the period along periodic axes; `f_interior` the force among real atoms;
 //! `group` 1 = interior atom, 2 = boundary atom (next to the ghosts; ghosts are not written);
@@ -26,6 +26,8 @@ pub struct Atoms<'a> {
     pub kb: f64,
     /// The unit system's name (`lj`, `metal`).
     pub units: &'a str,
+    /// The species written for every atom (the slab's element, e.g. `Fe`; `X` for the model lattices).
+    pub species: &'a str,
 }
 
 /// One frame as text. `u`, `v`, `f` flat `[atom][dim]` in `setup/md` order; `energy` of the real atoms.
@@ -101,7 +103,8 @@ pub fn frame(
         let fi = |k: usize| if f.len() == n * d { comp(f, i, k) } else { 0.0 };
         let _ = writeln!(
             out,
-            "X {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {} {} {:?} {:?}",
+            "{} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {} {} {:?} {:?}",
+            a.species,
             p[0],
             p[1],
             p[2],

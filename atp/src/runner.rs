@@ -126,7 +126,11 @@ fn solver(
     let mut p: Box<dyn Participant + Send> = match atoms {
         Some(path) if role == Role::Md && scene.output.atoms_every > 0 => {
             let mut m = crate::roles::md_role(scene, run_id).map_err(|e| e.to_string())?;
-            m.write_atoms(path, scene.output.atoms_every)?;
+            m.write_atoms(
+                path,
+                scene.output.atoms_every,
+                &crate::components::species(scene),
+            )?;
             Box::new(m)
         }
         _ => participant(scene, role, run_id).map_err(|e| e.to_string())?,

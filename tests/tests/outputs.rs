@@ -98,6 +98,11 @@ fn the_md_role_writes_the_trajectory_that_export_writes_and_ase_reads_it() {
             role == exported,
             "{name}: the md role's atoms.xyz and atp export's differ"
         );
+        // Species: the slab's element (OVITO colours and sizes atoms by it), X for the model lattices.
+        let species = if name == "fe-strip" { "Fe " } else { "X " };
+        let text = String::from_utf8_lossy(&role);
+        let first_atom = text.lines().nth(2).unwrap_or_default();
+        assert!(first_atom.starts_with(species), "{name}: {first_atom}");
         if ready {
             let every_s = every.to_string();
             check(&[

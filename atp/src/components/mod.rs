@@ -41,6 +41,15 @@ pub fn units_mvv(u: schemas::Units) -> f64 {
     }
 }
 
+/// The species of the atoms in trajectories: the slab's element (`md.potential.element`), `X` for the
+/// model lattices (chain, hexagon).
+pub fn species(s: &Scene) -> String {
+    match s.lattice() {
+        Ok(Lattice::Slab) => s.md().potential.element.clone(),
+        _ => "X".into(),
+    }
+}
+
 /// What the scene models, one line per role and component (`atp check`).
 pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
     let mut out = vec![];

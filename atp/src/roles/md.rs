@@ -135,6 +135,8 @@ pub struct AtomsOut {
     pub setup: Option<SetupMd>,
     /// k_B over the units' kinetic-energy factor ([`crate::components::kinetic_kb`]).
     pub kb: f64,
+    /// The species written ([`crate::components::species`]).
+    pub species: String,
 }
 
 impl AtomsOut {
@@ -159,6 +161,7 @@ impl AtomsOut {
             setup,
             kb: self.kb,
             units,
+            species: &self.species,
         };
         let text = crate::extxyz::frame(&a, k, time, u, v, f, e)?;
         self.file
@@ -193,7 +196,12 @@ pub struct MdRole {
 impl MdRole {
     /// Writes an extended-XYZ frame of the atoms to `path` every `every` particle steps (and at step 0
     /// and the last); `every` = 0 writes nothing and creates no file.
-    pub fn write_atoms(&mut self, path: &std::path::Path, every: u64) -> Result<(), String> {
+    pub fn write_atoms(
+        &mut self,
+        path: &std::path::Path,
+        every: u64,
+        species: &str,
+    ) -> Result<(), String> {
         if every == 0 {
             return Ok(());
         }
@@ -205,6 +213,7 @@ impl MdRole {
             every,
             setup: None,
             kb: self.kb / crate::components::units_mvv(self.units),
+            species: species.to_string(),
         });
         Ok(())
     }
