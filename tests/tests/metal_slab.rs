@@ -6,7 +6,8 @@
 //!   displacements while the packet crosses the faces ≤ 0.12, kinetic energy of the velocity difference
 //!   at the end ≤ 5e-3 of the initial energy); ghosts that carry the coarse field only (no fine part)
 //!   reflect (≥ 0.1) — the control that makes the test able to fail.
-//! * Fe over Zenoh processes with every role's replay `identical`; 1 and 2 threads give identical bytes.
+//! * Fe over Zenoh processes with every role's replay `identical`; 1 and 2 threads give identical bytes
+//!   (with the phonon baths at 50 K).
 //! * Finite temperature (Fe at T0 = 100 K, no packet): with the phonon bath's random ghost displacement
 //!   (`boundary.random_force`) the slab's kinetic temperature over the second half of 3 ps stays within
 //!   10 % of T0; without it the absorbing boundary drains the heat (below 0.85 T0). The same run at 50 K
@@ -241,9 +242,12 @@ fn fe_slab_one_and_two_threads_give_identical_bytes() {
     let mut bodies = vec![];
     for t in [1, 2] {
         let out = dir.join(&format!("threads{t}"));
+        // With the phonon baths at 50 K: their random streams too must not depend on the threads.
         let sets = [
             format!("threads={t}"),
             "time.steps=30".into(),
+            "md.temperature=50.0".into(),
+            "boundary.random_force=true".into(),
             format!("boundary.cache_dir=\"{}\"", dir.join("kernels").display()),
         ];
         let mut args = sets_args(&sets);
