@@ -124,7 +124,8 @@ pub fn displacement_rel_l2(
 pub fn spurious_kinetic_fraction(run: &MdTrace, reference: &MdTrace) -> Result<f64, String> {
     let atoms = atom_map(run, reference)?;
     let d = run.setup.dim as usize;
-    let (Some(a), Some(b)) = (run.out.last(), reference.out.get(run.out.len() - 1)) else {
+    let last = run.out.len().checked_sub(1);
+    let (Some(a), Some(b)) = (run.out.last(), last.and_then(|k| reference.out.get(k))) else {
         return Err("the reference is shorter than the run".into());
     };
     let mvv = match run.setup.units {

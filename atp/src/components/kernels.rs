@@ -153,6 +153,12 @@ pub fn slab_options(s: &Scene) -> Result<(Option<[usize; 2]>, Taper), SceneError
     Ok((neighbours(s)?.map(|j| [j, j]), taper(s)?))
 }
 
+/// The layered half-lattice of a slab face from its FD force constants (kernels and baths alike).
+fn slab_lattice(fc: &atomistic::LayeredForceConstants) -> Result<LayeredLattice, String> {
+    LayeredLattice::from_blocks(fc.inertia, fc.components, fc.cells, fc.basis, &fc.blocks)
+        .map_err(|e| format!("slab half-lattice: {e}"))
+}
+
 /// The slab's two kernels (bottom, top) from the potential's FD force constants
 /// ([`super::slab::Slab::force_constants`]; the bottom face sees the reversed constants), static-split,
 /// through the disk cache in `boundary.cache_dir`, then truncated to the kept offsets and tapered.
@@ -166,9 +172,7 @@ pub fn slab_kernels(
     std::fs::create_dir_all(dir)
         .map_err(|e| format!("key `boundary.cache_dir` = {}: {e}", dir.display()))?;
     let one = |fc: &atomistic::LayeredForceConstants| -> Result<ThkLayeredKernel, String> {
-        let lat =
-            LayeredLattice::from_blocks(fc.inertia, fc.components, fc.cells, fc.basis, &fc.blocks)
-                .map_err(|e| format!("slab kernel lattice: {e}"))?;
+        let lat = slab_lattice(fc)?;
         let (k, status, path) = ThkLayeredKernel::cached(dir, &lat, s.md_dt(), s.t_c())
             .map_err(|e| format!("slab kernel: {e}"))?;
         if !matches!(status, bridge::thk::CacheStatus::Hit) {
@@ -182,7 +186,7 @@ pub fn slab_kernels(
         };
         Ok(k.tapered(tap))
     };
-    Ok((one(&fc.reversed())?, one(&fc)?))
+    Ok((one(&fc.reversed())?, one(fc)?))
 }
 
 /// The kernels of a coupled run.
@@ -439,19 +443,13 @@ pub fn baths(
         }
         // The same half-lattices as the kernels: the FD force constants, reversed for the bottom face.
         let fc = slab.force_constants().map_err(|e| e.0)?;
+        let reversed = fc.reversed();
         let kt_energy = super::kb(s) * md.temperature;
-        return [(fc.reversed(), kb), (fc, kt)]
+        return [(&reversed, kb), (fc, kt)]
             .into_iter()
             .enumerate()
             .map(|(k, (fc, kernel))| {
-                let lat = LayeredLattice::from_blocks(
-                    fc.inertia,
-                    fc.components,
-                    fc.cells,
-                    fc.basis,
-                    &fc.blocks,
-                )
-                .map_err(|e| format!("slab bath lattice: {e}"))?;
+                let lat = slab_lattice(fc)?;
                 let cfg = BathConfig::new(
                     kt_energy,
                     s.md_dt(),

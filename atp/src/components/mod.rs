@@ -58,7 +58,7 @@ pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
     let md = s.md();
     let lattice = s.lattice()?;
     if lattice == Lattice::Slab {
-        return describe_slab(s);
+        return describe_slab(s, out);
     }
     let region = match (lattice, md.columns) {
         (Lattice::Chain, _) => format!(
@@ -179,18 +179,10 @@ pub fn describe(s: &Scene) -> Result<Vec<String>, SceneError> {
     Ok(out)
 }
 
-/// `describe` for the metal slab.
-fn describe_slab(s: &Scene) -> Result<Vec<String>, SceneError> {
+/// `describe` for the metal slab, after the roles line in `out`.
+fn describe_slab(s: &Scene, mut out: Vec<String>) -> Result<Vec<String>, SceneError> {
     let md = s.md();
     let slab = slab::Slab::new(s)?;
-    let mut out = vec![format!(
-        "roles: {}",
-        s.roles()
-            .iter()
-            .map(|r| r.to_string())
-            .collect::<Vec<_>>()
-            .join(", ")
-    )];
     out.push(format!(
         "md: engine atp atomistic::Md (EAM, 3D, neighbour lists); potential {} {} ({}); Ω_md {}; δt = {} ps ({} sub-steps), ω_max ≤ {:.1}/ps",
         md.potential.style,
@@ -208,7 +200,7 @@ fn describe_slab(s: &Scene) -> Result<Vec<String>, SceneError> {
         ));
         return Ok(out);
     }
-    let g = model::PlateGeometry::new(s)?;
+    let g = model::PlateGeometry::around(s, Some(&slab))?;
     let c = slab.cubic_constants_gpa()?;
     out.push(format!(
         "continuum: plane-strain RKPM plate, {} × {} particles (h = {:.4} × {:.4} Å), periodic along x, anisotropic Cauchy–Born of the same potential (C11 {:.1}, C12 {:.1}, C44 {:.1} GPa at a = {:.5} Å; metal units), Gauss {}², edges {}, stiffness off inside Ω_md",
@@ -373,6 +365,66 @@ pub fn check(s: &Scene) -> Result<(), SceneError> {
     }
 }
 
+/// `packet.amplitude` (in `unit`s of the lattice) and `packet.center` of a 2D-plane packet.
+fn check_packet(s: &Scene, unit: &str) -> Result<(), SceneError> {
+    let p = &s.packet;
+    if p.amplitude >= 0.1 {
+        return Err(err(format!(
+            "key `packet.amplitude` = {}: must be in [0, 0.1) {unit}",
+            p.amplitude
+        )));
+    }
+    if !(p.center.is_empty() || p.center.len() == 2) {
+        return Err(err(format!(
+            "key `packet.center`: {} values, expected 2 ([x, y]) or none",
+            p.center.len()
+        )));
+    }
+    Ok(())
+}
+
+/// `strain.gradient` of a region periodic along x (the `what`): small, finite, no ∂/∂x.
+fn check_strain(s: &Scene, what: &str) -> Result<(), SceneError> {
+    let g = &s.strain.gradient;
+    if g.iter().any(|x| !x.is_finite() || x.abs() > 0.05) {
+        return Err(err(format!(
+            "key `strain.gradient` = {g:?}: entries must be finite and at most 0.05 in magnitude"
+        )));
+    }
+    if g[0] != 0.0 || g[2] != 0.0 {
+        return Err(err(format!(
+            "key `strain.gradient` = {g:?}: ∂u/∂x (entries 0 and 2) must be 0: the {what} is periodic along x"
+        )));
+    }
+    Ok(())
+}
+
+/// The plate's edges and step safety, and ghosts for the THK: what every coupled plate scene checks.
+fn check_plate_and_ghosts(s: &Scene, what: &str) -> Result<(), SceneError> {
+    let c = s.continuum();
+    if c.edges != "held" && c.edges != "free" {
+        return Err(err(format!(
+            "key `continuum.edges` = {:?}: expected \"held\" or \"free\"",
+            c.edges
+        )));
+    }
+    positive_key("continuum.dt_safety", c.dt_safety)?;
+    let b = &s.boundary;
+    if b.kind == "free" {
+        return Err(err(format!(
+            "key `boundary.type` = \"free\": the {what} needs ghosts (\"thk\", \"coarse\" or \"fixed\")"
+        )));
+    }
+    if b.kind == "thk" && s.t_c() < s.md_dt() {
+        return Err(err(format!(
+            "key `boundary.t_c` = {}: shorter than one MD step δt = {:.4}",
+            b.t_c,
+            s.md_dt()
+        )));
+    }
+    Ok(())
+}
+
 fn check_slab(s: &Scene) -> Result<(), SceneError> {
     let md = s.md();
     let pos = |name: &str, v: f64| positive_key(name, v).map(|_| ());
@@ -388,17 +440,7 @@ fn check_slab(s: &Scene) -> Result<(), SceneError> {
             md.columns
         )));
     }
-    let g = &s.strain.gradient;
-    if g.iter().any(|x| !x.is_finite() || x.abs() > 0.05) {
-        return Err(err(format!(
-            "key `strain.gradient` = {g:?}: entries must be finite and at most 0.05 in magnitude"
-        )));
-    }
-    if g[0] != 0.0 || g[2] != 0.0 {
-        return Err(err(format!(
-            "key `strain.gradient` = {g:?}: ∂u/∂x (entries 0 and 2) must be 0: the slab is periodic along x"
-        )));
-    }
+    check_strain(s, "slab")?;
     if s.thermal.enabled {
         return Err(err(
             "key `thermal.enabled`: the thermal coupling runs on the hex lattice (not the slab yet)",
@@ -416,19 +458,7 @@ fn check_slab(s: &Scene) -> Result<(), SceneError> {
         )));
     }
     pos("md.skin", md.skin)?;
-    let p = &s.packet;
-    if p.amplitude >= 0.1 {
-        return Err(err(format!(
-            "key `packet.amplitude` = {}: must be in [0, 0.1) lattice constants",
-            p.amplitude
-        )));
-    }
-    if !(p.center.is_empty() || p.center.len() == 2) {
-        return Err(err(format!(
-            "key `packet.center`: {} values, expected 2 ([x, y]) or none",
-            p.center.len()
-        )));
-    }
+    check_packet(s, "lattice constants")?;
     let slab = slab::Slab::new(s)?;
     let r = slab.ghost_layers;
     if md.rows < 2 * r + 2 {
@@ -462,30 +492,11 @@ fn check_slab(s: &Scene) -> Result<(), SceneError> {
             "key `continuum.atoms_per_spacing` = {n}: must divide md.lattice.atoms_per_row = {m} (cubic cells along x) and leave at least 4 particles per period"
         )));
     }
-    if c.edges != "held" && c.edges != "free" {
-        return Err(err(format!(
-            "key `continuum.edges` = {:?}: expected \"held\" or \"free\"",
-            c.edges
-        )));
-    }
-    pos("continuum.dt_safety", c.dt_safety)?;
-    let b = &s.boundary;
-    if b.kind == "free" {
-        return Err(err(
-            "key `boundary.type` = \"free\": the slab needs ghosts (\"thk\", \"coarse\" or \"fixed\")",
-        ));
-    }
-    if b.kind == "thk" {
+    check_plate_and_ghosts(s, "slab")?;
+    if s.boundary.kind == "thk" {
         kernels::slab_options(s)?;
-        if s.t_c() < s.md_dt() {
-            return Err(err(format!(
-                "key `boundary.t_c` = {}: shorter than one MD step δt = {}",
-                b.t_c,
-                s.md_dt()
-            )));
-        }
     }
-    model::PlateGeometry::new(s)?;
+    model::PlateGeometry::around(s, Some(&slab))?;
     Ok(())
 }
 
@@ -663,30 +674,8 @@ fn check_hex(s: &Scene) -> Result<(), SceneError> {
             md.temperature
         )));
     }
-    let p = &s.packet;
-    if p.amplitude >= 0.1 {
-        return Err(err(format!(
-            "key `packet.amplitude` = {}: must be in [0, 0.1) lattice spacings",
-            p.amplitude
-        )));
-    }
-    if !(p.center.is_empty() || p.center.len() == 2) {
-        return Err(err(format!(
-            "key `packet.center`: {} values, expected 2 ([x, y]) or none",
-            p.center.len()
-        )));
-    }
-    let g = &s.strain.gradient;
-    if g.iter().any(|x| !x.is_finite() || x.abs() > 0.05) {
-        return Err(err(format!(
-            "key `strain.gradient` = {g:?}: entries must be finite and at most 0.05 in magnitude"
-        )));
-    }
-    if g[0] != 0.0 || g[2] != 0.0 {
-        return Err(err(format!(
-            "key `strain.gradient` = {g:?}: ∂u/∂x (entries 0 and 2) must be 0: the strip is periodic along x"
-        )));
-    }
+    check_packet(s, "lattice spacings")?;
+    check_strain(s, "strip")?;
     if h.is_patch() {
         let cols = h.columns;
         if cols < 4 {
@@ -721,13 +710,6 @@ fn check_hex(s: &Scene) -> Result<(), SceneError> {
             "key `continuum.atoms_per_spacing` = {n}: must divide md.lattice.atoms_per_row = {m} and leave at least 4 particles per period"
         )));
     }
-    if c.edges != "held" && c.edges != "free" {
-        return Err(err(format!(
-            "key `continuum.edges` = {:?}: expected \"held\" or \"free\"",
-            c.edges
-        )));
-    }
-    pos("continuum.dt_safety", c.dt_safety)?;
     for (k, v) in [
         ("continuum.below", c.below),
         ("continuum.above", c.above),
@@ -737,21 +719,9 @@ fn check_hex(s: &Scene) -> Result<(), SceneError> {
             return Err(err(format!("key `{k}` = {v}: must be finite")));
         }
     }
-    let b = &s.boundary;
-    if b.kind == "free" {
-        return Err(err(
-            "key `boundary.type` = \"free\": the hex lattice needs ghosts (\"thk\", \"coarse\" or \"fixed\")",
-        ));
-    }
-    if b.kind == "thk" {
+    check_plate_and_ghosts(s, "hex lattice")?;
+    if s.boundary.kind == "thk" {
         kernels::hex_spec(s)?;
-        if s.t_c() < s.md_dt() {
-            return Err(err(format!(
-                "key `boundary.t_c` = {}: shorter than one MD step δt = {:.4}",
-                b.t_c,
-                s.md_dt()
-            )));
-        }
         if h.is_patch() {
             match kernels::neighbours(s)? {
                 Some(j) if j <= h.columns.min(h.rows) => {}

@@ -121,13 +121,23 @@ pub struct PlateGeometry {
 impl PlateGeometry {
     /// The plate of a scene; errors name the key (an MD region the plate does not cover).
     pub fn new(s: &Scene) -> Result<PlateGeometry, SceneError> {
+        match s.lattice()? {
+            crate::scene::Lattice::Slab => Self::around(s, Some(&super::slab::Slab::new(s)?)),
+            _ => Self::around(s, None),
+        }
+    }
+
+    /// The plate around the scene's hex Ω_md (`slab` = None) or around the given metal slab.
+    pub fn around(
+        s: &Scene,
+        slab: Option<&super::slab::Slab>,
+    ) -> Result<PlateGeometry, SceneError> {
         let hx_ = Hex::new(s);
         let c = s.continuum();
         // Along x: the atoms' spacing unit and count per period; along y: the top boundary row (or layer)
         // and how far the ghosts reach beyond it.
-        let (a_x, m_x, y_top, reach) = match s.lattice()? {
-            crate::scene::Lattice::Slab => {
-                let slab = super::slab::Slab::new(s)?;
+        let (a_x, m_x, y_top, reach) = match slab {
+            Some(slab) => {
                 let d = slab.spacing();
                 (
                     slab.a,
@@ -136,7 +146,7 @@ impl PlateGeometry {
                     slab.ghost_layers as f64 * d,
                 )
             }
-            _ => {
+            None => {
                 let h_r = hx_.row_spacing();
                 (hx_.a, hx_.atoms_per_row, (hx_.rows - 1) as f64 * h_r, h_r)
             }
@@ -227,6 +237,51 @@ pub fn cauchy_born(s: &Scene) -> Result<CauchyBornHex, SceneError> {
     .map_err(|e| scene_err("md.potential", e))
 }
 
+/// The plate's essential conditions: the particles `edges` held (velocity 0) when `continuum.edges =
+/// "held"`, none when free; then Δt checked against the plate's stable step (× `continuum.dt_safety`).
+/// Velocity 0 is constant data: the coefficient method is exact for it (and needs no non-periodic shape
+/// evaluation at the edges).
+fn held_edges(s: &Scene, model: &mut PlaneModel, edges: &[usize]) -> Result<Essential, SceneError> {
+    let c = s.continuum();
+    let constraints: Vec<Constraint> = if c.edges == "held" {
+        edges
+            .iter()
+            .flat_map(|&p| {
+                (0..2).map(move |k| Constraint {
+                    dof: 2 * p + k,
+                    velocity: 0.0,
+                    ramp: 0.0,
+                })
+            })
+            .collect()
+    } else {
+        vec![]
+    };
+    let bc = Essential::new(&*model, &constraints, EssentialMethod::Coefficient)
+        .map_err(|e| scene_err("continuum.edges", e))?;
+    let limit = model.stable_dt(&bc);
+    if s.time.dt > c.dt_safety * limit {
+        return Err(SceneError(format!(
+            "key `time.dt` = {}: above the plate's stable step {:.4} (× continuum.dt_safety = {})",
+            s.time.dt, limit, c.dt_safety
+        )));
+    }
+    Ok(bc)
+}
+
+/// The initial displacement of every particle, `u(x)` at its position (2 per particle).
+fn initial_strain(model: &PlaneModel, u: impl Fn([f64; 2]) -> [f64; 2]) -> Vec<f64> {
+    let np = model.particles().len();
+    let mut initial = vec![0.0; 2 * np];
+    for p in 0..np {
+        let x = model.particles().position(p);
+        let d = u([x[0], x[1]]);
+        initial[2 * p] = d[0];
+        initial[2 * p + 1] = d[1];
+    }
+    initial
+}
+
 /// A plane-strain particle body as the continuum role integrates it: a [`PlaneModel`] (particles,
 /// quadrature, material, stiffness exclusion, conduction) under its essential boundaries, with an initial
 /// displacement. Built today around a hex Ω_md ([`PlaneBody::around_lattice`]); any `PlaneModel` with its
@@ -276,8 +331,8 @@ impl PlaneBody {
     /// conduction (the thermal coupling runs on the hex lattice so far); the initial displacement is the
     /// uniform strain of `strain.gradient`, as the atoms'.
     pub fn around_slab(s: &Scene) -> Result<PlaneBody, SceneError> {
-        let g = PlateGeometry::new(s)?;
         let slab = super::slab::Slab::new(s)?;
+        let g = PlateGeometry::around(s, Some(&slab))?;
         let c = s.continuum();
         let particles = g.particles(c.support_factor)?;
         let yb: Vec<f64> = (0..g.counts[1])
@@ -308,37 +363,12 @@ impl PlaneBody {
         model.exclude_stiffness(|x| x[1] > 0.0 && x[1] < y_top);
         let np = model.particles().len();
         let nx = g.counts[0];
-        let held: Vec<usize> = if c.edges == "held" {
-            (0..nx).chain(np - nx..np).collect()
-        } else {
-            vec![]
-        };
-        let constraints: Vec<Constraint> = held
-            .iter()
-            .flat_map(|&p| {
-                (0..2).map(move |k| Constraint {
-                    dof: 2 * p + k,
-                    velocity: 0.0,
-                    ramp: 0.0,
-                })
-            })
-            .collect();
-        let bc = Essential::new(&model, &constraints, EssentialMethod::Coefficient)
-            .map_err(|e| scene_err("continuum.edges", e))?;
-        let limit = model.stable_dt(&bc);
-        if s.time.dt > c.dt_safety * limit {
-            return Err(SceneError(format!(
-                "key `time.dt` = {}: above the plate's stable step {:.4} ps (× continuum.dt_safety = {})",
-                s.time.dt, limit, c.dt_safety
-            )));
-        }
-        let mut initial = vec![0.0; 2 * np];
-        for p in 0..np {
-            let x = model.particles().position(p);
+        let edges: Vec<usize> = (0..nx).chain(np - nx..np).collect();
+        let bc = held_edges(s, &mut model, &edges)?;
+        let initial = initial_strain(&model, |x| {
             let u = slab.strained([x[0], x[1], 0.0]);
-            initial[2 * p] = u[0];
-            initial[2 * p + 1] = u[1];
-        }
+            [u[0], u[1]]
+        });
         PlaneBody::new(model, bc, false, initial, s.worker_threads())
     }
 
@@ -439,40 +469,9 @@ impl PlaneBody {
                 .hold_temperature(&hot, s.thermal.hot_temperature)
                 .map_err(|e| scene_err("thermal.hot_temperature", e))?;
         }
-        let constraints: Vec<Constraint> = if c.edges == "held" {
-            bottom
-                .iter()
-                .chain(&top)
-                .chain(&sides)
-                .flat_map(|&p| {
-                    (0..2).map(move |k| Constraint {
-                        dof: 2 * p + k,
-                        velocity: 0.0,
-                        ramp: 0.0,
-                    })
-                })
-                .collect()
-        } else {
-            vec![]
-        };
-        // Velocity 0 is constant data: the coefficient method is exact for it (and needs no
-        // non-periodic shape evaluation at the edges).
-        let bc = Essential::new(&model, &constraints, EssentialMethod::Coefficient)
-            .map_err(|e| scene_err("continuum.edges", e))?;
-        let limit = model.stable_dt(&bc);
-        if s.time.dt > c.dt_safety * limit {
-            return Err(SceneError(format!(
-                "key `time.dt` = {}: above the plate's stable step {:.4} (× continuum.dt_safety = {})",
-                s.time.dt, limit, c.dt_safety
-            )));
-        }
-        let mut initial = vec![0.0; 2 * np];
-        for p in 0..np {
-            let x = model.particles().position(p);
-            let u = hex.strained([x[0], x[1]]);
-            initial[2 * p] = u[0];
-            initial[2 * p + 1] = u[1];
-        }
+        let edges: Vec<usize> = bottom.iter().chain(&top).chain(&sides).copied().collect();
+        let bc = held_edges(s, &mut model, &edges)?;
+        let initial = initial_strain(&model, |x| hex.strained([x[0], x[1]]));
         PlaneBody::new(model, bc, s.thermal.enabled, initial, s.worker_threads())
     }
 }

@@ -237,6 +237,15 @@ pub fn chain_centre(s: &Scene) -> f64 {
     }
 }
 
+/// The first `to` of every `from` components of `x` (flat `[site][from]` → `[site][to]`).
+pub fn leading(x: &[f64], from: usize, to: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(x.len() / from * to);
+    for p in x.chunks_exact(from) {
+        out.extend_from_slice(&p[..to]);
+    }
+    out
+}
+
 /// Ω_md as the bridge sees it.
 #[derive(Debug, Clone)]
 pub enum Region {
@@ -280,7 +289,7 @@ impl Region {
     /// (z is the plane-strain axis: the particles do not see it); other regions as they are.
     pub fn plane(&self, x: &[f64]) -> Vec<f64> {
         match self {
-            Region::Slab(_) => x.chunks_exact(3).flat_map(|p| [p[0], p[1]]).collect(),
+            Region::Slab(_) => leading(x, 3, 2),
             _ => x.to_vec(),
         }
     }

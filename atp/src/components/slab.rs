@@ -153,7 +153,7 @@ impl Slab {
             strain: s.strain.gradient,
         };
         slab.check_cells(md.skin)?;
-        let fc = slab.force_constants()?;
+        let fc = slab.compute_force_constants()?;
         slab.ghost_layers = fc.range();
         slab.fc = Some(fc);
         if slab.pad_layers == 0 {
@@ -292,11 +292,15 @@ impl Slab {
 
     /// The harmonic force constants of the perfect crystal from the engine's forces (central differences,
     /// h = 2e-3 Å, acoustic sum rule enforced), layers normal to y, in a periodic box of enough layers
-    /// that the range found is at most a third of it. `range()` is R.
-    pub fn force_constants(&self) -> Result<LayeredForceConstants, SceneError> {
-        if let Some(fc) = &self.fc {
-            return Ok(fc.clone());
-        }
+    /// that the range found is at most a third of it, computed once in [`Slab::new`]. `range()` is R.
+    pub fn force_constants(&self) -> Result<&LayeredForceConstants, SceneError> {
+        self.fc
+            .as_ref()
+            .ok_or_else(|| err("md (force constants): the slab was not built by Slab::new"))
+    }
+
+    /// The computation behind [`Slab::force_constants`] (once, in [`Slab::new`]).
+    fn compute_force_constants(&self) -> Result<LayeredForceConstants, SceneError> {
         let d = self.spacing();
         // Dependence reaches 2 × cutoff (EAM: the embedding of a common neighbour).
         let p = 2 * ((2.0 * self.eam.cutoff / d).ceil() as usize + 1);
@@ -686,9 +690,8 @@ impl SlabEngine {
     }
 
     /// Unwrapped position of the atom of rank `r` (ascending id), Å.
-    fn unwrapped(md: &Md, r: usize, out: &mut [f64]) {
+    fn unwrapped(md: &Md, l: [f64; 3], r: usize, out: &mut [f64]) {
         let i = md.index_by_id()[r];
-        let l = md.simbox.lengths();
         for k in 0..3 {
             let mut p = md.sys.x[3 * i + k];
             if md.simbox.periodic[k] {
@@ -703,8 +706,9 @@ impl SlabEngine {
         let (xb, gx, upd) = (&mut self.xb, &mut self.gx, &mut self.upd);
         xb.resize(3 * b_rank.len(), 0.0);
         let result = self.md.step_with(energy, |md| {
+            let l = md.simbox.lengths();
             for (k, &r) in b_rank.iter().enumerate() {
-                Self::unwrapped(md, r, &mut xb[3 * k..3 * k + 3]);
+                Self::unwrapped(md, l, r, &mut xb[3 * k..3 * k + 3]);
             }
             hook(s, xb, upd).map_err(atomistic::AtomisticError::Unsupported)?;
             if !upd.set {

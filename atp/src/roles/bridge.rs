@@ -260,8 +260,8 @@ impl Coupling {
             )
             .map_err(berr)?;
         // The slab's atoms: u_z of the coarse field = 0 (plane strain).
-        let ghost_coarse = lift(dim, self.mdim, &ghost_coarse);
-        self.boundary_coarse = lift(dim, self.mdim, &boundary_plane);
+        let ghost_coarse = lift(dim, self.mdim, ghost_coarse);
+        self.boundary_coarse = lift(dim, self.mdim, boundary_plane);
         let mut thk_history = vec![];
         if let Some(kernels) = &self.kernels {
             let ngd = ghost_coarse.len() / n_sub;
@@ -271,7 +271,7 @@ impl Coupling {
                 self.boundary_table
                     .interpolate(&self.d, dim, &mut ubar)
                     .ok_or("boundary table")?;
-                let ubar = lift(dim, self.mdim, &ubar);
+                let ubar = lift(dim, self.mdim, ubar);
                 let fine0: Vec<f64> = self.u_b0.iter().zip(&ubar).map(|(u, b)| u - b).collect();
                 self.histories = kernels.histories(&fine0, ngd).map_err(berr)?;
             }
@@ -330,28 +330,22 @@ impl Coupling {
         if self.mdim == self.dim {
             return self.correction(&m.u, &m.v, &m.f_interior, true);
         }
-        let plane = |x: &[f64]| -> Vec<f64> {
-            x.chunks_exact(self.mdim)
-                .flat_map(|p| p[..self.dim].to_vec())
-                .collect()
-        };
+        let plane = |x: &[f64]| crate::components::region::leading(x, self.mdim, self.dim);
         let (u, v, f) = (plane(&m.u), plane(&m.v), plane(&m.f_interior));
         self.correction(&u, &v, &f, true)
     }
 }
 
 /// Vectors of `dim` components per site lifted to `mdim` (the extra components 0: the slab's u_z).
-fn lift(dim: usize, mdim: usize, x: &[f64]) -> Vec<f64> {
+fn lift(dim: usize, mdim: usize, x: Vec<f64>) -> Vec<f64> {
     if dim == mdim {
-        return x.to_vec();
+        return x;
     }
-    x.chunks_exact(dim)
-        .flat_map(|p| {
-            let mut q = p.to_vec();
-            q.resize(mdim, 0.0);
-            q
-        })
-        .collect()
+    let mut out = vec![0.0; x.len() / dim * mdim];
+    for (o, p) in out.chunks_exact_mut(mdim).zip(x.chunks_exact(dim)) {
+        o[..dim].copy_from_slice(p);
+    }
+    out
 }
 
 impl Participant for BridgeRole {
