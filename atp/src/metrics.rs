@@ -142,6 +142,97 @@ pub fn spurious_kinetic_fraction(run: &MdTrace, reference: &MdTrace) -> Result<f
     Ok(ke * mvv / run.setup.energy0.total())
 }
 
+/// Harmonic energy of a slab field (u, v) on the atoms of `setup` with the perfect crystal's force
+/// constants `fc`: ½ Σ m|v|² + ½ uᵀΦu over the pairs of those atoms (the other atoms at zero), in the
+/// units' energy (eV in metal). Atoms are placed by their id, (L + 10⁶)·S + s + 1 (layer L, site s of
+/// the S per layer). The EAM lattice has no bond energy; this is its linearisation at the reference.
+pub fn slab_harmonic_energy(
+    setup: &SetupMd,
+    fc: &atomistic::LayeredForceConstants,
+    u: &[f64],
+    v: &[f64],
+) -> Result<f64, String> {
+    let nd = fc.dofs_per_layer();
+    let c = fc.components;
+    let sites = (nd / c) as i64;
+    if setup.dim as usize != c || u.len() != setup.atom_id.len() * c || v.len() != u.len() {
+        return Err(format!(
+            "slab energy: {} atoms of dim {} against {} values and {c} components",
+            setup.atom_id.len(),
+            setup.dim,
+            u.len()
+        ));
+    }
+    // Layer L → its displacements (dofs_per_layer, zero where the field has no atom).
+    let mut layers: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
+    for (k, &id) in setup.atom_id.iter().enumerate() {
+        let l = (id - 1).div_euclid(sites) - 1_000_000;
+        let s = (id - 1).rem_euclid(sites) as usize;
+        let row = layers.entry(l).or_insert_with(|| vec![0.0; nd]);
+        row[s * c..s * c + c].copy_from_slice(&u[k * c..k * c + c]);
+    }
+    let mvv = match setup.units {
+        schemas::Units::Metal => atomistic::Units::Metal.mvv_to_energy(),
+        schemas::Units::Lj => 1.0,
+    };
+    let kinetic: f64 = v
+        .iter()
+        .enumerate()
+        .map(|(k, x)| 0.5 * setup.mass[k / c] * x * x)
+        .sum::<f64>()
+        * mvv;
+    let mut potential = 0.0;
+    for (l, a) in &layers {
+        for (o, m) in &fc.blocks {
+            let Some(b) = layers.get(&(l + *o as i64)) else {
+                continue;
+            };
+            // uᵀΦu counts the pair (L, L + o) twice for o ≥ 1 (Φ_{−o} = Φ_oᵀ), once for o = 0.
+            let w = if *o == 0 { 0.5 } else { 1.0 };
+            for p in 0..nd {
+                if a[p] == 0.0 {
+                    continue;
+                }
+                let row = &m[p * nd..(p + 1) * nd];
+                potential += w * a[p] * row.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+            }
+        }
+    }
+    Ok(kinetic + potential)
+}
+
+/// Spurious energy of a coupled slab run: the harmonic energy ([`slab_harmonic_energy`]) of the
+/// difference (u − u_ref, v − v_ref) on the run's real atoms at its last `md_out` step, over the
+/// harmonic energy of the initial packet (u0, v0): the 3D counterpart of
+/// [`crate::metrics2d::spurious_energy_fraction`]. Returns (fraction, step).
+pub fn slab_spurious_energy_fraction(
+    run: &MdTrace,
+    reference: &MdTrace,
+    fc: &atomistic::LayeredForceConstants,
+) -> Result<(f64, usize), String> {
+    let atoms = atom_map(run, reference)?;
+    let d = run.setup.dim as usize;
+    let n = run.out.len().checked_sub(1).ok_or("the run has no md_out")?;
+    let (a, b) = (
+        &run.out[n],
+        reference
+            .out
+            .get(n)
+            .ok_or("the reference is shorter than the run")?,
+    );
+    let diff = |x: &[f64], y: &[f64]| -> Vec<f64> {
+        (0..atoms.len() * d)
+            .map(|k| x[k] - y[atoms[k / d] * d + k % d])
+            .collect()
+    };
+    let e = slab_harmonic_energy(&run.setup, fc, &diff(&a.u, &b.u), &diff(&a.v, &b.v))?;
+    let e0 = slab_harmonic_energy(&run.setup, fc, &run.setup.u0, &run.setup.v0)?;
+    if !(e0 > 0.0) {
+        return Err("spurious energy: the run starts with no packet energy".into());
+    }
+    Ok((e / e0, n))
+}
+
 /// Builds the summary of a run.
 pub fn summary(
     rec: &Recording,
@@ -212,6 +303,21 @@ pub fn summary(
         let t_mean = half.iter().map(|o| o.energy.kinetic).sum::<f64>() / half.len() as f64 * 2.0
             / (3.0 * n * kb);
         metrics.insert("md_kinetic_temperature_second_half".into(), json!(t_mean));
+        if let Some(text) = rec.scene() {
+            let sc = crate::scene::parse_attachment(&text, "scene attachment").map_err(|e| e.0)?;
+            // The continuum's temperature on Γ_md: T0 (the plate starts there; without the thermal
+            // coupling nothing changes it). With it, against the grid (below).
+            let t0 = sc.md().temperature;
+            if t0 > 0.0 && !sc.thermal.enabled {
+                metrics.insert(
+                    "md_temperature_rel_error".into(),
+                    json!((t_mean - t0).abs() / t0),
+                );
+            }
+            if sc.thermal.enabled {
+                thermal_metrics_into(rec, &run, &trace, &mut metrics)?;
+            }
+        }
         // Ghost-force test of the slab (a uniform strain): the largest acceleration after the first
         // particle step over a force scale |Φ|_max·a·|ε|/m (the FD force constants' largest entry).
         if let Some(text) = rec.scene() {
@@ -250,6 +356,15 @@ pub fn summary(
                 "spurious_kinetic_fraction".into(),
                 json!(spurious_kinetic_fraction(&trace, &rt)?),
             );
+            let text = rec.scene().ok_or("recording has no scene attachment")?;
+            let sc = crate::scene::parse_attachment(&text, "scene attachment").map_err(|e| e.0)?;
+            let slab = crate::components::slab::Slab::new(&sc).map_err(|e| e.0)?;
+            let fc = slab.force_constants().map_err(|e| e.0)?;
+            if trace.setup.energy0.total().abs() > 0.0 {
+                let (f, n) = slab_spurious_energy_fraction(&trace, &rt, fc)?;
+                metrics.insert("spurious_energy_fraction".into(), json!(f));
+                metrics.insert("spurious_energy_step".into(), json!(n));
+            }
         }
     }
     let scene_hash = rec.metadata.get("scene_hash").cloned().unwrap_or_default();
@@ -350,65 +465,79 @@ fn metrics2d_into(
         );
     }
     if coupled && sc.thermal.enabled {
-        let mut bcs: BTreeMap<u64, MdBc> = BTreeMap::new();
-        for m in &rec.messages {
-            if m.topic == Topic::MdBc {
-                let (e, b): (Envelope, MdBc) =
-                    decode(m.topic, run, &m.bytes).map_err(|e| e.to_string())?;
-                bcs.insert(e.step, b);
-            }
+        thermal_metrics_into(rec, run, trace, metrics)?;
+    }
+    Ok(())
+}
+
+/// The thermal coupling's metrics of any lattice (README.md, "summary.json"): `thermal_ledger_rel_error`,
+/// `cell_momentum_change_max`, `cell_temperature_rel_error` and the per-cell means over the second half,
+/// `md_temperature_rel_error` of the whole Ω_md against the grid.
+fn thermal_metrics_into(
+    rec: &Recording,
+    run: &str,
+    trace: &MdTrace,
+    metrics: &mut Map<String, Value>,
+) -> Result<(), String> {
+    use crate::metrics2d as m2;
+    let mut bcs: BTreeMap<u64, MdBc> = BTreeMap::new();
+    for m in &rec.messages {
+        if m.topic == Topic::MdBc {
+            let (e, b): (Envelope, MdBc) =
+                decode(m.topic, run, &m.bytes).map_err(|e| e.to_string())?;
+            bcs.insert(e.step, b);
         }
-        let bcs: Vec<MdBc> = bcs.into_values().collect();
-        let l = m2::thermal_ledger(&bcs, &trace.out);
-        metrics.insert("thermal_ledger_rel_error".into(), json!(l.rel_error_max));
-        metrics.insert(
-            "cell_momentum_change_max".into(),
-            json!(l.momentum_change_max),
-        );
-        metrics.insert("thermal_heat_in_total".into(), json!(l.heat_total));
-        metrics.insert("thermal_rescaled_total".into(), json!(l.rescaled_total));
-        let from = bcs.len() / 2;
-        // Per-cell averages over the same window, for the reader: atoms (md_out(n−1), t_n) and grid
-        // (md_bc(n), t_n).
-        let nc = bcs.first().map_or(0, |b| b.grid_cell_temperature.len());
-        let (mut tm, mut tg, mut count) = (vec![0.0; nc], vec![0.0; nc], 0usize);
-        for n in from.max(1)..bcs.len().min(trace.out.len() + 1) {
-            let (o, b) = (&trace.out[n - 1], &bcs[n]);
-            if o.cell_temperature.len() != nc || b.grid_cell_temperature.len() != nc {
-                continue;
-            }
-            for c in 0..nc {
-                tm[c] += o.cell_temperature[c];
-                tg[c] += b.grid_cell_temperature[c];
-            }
-            count += 1;
+    }
+    let bcs: Vec<MdBc> = bcs.into_values().collect();
+    let l = m2::thermal_ledger(&bcs, &trace.out);
+    metrics.insert("thermal_ledger_rel_error".into(), json!(l.rel_error_max));
+    metrics.insert(
+        "cell_momentum_change_max".into(),
+        json!(l.momentum_change_max),
+    );
+    metrics.insert("thermal_heat_in_total".into(), json!(l.heat_total));
+    metrics.insert("thermal_rescaled_total".into(), json!(l.rescaled_total));
+    let from = bcs.len() / 2;
+    // Per-cell averages over the same window, for the reader: atoms (md_out(n−1), t_n) and grid
+    // (md_bc(n), t_n).
+    let nc = bcs.first().map_or(0, |b| b.grid_cell_temperature.len());
+    let (mut tm, mut tg, mut count) = (vec![0.0; nc], vec![0.0; nc], 0usize);
+    for n in from.max(1)..bcs.len().min(trace.out.len() + 1) {
+        let (o, b) = (&trace.out[n - 1], &bcs[n]);
+        if o.cell_temperature.len() != nc || b.grid_cell_temperature.len() != nc {
+            continue;
         }
-        let k = count.max(1) as f64;
-        metrics.insert(
-            "cell_temperature_md_mean".into(),
-            json!(tm.iter().map(|t| t / k).collect::<Vec<f64>>()),
-        );
-        metrics.insert(
-            "cell_temperature_grid_mean".into(),
-            json!(tg.iter().map(|t| t / k).collect::<Vec<f64>>()),
-        );
-        metrics.insert(
-            "cell_temperature_window_steps".into(),
-            json!([from.max(1), from.max(1) + count]),
-        );
-        metrics.insert(
-            "cell_temperature_rel_error".into(),
-            json!(m2::cell_temperature_rel_error(&bcs, &trace.out, from)?),
-        );
-        // The whole Ω_md: |⟨T_md⟩ − ⟨T_grid⟩| / ⟨T_grid⟩ over the same window, cells averaged (the cells
-        // hold equal numbers of atoms): whether the boundary keeps the heat.
-        let (sm, sg): (f64, f64) = (tm.iter().sum(), tg.iter().sum());
-        if count > 0 && sg > 0.0 {
-            metrics.insert(
-                "md_temperature_rel_error".into(),
-                json!((sm - sg).abs() / sg),
-            );
+        for c in 0..nc {
+            tm[c] += o.cell_temperature[c];
+            tg[c] += b.grid_cell_temperature[c];
         }
+        count += 1;
+    }
+    let k = count.max(1) as f64;
+    metrics.insert(
+        "cell_temperature_md_mean".into(),
+        json!(tm.iter().map(|t| t / k).collect::<Vec<f64>>()),
+    );
+    metrics.insert(
+        "cell_temperature_grid_mean".into(),
+        json!(tg.iter().map(|t| t / k).collect::<Vec<f64>>()),
+    );
+    metrics.insert(
+        "cell_temperature_window_steps".into(),
+        json!([from.max(1), from.max(1) + count]),
+    );
+    metrics.insert(
+        "cell_temperature_rel_error".into(),
+        json!(m2::cell_temperature_rel_error(&bcs, &trace.out, from)?),
+    );
+    // The whole Ω_md: |⟨T_md⟩ − ⟨T_grid⟩| / ⟨T_grid⟩ over the same window, cells averaged (the cells
+    // hold equal numbers of atoms): whether the boundary keeps the heat.
+    let (sm, sg): (f64, f64) = (tm.iter().sum(), tg.iter().sum());
+    if count > 0 && sg > 0.0 {
+        metrics.insert(
+            "md_temperature_rel_error".into(),
+            json!((sm - sg).abs() / sg),
+        );
     }
     Ok(())
 }

@@ -360,15 +360,29 @@ pub struct VelocityRescale {
 }
 
 impl VelocityRescale {
+    /// Cell of every atom. An atom that its thermal motion has carried past the domain's edge by less
+    /// than half a cell belongs to the edge cell (at finite temperature the boundary layer vibrates across
+    /// the half-row margin of the grid); farther out is an error.
     fn bin(&self, positions: &[f64], n: usize) -> Result<Vec<usize>, BridgeError> {
         let d = self.dim;
+        let c = &self.cells;
         (0..n)
             .map(|a| {
                 let x = [
                     positions[a * d],
                     if d > 1 { positions[a * d + 1] } else { 0.0 },
                 ];
-                self.cells.cell_of(x).ok_or(BridgeError::OutsideGrid {
+                let mut xc = x;
+                for k in 0..2 {
+                    let slack = 0.5 * c.lengths[k] / c.cells[k].max(1) as f64;
+                    let (lo, hi) = (c.origin[k], c.origin[k] + c.lengths[k]);
+                    if xc[k] < lo && xc[k] >= lo - slack {
+                        xc[k] = lo;
+                    } else if xc[k] > hi && xc[k] <= hi + slack {
+                        xc[k] = hi;
+                    }
+                }
+                c.cell_of(xc).ok_or(BridgeError::OutsideGrid {
                     atom: a,
                     x: x[0],
                     y: x[1],

@@ -910,3 +910,55 @@ pub fn spectrum_report() {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------------------------
+// A bath that follows the continuum's temperature.
+
+/// `set_kt` mid-run: a chain bath built at k_BT = 0.35 and moved to 0.7 after 1000 steps samples the
+/// closed-form statistics of 0.7 from then on (⟨R_1²⟩ = k_BT/k + shadow, ⟨Ṙ²⟩ = k_BT/m) — the scaled
+/// state is canonical at once, no relaxation; and moved back down to 0.2, those of 0.2. The state carries
+/// k_BT: a bath restored from the bytes of a moved one continues bit-identically.
+#[test]
+fn set_kt_moves_the_bath_to_the_new_temperature_at_once() {
+    let (k, m, dt) = (1.7, 0.6, 0.03);
+    let lat = HalfLattice::chain(m, k);
+    let cfg = BathConfig::new(0.35, dt, 12.0, 77);
+    let mut bath = PhononBath::new(&lat, &cfg).expect("bath");
+    bath.fast_forward(1000);
+    for kt in [0.7, 0.2] {
+        bath.set_kt(kt).expect("set_kt");
+        assert_eq!(bath.config().kt, kt);
+        let steps = 400_000;
+        let (mut x2, mut v2) = (Vec::with_capacity(steps), Vec::with_capacity(steps));
+        for _ in 0..steps {
+            bath.step();
+            x2.push(bath.displacements()[0].powi(2));
+            v2.push(bath.current_velocity()[0].powi(2));
+        }
+        let shadow = kt * dt * dt / (4.0 * m);
+        let (mx, sx) = batch_mean(&x2, 100);
+        let (mv, sv) = batch_mean(&v2, 100);
+        println!(
+            "k_BT → {kt}: ⟨R_1²⟩ k/k_BT = {:.4} ± {:.4}, ⟨Ṙ²⟩ m/k_BT = {:.4} ± {:.4}",
+            mx * k / kt,
+            sx * k / kt,
+            mv * m / kt,
+            sv * m / kt
+        );
+        assert!((mx - kt / k - shadow).abs() < 4.0 * sx, "⟨R²⟩ at {kt}");
+        assert!((mv - kt / m).abs() < 4.0 * sv, "⟨Ṙ²⟩ at {kt}");
+    }
+    // The state carries k_BT: restored into a bath built at the scene's temperature, it continues identically.
+    let bytes = bath.state().to_bytes();
+    let tail = sequence(&mut bath, 200);
+    let mut resumed = PhononBath::new(&lat, &cfg).expect("bath");
+    resumed
+        .restore(&BathState::from_bytes(&bytes).expect("decode"))
+        .expect("restore");
+    assert_eq!(resumed.config().kt, 0.2);
+    assert_eq!(sequence(&mut resumed, 200), tail);
+    assert!(bath.set_kt(-1.0).is_err());
+    assert!(bath.set_kt(f64::NAN).is_err());
+    let mut cold = PhononBath::new(&lat, &BathConfig::new(0.0, dt, 12.0, 1)).expect("bath");
+    assert!(cold.set_kt(0.1).is_err(), "a bath at 0 has no scale");
+}

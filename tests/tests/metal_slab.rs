@@ -57,9 +57,19 @@ fn sets_args(sets: &[String]) -> Vec<&str> {
     v
 }
 
-/// Runs the reference, the THK run and the coarse-only control of a metal strip; returns
-/// (THK L2, THK spurious kinetic, control spurious kinetic).
-fn against_reference(name: &str, dir: &Path, zenoh: bool) -> (f64, f64, f64) {
+/// What [`against_reference`] measured.
+struct Absorption {
+    /// THK: md displacement rel L2, spurious kinetic and spurious (harmonic) energy fractions.
+    l2: f64,
+    ke: f64,
+    energy: f64,
+    /// The controls (`boundary.type` = coarse, then fixed when asked): spurious energy fractions.
+    coarse: f64,
+    fixed: Option<f64>,
+}
+
+/// Runs the reference, the THK run and the coarse-only (and fixed-ghost) controls of a metal strip.
+fn against_reference(name: &str, dir: &Path, zenoh: bool, fixed: bool) -> Absorption {
     let cache = format!("boundary.cache_dir=\"{}\"", dir.join("kernels").display());
     let reference = dir.join("ref");
     run_ok(
@@ -80,28 +90,41 @@ fn against_reference(name: &str, dir: &Path, zenoh: bool) -> (f64, f64, f64) {
     };
     let thk = dir.join("thk");
     let s = run(&thk, &[], !zenoh);
-    let (l2, ke) = (
+    let (l2, ke, energy) = (
         metric(&s, "md_displacement_rel_l2"),
         metric(&s, "spurious_kinetic_fraction"),
+        metric(&s, "spurious_energy_fraction"),
     );
     println!(
-        "{name}: THK: md displacement rel L2 {l2:.3e}, spurious kinetic fraction {ke:.3e}, energy left in Ω_md {:.3e}",
+        "{name}: THK: md displacement rel L2 {l2:.3e}, spurious energy fraction {energy:.3e} (kinetic part {ke:.3e}), energy left in Ω_md {:.3e}",
         metric(&s, "md_energy_left_fraction")
     );
     if zenoh {
         assert_replays_identical(&thk.join("run.mcap"), &["continuum", "md", "bridge"]);
     }
-    let s = run(
-        &dir.join("coarse"),
-        &["boundary.type=\"coarse\"".to_string()],
-        true,
-    );
-    let control = metric(&s, "spurious_kinetic_fraction");
-    println!(
-        "{name}: coarse-only ghosts: md displacement rel L2 {:.3e}, spurious kinetic fraction {control:.3e}",
-        metric(&s, "md_displacement_rel_l2")
-    );
-    (l2, ke, control)
+    let mut control = |kind: &str| {
+        let s = run(
+            &dir.join(kind),
+            &[format!("boundary.type=\"{kind}\"")],
+            true,
+        );
+        let e = metric(&s, "spurious_energy_fraction");
+        println!(
+            "{name}: {kind} ghosts: md displacement rel L2 {:.3e}, spurious energy fraction {e:.3e} (kinetic part {:.3e})",
+            metric(&s, "md_displacement_rel_l2"),
+            metric(&s, "spurious_kinetic_fraction")
+        );
+        e
+    };
+    let coarse = control("coarse");
+    let fixed = fixed.then(|| control("fixed"));
+    Absorption {
+        l2,
+        ke,
+        energy,
+        coarse,
+        fixed,
+    }
 }
 
 #[test]
@@ -110,10 +133,13 @@ fn fe_slab_follows_the_all_atom_reference_and_replays_identical() {
         return;
     }
     let dir = TempDir::new("metal-fe");
-    let (l2, ke, control) = against_reference("fe-strip", dir.path(), true);
-    assert!(l2 <= 0.12, "Fe THK md displacement rel L2 {l2}");
-    assert!(ke <= 5e-3, "Fe THK spurious kinetic fraction {ke}");
-    assert!(control >= 0.1, "Fe coarse-only control {control}");
+    let a = against_reference("fe-strip", dir.path(), true, true);
+    assert!(a.l2 <= 0.12, "Fe THK md displacement rel L2 {}", a.l2);
+    assert!(a.ke <= 5e-3, "Fe THK spurious kinetic fraction {}", a.ke);
+    assert!(a.energy <= 1e-2, "Fe THK spurious energy fraction {}", a.energy);
+    assert!(a.coarse >= 0.5, "Fe coarse-only control {}", a.coarse);
+    let fixed = a.fixed.unwrap_or(0.0);
+    assert!(fixed >= 0.5, "Fe fixed-ghost control {fixed}");
 }
 
 #[test]
@@ -122,10 +148,11 @@ fn cu_slab_follows_the_all_atom_reference() {
         return;
     }
     let dir = TempDir::new("metal-cu");
-    let (l2, ke, control) = against_reference("cu-strip", dir.path(), false);
-    assert!(l2 <= 0.12, "Cu THK md displacement rel L2 {l2}");
-    assert!(ke <= 5e-3, "Cu THK spurious kinetic fraction {ke}");
-    assert!(control >= 0.1, "Cu coarse-only control {control}");
+    let a = against_reference("cu-strip", dir.path(), false, false);
+    assert!(a.l2 <= 0.12, "Cu THK md displacement rel L2 {}", a.l2);
+    assert!(a.ke <= 5e-3, "Cu THK spurious kinetic fraction {}", a.ke);
+    assert!(a.energy <= 1e-2, "Cu THK spurious energy fraction {}", a.energy);
+    assert!(a.coarse >= 0.3, "Cu coarse-only control {}", a.coarse);
 }
 
 #[test]
@@ -156,6 +183,47 @@ fn fe_slab_at_100_k_keeps_its_temperature_with_the_bath() {
     }
     assert!((t[0] - t0).abs() <= 0.1 * t0, "with the bath: {} K", t[0]);
     assert!(t[1] < 0.85 * t0, "without the bath: {} K", t[1]);
+}
+
+/// Heat flow through the Fe slab (`scenes/fe-strip-thermal.toml`): plate edges at 600 K and 300 K, THK
+/// with the phonon baths following the continuum's face temperatures, the grid's velocity increments.
+/// Through the three Zenoh processes, every role's replay `identical`; the ledger (Σ ΔK = Q per step)
+/// and each cell's momentum exact to 1e-12; the MD cells' mean temperatures over the second half within
+/// 5 % of the continuum's (grid) profile.
+#[test]
+fn fe_slab_heat_flow_follows_the_continuum_profile() {
+    if !potentials(&["Fe_mm.eam.fs"]) {
+        return;
+    }
+    let dir = TempDir::new("metal-heat");
+    let sets = [format!(
+        "boundary.cache_dir=\"{}\"",
+        dir.path().join("kernels").display()
+    )];
+    let out = dir.path().join("run");
+    let s = run_ok(&scene("fe-strip-thermal.toml"), &out, &sets_args(&sets));
+    let m = &s["metrics"];
+    println!(
+        "Fe heat flow 600 K / 300 K: MD cells {} K, grid {} K; cell temperature rel error {:.3e}, ledger {:.3e}, momentum change {:.3e}, heat in {:.4e} eV",
+        m["cell_temperature_md_mean"],
+        m["cell_temperature_grid_mean"],
+        metric(&s, "cell_temperature_rel_error"),
+        metric(&s, "thermal_ledger_rel_error"),
+        metric(&s, "cell_momentum_change_max"),
+        metric(&s, "thermal_heat_in_total")
+    );
+    assert!(metric(&s, "thermal_ledger_rel_error") <= 1e-12);
+    assert!(metric(&s, "cell_momentum_change_max") <= 1e-12);
+    assert!(metric(&s, "cell_temperature_rel_error") <= 0.05);
+    // The profile is a profile: the grid's cells span more than 10 K from bottom to top.
+    let grid: Vec<f64> = m["cell_temperature_grid_mean"]
+        .as_array()
+        .expect("grid means")
+        .iter()
+        .filter_map(|v| v.as_f64())
+        .collect();
+    assert!(grid.len() == 4 && grid[0] - grid[3] > 10.0, "grid profile {grid:?}");
+    assert_replays_identical(&out.join("run.mcap"), &["continuum", "md", "bridge"]);
 }
 
 #[test]
@@ -314,7 +382,9 @@ fn fe_slab_bad_input_is_one_line() {
         ("md.potential.file=\"no-such.eam.fs\"", "md.potential.file"),
         ("md.potential.element=\"Xx\"", "md.potential"),
         ("units=\"lj\"", "units"),
-        ("thermal.enabled=true", "thermal.enabled"),
+        // The thermal coupling without a temperature (the heat capacity is computed: 3 k_B per atom).
+        ("thermal.enabled=true", "md.temperature"),
+        ("md.potential.style=\"eam/alloy\"", "md.potential"),
         ("md.engine=\"lammps\"", "md.engine"),
         (
             "continuum.atoms_per_spacing=3",

@@ -27,6 +27,59 @@ pub fn kb(s: &Scene) -> f64 {
     }
 }
 
+/// `thermal.kappa` with its units' default for 0 (lj 20; metal 0.05 eV/(ps·Å·K) ≈ 80 W/(m·K)).
+pub fn thermal_kappa(s: &Scene) -> f64 {
+    match (s.thermal.kappa, s.units) {
+        (k, _) if k != 0.0 => k,
+        (_, UnitsKey::Lj) => 20.0,
+        (_, UnitsKey::Metal) => 0.05,
+    }
+}
+
+/// `thermal.top_temperature`, 0 = `thermal.hot_temperature`.
+pub fn top_temperature(s: &Scene) -> f64 {
+    match s.thermal.top_temperature {
+        t if t != 0.0 => t,
+        _ => s.thermal.hot_temperature,
+    }
+}
+
+/// The thermal keys that do not depend on the lattice (one line naming the key otherwise).
+fn check_thermal_keys(s: &Scene) -> Result<(), SceneError> {
+    let t = &s.thermal;
+    let nonneg = |name: &str, v: f64| {
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            Err(err(format!("key `{name}` = {v}: must be ≥ 0")))
+        }
+    };
+    nonneg("thermal.kappa", t.kappa)?;
+    nonneg("thermal.grid_kappa", t.grid_kappa)?;
+    nonneg("thermal.top_temperature", t.top_temperature)?;
+    positive_key("thermal.hot_temperature", t.hot_temperature)?;
+    if t.hot_edges != "both" && t.hot_edges != "bottom" {
+        return Err(err(format!(
+            "key `thermal.hot_edges` = {:?}: expected \"both\" or \"bottom\"",
+            t.hot_edges
+        )));
+    }
+    for d in 0..2 {
+        if t.cells[d] == 0 || t.nodes_per_cell[d] == 0 {
+            return Err(err(format!(
+                "key `thermal.cells`/`thermal.nodes_per_cell` = {:?}/{:?}: entries must be ≥ 1",
+                t.cells, t.nodes_per_cell
+            )));
+        }
+    }
+    if s.md().temperature <= 0.0 {
+        return Err(err(
+            "key `md.temperature` = 0: the thermal coupling rescales peculiar velocities, which needs atoms with thermal motion (> 0)",
+        ));
+    }
+    Ok(())
+}
+
 /// Boltzmann's constant over the units' kinetic-energy factor (m|v|² in energy: 1 in lj, mvv2e in
 /// metal): m|v|²/(d·kinetic_kb) is an atom's kinetic temperature.
 pub fn kinetic_kb(s: &Scene) -> f64 {
@@ -231,7 +284,23 @@ fn describe_slab(s: &Scene, mut out: Vec<String>) -> Result<Vec<String>, SceneEr
     out.push(format!(
         "bridge: ghost atoms from the particles' field (x, y; u_z = 0) plus the fine part in x, y, z; boundary {boundary}; projection + overlap force of the x, y components"
     ));
-    out.push("thermal: off".into());
+    out.push(if s.thermal.enabled {
+        format!(
+            "thermal: grid {}×{} cells over Ω_md (x–y), {}×{} rescaling cells, velocity increments of all three components; κ = {} eV/(ps·Å·K), 3 k_B per atom{}",
+            s.thermal.cells[0] * s.thermal.nodes_per_cell[0],
+            s.thermal.cells[1] * s.thermal.nodes_per_cell[1],
+            s.thermal.cells[0],
+            s.thermal.cells[1],
+            thermal_kappa(s),
+            if s.boundary.random_force {
+                "; phonon baths at the continuum's temperature on each face"
+            } else {
+                ""
+            }
+        )
+    } else {
+        "thermal: off".into()
+    });
     Ok(out)
 }
 
@@ -345,7 +414,6 @@ fn one_of_slab_unused(k: &str) -> bool {
     ]
     .contains(&k)
         || k.starts_with("md.lammps.")
-        || k.starts_with("thermal.") && k != "thermal.enabled"
 }
 
 /// Checks of the scene's components: one line naming the key on error.
@@ -442,9 +510,7 @@ fn check_slab(s: &Scene) -> Result<(), SceneError> {
     }
     check_strain(s, "slab")?;
     if s.thermal.enabled {
-        return Err(err(
-            "key `thermal.enabled`: the thermal coupling runs on the hex lattice (not the slab yet)",
-        ));
+        check_thermal_keys(s)?;
     }
     if s.boundary.random_force && (s.boundary.kind != "thk" || md.temperature <= 0.0) {
         return Err(err(
@@ -497,6 +563,9 @@ fn check_slab(s: &Scene) -> Result<(), SceneError> {
         kernels::slab_options(s)?;
     }
     model::PlateGeometry::around(s, Some(&slab))?;
+    if s.thermal.enabled {
+        thermal::check_slab_cells(s, &slab)?;
+    }
     Ok(())
 }
 
@@ -735,36 +804,9 @@ fn check_hex(s: &Scene) -> Result<(), SceneError> {
     }
     // The plate must cover Ω_md and its ghost rows (one line naming the key otherwise).
     model::PlateGeometry::new(s)?;
-    let t = &s.thermal;
-    if t.enabled {
-        pos("thermal.kappa", t.kappa)?;
-        if !(t.grid_kappa.is_finite() && t.grid_kappa >= 0.0) {
-            return Err(err(format!(
-                "key `thermal.grid_kappa` = {}: must be ≥ 0 (0 = thermal.kappa)",
-                t.grid_kappa
-            )));
-        }
-        pos("thermal.hot_temperature", t.hot_temperature)?;
-        if t.hot_edges != "both" && t.hot_edges != "bottom" {
-            return Err(err(format!(
-                "key `thermal.hot_edges` = {:?}: expected \"both\" or \"bottom\"",
-                t.hot_edges
-            )));
-        }
-        for d in 0..2 {
-            if t.cells[d] == 0 || t.nodes_per_cell[d] == 0 {
-                return Err(err(format!(
-                    "key `thermal.cells`/`thermal.nodes_per_cell` = {:?}/{:?}: entries must be ≥ 1",
-                    t.cells, t.nodes_per_cell
-                )));
-            }
-        }
+    if s.thermal.enabled {
+        check_thermal_keys(s)?;
         thermal::check_cells(s, &h)?;
-        if md.temperature <= 0.0 {
-            return Err(err(
-                "key `md.temperature` = 0: the thermal coupling rescales peculiar velocities, which needs atoms with thermal motion (> 0)",
-            ));
-        }
     }
     Ok(())
 }

@@ -349,6 +349,11 @@ impl PlaneBody {
                 .and_then(|l| l.with_zz(ps.zz.map(per_area)))
                 .map_err(|e| scene_err("md.potential (Cauchy–Born plate)", e))?;
         let density = crate::units::amu_to_metal_inertia(slab.mass / slab.atomic_volume()) * t_z;
+        let t0 = if s.thermal.enabled {
+            s.md().temperature
+        } else {
+            0.0
+        };
         let mut model = PlaneModel::new(
             particles,
             integration,
@@ -356,20 +361,30 @@ impl PlaneBody {
             density,
             g.h[0].min(g.h[1]),
             None,
-            0.0,
+            t0,
         )
         .map_err(|e| scene_err("continuum", e))?;
         let y_top = g.y_top;
         model.exclude_stiffness(|x| x[1] > 0.0 && x[1] < y_top);
         let np = model.particles().len();
         let nx = g.counts[0];
-        let edges: Vec<usize> = (0..nx).chain(np - nx..np).collect();
+        let (bottom, top): (Vec<usize>, Vec<usize>) = ((0..nx).collect(), (np - nx..np).collect());
+        if s.thermal.enabled {
+            // 3 k_B per atom (per mass: the plate's ρc is the atoms' per unit area), κ × thickness.
+            let c = super::thermal::slab_heat_capacity_per_atom(s)
+                / crate::units::amu_to_metal_inertia(slab.mass);
+            model
+                .set_conduction(super::thermal_kappa(s) * t_z, c)
+                .map_err(|e| scene_err("thermal.kappa", e))?;
+            hold_edge_temperatures(s, &mut model, &bottom, &top)?;
+        }
+        let edges: Vec<usize> = bottom.iter().chain(&top).copied().collect();
         let bc = held_edges(s, &mut model, &edges)?;
         let initial = initial_strain(&model, |x| {
             let u = slab.strained([x[0], x[1], 0.0]);
             [u[0], u[1]]
         });
-        PlaneBody::new(model, bc, false, initial, s.worker_threads())
+        PlaneBody::new(model, bc, s.thermal.enabled, initial, s.worker_threads())
     }
 
     /// The plate around a hex Ω_md: Cauchy–Born of the potential, stiffness off inside Ω_md, held or
@@ -458,22 +473,42 @@ impl PlaneBody {
         };
         if s.thermal.enabled {
             model
-                .set_conduction(s.thermal.kappa, HEAT_CAPACITY_PER_ATOM / hex.mass)
+                .set_conduction(super::thermal_kappa(s), HEAT_CAPACITY_PER_ATOM / hex.mass)
                 .map_err(|e| scene_err("thermal.kappa", e))?;
-            let mut hot = bottom.clone();
-            if s.thermal.hot_edges == "both" {
-                hot.extend_from_slice(&top);
-                hot.extend_from_slice(&sides);
-            }
-            model
-                .hold_temperature(&hot, s.thermal.hot_temperature)
-                .map_err(|e| scene_err("thermal.hot_temperature", e))?;
+            // A patch's plate: its sides at the hot temperature, its top at `top_temperature`.
+            let mut bottom_sides = bottom.clone();
+            bottom_sides.extend_from_slice(&sides);
+            let held = if s.thermal.hot_edges == "both" {
+                &bottom_sides
+            } else {
+                &bottom
+            };
+            hold_edge_temperatures(s, &mut model, held, &top)?;
         }
         let edges: Vec<usize> = bottom.iter().chain(&top).chain(&sides).copied().collect();
         let bc = held_edges(s, &mut model, &edges)?;
         let initial = initial_strain(&model, |x| hex.strained([x[0], x[1]]));
         PlaneBody::new(model, bc, s.thermal.enabled, initial, s.worker_threads())
     }
+}
+
+/// The plate's held temperatures: `hot` at `thermal.hot_temperature`; with `hot_edges = "both"` also
+/// `top` at `thermal.top_temperature` (0: the hot one).
+fn hold_edge_temperatures(
+    s: &Scene,
+    model: &mut PlaneModel,
+    hot: &[usize],
+    top: &[usize],
+) -> Result<(), SceneError> {
+    model
+        .hold_temperature(hot, s.thermal.hot_temperature)
+        .map_err(|e| scene_err("thermal.hot_temperature", e))?;
+    if s.thermal.hot_edges == "both" {
+        model
+            .hold_temperature(top, super::top_temperature(s))
+            .map_err(|e| scene_err("thermal.top_temperature", e))?;
+    }
+    Ok(())
 }
 
 impl ContinuumModel for PlaneBody {

@@ -116,6 +116,16 @@ impl Slab {
                 )))
             }
         };
+        // LAMMPS's naming convention: a one-element setfl file reads the same in both styles (the layouts
+        // coincide), so the file name is what tells a wrong style.
+        for (suffix, named) in [(".eam.fs", "eam/fs"), (".eam.alloy", "eam/alloy")] {
+            if md.potential.file.ends_with(suffix) && md.potential.style != named {
+                return Err(err(format!(
+                    "keys `md.potential.style` = {:?} / `md.potential.file` = {:?}: the file is a {named} potential (its name ends in {suffix})",
+                    md.potential.style, md.potential.file
+                )));
+            }
+        }
         let file = potential_file(&md.potential.file)?;
         let eam =
             Eam::setfl(&file, style, std::slice::from_ref(&md.potential.element)).map_err(|e| {

@@ -11,6 +11,7 @@
 
 use super::engine::HEAT_CAPACITY_PER_ATOM;
 use super::region::Region;
+use super::slab::Slab;
 use crate::roles::{berr, PResult};
 use crate::scene::Scene;
 use bridge::thermal::{
@@ -30,6 +31,11 @@ pub struct Thermal {
     grid: Grid,
     /// Period along x of the atoms' positions (0: none).
     period: f64,
+    /// Components per atom of the positions and velocities (2; the slab 3, binned by x and y).
+    dim: usize,
+    /// The atoms' masses in energy·time²/length² (amu × mvv2e in metal): kinetic energies in the grid's
+    /// energy unit.
+    inertia: Vec<f64>,
     cells: CellBinning,
     rescale: VelocityRescale,
     /// Shape table at the grid's boundary faces.
@@ -53,25 +59,36 @@ impl Thermal {
         }
         let period = sm.period.first().copied().unwrap_or(0.0);
         let t = &s.thermal;
-        let h = match region {
-            Region::Strip(h) | Region::Patch(h) => h,
-            Region::Chain | Region::Slab(_) => {
-                return Err("the thermal coupling runs on the hex lattice".into())
-            }
-        };
-        let h_r = h.row_spacing();
-        let area = 3f64.sqrt() / 2.0 * h.a * h.a;
-        let rho_cp = HEAT_CAPACITY_PER_ATOM / area;
+        let dim = sm.dim as usize;
+        // Row spacing, heat capacity per unit area of the x–y plane and the grid's conductivity per unit
+        // thickness (the slab's: its 3D κ times its thickness along z).
         let kappa = if t.grid_kappa > 0.0 {
             t.grid_kappa
         } else {
-            t.kappa
+            super::thermal_kappa(s)
         };
+        let (h_r, rho_cp, kappa) = match region {
+            Region::Strip(h) | Region::Patch(h) => {
+                let area = 3f64.sqrt() / 2.0 * h.a * h.a;
+                (h.row_spacing(), HEAT_CAPACITY_PER_ATOM / area, kappa)
+            }
+            Region::Slab(slab) => {
+                let [px, pz] = slab.period();
+                let per_area = slab.sites() as f64 / (px * slab.spacing());
+                (
+                    slab.spacing(),
+                    slab_heat_capacity_per_atom(s) * per_area,
+                    kappa * pz,
+                )
+            }
+            Region::Chain => return Err("the thermal coupling runs on the hex lattice or the slab".into()),
+        };
+        let mvv = super::units_mvv(s.units());
         let nodes = [
             t.cells[0] * t.nodes_per_cell[0],
             t.cells[1] * t.nodes_per_cell[1],
         ];
-        let (origin, lengths) = box_of(sm, h_r, period);
+        let (origin, lengths) = box_of(sm, h_r, period, dim);
         let grid = if period > 0.0 {
             // Ω_md as the atoms' area: rows·h_r high, from half a row below the bottom boundary row;
             // periodic along x, the plate's temperature on the bottom and top faces.
@@ -121,9 +138,11 @@ impl Thermal {
         let mut th = Thermal {
             grid,
             period,
+            dim,
+            inertia: sm.mass.iter().map(|m| m * mvv).collect(),
             rescale: VelocityRescale {
                 cells: cells.clone(),
-                dim: 2,
+                dim,
             },
             cells,
             table,
@@ -154,27 +173,40 @@ impl Thermal {
 
     /// The atoms at t_{n+1} from `md_out` (positions x0 + u, wrapped into the period along x).
     pub fn atoms_moved(&mut self, x0: &[f64], u: &[f64], v: &[f64]) {
-        for (k, (x, u)) in x0.chunks_exact(2).zip(u.chunks_exact(2)).enumerate() {
+        let d = self.dim;
+        for (k, (x, u)) in x0.chunks_exact(d).zip(u.chunks_exact(d)).enumerate() {
             let p = x[0] + u[0];
-            self.x[2 * k] = if self.period > 0.0 {
+            self.x[d * k] = if self.period > 0.0 {
                 p.rem_euclid(self.period)
             } else {
                 p
             };
-            self.x[2 * k + 1] = x[1] + u[1];
+            for c in 1..d {
+                self.x[d * k + c] = x[c] + u[c];
+            }
         }
         self.v.copy_from_slice(v);
+    }
+
+    /// Mean particle temperature on the grid's bottom and top faces (strip grids; `None` around a
+    /// patch): the temperature of the continuum on the two faces of Γ_md, which the phonon baths take.
+    pub fn face_temperatures(&self, temperature: &[f64]) -> PResult<Option<[f64; 2]>> {
+        let Grid::Strip(_) = &self.grid else {
+            return Ok(None);
+        };
+        let mut tb = vec![0.0; self.table.n_points()];
+        self.table
+            .interpolate(temperature, 1, &mut tb)
+            .ok_or("thermal boundary table")?;
+        let nx = tb.len() / 2;
+        let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+        Ok(Some([mean(&tb[..nx]), mean(&tb[nx..])]))
     }
 
     /// The grid over the particle step starting at t_n: boundary temperatures from the particles
     /// (`temperature`, per particle), diffusion, cell energy targets, velocity increments from the atoms
     /// at t_n. Returns (μ, Q, grid cell temperatures).
-    pub fn step(
-        &mut self,
-        temperature: &[f64],
-        masses: &[f64],
-        dt: f64,
-    ) -> PResult<(Vec<f64>, f64, Vec<f64>)> {
+    pub fn step(&mut self, temperature: &[f64], dt: f64) -> PResult<(Vec<f64>, f64, Vec<f64>)> {
         let mut tb = vec![0.0; self.table.n_points()];
         self.table
             .interpolate(temperature, 1, &mut tb)
@@ -197,7 +229,7 @@ impl Thermal {
         // μ_c = λ_c − 1: small heat inputs keep their precision (bridge::thermal).
         let lambda = self
             .rescale
-            .increments(&self.x, masses, &self.v, &targets)
+            .increments(&self.x, &self.inertia, &self.v, &targets)
             .map_err(berr)?;
         let nc = self.cells.len();
         let (mut sum, mut count) = (vec![0.0; nc], vec![0usize; nc]);
@@ -272,11 +304,46 @@ pub fn check_cells(s: &Scene, h: &super::region::Hex) -> Result<(), crate::scene
     Ok(())
 }
 
-/// The grid's rectangle (origin, lengths): the strip's period × rows·h_r from half a row below the
-/// bottom boundary row; around a patch the bounding box of its sites, half a row beyond them.
-fn box_of(sm: &SetupMd, h_r: f64, period: f64) -> ([f64; 2], [f64; 2]) {
+/// The classical heat capacity of a slab atom, 3 k_B (eV/K in metal): the plate's and the grid's.
+pub fn slab_heat_capacity_per_atom(s: &Scene) -> f64 {
+    3.0 * super::kb(s)
+}
+
+/// The slab's rescaling cells and grid must fit it: at least 8 atoms per cell on average, grid spacing
+/// not finer than a. One line naming the key otherwise.
+pub fn check_slab_cells(s: &Scene, slab: &Slab) -> Result<(), crate::scene::SceneError> {
+    let t = &s.thermal;
+    let err = |m: String| crate::scene::SceneError(m);
+    let atoms = slab.sites() * s.md().rows;
+    let atoms_per_cell = atoms as f64 / (t.cells[0] * t.cells[1]) as f64;
+    if atoms_per_cell < 8.0 {
+        return Err(err(format!(
+            "key `thermal.cells` = {:?}: a rescaling cell would hold about {atoms_per_cell:.1} atoms; the slab allows at most {} cells (≥ 8 atoms each)",
+            t.cells,
+            atoms / 8
+        )));
+    }
+    let (lx, ly) = (
+        slab.period()[0],
+        s.md().rows as f64 * slab.spacing(),
+    );
+    let hx = lx / (t.cells[0] * t.nodes_per_cell[0]) as f64;
+    let hy = ly / (t.cells[1] * t.nodes_per_cell[1]) as f64;
+    if hx.min(hy) < slab.a {
+        return Err(err(format!(
+            "keys `thermal.cells`/`thermal.nodes_per_cell`: grid spacing {hx:.3} × {hy:.3} Å is finer than the lattice constant a = {:.4} Å",
+            slab.a
+        )));
+    }
+    Ok(())
+}
+
+/// The grid's rectangle (origin, lengths) in the x–y plane: the strip's period × rows·h_r from half a
+/// row below the bottom boundary row; around a patch the bounding box of its sites, half a row beyond
+/// them. `dim` components per atom in `sm.x0`.
+fn box_of(sm: &SetupMd, h_r: f64, period: f64, dim: usize) -> ([f64; 2], [f64; 2]) {
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-    for x in sm.x0.chunks_exact(2) {
+    for x in sm.x0.chunks_exact(dim) {
         for d in 0..2 {
             lo[d] = lo[d].min(x[d]);
             hi[d] = hi[d].max(x[d]);

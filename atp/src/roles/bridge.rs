@@ -34,6 +34,8 @@ struct Coupling {
     kernels: Option<Kernels>,
     /// The finite-temperature boundary's baths, per history block ([`crate::components::kernels::baths`]).
     baths: Vec<Option<bridge::thk::PhononBath>>,
+    /// Boltzmann's constant of the scene's units (the baths' k_BT).
+    kb: f64,
     thermal: Option<Thermal>,
     masses: Vec<f64>,
     x0: Vec<f64>,
@@ -113,7 +115,9 @@ impl BridgeRole {
         let overlap = OverlapForce::new(atoms.clone()).map_err(berr)?;
         let n_sub = sm.n_sub as usize;
         let s = &self.scene;
-        let thermal = Thermal::new(s, &self.region, sm, &table)?;
+        // The thermal grid's faces are points of the plane already.
+        let plane_table = |x: &[f64]| self.region.table(&particles, x, period);
+        let thermal = Thermal::new(s, &self.region, sm, &plane_table)?;
         let coarse_extra: &[u32] = thermal
             .as_ref()
             .map(|t| t.coarse_particles())
@@ -166,6 +170,7 @@ impl BridgeRole {
             histories: vec![],
             kernels,
             baths,
+            kb: crate::components::kb(s),
             thermal,
             masses: sm.mass.clone(),
             x0: sm.x0.clone(),
@@ -262,6 +267,16 @@ impl Coupling {
         // The slab's atoms: u_z of the coarse field = 0 (plane strain).
         let ghost_coarse = lift(dim, self.mdim, ghost_coarse);
         self.boundary_coarse = lift(dim, self.mdim, boundary_plane);
+        // The phonon baths at the continuum's temperature on their face of Γ_md (thermal coupling on).
+        if let Some(t) = &self.thermal {
+            if let Some(faces) = t.face_temperatures(&self.temperature)? {
+                for (bath, tf) in self.baths.iter_mut().zip(faces) {
+                    if let Some(bath) = bath {
+                        bath.set_kt(self.kb * tf).map_err(berr)?;
+                    }
+                }
+            }
+        }
         let mut thk_history = vec![];
         if let Some(kernels) = &self.kernels {
             let ngd = ghost_coarse.len() / n_sub;
@@ -290,7 +305,7 @@ impl Coupling {
             }
         }
         let (lambda, heat_in, grid_cell_temperature) = match self.thermal.as_mut() {
-            Some(t) => t.step(&self.temperature, &self.masses, self.dt)?,
+            Some(t) => t.step(&self.temperature, self.dt)?,
             None => (vec![], 0.0, vec![]),
         };
         Ok(MdBc {

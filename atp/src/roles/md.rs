@@ -319,7 +319,12 @@ impl MdRole {
         } = self.engine.snapshot();
         let cell_temperature = match &self.cells {
             Some(c) => c
-                .temperatures(&self.layout.wrapped(&u), &self.layout.masses, &v, self.kb)
+                .temperatures(
+                    &self.layout.wrapped(&u),
+                    &self.layout.masses,
+                    &v,
+                    self.kb / crate::components::units_mvv(self.units),
+                )
                 .map_err(berr)?
                 .into_iter()
                 .map(|t| t.unwrap_or(0.0))
@@ -365,13 +370,11 @@ impl MdRole {
             };
         };
         let (u, mut v) = self.engine.state();
+        // Masses in energy·time²/length² (× mvv2e in metal): ΔK in the grid's energy unit.
+        let mvv = crate::components::units_mvv(self.units);
+        let inertia: Vec<f64> = self.layout.masses.iter().map(|m| m * mvv).collect();
         let report = cells
-            .apply_increments(
-                &self.layout.wrapped(&u),
-                &self.layout.masses,
-                &mut v,
-                lambda,
-            )
+            .apply_increments(&self.layout.wrapped(&u), &inertia, &mut v, lambda)
             .map_err(berr)?;
         self.engine.set_velocities(&v)?;
         Ok((report.realised.iter().sum(), report.momentum_change_max))
@@ -419,7 +422,7 @@ impl MdRole {
                     lengths: [g[2], g[3]],
                     cells: [g[4] as usize, g[5] as usize],
                 },
-                dim: 2,
+                dim: self.layout.dim,
             });
         }
         self.have_setup = true;

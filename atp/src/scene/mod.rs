@@ -323,13 +323,19 @@ pub struct ThermalKeys {
     pub cells: [usize; 2],
     /// Grid cells per rescaling cell, [x, y] (grid spacing ≥ a). Default [2, 2].
     pub nodes_per_cell: [usize; 2],
-    /// Conductivity κ of plate and grid, energy/(time·temperature) (2D, per unit thickness); both start
-    /// at `md.temperature` with the lattice's classical heat capacity 2 k_B per atom. Default 20.
+    /// Conductivity κ of plate and grid; both start at `md.temperature` with the lattice's classical heat
+    /// capacity (2 k_B per atom on the hex lattice, 3 k_B on the bcc/fcc slab). lj: energy/(time·temperature)
+    /// (2D, per unit thickness); metal: the 3D conductivity, eV/(ps·Å·K) (1 W/(m·K) = 6.2415e-4; plate and
+    /// grid multiply it by the slab's thickness). 0 = the units' default: lj 20, metal 0.05 (≈ 80 W/(m·K),
+    /// iron near room temperature). Default 0.
     pub kappa: f64,
     /// Conductivity of the grid over Ω_md, energy/(time·temperature); 0 = `thermal.kappa`. Default 0.
     pub grid_kappa: f64,
     /// Temperature held on the heated plate edges, temperature. Default 0.05.
     pub hot_temperature: f64,
+    /// Temperature held on the top plate edge when `hot_edges = "both"` (a patch's plate: its top edge),
+    /// temperature; 0 = `hot_temperature`. Default 0.
+    pub top_temperature: f64,
     /// Heated plate edges: `"both"` (bottom and top; a patch's plate: all four) or `"bottom"`. Default
     /// `"both"`.
     pub hot_edges: String,
@@ -471,9 +477,10 @@ impl Default for ThermalKeys {
             enabled: false,
             cells: [4, 2],
             nodes_per_cell: [2, 2],
-            kappa: 20.0,
+            kappa: 0.0,
             grid_kappa: 0.0,
             hot_temperature: 0.05,
+            top_temperature: 0.0,
             hot_edges: "both".into(),
         }
     }

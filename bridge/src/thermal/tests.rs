@@ -1026,3 +1026,30 @@ fn atoms_follow_the_strip_grid_not_two_thirds_of_it() {
     assert!(ratio_nodes < 0.85, "{ratio_nodes}");
     assert!(ledger_strip < 1e-13 && ledger_nodes < 1e-12);
 }
+
+/// An atom that thermal motion carried past the domain's edge by less than half a cell is binned into the
+/// edge cell (its cell's temperature and rescale include it); half a cell or more out is refused.
+#[test]
+fn atoms_just_past_the_edge_belong_to_the_edge_cell() {
+    let r = VelocityRescale {
+        cells: CellBinning {
+            origin: [0.0, 0.0],
+            lengths: [4.0, 4.0],
+            cells: [2, 2],
+        },
+        dim: 3,
+    };
+    let m = [1.0; 3];
+    let v = [1.0, 0.0, 0.5, -1.0, 0.0, 0.0, 0.0, 1.0, -0.5];
+    // y = −0.3 (slack 1.0): the bottom-left cell; y = 4.6: the top-right; z is ignored.
+    let x = [0.5, -0.3, 7.0, 1.5, 0.5, 0.0, 3.5, 4.6, -2.0];
+    let t = r.temperatures(&x, &m, &v, 1.0).expect("binned");
+    assert!(t[0].is_some(), "two atoms in cell 0: {t:?}");
+    assert!(t[1].is_none() && t[3].is_none(), "{t:?}");
+    let mut far = x;
+    far[1] = -1.5;
+    assert!(matches!(
+        r.temperatures(&far, &m, &v, 1.0),
+        Err(BridgeError::OutsideGrid { atom: 0, .. })
+    ));
+}

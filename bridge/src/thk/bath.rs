@@ -586,6 +586,8 @@ impl BathConfig {
 pub struct BathState {
     /// MD steps taken since the initial state.
     pub step: u64,
+    /// k_B T the bath is at [energy] ([`PhononBath::set_kt`] changes it during a run).
+    pub kt: f64,
     /// Reservoir displacements, layers 1..=N × dofs_per_layer [length].
     pub x: Vec<f64>,
     /// Reservoir velocities (same layout) [length/time].
@@ -594,16 +596,17 @@ pub struct BathState {
     pub rng: NormalRng,
 }
 
-const STATE_MAGIC: &[u8; 8] = b"ATPBATH1";
+const STATE_MAGIC: &[u8; 8] = b"ATPBATH2";
 
 impl BathState {
-    /// Exact little-endian encoding: "ATPBATH1", step (u64), dof count (u64), x and v as f64 bit patterns, the
-    /// four random words. Decoding it gives the same state bit for bit.
+    /// Exact little-endian encoding: "ATPBATH2", step (u64), k_BT (f64 bits), dof count (u64), x and v as f64
+    /// bit patterns, the four random words. Decoding it gives the same state bit for bit.
     pub fn to_bytes(&self) -> Vec<u8> {
         let words = self.rng.to_parts();
         let mut out = Vec::with_capacity(8 * (2 * self.x.len() + 7));
         out.extend_from_slice(STATE_MAGIC);
         out.extend_from_slice(&self.step.to_le_bytes());
+        out.extend_from_slice(&self.kt.to_bits().to_le_bytes());
         out.extend_from_slice(&(self.x.len() as u64).to_le_bytes());
         for x in self.x.iter().chain(&self.v) {
             out.extend_from_slice(&x.to_bits().to_le_bytes());
@@ -617,8 +620,8 @@ impl BathState {
     /// Decodes [`BathState::to_bytes`]. Errors: wrong magic, truncated or trailing bytes, zero random state.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, BridgeError> {
         let bad = |why: &str| invalid(format!("bath state bytes: {why}"));
-        if bytes.len() < 24 || &bytes[..8] != STATE_MAGIC {
-            return Err(bad("not an ATPBATH1 record"));
+        if bytes.len() < 32 || &bytes[..8] != STATE_MAGIC {
+            return Err(bad("not an ATPBATH2 record"));
         }
         let word = |i: usize| -> u64 {
             let mut b = [0u8; 8];
@@ -626,21 +629,26 @@ impl BathState {
             u64::from_le_bytes(b)
         };
         let step = word(8);
-        let dofs = usize::try_from(word(16)).map_err(|_| bad("dof count"))?;
+        let kt = f64::from_bits(word(16));
+        if !(kt.is_finite() && kt >= 0.0) {
+            return Err(bad("k_B T is not finite and ≥ 0"));
+        }
+        let dofs = usize::try_from(word(24)).map_err(|_| bad("dof count"))?;
         let want = dofs
             .checked_mul(16)
-            .and_then(|x| x.checked_add(24 + 32))
+            .and_then(|x| x.checked_add(32 + 32))
             .ok_or_else(|| bad("dof count"))?;
         if bytes.len() != want {
             return Err(bad(&format!("{} bytes, want {want}", bytes.len())));
         }
-        let f = |k: usize| f64::from_bits(word(24 + 8 * k));
+        let f = |k: usize| f64::from_bits(word(32 + 8 * k));
         let x = (0..dofs).map(f).collect();
         let v = (dofs..2 * dofs).map(f).collect();
-        let base = 24 + 16 * dofs;
+        let base = 32 + 16 * dofs;
         let words = [word(base), word(base + 8), word(base + 16), word(base + 24)];
         Ok(Self {
             step,
+            kt,
             x,
             v,
             rng: NormalRng::from_parts(words)?,
@@ -826,6 +834,9 @@ pub struct PhononBath {
     step: u64,
     /// The state at step 0 (for `reset`).
     initial: BathState,
+    /// The thermostat as built, at `config.kt` of [`PhononBath::new`] (`kt_built`).
+    ou_built: Vec<Ou>,
+    kt_built: f64,
 }
 
 impl PhononBath {
@@ -920,6 +931,7 @@ impl PhononBath {
                 mphi.val[p] *= inv_m[i];
             }
         }
+        let res_ou_clone = ou.clone();
         let res = Reservoir {
             phi,
             mphi,
@@ -961,6 +973,7 @@ impl PhononBath {
         res.mphi.mul_into(&x, -1.0, dofs, &mut a);
         let initial = BathState {
             step: 0,
+            kt,
             x: x.clone(),
             v: v.clone(),
             rng: rng.clone(),
@@ -981,7 +994,66 @@ impl PhononBath {
             rng,
             step: 0,
             initial,
+            ou_built: res_ou_clone,
+            kt_built: kt,
         })
+    }
+
+    /// Moves the bath to a new temperature k_BT = `kt` [energy] (the continuum's temperature on Γ_md as it
+    /// changes): the reservoir's state is scaled by √(kt/kt_now) — for a harmonic reservoir that maps its
+    /// canonical distribution at kt_now onto the one at kt exactly — and the thermostat's noise amplitudes
+    /// become √(kt/kt_built) of those it was built with (from the built ones, so the coefficients depend on
+    /// kt only, not on the history of changes). No random numbers are drawn. Errors: kt not finite and
+    /// ≥ 0, or a bath built at k_BT = 0 (no scale to start from).
+    pub fn set_kt(&mut self, kt: f64) -> Result<(), BridgeError> {
+        if !(kt.is_finite() && kt >= 0.0) {
+            return Err(BridgeError::InvalidParameter {
+                name: "kt",
+                value: kt,
+                reason: "k_B T must be finite and ≥ 0",
+            });
+        }
+        if kt == self.config.kt {
+            return Ok(());
+        }
+        if self.kt_built <= 0.0 || self.config.kt <= 0.0 {
+            return Err(invalid(
+                "a bath at k_B T = 0 cannot change its temperature (build it at T > 0)".into(),
+            ));
+        }
+        let f = (kt / self.config.kt).sqrt();
+        for z in self.x.iter_mut().chain(self.v.iter_mut()).chain(self.a.iter_mut()) {
+            *z *= f;
+        }
+        self.retarget(kt);
+        Ok(())
+    }
+
+    /// Thermostat coefficients and config at k_BT = `kt` (from the built ones).
+    fn retarget(&mut self, kt: f64) {
+        let g = if self.kt_built > 0.0 {
+            (kt / self.kt_built).sqrt()
+        } else {
+            1.0
+        };
+        self.res.ou = self
+            .ou_built
+            .iter()
+            .map(|o| match o {
+                Ou::Site { first, e, l } => Ou::Site {
+                    first: *first,
+                    e: e.clone(),
+                    l: l.iter().map(|x| x * g).collect(),
+                },
+                Ou::Pairs { first, n, c, s } => Ou::Pairs {
+                    first: *first,
+                    n: *n,
+                    c: *c,
+                    s: s * g,
+                },
+            })
+            .collect();
+        self.config.kt = kt;
     }
 
     /// The configuration it was built with.
@@ -1087,6 +1159,7 @@ impl PhononBath {
     pub fn state(&self) -> BathState {
         BathState {
             step: self.step,
+            kt: self.config.kt,
             x: self.x.clone(),
             v: self.v.clone(),
             rng: self.rng.clone(),
@@ -1112,6 +1185,13 @@ impl PhononBath {
         if state.x.iter().chain(&state.v).any(|x| !x.is_finite()) {
             return Err(invalid("state holds non-finite values".into()));
         }
+        if !(state.kt.is_finite() && state.kt >= 0.0) || (state.kt > 0.0 && self.kt_built <= 0.0) {
+            return Err(invalid(format!(
+                "state at k_B T = {} does not fit a bath built at {}",
+                state.kt, self.kt_built
+            )));
+        }
+        self.retarget(state.kt);
         self.x.copy_from_slice(&state.x);
         self.v.copy_from_slice(&state.v);
         self.res.mphi.mul_into(&self.x, -1.0, dofs, &mut self.a);
