@@ -212,7 +212,11 @@ pub fn slab_spurious_energy_fraction(
 ) -> Result<(f64, usize), String> {
     let atoms = atom_map(run, reference)?;
     let d = run.setup.dim as usize;
-    let n = run.out.len().checked_sub(1).ok_or("the run has no md_out")?;
+    let n = run
+        .out
+        .len()
+        .checked_sub(1)
+        .ok_or("the run has no md_out")?;
     let (a, b) = (
         &run.out[n],
         reference
@@ -491,6 +495,7 @@ fn thermal_metrics_into(
     let bcs: Vec<MdBc> = bcs.into_values().collect();
     let l = m2::thermal_ledger(&bcs, &trace.out);
     metrics.insert("thermal_ledger_rel_error".into(), json!(l.rel_error_max));
+    metrics.insert("thermal_ledger_abs_error".into(), json!(l.abs_error_max));
     metrics.insert(
         "cell_momentum_change_max".into(),
         json!(l.momentum_change_max),

@@ -267,8 +267,9 @@ pub fn spurious_energy_fraction(
 /// Energy ledger of the thermal coupling over a run (see [`thermal_ledger`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ThermalLedger {
-    /// max over steps of |realised − heat| / |heat| (dimensionless); 0 for steps where both are 0,
-    /// infinity where heat = 0 but realised ≠ 0 (NaN propagates).
+    /// max over steps of |realised − heat| / |heat| (dimensionless); 0 for steps where both are 0 or
+    /// both below 1e-9 of the run's largest |heat| (round-off), infinity where heat = 0 but realised ≠ 0
+    /// (NaN propagates).
     pub rel_error_max: f64,
     /// max over steps of `md_out(n).rescale_momentum_change` (dimensionless).
     pub momentum_change_max: f64,
@@ -278,6 +279,10 @@ pub struct ThermalLedger {
     pub rescaled_total: f64,
     /// Steps with `heat_in` ≠ 0.
     pub steps_with_heat: usize,
+    /// max over steps of |realised − heat| (energy): the ledger where the net heat nearly vanishes (a
+    /// steady flow through Ω_md: what enters one face leaves the other), which the relative error cannot
+    /// measure.
+    pub abs_error_max: f64,
 }
 
 /// max that keeps a NaN (f64::max would drop it).
@@ -299,10 +304,16 @@ pub fn thermal_ledger(bcs: &[MdBc], outs: &[MdOut]) -> ThermalLedger {
         heat_total: 0.0,
         rescaled_total: 0.0,
         steps_with_heat: 0,
+        abs_error_max: 0.0,
     };
+    // Steps whose |Q| is round-off of the run's largest (1e-9 of it: a start from rest, a flow whose
+    // in and out cancel) have no meaningful relative error; they count in `abs_error_max` only.
+    let q_max = bcs.iter().fold(0.0_f64, |m, b| m.max(b.heat_in.abs()));
     for (bc, out) in bcs.iter().zip(outs) {
         let (q, k) = (bc.heat_in, out.rescale_kinetic);
-        let rel = if q == 0.0 {
+        let rel = if q != 0.0 && q.abs() < 1e-9 * q_max && (k - q).abs() < 1e-9 * q_max {
+            0.0
+        } else if q == 0.0 {
             if k == 0.0 {
                 0.0
             } else {
@@ -312,6 +323,7 @@ pub fn thermal_ledger(bcs: &[MdBc], outs: &[MdOut]) -> ThermalLedger {
             (k - q).abs() / q.abs()
         };
         l.rel_error_max = max_nan(l.rel_error_max, rel);
+        l.abs_error_max = max_nan(l.abs_error_max, (k - q).abs());
         l.momentum_change_max = max_nan(l.momentum_change_max, out.rescale_momentum_change);
         l.heat_total += q;
         l.rescaled_total += k;
@@ -705,6 +717,15 @@ mod tests {
         assert_eq!(l.heat_total, 5.0, "the unmatched md_bc(5) is ignored");
         assert!((l.rescaled_total - (4.9 + 2e-12)).abs() < 1e-14);
         assert_eq!(l.steps_with_heat, 3);
+        assert!((l.abs_error_max - 0.1).abs() < 1e-14, "{}", l.abs_error_max);
+        // A round-off step (|Q| and |ΔK − Q| below 1e-9 of the largest |Q| = 9) has no relative error.
+        let mut tiny = bcs.clone();
+        tiny[0] = md_bc(-4e-15, vec![]);
+        let mut tiny_out = outs.clone();
+        tiny_out[0].rescale_kinetic = -1.6e-15;
+        let lt = thermal_ledger(&tiny, &tiny_out);
+        assert!((lt.rel_error_max - 0.025).abs() < 1e-15, "{lt:?}");
+        assert!(lt.abs_error_max >= 2.4e-15);
         outs[3].rescale_kinetic = 1e-3; // realised with no heat asked
         assert_eq!(thermal_ledger(&bcs, &outs).rel_error_max, f64::INFINITY);
         outs[2].rescale_kinetic = f64::NAN; // a NaN is not lost in the max

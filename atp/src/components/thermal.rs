@@ -81,7 +81,9 @@ impl Thermal {
                     kappa * pz,
                 )
             }
-            Region::Chain => return Err("the thermal coupling runs on the hex lattice or the slab".into()),
+            Region::Chain => {
+                return Err("the thermal coupling runs on the hex lattice or the slab".into())
+            }
         };
         let mvv = super::units_mvv(s.units());
         let nodes = [
@@ -323,10 +325,7 @@ pub fn check_slab_cells(s: &Scene, slab: &Slab) -> Result<(), crate::scene::Scen
             atoms / 8
         )));
     }
-    let (lx, ly) = (
-        slab.period()[0],
-        s.md().rows as f64 * slab.spacing(),
-    );
+    let (lx, ly) = (slab.period()[0], s.md().rows as f64 * slab.spacing());
     let hx = lx / (t.cells[0] * t.nodes_per_cell[0]) as f64;
     let hy = ly / (t.cells[1] * t.nodes_per_cell[1]) as f64;
     if hx.min(hy) < slab.a {

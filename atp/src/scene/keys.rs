@@ -67,7 +67,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("thermal.cells", "—", "rescaling cells [nx, ny] (≥ 8 atoms each)"),
     ("thermal.nodes_per_cell", "—", "grid cells per rescaling cell [x, y]"),
     ("thermal.kappa", "energy/(time·temperature); metal: eV/(ps·Å·K)", "conductivity of plate and grid (lj 2D; metal 3D, 1 W/(m·K) = 6.2415e-4); 0 = lj 20, metal 0.05"),
-    ("thermal.grid_kappa", "energy/(time·temperature)", "conductivity of the grid over Ω_md; 0 = thermal.kappa"),
+    ("thermal.grid_kappa", "as thermal.kappa", "conductivity of the grid over Ω_md; 0 = thermal.kappa"),
     ("thermal.hot_temperature", "temperature", "temperature held on the heated plate edges"),
     ("thermal.top_temperature", "temperature", "temperature held on the top edge with hot_edges = both; 0 = hot_temperature"),
     ("thermal.hot_edges", "—", "heated plate edges: both (a patch's plate: all) or bottom"),

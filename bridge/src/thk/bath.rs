@@ -1022,7 +1022,12 @@ impl PhononBath {
             ));
         }
         let f = (kt / self.config.kt).sqrt();
-        for z in self.x.iter_mut().chain(self.v.iter_mut()).chain(self.a.iter_mut()) {
+        for z in self
+            .x
+            .iter_mut()
+            .chain(self.v.iter_mut())
+            .chain(self.a.iter_mut())
+        {
             *z *= f;
         }
         self.retarget(kt);
