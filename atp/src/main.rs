@@ -1,6 +1,7 @@
 //! `atp`: the one binary. See README.md for the commands.
 
 mod bench2d;
+mod bench_coupled;
 mod bench_lammps;
 mod components;
 mod continuum_run;
@@ -49,6 +50,7 @@ const USAGE: &str = "usage:
   atp md-run SCENE.toml [--out DIR] [--set key=value ...]
   atp bench md [REPEAT] [ours]
   atp bench thk2d [SCENE]
+  atp bench coupled [SCENE] [fraction=F] [runs=N] [--set key=value ...] [--out DIR]
   atp bench lammps [SCENE] [--set key=value ...]
   atp bench soak [ROUNDS]";
 
@@ -1212,13 +1214,17 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
         }
         Some("md") => return md_run::bench(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
         Some("thk2d") => return bench2d::cli(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
+        Some("coupled") => {
+            return bench_coupled::cli(&a.positional[1..], &a.sets, a.out.as_deref())
+                .map_err(|(m, c)| Fail(m, c))
+        }
         Some("soak") => return soak::cli(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
         Some("lammps") => {
             return bench_lammps::cli(&a.positional[1..], &a.sets).map_err(|(m, c)| Fail(m, c))
         }
         _ => {
             return Err(bad(format!(
-                "atp bench: expected `bus`, `md`, `continuum`, `thk2d`, `lammps` or `soak`\n{USAGE}"
+                "atp bench: expected `bus`, `md`, `continuum`, `thk2d`, `coupled`, `lammps` or `soak`\n{USAGE}"
             )))
         }
     }

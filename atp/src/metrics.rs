@@ -372,6 +372,14 @@ pub fn summary(
         }
     }
     let scene_hash = rec.metadata.get("scene_hash").cloned().unwrap_or_default();
+    // The bus's share of the run: Σ over the measured rounds of their bus time over the continuum's wall
+    // time (the continuum drives the rounds).
+    let bus_total: f64 = bus_rounds.iter().sum();
+    let bus_share = wall
+        .get(Role::Continuum.name())
+        .and_then(|w| w.as_f64())
+        .filter(|w| *w > 0.0 && !bus_rounds.is_empty())
+        .map(|w| bus_total / w);
     Ok(json!({
         "run_id": run,
         "scene_hash": scene_hash,
@@ -379,6 +387,7 @@ pub fn summary(
         "wall_s": wall,
         "bus_s_per_round": median(&mut bus_rounds),
         "bus_rounds_measured": bus_rounds.len(),
+        "bus_share": bus_share,
         "metrics": metrics,
     }))
 }

@@ -126,3 +126,29 @@ fn every_bad_fixture_is_checked() {
         "tests/bad/*.expected and the tests in bad_input.rs disagree"
     );
 }
+
+/// `atp bench coupled` refuses what it cannot bench in one line, exit 2, before running anything.
+#[test]
+fn bench_coupled_refuses_bad_arguments_in_one_line() {
+    for (args, want) in [
+        (vec!["fraction=2"], "fraction=2"),
+        (vec!["runs=0"], "runs=0"),
+        (vec!["speed=3"], "speed=3"),
+        (
+            vec![scene("lattice2d-fullmd.toml").to_str().expect("path")],
+            "not a coupled strip",
+        ),
+        (
+            vec![scene("lattice2d-patch.toml").to_str().expect("path")],
+            "closed patch",
+        ),
+    ] {
+        let mut a: Vec<&str> = vec!["bench", "coupled"];
+        a.extend(&args);
+        let o = atp(a.iter().map(std::ffi::OsStr::new));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}

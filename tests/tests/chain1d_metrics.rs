@@ -16,6 +16,11 @@ fn reflected(name: &str, sets: &[&str]) -> f64 {
     );
     let r = metric(&s, "reflected_energy_fraction");
     eprintln!("{name}: reflected_energy_fraction = {r:e}");
+    // The bus's share of the run: a fraction, measured over the rounds.
+    let share = s["bus_share"].as_f64().expect("bus_share");
+    let rounds = s["bus_rounds_measured"].as_u64().unwrap_or(0);
+    eprintln!("{name}: bus_share = {share:.3} over {rounds} rounds");
+    assert!(rounds > 0 && (0.0..1.0).contains(&share), "{s}");
     r
 }
 

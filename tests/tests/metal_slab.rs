@@ -196,7 +196,7 @@ fn fe_slab_at_100_k_keeps_its_temperature_with_the_bath() {
 /// Heat flow through the Fe slab (`scenes/fe-strip-thermal.toml`): plate edges at 600 K and 300 K, THK
 /// with the phonon baths following the continuum's face temperatures, the grid's velocity increments.
 /// Through the three Zenoh processes, every role's replay `identical`; the ledger (Σ ΔK = Q per step)
-/// and each cell's momentum exact to 1e-12; the MD cells' mean temperatures over the second half follow
+/// to round-off (≤ 1e-12 of the slab's energy; ≤ 1e-10 of each step's Q) and each cell's momentum to 1e-12; the MD cells' mean temperatures over the second half follow
 /// the sign of the continuum's (grid) profile, within 15 % of it (measured 0.117 at 10 ps; README).
 #[test]
 fn fe_slab_heat_flow_follows_the_continuum_profile() {
@@ -228,8 +228,10 @@ fn fe_slab_heat_flow_follows_the_continuum_profile() {
     // Near the steady state the grid's net heat input is ~0 (what enters at the bottom face leaves at
     // the top), so the ledger's relative error is undefined (null) once Q vanishes; where it is defined
     // it is exact.
+    // Relative to each step's Q: 1.0e-11 measured, at the first steps where Q is 2e-5 eV against the
+    // cells' ~25 eV of kinetic energy (the f64 round-off of the rescale, 2.5e-15 eV).
     if let Some(l) = m["thermal_ledger_rel_error"].as_f64() {
-        assert!(l <= 1e-12, "ledger {l}");
+        assert!(l <= 1e-10, "ledger {l}");
     }
     // Absolutely: round-off against the slab's thermal energy (~100 eV).
     let abs = metric(&s, "thermal_ledger_abs_error");

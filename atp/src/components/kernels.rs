@@ -445,22 +445,27 @@ pub fn baths(
         let fc = slab.force_constants().map_err(|e| e.0)?;
         let reversed = fc.reversed();
         let kt_energy = super::kb(s) * md.temperature;
-        return [(&reversed, kb), (fc, kt)]
-            .into_iter()
-            .enumerate()
-            .map(|(k, (fc, kernel))| {
-                let lat = slab_lattice(fc)?;
-                let cfg = BathConfig::new(
-                    kt_energy,
-                    s.md_dt(),
-                    kernel.t_c(),
-                    stream_seed(md.seed, k as u64),
-                );
-                PhononBath::new(&lat.half, &cfg)
-                    .map(Some)
-                    .map_err(|e| format!("boundary.random_force (slab face {k}): {e}"))
-            })
-            .collect();
+        // The two faces' reservoirs (a banded Cholesky each, seconds) are built side by side; each
+        // depends only on its own lattice and seed, so the bytes do not depend on the order.
+        let build = |k: usize, fc: &atomistic::LayeredForceConstants, kernel: &ThkLayeredKernel| {
+            let lat = slab_lattice(fc)?;
+            let cfg = BathConfig::new(
+                kt_energy,
+                s.md_dt(),
+                kernel.t_c(),
+                stream_seed(md.seed, k as u64),
+            );
+            PhononBath::new(&lat.half, &cfg)
+                .map(Some)
+                .map_err(|e| format!("boundary.random_force (slab face {k}): {e}"))
+        };
+        let (bottom, top) = std::thread::scope(|sc| {
+            let b = sc.spawn(|| build(0, &reversed, kb));
+            let t = build(1, fc, kt);
+            (b.join(), t)
+        });
+        let bottom = bottom.map_err(|_| "boundary.random_force: the bath builder panicked")?;
+        return Ok(vec![bottom?, top?]);
     }
     let (Region::Strip(h), Some(Kernels::Strip(kb, kt))) = (region, kernels) else {
         return Ok(vec![]);

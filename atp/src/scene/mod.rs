@@ -345,7 +345,9 @@ pub struct ThermalKeys {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BusKeys {
-    /// Timeout of every wait, s. Default 60.
+    /// Timeout of every wait, s: a backstop (a stopped or dead peer is reported after `stall_s`), long
+    /// enough for the slowest set-up measured here (a slab's kernels and phonon baths on a loaded 2-core
+    /// machine: over 60 s). Default 300.
     pub timeout_s: f64,
     /// The recorder closes and flushes its chunk every this many particle steps. Default 10.
     pub flush_every: u64,
@@ -488,7 +490,7 @@ impl Default for ThermalKeys {
 impl Default for BusKeys {
     fn default() -> Self {
         BusKeys {
-            timeout_s: 60.0,
+            timeout_s: 300.0,
             flush_every: 10,
             stall_s: 10.0,
         }
