@@ -3,9 +3,10 @@
 //!
 //! * Against the all-atom reference: with the layered THK kernels (from the engine's own FD force
 //!   constants) the coupled run's MD region follows the reference (space–time relative L2 of the
-//!   displacements while the packet crosses the faces ≤ 0.12, kinetic energy of the velocity difference
-//!   at the end ≤ 5e-3 of the initial energy); ghosts that carry the coarse field only (no fine part)
-//!   reflect (≥ 0.1) — the control that makes the test able to fail.
+//!   displacements while the packet crosses the faces ≤ 0.12; the harmonic energy of the error field at
+//!   the end ≤ 1e-2 of the packet's, its kinetic part ≤ 5e-3); ghosts that carry the coarse field only, or
+//!   are held, reflect (spurious energy ≥ 0.5 for Fe, ≥ 0.3 for Cu) — the controls that make the test able
+//!   to fail.
 //! * Fe over Zenoh processes with every role's replay `identical`; 1 and 2 threads give identical bytes
 //!   (with the phonon baths at 50 K).
 //! * Finite temperature (Fe at T0 = 100 K, no packet): with the phonon bath's random ghost displacement
@@ -13,6 +14,9 @@
 //!   10 % of T0; without it the absorbing boundary drains the heat (below 0.85 T0). The same run at 50 K
 //!   interrupted by SIGINT mid-run and finished by `atp run --resume` has the bytes of an uninterrupted one
 //!   (the baths' random streams included).
+//! * Heat flow (`scenes/fe-strip-thermal.toml`, 6 ps): the thermal coupling on the slab with the THK and
+//!   baths that follow the face temperatures; ledger and cell momenta to round-off, the atoms' profile
+//!   follows the continuum's sign (within 15 %: not the 5 %, README), replay `identical`.
 //! * Ghost force: a uniform strain through the plate and the slab leaves the atoms near rest after one
 //!   particle step (measured 4.6e-5 of |Φ|_max·a·|ε|/m; bound 1e-4 — not the 1e-6: the residue is
 //!   the EAM interior force at the cut, not the plate's interpolation, see README).
