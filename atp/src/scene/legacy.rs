@@ -59,7 +59,7 @@ wavelength = 0.0
 modulation = 0.1
 center = 0.0
 [bus]
-timeout_s = 60.0
+timeout_s = 300.0
 flush_every = 10
 "#;
 
@@ -123,7 +123,7 @@ grid_kappa = 0.0
 hot_temperature = 0.05
 hot_edges = "both"
 [bus]
-timeout_s = 60.0
+timeout_s = 300.0
 flush_every = 10
 "#;
 
