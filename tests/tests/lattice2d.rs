@@ -250,7 +250,7 @@ fn bad_input_is_one_line_and_writes_nothing() {
     fails_with(
         "lattice2d-thermal.toml",
         &["thermal.cells=[32, 24]"],
-        "the lattice allows at most",
+        "Ω_md allows at most",
     );
     fails_with(
         "lattice2d-thermal.toml",

@@ -269,8 +269,6 @@ impl Thermal {
 /// The rescaling cells and grid of the scene must fit the lattice: at least 8 atoms per cell on average,
 /// grid spacing not finer than a. One line naming the key otherwise.
 pub fn check_cells(s: &Scene, h: &super::region::Hex) -> Result<(), crate::scene::SceneError> {
-    let t = &s.thermal;
-    let err = |m: String| crate::scene::SceneError(m);
     let (lx, ly, atoms) = if h.is_patch() {
         // The bounding box of the patch's sites, half a row beyond them (as [`box_of`]).
         let (c, r) = (h.columns as f64 - 1.0, h.rows as f64 - 1.0);
@@ -287,23 +285,7 @@ pub fn check_cells(s: &Scene, h: &super::region::Hex) -> Result<(), crate::scene
             h.atoms_per_row * h.rows,
         )
     };
-    let atoms_per_cell = atoms as f64 / (t.cells[0] * t.cells[1]) as f64;
-    if atoms_per_cell < 8.0 {
-        return Err(err(format!(
-            "key `thermal.cells` = {:?}: a rescaling cell would hold about {atoms_per_cell:.1} atoms; the lattice allows at most {} cells (≥ 8 atoms each)",
-            t.cells,
-            atoms / 8
-        )));
-    }
-    let hx = lx / (t.cells[0] * t.nodes_per_cell[0]) as f64;
-    let hy = ly / (t.cells[1] * t.nodes_per_cell[1]) as f64;
-    if hx.min(hy) < h.a {
-        return Err(err(format!(
-            "keys `thermal.cells`/`thermal.nodes_per_cell`: grid spacing {:.3} × {:.3} is finer than the lattice spacing a = {:.3}",
-            hx, hy, h.a
-        )));
-    }
-    Ok(())
+    check_fit(s, lx, ly, atoms, h.a)
 }
 
 /// The classical heat capacity of a slab atom, 3 k_B (eV/K in metal): the plate's and the grid's.
@@ -314,24 +296,35 @@ pub fn slab_heat_capacity_per_atom(s: &Scene) -> f64 {
 /// The slab's rescaling cells and grid must fit it: at least 8 atoms per cell on average, grid spacing
 /// not finer than a. One line naming the key otherwise.
 pub fn check_slab_cells(s: &Scene, slab: &Slab) -> Result<(), crate::scene::SceneError> {
+    let atoms = slab.sites() * s.md().rows;
+    let (lx, ly) = (slab.period()[0], s.md().rows as f64 * slab.spacing());
+    check_fit(s, lx, ly, atoms, slab.a)
+}
+
+/// The rescaling cells over an lx × ly Ω_md of `atoms` atoms: at least 8 atoms per cell on average, grid
+/// spacing not finer than the lattice constant `a`. One line naming the key otherwise.
+fn check_fit(
+    s: &Scene,
+    lx: f64,
+    ly: f64,
+    atoms: usize,
+    a: f64,
+) -> Result<(), crate::scene::SceneError> {
     let t = &s.thermal;
     let err = |m: String| crate::scene::SceneError(m);
-    let atoms = slab.sites() * s.md().rows;
     let atoms_per_cell = atoms as f64 / (t.cells[0] * t.cells[1]) as f64;
     if atoms_per_cell < 8.0 {
         return Err(err(format!(
-            "key `thermal.cells` = {:?}: a rescaling cell would hold about {atoms_per_cell:.1} atoms; the slab allows at most {} cells (≥ 8 atoms each)",
+            "key `thermal.cells` = {:?}: a rescaling cell would hold about {atoms_per_cell:.1} atoms; Ω_md allows at most {} cells (≥ 8 atoms each)",
             t.cells,
             atoms / 8
         )));
     }
-    let (lx, ly) = (slab.period()[0], s.md().rows as f64 * slab.spacing());
     let hx = lx / (t.cells[0] * t.nodes_per_cell[0]) as f64;
     let hy = ly / (t.cells[1] * t.nodes_per_cell[1]) as f64;
-    if hx.min(hy) < slab.a {
+    if hx.min(hy) < a {
         return Err(err(format!(
-            "keys `thermal.cells`/`thermal.nodes_per_cell`: grid spacing {hx:.3} × {hy:.3} Å is finer than the lattice constant a = {:.4} Å",
-            slab.a
+            "keys `thermal.cells`/`thermal.nodes_per_cell`: grid spacing {hx:.3} × {hy:.3} is finer than the lattice spacing a = {a:.4}"
         )));
     }
     Ok(())
