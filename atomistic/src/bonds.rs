@@ -40,7 +40,7 @@ pub enum Evaluate {
 }
 
 /// Result of a bonded force evaluation. Vectors are `n_atoms × dim`, interleaved.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Forces {
     /// Force on every atom (Real and Ghost) from every bond (energy/length).
     pub all: Vec<f64>,

@@ -66,7 +66,7 @@ pub use linear::{
     cauchy_born_modulus_1d, chain_frequency, linear_spring_constant, stable_dt, verlet_frequency,
 };
 pub use lj_cut::LjCut;
-pub use md::{create_velocities, ManyBody, Md, Thermo, Timings};
+pub use md::{create_velocities, ManyBody, Md, MdState, Thermo, Timings};
 pub use neighbor::NeighborList;
 pub use potential::{Harmonic, LennardJones, Morse, PairPotential, PairStyle};
 pub use simbox::SimBox;

@@ -147,7 +147,88 @@ impl Default for NeighModify {
     }
 }
 
+/// The dynamic state of an [`Md`] (a solver snapshot): the atoms in their current order, the neighbour
+/// list as built, the step and rebuild counters, the last energies and the EAM per-atom arrays. The box,
+/// potential, units, step size and threads are the engine's own and not in here: [`Md::restore`] takes
+/// the state into an engine built from the same inputs, which then continues bit for bit as the one it
+/// was taken from.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct MdState {
+    sys: System,
+    list: NeighborList,
+    step: u64,
+    pe: f64,
+    virial: f64,
+    ago: u64,
+    by_id: Vec<usize>,
+    ghosts: Vec<usize>,
+    rho: Vec<f64>,
+    fp: Vec<f64>,
+}
+
 impl Md {
+    /// The dynamic state (see [`MdState`]).
+    pub fn state(&self) -> MdState {
+        MdState {
+            sys: self.sys.clone(),
+            list: self.list.clone(),
+            step: self.step,
+            pe: self.pe,
+            virial: self.virial,
+            ago: self.ago,
+            by_id: self.by_id.clone(),
+            ghosts: self.ghosts.clone(),
+            rho: self.rho.clone(),
+            fp: self.fp.clone(),
+        }
+    }
+
+    /// Continues from `state`, taken from an engine built from the same inputs. Errors (one line): a
+    /// state of another system (atom count, dimension, ids or groups), or inconsistent arrays.
+    pub fn restore(&mut self, state: MdState) -> Result<()> {
+        let bad = |why: &str| crate::AtomisticError::Unsupported(format!("MD state: {why}"));
+        state.sys.validate()?;
+        let n = self.sys.n_atoms();
+        if state.sys.dim != self.sys.dim || state.sys.n_atoms() != n {
+            return Err(bad("another system (dimension or atom count)"));
+        }
+        let mut a = self.sys.id.clone();
+        let mut b = state.sys.id.clone();
+        a.sort_unstable();
+        b.sort_unstable();
+        if a != b {
+            return Err(bad("other atom ids"));
+        }
+        if state.by_id.len() != n
+            || state.by_id.iter().any(|&i| i >= n)
+            || state.ghosts.iter().any(|&i| i >= n)
+            || state.rho.len() != self.rho.len()
+            || state.fp.len() != self.fp.len()
+            || !state.list.fits(n, self.sys.dim)
+            || state.list.cutoff != self.list.cutoff
+            || state.list.skin != self.list.skin
+        {
+            return Err(bad("inconsistent order, per-atom arrays or neighbour list"));
+        }
+        for (k, &i) in state.by_id.iter().enumerate() {
+            let j = self.by_id[k];
+            if state.sys.id[i] != self.sys.id[j] || state.sys.group[i] != self.sys.group[j] {
+                return Err(bad("atom ids or groups differ"));
+            }
+        }
+        self.sys = state.sys;
+        self.list = state.list;
+        self.step = state.step;
+        self.pe = state.pe;
+        self.virial = state.virial;
+        self.ago = state.ago;
+        self.by_id = state.by_id;
+        self.ghosts = state.ghosts;
+        self.rho = state.rho;
+        self.fp = state.fp;
+        Ok(())
+    }
+
     /// A validated engine; computes the step-0 list and forces (with energies).
     pub fn new(
         sys: System,

@@ -25,7 +25,7 @@ use crate::Result;
 
 /// The neighbours of the atoms of one slab, CSR: the list of atom `lo + a` is
 /// `neigh[offsets[a]..offsets[a + 1]]`.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct SlabList {
     /// First atom of the slab.
     pub lo: usize,
@@ -37,8 +37,9 @@ pub struct SlabList {
     pub neigh: Vec<u32>,
 }
 
-/// Half Verlet list over slabs (see the module documentation).
-#[derive(Debug, Clone)]
+/// Half Verlet list over slabs (see the module documentation). Serialisable whole (an MD snapshot keeps
+/// the list as built, so that a restored run sums its forces in the same order).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct NeighborList {
     /// Interaction cutoff (length).
     pub cutoff: f64,
@@ -65,6 +66,24 @@ pub fn image_code(s: [i32; 3]) -> u32 {
 }
 
 impl NeighborList {
+    /// Whether the list (e.g. one restored from a snapshot) can serve `n` atoms in `dim` dimensions:
+    /// its build dimension, stored positions and slabs agree with them.
+    pub fn fits(&self, n: usize, dim: usize) -> bool {
+        (self.x_build.is_empty() || (self.dim == dim && self.x_build.len() == n * dim))
+            && self.cutoff.is_finite()
+            && self.skin.is_finite()
+            && self.slabs.iter().all(|s| {
+                s.lo <= s.hi
+                    && s.hi <= n
+                    && s.offsets.len() == s.hi - s.lo + 1
+                    && s.offsets.windows(2).all(|w| w[0] <= w[1])
+                    && s.offsets
+                        .last()
+                        .is_some_and(|&o| o as usize == s.neigh.len())
+                    && s.neigh.iter().all(|&p| ((p >> 5) as usize) < n)
+            })
+    }
+
     /// An empty list (built by [`NeighborList::build`]).
     pub fn new(cutoff: f64, skin: f64) -> Result<Self> {
         crate::error::positive("pair.cutoff", cutoff)?;

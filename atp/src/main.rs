@@ -34,8 +34,8 @@ macro_rules! out {
 
 const USAGE: &str = "usage:
   atp run SCENE [--out DIR] [--set key=value ...] [--reference DIR] [--memory]
-  atp run --resume DIR [--reference DIR] [--memory]
-  atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--engine atp|lammps] [--out FILE] [--resume RECORDING]
+  atp run --resume DIR [--reference DIR] [--memory] [--no-snapshots]
+  atp continuum|md|bridge|record --run-id ID --connect ENDPOINT SCENE [--set key=value ...] [--engine atp|lammps] [--out FILE] [--resume RECORDING [--no-snapshots]]
   atp continuum|md|bridge|record --run-id ID --router ENDPOINT SCENE [...]    (password, if the router asks: ATP_RUN_PASSWORD)
   atp router --listen ENDPOINT [--listen ENDPOINT ...] [--credentials FILE]
   atp replay RECORDING --role continuum|md|bridge [--set key=value ...]
@@ -79,6 +79,7 @@ struct Args {
     resume: Option<String>,
     to: Option<String>,
     memory: bool,
+    no_snapshots: bool,
 }
 
 fn parse_args(args: &[String]) -> Result<Args, Fail> {
@@ -105,6 +106,7 @@ fn parse_args(args: &[String]) -> Result<Args, Fail> {
             "--resume" => a.resume = Some(val("--resume")?),
             "--to" => a.to = Some(val("--to")?),
             "--memory" => a.memory = true,
+            "--no-snapshots" => a.no_snapshots = true,
             s if s.starts_with("--") => return Err(bad(format!("unknown option {s}\n{USAGE}"))),
             s => a.positional.push(s.to_string()),
         }
@@ -243,6 +245,9 @@ fn spawn_child(
     }
     if let Some(r) = resume {
         cmd.arg("--resume").arg(r);
+        if no_snapshots() {
+            cmd.arg("--no-snapshots");
+        }
     }
     let mut child = cmd
         .env("ATP_SUPERVISED", "1")
@@ -442,6 +447,13 @@ impl MemSamples {
             );
         }
     }
+}
+
+/// `--no-snapshots` of this `atp run --resume` (passed on to the children).
+static NO_SNAPSHOTS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+fn no_snapshots() -> bool {
+    NO_SNAPSHOTS.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 fn supervise(
@@ -848,8 +860,10 @@ fn resume_run(a: &Args, dir: &Path) -> Result<(scene::Scene, PathBuf), Fail> {
         run_id,
         text,
         scene: sc,
-        resume,
+        mut resume,
     } = interrupted_recording(dir)?;
+    resume.snapshots = !a.no_snapshots;
+    NO_SNAPSHOTS.store(a.no_snapshots, std::sync::atomic::Ordering::Relaxed);
     let kept = dir.join("run.interrupted.mcap");
     if src != kept {
         std::fs::rename(&src, &kept).map_err(|e| failed(format!("{}: {e}", src.display())))?;
@@ -914,7 +928,9 @@ fn cmd_role(role: Role, a: &Args) -> Result<(), Fail> {
                     rec.run_id().unwrap_or("(none)")
                 )));
             }
-            Some(runner::Resume::new(&sc, rec.messages).map_err(bad)?)
+            let mut r = runner::Resume::new(&sc, rec.messages).map_err(bad)?;
+            r.snapshots = !a.no_snapshots;
+            Some(r)
         }
     };
     runner::run_role(

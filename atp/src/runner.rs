@@ -103,6 +103,8 @@ pub struct Resume {
     pub messages: Vec<RecordedMessage>,
     /// Last step the recording holds completely.
     pub at: ResumePoint,
+    /// Whether the roles restore the recording's snapshots (else they re-run every input).
+    pub snapshots: bool,
 }
 
 impl Resume {
@@ -110,7 +112,11 @@ impl Resume {
     pub fn new(scene: &Scene, messages: Vec<RecordedMessage>) -> Result<Resume, String> {
         let topics: Vec<Topic> = scene.roles().into_iter().flat_map(role_outputs).collect();
         let at = resume_step(&messages, &topics, &scene.roles())?;
-        Ok(Resume { messages, at })
+        Ok(Resume {
+            messages,
+            at,
+            snapshots: true,
+        })
     }
 }
 
@@ -138,8 +144,23 @@ fn solver(
     Ok(match resume {
         None => p,
         Some(r) => {
-            let held = catch_up(p.as_mut(), &r.messages, r.at)?;
-            Box::new(Resumed::new(p, held))
+            let t0 = std::time::Instant::now();
+            let k = catch_up(p.as_mut(), &r.messages, r.at, r.snapshots)?;
+            // One line per role (the role's log under the supervisor): where its catch-up started.
+            let from = match k.snapshot {
+                Some(s) => format!("from its snapshot of step {s}"),
+                None if !r.snapshots => "from step 0 (--no-snapshots)".into(),
+                None if p.outputs().contains(&Topic::Snapshot(role)) => {
+                    "from step 0 (no snapshot before the resume point)".into()
+                }
+                None => "from step 0 (this role keeps no snapshots)".into(),
+            };
+            eprintln!(
+                "atp {role}: caught up {from}: recomputed {} steps in {:.2} s",
+                k.recomputed,
+                t0.elapsed().as_secs_f64()
+            );
+            Box::new(Resumed::new(p, k.held))
         }
     })
 }

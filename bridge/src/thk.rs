@@ -41,7 +41,7 @@ pub use cache::{CacheProblem, CacheStatus, CachedKernel2d, KernelCache, KernelKe
 pub use fourier::{RowThk, ThkFourier2d};
 pub use half_lattice::{HalfLattice, LayerCoupling};
 pub use hex::{HexLattice, Side};
-pub use history::{NearField, ThkHistory};
+pub use history::{HistoryState, NearField, ThkHistory};
 pub(crate) use kernel::positive as positive_param;
 pub use kernel::{KernelForm, ThkKernel, GAIN_TOLERANCE};
 pub use kernel2d::{Taper, ThkHistory2d, ThkKernel2d};

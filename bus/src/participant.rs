@@ -38,6 +38,18 @@ pub trait Participant {
     fn finished(&self) -> bool;
     /// Particle steps completed (progress).
     fn steps_done(&self) -> u64;
+    /// Restores the dynamic state of a `snapshot/<role>` message this participant published (the whole
+    /// encoded message): `atp run --resume` then feeds it only the inputs after the one the snapshot
+    /// followed. Called after the setup inputs were handled. Default: no snapshots (one line).
+    fn restore(&mut self, _snapshot: &[u8]) -> Result<(), ParticipantError> {
+        Err(format!("{} keeps no snapshots", self.role()).into())
+    }
+    /// One of its own recorded outputs that a [`Participant::restore`] skipped recomputing (up to the
+    /// snapshot's step, in lock-step order): for side effects that are not messages (the md role's
+    /// trajectory file). Default: nothing.
+    fn skipped_output(&mut self, _topic: Topic, _bytes: &[u8]) -> Result<(), ParticipantError> {
+        Ok(())
+    }
 }
 
 /// Settings of the loop.

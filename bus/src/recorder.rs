@@ -172,6 +172,12 @@ impl Recorder {
         let mut topics: Vec<Topic> = Topic::DATA.to_vec();
         topics.extend([Topic::CtlDone, Topic::CtlFinish]);
         topics.extend(cfg.roles.iter().map(|r| Topic::Diag(*r)));
+        topics.extend(
+            cfg.roles
+                .iter()
+                .filter(|r| Topic::SNAPSHOT_ROLES.contains(r))
+                .map(|r| Topic::Snapshot(*r)),
+        );
         for t in topics {
             let sid = writer.add_schema(t.schema_name(), "bincode", &[])?;
             let mut m = BTreeMap::new();

@@ -11,8 +11,11 @@
 //! an input at step ≤ m never depends on a message beyond m: the cut is consistent and the resumed run
 //! publishes exactly the bytes of an uninterrupted one.
 //!
-//! Cost: catching up recomputes steps 0..=m without the bus. Snapshots of solver state would skip
-//! that; they need every solver's state serialised and are not implemented.
+//! Cost: catching up recomputes steps 0..=m without the bus — unless the recording holds a snapshot of
+//! the role (`snapshot/<role>`, every `bus.snapshot_every` steps): then the role restores the last one
+//! taken before m and recomputes only the steps after it, checked against the recording as before. Each
+//! role catches up on its own, from its own snapshot or from the start (a role without snapshots, e.g.
+//! a LAMMPS-backed md, re-runs everything while the others restore theirs).
 
 use crate::participant::{Outgoing, Participant, ParticipantError};
 use crate::recorder::RecordedMessage;
@@ -112,17 +115,77 @@ pub fn prefix(recording: &[RecordedMessage], at: ResumePoint) -> Vec<RecordedMes
         .collect()
 }
 
+/// What [`catch_up`] did.
+#[derive(Debug)]
+pub struct CaughtUp {
+    /// The outputs beyond the resume point (to publish first when the run continues).
+    pub held: Vec<Outgoing>,
+    /// The step of the snapshot the participant was restored from (`None`: it re-ran every input).
+    pub snapshot: Option<u64>,
+    /// Particle steps it recomputed ([`Participant::steps_done`] gained after the restore, or in all).
+    pub recomputed: u64,
+}
+
+/// The last `snapshot/<role>` message of `recording` taken before step `at` (envelope step + 1 ≤ `at`,
+/// so that every output of the input it followed is in the recording), with its step and the rank of
+/// that input. Error, one line: a snapshot message whose envelope or body does not decode.
+fn last_snapshot(
+    recording: &[RecordedMessage],
+    role: Role,
+    at: u64,
+) -> Result<Option<(&RecordedMessage, u64, u8)>, String> {
+    let topic = Topic::Snapshot(role);
+    let mut best = None;
+    for m in recording.iter().filter(|m| m.topic == topic) {
+        let env = peek_envelope(topic, &m.bytes)
+            .map_err(|e| format!("cannot resume: {role}: bad snapshot: {e}"))?;
+        if env.step + 1 > at {
+            continue;
+        }
+        let after =
+            snapshot_rank(m).map_err(|e| format!("cannot resume: {role}: bad snapshot: {e}"))?;
+        if best.is_none_or(|(_, s, _)| env.step >= s) {
+            best = Some((m, env.step, after));
+        }
+    }
+    Ok(best)
+}
+
+/// The `after` rank of a snapshot message (its envelope and body decoded without the run-id check).
+fn snapshot_rank(m: &RecordedMessage) -> Result<u8, String> {
+    let env = peek_envelope(m.topic, &m.bytes).map_err(|e| e.to_string())?;
+    let (_, body): (schemas::Envelope, schemas::Snapshot) =
+        schemas::decode(m.topic, &env.run_id, &m.bytes).map_err(|e| e.to_string())?;
+    if body.after > Topic::Correction.lockstep_rank() {
+        return Err(format!(
+            "message on {}: `after` = {} is not the rank of a lock-step input",
+            m.topic, body.after
+        ));
+    }
+    Ok(body.after)
+}
+
 /// Rebuilds `p` at the resume point: feeds it its recorded inputs with step ≤ `at.step` in lock-step
 /// order (as replay does), checks every output up to the point against the recording, and returns the
-/// outputs beyond it (to publish first when the run continues). Error, one line, naming the role, topic
-/// and step of the first output that differs from the recording.
+/// outputs beyond it (to publish first when the run continues). With `snapshots`, and a snapshot of
+/// this role in the recording before the point, the participant handles its setup inputs, restores the
+/// snapshot ([`Participant::restore`]), is shown its own recorded outputs up to the snapshot's step
+/// ([`Participant::skipped_output`]) and then handles only the inputs after the one the snapshot
+/// followed, checked as before. Error, one line, naming the role, topic and step of the first output
+/// that differs from the recording (or why the snapshot cannot be restored).
 pub fn catch_up(
     p: &mut dyn Participant,
     recording: &[RecordedMessage],
     at: ResumePoint,
-) -> Result<Vec<Outgoing>, String> {
+    snapshots: bool,
+) -> Result<CaughtUp, String> {
     let role = p.role();
     let inputs = p.inputs().unwrap_or_default();
+    let snap = if snapshots {
+        last_snapshot(recording, role, at.step)?
+    } else {
+        None
+    };
     let mut c = Checker {
         role,
         at,
@@ -143,11 +206,45 @@ pub fn catch_up(
         .collect();
     feed.sort_by_key(|(s, r, _)| (*s, *r));
     c.drain_ticks(p)?;
-    for (_, _, m) in feed {
+    let mut restored: Option<(u64, u8)> = None;
+    let mut base = 0;
+    for (s, r, m) in feed {
+        if let Some((sm, step, after)) = snap {
+            if restored.is_none() && !is_setup(m.topic) {
+                p.restore(&sm.bytes).map_err(|x| {
+                    format!(
+                        "cannot resume: {role}: the snapshot of step {step} does not restore: {x}"
+                    )
+                })?;
+                let mut skipped: Vec<(u64, u8, &RecordedMessage)> = recording
+                    .iter()
+                    .filter(|o| {
+                        Topic::DATA.contains(&o.topic)
+                            && !is_setup(o.topic)
+                            && o.topic.sender() == Some(role)
+                    })
+                    .map(|o| (step_of(o), o.topic.lockstep_rank(), o))
+                    .filter(|(s, _, _)| *s <= step)
+                    .collect();
+                skipped.sort_by_key(|(s, r, _)| (*s, *r));
+                for (_, _, o) in skipped {
+                    p.skipped_output(o.topic, &o.bytes).map_err(e)?;
+                }
+                restored = Some((step, after));
+                base = p.steps_done();
+            }
+            if restored.is_some_and(|k| (s, r) <= k) {
+                continue;
+            }
+        }
         c.take(p.handle(m.topic, &m.bytes).map_err(e)?)?;
         c.drain_ticks(p)?;
     }
-    Ok(c.held)
+    Ok(CaughtUp {
+        held: c.held,
+        snapshot: restored.map(|(s, _)| s),
+        recomputed: p.steps_done().saturating_sub(base),
+    })
 }
 
 struct Checker<'a> {
@@ -163,6 +260,10 @@ impl Checker<'_> {
     fn take(&mut self, outs: Vec<Outgoing>) -> Result<(), String> {
         let role = self.role;
         for o in outs {
+            if matches!(o.topic, Topic::Snapshot(_)) {
+                // The recording keeps the snapshots it holds; none is published again.
+                continue;
+            }
             let s = peek_envelope(o.topic, &o.bytes)
                 .map_err(|e| format!("{role}: {e}"))?
                 .step;
@@ -240,6 +341,12 @@ impl<P: Participant + ?Sized> Participant for Resumed<P> {
     fn steps_done(&self) -> u64 {
         self.inner.steps_done()
     }
+    fn restore(&mut self, snapshot: &[u8]) -> Result<(), ParticipantError> {
+        self.inner.restore(snapshot)
+    }
+    fn skipped_output(&mut self, topic: Topic, bytes: &[u8]) -> Result<(), ParticipantError> {
+        self.inner.skipped_output(topic, bytes)
+    }
 }
 
 #[cfg(test)]
@@ -257,6 +364,23 @@ mod tests {
         x: f64,
         gain: f64,
         n: u64,
+        /// A snapshot after every this many handled inputs (0: none).
+        every: u64,
+    }
+
+    impl Toy {
+        fn snapshot(&self, step: u64, after: Topic) -> Outgoing {
+            let topic = Topic::Snapshot(self.role);
+            let env = Envelope::new(topic, RUN, self.role, step, step as f64);
+            let body = schemas::Snapshot {
+                after: after.lockstep_rank(),
+                state: schemas::to_bytes(&(self.x, self.n)).unwrap(),
+            };
+            Outgoing {
+                topic,
+                bytes: encode(topic, &env, &body).unwrap(),
+            }
+        }
     }
 
     fn out(role: Role, topic: Topic, step: u64, v: f64) -> Outgoing {
@@ -299,7 +423,7 @@ mod tests {
         ) -> Result<Vec<Outgoing>, ParticipantError> {
             let (env, v): (Envelope, f64) = decode(topic, RUN, bytes)?;
             self.n = env.step + 1;
-            Ok(match self.role {
+            let mut outs = match self.role {
                 Role::Continuum => {
                     self.x += v;
                     if self.n < STEPS {
@@ -312,7 +436,17 @@ mod tests {
                     self.x = 0.5 * v + self.gain + self.x * 1e-3;
                     vec![out(self.role, Topic::Correction, env.step, self.x)]
                 }
-            })
+            };
+            if self.every > 0 && self.n % self.every == 0 {
+                outs.push(self.snapshot(env.step, topic));
+            }
+            Ok(outs)
+        }
+        fn restore(&mut self, snapshot: &[u8]) -> Result<(), ParticipantError> {
+            let topic = Topic::Snapshot(self.role);
+            let (_, s): (Envelope, schemas::Snapshot) = decode(topic, RUN, snapshot)?;
+            (self.x, self.n) = schemas::from_bytes(&s.state)?;
+            Ok(())
         }
         fn finished(&self) -> bool {
             self.n >= STEPS
@@ -323,18 +457,24 @@ mod tests {
     }
 
     fn pair(gain: f64) -> (Toy, Toy) {
+        pair_every(gain, 0)
+    }
+
+    fn pair_every(gain: f64, every: u64) -> (Toy, Toy) {
         (
             Toy {
                 role: Role::Continuum,
                 x: 1.0,
                 gain: 0.0,
                 n: 0,
+                every,
             },
             Toy {
                 role: Role::Bridge,
                 x: 0.0,
                 gain,
                 n: 0,
+                every,
             },
         )
     }
@@ -348,6 +488,9 @@ mod tests {
                 topic: o.topic,
                 bytes: o.bytes.clone(),
             });
+            if matches!(o.topic, Topic::Snapshot(_)) {
+                continue;
+            }
             let target: &mut Toy = if o.topic == Topic::Coarse {
                 &mut *b
             } else {
@@ -374,8 +517,8 @@ mod tests {
             let part = &full[..cut];
             let at = resume_step(part, &TOPICS, &[]).unwrap();
             let (mut c, mut b) = pair(0.25);
-            let mut held = catch_up(&mut c, part, at).unwrap();
-            held.extend(catch_up(&mut b, part, at).unwrap());
+            let mut held = catch_up(&mut c, part, at, true).unwrap().held;
+            held.extend(catch_up(&mut b, part, at, true).unwrap().held);
             let mut resumed = prefix(part, at);
             resumed.extend(drive(&mut c, &mut b, held));
             assert_eq!(
@@ -386,12 +529,89 @@ mod tests {
         }
     }
 
+    fn full_run_every(every: u64) -> Vec<RecordedMessage> {
+        let (mut c, mut b) = pair_every(0.25, every);
+        let start = c.start().unwrap();
+        drive(&mut c, &mut b, start)
+    }
+
+    fn data(r: &[RecordedMessage]) -> Vec<RecordedMessage> {
+        r.iter()
+            .filter(|m| !matches!(m.topic, Topic::Snapshot(_)))
+            .cloned()
+            .collect()
+    }
+
+    #[test]
+    fn a_resume_from_snapshots_recomputes_only_the_steps_after_them() {
+        let full = full_run_every(4);
+        assert_eq!(data(&full), full_run(), "snapshots change no data message");
+        for cut in [3, 12, 25, 31, full.len() - 1] {
+            let part = &full[..cut];
+            let at = resume_step(part, &TOPICS, &[]).unwrap();
+            let (mut c, mut b) = pair_every(0.25, 4);
+            let cc = catch_up(&mut c, part, at, true).unwrap();
+            let cb = catch_up(&mut b, part, at, true).unwrap();
+            for (who, k) in [("continuum", &cc), ("bridge", &cb)] {
+                match k.snapshot {
+                    // The last snapshot before the point: at most 4 steps (+ the one in flight) again.
+                    Some(s) => assert!(s < at.step && k.recomputed <= 5, "{who} {cut}: {k:?}"),
+                    None => assert!(at.step < 5, "{who} {cut}: no snapshot at {}", at.step),
+                }
+            }
+            let mut held = cc.held;
+            held.extend(cb.held);
+            let mut resumed = data(&prefix(part, at));
+            resumed.extend(data(&drive(&mut c, &mut b, held)));
+            assert_eq!(resumed, data(&full), "cut after {cut} messages");
+        }
+        // Without snapshots the same cut recomputes everything.
+        let part = &full[..full.len() - 1];
+        let at = resume_step(part, &TOPICS, &[]).unwrap();
+        let (mut c, _) = pair_every(0.25, 4);
+        let k = catch_up(&mut c, part, at, false).unwrap();
+        assert_eq!((k.snapshot, k.recomputed), (None, STEPS));
+    }
+
+    #[test]
+    fn a_bad_snapshot_is_one_line() {
+        let full = full_run_every(4);
+        let part = &full[..30];
+        let at = resume_step(part, &TOPICS, &[]).unwrap();
+        let i = part
+            .iter()
+            .rposition(|m| m.topic == Topic::Snapshot(Role::Bridge))
+            .unwrap();
+        for (what, cut, want) in [
+            ("state cut", 2usize, "does not restore"),
+            ("body cut", 12, "bad snapshot"),
+            ("envelope cut", 1000, "bad snapshot"),
+        ] {
+            let mut bad = part.to_vec();
+            let n = bad[i].bytes.len();
+            bad[i].bytes.truncate(n.saturating_sub(cut));
+            if what == "state cut" {
+                // A well-formed message whose state is short: the role's decoder refuses it.
+                let topic = Topic::Snapshot(Role::Bridge);
+                let env = Envelope::new(topic, RUN, Role::Bridge, 9, 9.0);
+                let body = schemas::Snapshot {
+                    after: Topic::Coarse.lockstep_rank(),
+                    state: vec![1, 2, 3],
+                };
+                bad[i].bytes = encode(topic, &env, &body).unwrap();
+            }
+            let (_, mut b) = pair_every(0.25, 4);
+            let e = catch_up(&mut b, &bad, at, true).unwrap_err();
+            assert!(e.contains(want) && e.lines().count() == 1, "{what}: {e}");
+        }
+    }
+
     #[test]
     fn a_participant_that_does_not_reproduce_the_recording_is_refused() {
         let full = full_run();
         let at = resume_step(&full[..11], &TOPICS, &[]).unwrap();
         let (_, mut b) = pair(0.3);
-        let e = catch_up(&mut b, &full[..11], at).unwrap_err();
+        let e = catch_up(&mut b, &full[..11], at, true).unwrap_err();
         assert!(
             e.contains("bridge does not reproduce its recorded `correction` of step 0"),
             "{e}"

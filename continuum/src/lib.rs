@@ -54,7 +54,7 @@ pub use material2d::{
 pub use model::{ModelError, PowerIteration, RkpmBar};
 pub use particles::{ParticleError, ParticleSet};
 pub use periodic::{gauss_periodic_x, shape_table_periodic_x, PeriodicError};
-pub use plane::{BulkViscosity, Constraint, PlaneError, PlaneModel};
+pub use plane::{BulkViscosity, Constraint, PlaneError, PlaneModel, PlaneState};
 pub use quadrature::{GaussQuadrature, Quadrature, QuadratureError};
 pub use scni::{Integration, ScniError};
 pub use shape::{ShapeError, ShapeEvaluator, ShapeFunctions, ShapeOptions};

@@ -55,7 +55,7 @@ fn non_negative(name: &'static str, v: f64) -> Result<f64, Material2dError> {
 }
 
 /// State of one integration point (per reference volume).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PointState {
     /// Deformation gradient at the last update `[F_xx, F_xy, F_yx, F_yy]` (dimensionless).
     pub f: [f64; 4],

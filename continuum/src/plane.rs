@@ -40,6 +40,9 @@ pub enum PlaneError {
         /// Step.
         step: u64,
     },
+    /// A [`PlaneState`] of another model (one-line message).
+    #[error("plane model: state: {0}")]
+    State(String),
     /// Invalid [`PlaneModel::hold_temperature`] input (one-line message).
     #[error("plane model: hold_temperature: {0}")]
     Hold(String),
@@ -139,7 +142,43 @@ pub struct PlaneModel {
     held_heat: Vec<f64>,
 }
 
+/// What changes in a [`PlaneModel`] from step to step (a solver snapshot): every integration point's
+/// state and the heat supplied through the held particles. The rest (particles, quadrature, tables,
+/// material, masses) is rebuilt from the same inputs.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PlaneState {
+    /// [`PlaneModel::states`].
+    pub states: Vec<PointState>,
+    /// [`PlaneModel::held_heat`].
+    pub held_heat: Vec<f64>,
+}
+
 impl PlaneModel {
+    /// The dynamic state ([`PlaneState`]).
+    pub fn dynamic_state(&self) -> PlaneState {
+        PlaneState {
+            states: self.states.clone(),
+            held_heat: self.held_heat.clone(),
+        }
+    }
+
+    /// Continues from `state`, taken from a model built from the same inputs. Error: other lengths.
+    pub fn restore_state(&mut self, state: PlaneState) -> Result<(), PlaneError> {
+        if state.states.len() != self.states.len() || state.held_heat.len() != self.held_heat.len()
+        {
+            return Err(PlaneError::State(format!(
+                "{} points and {} particles, the model has {} and {}",
+                state.states.len(),
+                state.held_heat.len(),
+                self.states.len(),
+                self.held_heat.len()
+            )));
+        }
+        self.states = state.states;
+        self.held_heat = state.held_heat;
+        Ok(())
+    }
+
     /// Builds the model. `density` ρ₀ (mass per volume), `spacing` h (length, for the viscosity length),
     /// `t0` initial temperature (K).
     pub fn new(

@@ -100,6 +100,13 @@ def _seq_f64(buf, pos):
     return a, pos + 8 * n
 
 
+def _seq_u8(buf, pos):
+    n, pos = _varint(buf, pos, "u64")
+    if pos + n > len(buf):
+        raise DecodeError(f"sequence of {n} u8 runs past the end of the message")
+    return np.frombuffer(buf, dtype=np.uint8, count=n, offset=pos).copy(), pos + n
+
+
 def py_name(field: str) -> str:
     """The attribute name of a field: a Python keyword gets a trailing underscore (`MdBc.lambda_`)."""
     return field + "_" if keyword.iskeyword(field) else field
@@ -146,6 +153,8 @@ class Codec:
             dec = prim[ty]
         elif ty == "seq<f64>":
             dec = _seq_f64
+        elif ty == "seq<u8>":
+            dec = _seq_u8
         elif ty.startswith("seq<") and ty.endswith(">"):
             inner_ty = ty[4:-1]
             inner = self._decoder(inner_ty)

@@ -208,6 +208,27 @@ pub fn decode<T: DeserializeOwned>(
     Ok((env, body))
 }
 
+/// A value (e.g. a role's state inside a [`crate::Snapshot`]) in the codec's format.
+pub fn to_bytes<T: Serialize>(value: &T) -> Result<Vec<u8>, String> {
+    bincode::serde::encode_to_vec(value, config()).map_err(|e| e.to_string())
+}
+
+/// Decodes [`to_bytes`], checking the size limit and that no bytes are left over. Error, one line.
+pub fn from_bytes<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, String> {
+    if bytes.len() > MAX_MESSAGE_BYTES {
+        return Err(format!(
+            "{} bytes, above the {MAX_MESSAGE_BYTES}-byte limit",
+            bytes.len()
+        ));
+    }
+    let (v, used): (T, usize) =
+        bincode::serde::decode_from_slice(bytes, config()).map_err(|e| e.to_string())?;
+    if used != bytes.len() {
+        return Err(format!("{} trailing bytes", bytes.len() - used));
+    }
+    Ok(v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

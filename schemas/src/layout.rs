@@ -274,6 +274,7 @@ pub fn all_topics() -> Vec<Topic> {
     let mut t = Topic::DATA.to_vec();
     t.extend(Role::ALL.map(Topic::Diag));
     t.extend([Topic::CtlDone, Topic::CtlFinish]);
+    t.extend(Topic::SNAPSHOT_ROLES.map(Topic::Snapshot));
     t
 }
 
@@ -296,6 +297,7 @@ pub fn registry() -> Result<Registry, String> {
     trace::<Diag>(&mut reg)?;
     trace::<Done>(&mut reg)?;
     trace::<Finish>(&mut reg)?;
+    trace::<Snapshot>(&mut reg)?;
     for t in all_topics() {
         if !reg.contains_key(body_type(t)) {
             return Err(format!(

@@ -16,7 +16,8 @@ pub mod messages;
 pub mod topics;
 
 pub use codec::{
-    decode, encode, peek_envelope, CodecError, Envelope, MAX_MESSAGE_BYTES, SCHEMA_VERSION,
+    decode, encode, from_bytes, peek_envelope, to_bytes, CodecError, Envelope, MAX_MESSAGE_BYTES,
+    SCHEMA_VERSION,
 };
 pub use messages::*;
 pub use topics::{Role, Topic};

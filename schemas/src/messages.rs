@@ -248,6 +248,21 @@ pub struct Done {
     pub compute_s: f64,
 }
 
+/// `snapshot/<role>`: a solver role's dynamic state after it handled one input message, so that a
+/// resumed run restores it and re-runs only the inputs after that message (`atp run --resume`). The
+/// envelope's step and `after` name that input: the message of that step on the topic of lock-step rank
+/// `after` ([`crate::Topic::lockstep_rank`]). `state` is the role's own encoding (bincode of a struct of
+/// that role's build: the static tables and kernels are rebuilt from the scene, only what changes from
+/// step to step is here); a build that does not reproduce the recording from it is refused by the resume's
+/// byte-for-byte check.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Snapshot {
+    /// Lock-step rank of the input message after which the state was taken.
+    pub after: u8,
+    /// The role's state, its own encoding.
+    pub state: Vec<u8>,
+}
+
 /// `ctl/finish`: the recorder has every message; sessions may close.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Finish {}

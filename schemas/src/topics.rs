@@ -70,6 +70,9 @@ pub enum Topic {
     Correction,
     /// each → supervisor, recorder: timings and progress ([`crate::Diag`]).
     Diag(Role),
+    /// each solver role → recorder, every `bus.snapshot_every` particle steps: the role's dynamic state
+    /// ([`crate::Snapshot`]), from which `atp run --resume` restarts it instead of recomputing the run.
+    Snapshot(Role),
     /// each → recorder: a role has sent its last message ([`crate::Done`]).
     CtlDone,
     /// recorder → all: every message is recorded, sessions may close ([`crate::Finish`]).
@@ -88,6 +91,9 @@ impl Topic {
         Topic::Correction,
     ];
 
+    /// The roles that publish snapshots (the solvers).
+    pub const SNAPSHOT_ROLES: [Role; 3] = [Role::Continuum, Role::Md, Role::Bridge];
+
     /// The topic's path below `atp/<run-id>/`.
     pub fn path(self) -> String {
         match self {
@@ -99,6 +105,7 @@ impl Topic {
             Topic::MdOut => "md_out".into(),
             Topic::Correction => "correction".into(),
             Topic::Diag(r) => format!("diag/{}", r.name()),
+            Topic::Snapshot(r) => format!("snapshot/{}", r.name()),
             Topic::CtlDone => "ctl/done".into(),
             Topic::CtlFinish => "ctl/finish".into(),
         }
@@ -108,6 +115,11 @@ impl Topic {
     pub fn from_path(p: &str) -> Option<Topic> {
         if let Some(r) = p.strip_prefix("diag/") {
             return Role::from_name(r).map(Topic::Diag);
+        }
+        if let Some(r) = p.strip_prefix("snapshot/") {
+            return Role::from_name(r)
+                .filter(|r| Topic::SNAPSHOT_ROLES.contains(r))
+                .map(Topic::Snapshot);
         }
         Topic::DATA
             .into_iter()
@@ -133,6 +145,7 @@ impl Topic {
             Topic::Diag(_) => 8,
             Topic::CtlDone => 9,
             Topic::CtlFinish => 10,
+            Topic::Snapshot(_) => 11,
         }
     }
 
@@ -149,6 +162,7 @@ impl Topic {
             Topic::Diag(_) => "atp.Diag",
             Topic::CtlDone => "atp.Done",
             Topic::CtlFinish => "atp.Finish",
+            Topic::Snapshot(_) => "atp.Snapshot",
         }
     }
 
@@ -163,7 +177,7 @@ impl Topic {
             Topic::MdBc => 3,
             Topic::MdOut => 4,
             Topic::Correction => 5,
-            Topic::Diag(_) => 6,
+            Topic::Diag(_) | Topic::Snapshot(_) => 6,
             Topic::CtlDone => 7,
             Topic::CtlFinish => 8,
         }
@@ -175,7 +189,7 @@ impl Topic {
             Topic::SetupContinuum | Topic::Coarse => Some(Role::Continuum),
             Topic::SetupMd | Topic::MdOut => Some(Role::Md),
             Topic::SetupBridge | Topic::MdBc | Topic::Correction => Some(Role::Bridge),
-            Topic::Diag(r) => Some(r),
+            Topic::Diag(r) | Topic::Snapshot(r) => Some(r),
             Topic::CtlDone => None,
             Topic::CtlFinish => Some(Role::Record),
         }
@@ -197,17 +211,19 @@ mod tests {
         let mut all: Vec<Topic> = Topic::DATA.to_vec();
         all.extend([Topic::CtlDone, Topic::CtlFinish]);
         all.extend(Role::ALL.map(Topic::Diag));
+        all.extend(Topic::SNAPSHOT_ROLES.map(Topic::Snapshot));
         for t in &all {
             assert_eq!(Topic::from_path(&t.path()), Some(*t), "{t}");
         }
         let mut ids: Vec<u16> = all
             .iter()
-            .filter(|t| !matches!(t, Topic::Diag(_)))
+            .filter(|t| !matches!(t, Topic::Diag(_) | Topic::Snapshot(_)))
             .map(|t| t.schema_id())
             .collect();
         ids.sort();
         ids.dedup();
         assert_eq!(ids.len(), 9);
+        assert_eq!(Topic::from_path("snapshot/record"), None);
         assert_eq!(Topic::from_path("nope"), None);
         assert_eq!(Topic::from_path("diag/nobody"), None);
     }

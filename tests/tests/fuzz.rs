@@ -180,6 +180,48 @@ decoder!(decode_correction, Topic::Correction, schemas::Correction);
 decoder!(decode_diag, Topic::Diag(Role::Md), schemas::Diag);
 decoder!(decode_done, Topic::CtlDone, schemas::Done);
 
+/// The `snapshot/<role>` message decoder (envelope + `Snapshot` body; the roles' state decoders inside
+/// it are fuzzed in the atp unit tests, `roles::snapshot_tests`), seeded from the snapshots of a short
+/// chain run recorded here with `bus.snapshot_every = 5`.
+#[test]
+fn decode_snapshot() {
+    let dir = atp_tests::TempDir::new("fuzz-snap");
+    let out = dir.join("run");
+    atp_tests::run_ok(
+        &atp_tests::scene("chain1d.toml"),
+        &out,
+        &[
+            "--memory",
+            "--set",
+            "time.steps=30",
+            "--set",
+            "bus.snapshot_every=5",
+        ],
+    );
+    let rec = atp_tests::recording(&out.join("run.mcap"));
+    let run = rec.run_id().expect("run id").to_string();
+    for role in [Role::Continuum, Role::Md, Role::Bridge] {
+        let topic = Topic::Snapshot(role);
+        let mine: Vec<Vec<u8>> = rec
+            .messages
+            .iter()
+            .filter(|m| m.topic == topic)
+            .map(|m| m.bytes.clone())
+            .collect();
+        assert!(
+            mine.len() >= 5,
+            "{topic}: {} snapshots recorded",
+            mine.len()
+        );
+        fuzz(&format!("decode/{topic}"), &mine, execs(20_000), &|b| {
+            let _ = schemas::peek_envelope(topic, b);
+            schemas::decode::<schemas::Snapshot>(topic, &run, b)
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        });
+    }
+}
+
 /// The MCAP reader (what `atp replay`, `atp summary` and `atp run --resume` read first) on mutated
 /// copies of the fixture recording, and the resume point it leads to. Found (`tests/fixtures/fuzz/`): a
 /// damaged record inside a compressed chunk made `mcap::read::ChunkReader` reserve 3.8e18 bytes and abort

@@ -75,6 +75,7 @@ fn body_json(topic: Topic, run: &str, bytes: &[u8]) -> Value {
         Topic::Diag(_) => j::<Diag>(topic, run, bytes),
         Topic::CtlDone => j::<Done>(topic, run, bytes),
         Topic::CtlFinish => j::<Finish>(topic, run, bytes),
+        Topic::Snapshot(_) => j::<Snapshot>(topic, run, bytes),
     })
 }
 
@@ -138,10 +139,12 @@ fn the_python_package_decodes_every_message_of_every_coupled_scene() {
         let out = dir.join(name);
         let cache = format!("boundary.cache_dir=\"{}\"", dir.join("kernels").display());
         let steps_set = format!("time.steps={steps}");
+        // Snapshot channels too (issue 15): one or two snapshots per role.
+        let snap_set = format!("bus.snapshot_every={}", steps.div_ceil(2));
         run_ok(
             &scene(&format!("{name}.toml")),
             &out,
-            &["--set", &steps_set, "--set", &cache],
+            &["--set", &steps_set, "--set", &cache, "--set", &snap_set],
         );
         let mcap = out.join("run.mcap");
         let o = atp(["summary".as_ref(), mcap.as_os_str()]);
@@ -177,6 +180,15 @@ fn the_python_package_decodes_every_message_of_every_coupled_scene() {
             "{name}: {counts}"
         );
         assert!(n > 4 * steps as usize, "{name}: only {n} messages");
+        let snaps = recording(&mcap)
+            .messages
+            .iter()
+            .filter(|m| matches!(m.topic, Topic::Snapshot(_)))
+            .count();
+        assert!(
+            snaps >= 3,
+            "{name}: {snaps} snapshot messages (Python read them all)"
+        );
         eprintln!(
             "{name}: {} messages decoded by atp_mcap ({n} bincode, {diags} JSON), identical to schemas; summary identical to `atp summary`",
             counts["messages"]

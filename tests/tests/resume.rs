@@ -3,7 +3,7 @@
 //! the in-memory transport and over Zenoh processes; and the refusals (nothing to resume, bad arguments).
 //! The resume after a SIGKILLed `md` process is in kill.rs.
 
-use atp_tests::{atp, data_bodies, run_ok, scene, summary, TempDir};
+use atp_tests::{atp, data_bodies, recording, run_ok, scene, summary, TempDir};
 
 const SETS: [&str; 4] = ["--set", "time.steps=300", "--set", "bus.flush_every=5"];
 
@@ -106,4 +106,160 @@ fn resume_refusals_are_one_line_with_exit_2() {
         header_only.join("run.mcap").is_file(),
         "a refused resume must leave the recording alone"
     );
+}
+
+/// The `atp <role>: caught up …` lines of a resume (stderr of `--memory`, the roles' logs over Zenoh):
+/// per role, the snapshot step it restored (None: from step 0) and the steps it recomputed.
+fn caught_up(text: &str) -> Vec<(String, Option<u64>, u64)> {
+    text.lines()
+        .filter_map(|l| {
+            let rest = l.strip_prefix("atp ")?;
+            let (role, rest) = rest.split_once(": caught up ")?;
+            let snap = rest
+                .strip_prefix("from its snapshot of step ")
+                .and_then(|r| r.split(':').next())
+                .and_then(|s| s.parse().ok());
+            let n = rest
+                .split("recomputed ")
+                .nth(1)?
+                .split(' ')
+                .next()?
+                .parse()
+                .ok()?;
+            Some((role.to_string(), snap, n))
+        })
+        .collect()
+}
+
+/// Resume without recomputation (issue 15): runs with `bus.snapshot_every` cut at 90 % resume from each
+/// role's last snapshot — every role reports the snapshot it restored and recomputes fewer steps than the
+/// cut (at most `snapshot_every` + 1) — and give the data messages, metrics and trajectory file of the
+/// uninterrupted run. The scenes cover every role state: the chain (bond engine, 1D THK rings), the hex
+/// strip (`atomistic::Md` with its neighbour list, 2D row kernels), the patch (sparse histories), the
+/// thermal coupling (grid, rescaling, conduction in the plate) and the Fe slab with the phonon baths at
+/// 100 K (two `Md` engines, layered kernels, the baths' random streams). The control: the same cut with
+/// `--no-snapshots` recomputes every step and gives the same bytes.
+#[test]
+fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() {
+    let dir = TempDir::new("resume-snap");
+    let cases: [(&str, &[&str], bool); 6] = [
+        (
+            "chain1d.toml",
+            &[
+                "time.steps=300",
+                "bus.snapshot_every=100",
+                "output.atoms_every=25",
+            ],
+            false,
+        ),
+        (
+            "lattice2d.toml",
+            &[
+                "time.steps=300",
+                "bus.snapshot_every=100",
+                "output.atoms_every=50",
+            ],
+            true,
+        ),
+        (
+            "lattice2d-patch.toml",
+            &["time.steps=100", "bus.snapshot_every=30"],
+            true,
+        ),
+        (
+            "lattice2d-thermal.toml",
+            &["time.steps=200", "bus.snapshot_every=60"],
+            true,
+        ),
+        (
+            "fe-strip.toml",
+            &[
+                "time.steps=60",
+                "bus.snapshot_every=20",
+                "packet.amplitude=0.0",
+                "md.temperature=100.0",
+                "boundary.random_force=true",
+            ],
+            true,
+        ),
+        (
+            "chain1d.toml",
+            &["time.steps=300", "bus.snapshot_every=100"],
+            true,
+        ),
+    ];
+    for (k, (name, sets, zenoh)) in cases.into_iter().enumerate() {
+        let every: u64 = sets
+            .iter()
+            .find_map(|s| s.strip_prefix("bus.snapshot_every="))
+            .unwrap()
+            .parse()
+            .unwrap();
+        let mut extra: Vec<&str> = sets.iter().flat_map(|s| ["--set", s]).collect();
+        if !zenoh {
+            extra.push("--memory");
+        }
+        let full = dir.join(format!("{k}-full"));
+        let s_full = run_ok(&scene(name), &full, &extra);
+        let want = data_bodies(&full.join("run.mcap"));
+        let snaps = recording(&full.join("run.mcap"))
+            .messages
+            .iter()
+            .filter(|m| matches!(m.topic, schemas::Topic::Snapshot(_)))
+            .count();
+        assert!(snaps >= 3, "{name}: {snaps} snapshots recorded");
+        for no_snap in [false, true] {
+            let d = dir.join(format!("{k}-cut-{no_snap}"));
+            cut(&full, &d, 9, 10);
+            let mut args = vec![];
+            if !zenoh {
+                args.push("--memory");
+            }
+            if no_snap {
+                args.push("--no-snapshots");
+            }
+            let err = resume_ok(&d, &args);
+            let at: u64 = err
+                .split("after step ")
+                .nth(1)
+                .and_then(|r| r.split(' ').next())
+                .and_then(|s| s.parse().ok())
+                .unwrap_or_else(|| panic!("{name}: no resume step in {err}"));
+            let mut text = err.clone();
+            if zenoh {
+                for r in ["continuum", "md", "bridge"] {
+                    text +=
+                        &std::fs::read_to_string(d.join(format!("{r}.log"))).unwrap_or_default();
+                }
+            }
+            let lines = caught_up(&text);
+            assert_eq!(lines.len(), 3, "{name}: {text}");
+            for (role, snap, n) in &lines {
+                if no_snap {
+                    assert!(
+                        snap.is_none() && *n > at,
+                        "{name} {role} --no-snapshots: {text}"
+                    );
+                } else {
+                    let s = snap
+                        .unwrap_or_else(|| panic!("{name} {role}: no snapshot restored: {text}"));
+                    assert!(
+                        s < at && *n < at && *n <= every + 1,
+                        "{name} {role}: snapshot {s}, recomputed {n}, cut at {at}: {text}"
+                    );
+                }
+            }
+            let got = data_bodies(&d.join("run.mcap"));
+            assert!(
+                got == want,
+                "{name} (no_snapshots {no_snap}): the resumed run's messages differ"
+            );
+            assert_eq!(summary(&d)["metrics"], s_full["metrics"], "{name}: metrics");
+            if sets.iter().any(|s| s.starts_with("output.atoms_every")) {
+                let a = std::fs::read(full.join("atoms.xyz")).expect("atoms.xyz");
+                let b = std::fs::read(d.join("atoms.xyz")).expect("resumed atoms.xyz");
+                assert!(a == b, "{name}: the resumed trajectory file differs");
+            }
+        }
+    }
 }

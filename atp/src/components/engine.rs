@@ -213,6 +213,28 @@ impl MdEngine for ChainEngine {
     fn dt(&self) -> f64 {
         self.vv.dt
     }
+    fn keeps_snapshots(&self) -> bool {
+        true
+    }
+    fn save(&self) -> PResult<Vec<u8>> {
+        schemas::to_bytes(&(&self.sys, &self.forces)).map_err(|e| e.into())
+    }
+    fn restore(&mut self, state: &[u8]) -> PResult<()> {
+        let (sys, forces): (System, Forces) = schemas::from_bytes(state)
+            .map_err(|e| format!("snapshot: the chain's state is malformed: {e}"))?;
+        sys.validate().map_err(|e| format!("snapshot: {e}"))?;
+        if sys.n_atoms() != self.sys.n_atoms()
+            || sys.id != self.sys.id
+            || sys.group != self.sys.group
+            || forces.all.len() != self.forces.all.len()
+            || forces.interior.len() != self.forces.interior.len()
+        {
+            return Err("snapshot: the chain's state is of another chain".into());
+        }
+        self.sys = sys;
+        self.forces = forces;
+        Ok(())
+    }
     fn steps(&mut self, n: usize, hook: &mut GhostHook) -> PResult<()> {
         for s in 1..=n {
             self.step(s, s == n, hook)?;
@@ -662,6 +684,19 @@ pub fn split_forces(
 impl MdEngine for HexEngine {
     fn dt(&self) -> f64 {
         self.md.dt
+    }
+    fn keeps_snapshots(&self) -> bool {
+        true
+    }
+    fn save(&self) -> PResult<Vec<u8>> {
+        schemas::to_bytes(&self.md.state()).map_err(|e| e.into())
+    }
+    fn restore(&mut self, state: &[u8]) -> PResult<()> {
+        let s: atomistic::MdState = schemas::from_bytes(state)
+            .map_err(|e| format!("snapshot: the MD state is malformed: {e}"))?;
+        self.md
+            .restore(s)
+            .map_err(|e| format!("snapshot: {e}").into())
     }
     fn steps(&mut self, n: usize, hook: &mut GhostHook) -> PResult<()> {
         for s in 1..=n {

@@ -243,6 +243,26 @@ impl Block {
         })
     }
 
+    /// The history's dynamic state (a snapshot).
+    pub fn history_state(&self) -> bridge::thk::HistoryState {
+        match &self.hist {
+            BlockHist::Chain(h) => h.history_state(),
+            BlockHist::Row(h) => h.history_state(),
+            BlockHist::Sparse(h) => h.history_state(),
+            BlockHist::Layered(h) => h.history_state(),
+        }
+    }
+
+    /// Continues from [`Block::history_state`] of the same kernel.
+    pub fn restore_history(&mut self, s: &bridge::thk::HistoryState) -> Result<(), BridgeError> {
+        match &mut self.hist {
+            BlockHist::Chain(h) => h.restore_history(s),
+            BlockHist::Row(h) => h.restore_history(s),
+            BlockHist::Sparse(h) => h.restore_history(s),
+            BlockHist::Layered(h) => h.restore_history(s),
+        }
+    }
+
     /// Pushes the boundary fine displacements of one particle step, flat [s][boundary dof].
     pub fn push(&mut self, fine: &[f64]) -> Result<(), BridgeError> {
         match &mut self.hist {

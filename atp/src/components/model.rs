@@ -556,6 +556,14 @@ impl ContinuumModel for PlaneBody {
     fn energies(&self, _d: &[f64], vn: &[f64]) -> PResult<(f64, f64)> {
         Ok((self.model.kinetic_energy(vn), self.model.stress_work()))
     }
+    fn save_state(&self) -> PResult<Vec<u8>> {
+        schemas::to_bytes(&self.model.dynamic_state()).map_err(berr)
+    }
+    fn restore_state(&mut self, state: &[u8]) -> PResult<()> {
+        let s: continuum::PlaneState = schemas::from_bytes(state)
+            .map_err(|e| format!("snapshot: the plate's state is malformed: {e}"))?;
+        self.model.restore_state(s).map_err(berr)
+    }
     fn after_step(&mut self, dt: f64) {
         if self.conduct {
             // Explicit conduction, sub-cycled below its stable step.

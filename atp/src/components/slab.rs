@@ -772,7 +772,44 @@ impl SlabEngine {
     }
 }
 
+/// What a slab snapshot holds besides the two engines' states.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SlabState {
+    md: atomistic::MdState,
+    inner: atomistic::MdState,
+    f_total: Vec<f64>,
+    f_interior: Vec<f64>,
+    e_interior: f64,
+}
+
 impl MdEngine for SlabEngine {
+    fn keeps_snapshots(&self) -> bool {
+        true
+    }
+    fn save(&self) -> PResult<Vec<u8>> {
+        let s = SlabState {
+            md: self.md.state(),
+            inner: self.inner.state(),
+            f_total: self.f_total.clone(),
+            f_interior: self.f_interior.clone(),
+            e_interior: self.e_interior,
+        };
+        schemas::to_bytes(&s).map_err(|e| e.into())
+    }
+    fn restore(&mut self, state: &[u8]) -> PResult<()> {
+        let s: SlabState = schemas::from_bytes(state)
+            .map_err(|e| format!("snapshot: the slab's state is malformed: {e}"))?;
+        crate::roles::put("slab f_total", &mut self.f_total, &s.f_total)?;
+        crate::roles::put("slab f_interior", &mut self.f_interior, &s.f_interior)?;
+        self.md
+            .restore(s.md)
+            .map_err(|e| format!("snapshot: {e}"))?;
+        self.inner
+            .restore(s.inner)
+            .map_err(|e| format!("snapshot: {e}"))?;
+        self.e_interior = s.e_interior;
+        Ok(())
+    }
     fn dt(&self) -> f64 {
         self.md.dt
     }

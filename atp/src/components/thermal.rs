@@ -155,6 +155,27 @@ impl Thermal {
         Ok(Some(th))
     }
 
+    /// The dynamic state (a snapshot): the grid's temperatures, the atoms' wrapped positions and
+    /// velocities.
+    pub fn state(&self) -> [Vec<f64>; 3] {
+        let t = match &self.grid {
+            Grid::Strip(g) => g.temperature.clone(),
+            Grid::Box(g) => g.temperature.clone(),
+        };
+        [t, self.x.clone(), self.v.clone()]
+    }
+
+    /// Continues from [`Thermal::state`] of the same scene.
+    pub fn restore(&mut self, [t, x, v]: &[Vec<f64>; 3]) -> PResult<()> {
+        let grid = match &mut self.grid {
+            Grid::Strip(g) => &mut g.temperature,
+            Grid::Box(g) => &mut g.temperature,
+        };
+        crate::roles::put("thermal grid temperatures", grid, t)?;
+        crate::roles::put("thermal atom positions", &mut self.x, x)?;
+        crate::roles::put("thermal atom velocities", &mut self.v, v)
+    }
+
     /// Particles whose coefficients the grid's boundary needs (added to the coarse set).
     pub fn coarse_particles(&self) -> &[u32] {
         &self.table.index

@@ -6,7 +6,7 @@
 //! projection of the atoms onto the projected set, overlap force → `correction(n+1)`. `correction(0)` is
 //! built from the initial atoms in `setup/md`.
 
-use super::{berr, msg, PResult};
+use super::{berr, msg, put, snapshot_due, snapshot_msg, snapshot_state, PResult};
 use crate::components::kernels::{Block, Kernels};
 use crate::components::region::Region;
 use crate::components::thermal::Thermal;
@@ -51,6 +51,24 @@ struct Coupling {
     boundary_coarse: Vec<f64>,
 }
 
+/// What a bridge snapshot holds: the steps, the coarse field of the last `coarse`, the THK histories
+/// (`None` before the first `coarse`), the phonon baths' states (reservoir and random stream, in
+/// [`bridge::thk::BathState::to_bytes`]), the thermal grid. Tables, kernels and baths' matrices are
+/// rebuilt from the scene and the recorded setups.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct BridgeSnapshot {
+    next_coarse: u64,
+    next_out: u64,
+    d: Vec<f64>,
+    v: Vec<f64>,
+    a: Vec<f64>,
+    temperature: Vec<f64>,
+    boundary_coarse: Vec<f64>,
+    histories: Option<Vec<bridge::thk::HistoryState>>,
+    baths: Vec<Option<Vec<u8>>>,
+    thermal: Option<[Vec<f64>; 3]>,
+}
+
 /// The `bridge` process.
 pub struct BridgeRole {
     run_id: String,
@@ -64,6 +82,7 @@ pub struct BridgeRole {
     next_coarse: u64,
     next_out: u64,
     done: bool,
+    snapshot_every: u64,
 }
 
 impl BridgeRole {
@@ -82,7 +101,97 @@ impl BridgeRole {
             next_coarse: 0,
             next_out: 0,
             done: false,
+            snapshot_every: scene.bus.snapshot_every,
         })
+    }
+
+    fn snapshot(&self, n: u64, time: f64) -> PResult<Outgoing> {
+        let c = self.c.as_ref().ok_or("snapshot before both setups")?;
+        let s = BridgeSnapshot {
+            next_coarse: self.next_coarse,
+            next_out: self.next_out,
+            d: c.d.clone(),
+            v: c.v.clone(),
+            a: c.a.clone(),
+            temperature: c.temperature.clone(),
+            boundary_coarse: c.boundary_coarse.clone(),
+            histories: (!c.histories.is_empty())
+                .then(|| c.histories.iter().map(|b| b.history_state()).collect()),
+            baths: c
+                .baths
+                .iter()
+                .map(|b| b.as_ref().map(|b| b.state().to_bytes()))
+                .collect(),
+            thermal: c.thermal.as_ref().map(|t| t.state()),
+        };
+        snapshot_msg(Role::Bridge, &self.run_id, n, time, Topic::MdOut, &s)
+    }
+
+    fn restore_from(&mut self, s: BridgeSnapshot) -> PResult<()> {
+        let c = self
+            .c
+            .as_mut()
+            .ok_or("snapshot: restored before both setups")?;
+        if s.next_out == 0 || s.next_out != s.next_coarse || s.next_out >= c.steps {
+            return Err(format!(
+                "snapshot: steps {} / {} of a {}-step run",
+                s.next_coarse, s.next_out, c.steps
+            )
+            .into());
+        }
+        put("d", &mut c.d, &s.d)?;
+        put("v", &mut c.v, &s.v)?;
+        put("a", &mut c.a, &s.a)?;
+        put("temperature", &mut c.temperature, &s.temperature)?;
+        put(
+            "boundary_coarse",
+            &mut c.boundary_coarse,
+            &s.boundary_coarse,
+        )?;
+        match (&s.histories, &c.kernels) {
+            (None, _) => c.histories.clear(),
+            (Some(hs), Some(kernels)) => {
+                if c.histories.is_empty() {
+                    let ngd = c.mdim * c.ghost_field.n_sites();
+                    c.histories = kernels
+                        .histories(&vec![0.0; c.u_b0.len()], ngd)
+                        .map_err(berr)?;
+                }
+                if hs.len() != c.histories.len() {
+                    return Err(format!(
+                        "snapshot: {} THK histories, this run has {}",
+                        hs.len(),
+                        c.histories.len()
+                    )
+                    .into());
+                }
+                for (b, h) in c.histories.iter_mut().zip(hs) {
+                    b.restore_history(h).map_err(berr)?;
+                }
+            }
+            (Some(_), None) => return Err("snapshot: THK histories, this run has none".into()),
+        }
+        if s.baths.len() != c.baths.len() {
+            return Err("snapshot: phonon baths of another boundary".into());
+        }
+        for (b, st) in c.baths.iter_mut().zip(&s.baths) {
+            match (b, st) {
+                (Some(b), Some(st)) => {
+                    let st = bridge::thk::BathState::from_bytes(st).map_err(berr)?;
+                    b.restore(&st).map_err(berr)?;
+                }
+                (None, None) => {}
+                _ => return Err("snapshot: phonon baths of another boundary".into()),
+            }
+        }
+        match (&mut c.thermal, &s.thermal) {
+            (Some(t), Some(st)) => t.restore(st)?,
+            (None, None) => {}
+            _ => return Err("snapshot: a thermal coupling of another scene".into()),
+        }
+        self.next_coarse = s.next_coarse;
+        self.next_out = s.next_out;
+        Ok(())
     }
 
     fn build(&mut self) -> PResult<Vec<Outgoing>> {
@@ -376,7 +485,11 @@ impl Participant for BridgeRole {
         ])
     }
     fn outputs(&self) -> Vec<Topic> {
-        super::role_outputs(Role::Bridge)
+        let mut t = super::role_outputs(Role::Bridge);
+        if self.snapshot_every > 0 {
+            t.push(Topic::Snapshot(Role::Bridge));
+        }
+        t
     }
     fn start(&mut self) -> PResult<Vec<Outgoing>> {
         Ok(vec![])
@@ -426,14 +539,18 @@ impl Participant for BridgeRole {
                     self.done = true;
                 }
                 let n = self.next_out;
-                Ok(vec![msg(
+                let out = msg(
                     Topic::Correction,
                     &self.run_id,
                     Role::Bridge,
                     n,
                     n as f64 * c.dt,
                     &corr,
-                )?])
+                )?;
+                if !self.done && snapshot_due(self.snapshot_every, env.step) {
+                    return Ok(vec![out, self.snapshot(env.step, env.time)?]);
+                }
+                Ok(vec![out])
             }
             other => Err(format!("bridge does not take {other}").into()),
         }
@@ -443,6 +560,10 @@ impl Participant for BridgeRole {
     }
     fn steps_done(&self) -> u64 {
         self.next_out
+    }
+    fn restore(&mut self, bytes: &[u8]) -> PResult<()> {
+        let s: BridgeSnapshot = snapshot_state(Role::Bridge, &self.run_id, bytes)?;
+        self.restore_from(s)
     }
 }
 

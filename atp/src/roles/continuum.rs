@@ -4,7 +4,7 @@
 //! `coarse(n)` = (d_n, v_n, a_n) (+ temperatures) of the coarse set goes out, central-difference advance,
 //! then the model's own sub-cycled work (conduction).
 
-use super::{msg, PResult};
+use super::{msg, put, snapshot_due, snapshot_msg, snapshot_state, PResult};
 use bus::{Outgoing, Participant};
 use continuum::integrate::{advance, ContinuumState};
 use continuum::ParticleSet;
@@ -41,6 +41,31 @@ pub trait ContinuumModel: Send {
     fn energies(&self, d: &[f64], vn: &[f64]) -> PResult<(f64, f64)>;
     /// Work after the advance over one particle step (conduction).
     fn after_step(&mut self, _dt: f64) {}
+    /// The model's own dynamic state for a snapshot (integration points), its encoding; empty: none.
+    fn save_state(&self) -> PResult<Vec<u8>> {
+        Ok(vec![])
+    }
+    /// Continues from [`ContinuumModel::save_state`] of a model built from the same scene.
+    fn restore_state(&mut self, state: &[u8]) -> PResult<()> {
+        if state.is_empty() {
+            Ok(())
+        } else {
+            Err("snapshot: this continuum model keeps no state of its own".into())
+        }
+    }
+}
+
+/// What a continuum snapshot holds: the step, the coefficients, the atomistic force and the model's own
+/// state. The particles, quadrature and tables are rebuilt from the scene; `setup/bridge` is handled
+/// again from the recording.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct ContinuumSnapshot {
+    next: u64,
+    d: Vec<f64>,
+    v_half: Vec<f64>,
+    a: Vec<f64>,
+    f_ext: Vec<f64>,
+    model: Vec<u8>,
 }
 
 /// The `continuum` process.
@@ -55,6 +80,7 @@ pub struct ContinuumRole {
     steps: u64,
     next: u64,
     done: bool,
+    snapshot_every: u64,
 }
 
 impl ContinuumRole {
@@ -78,7 +104,33 @@ impl ContinuumRole {
             steps,
             next: 0,
             done: false,
+            snapshot_every: 0,
         }
+    }
+
+    /// Publishes a snapshot every `every` particle steps (0: none).
+    pub fn with_snapshots(mut self, every: u64) -> Self {
+        self.snapshot_every = every;
+        self
+    }
+
+    fn snapshot(&self, n: u64) -> PResult<Outgoing> {
+        let s = ContinuumSnapshot {
+            next: self.next,
+            d: self.state.d.clone(),
+            v_half: self.state.v_half.clone(),
+            a: self.state.a.clone(),
+            f_ext: self.f_ext.clone(),
+            model: self.model.save_state()?,
+        };
+        snapshot_msg(
+            Role::Continuum,
+            &self.run_id,
+            n,
+            n as f64 * self.dt,
+            Topic::Correction,
+            &s,
+        )
     }
 
     fn correction(&mut self, c: Correction) -> PResult<Vec<Outgoing>> {
@@ -167,6 +219,9 @@ impl ContinuumRole {
         advance(&mut self.state, dt);
         self.model.after_step(dt);
         self.next += 1;
+        if snapshot_due(self.snapshot_every, n) {
+            return Ok(vec![out, self.snapshot(n)?]);
+        }
         Ok(vec![out])
     }
 }
@@ -179,7 +234,11 @@ impl Participant for ContinuumRole {
         Some(vec![Topic::SetupBridge, Topic::Correction])
     }
     fn outputs(&self) -> Vec<Topic> {
-        super::role_outputs(Role::Continuum)
+        let mut t = super::role_outputs(Role::Continuum);
+        if self.snapshot_every > 0 {
+            t.push(Topic::Snapshot(Role::Continuum));
+        }
+        t
     }
     fn start(&mut self) -> PResult<Vec<Outgoing>> {
         let p = self.model.particles();
@@ -239,5 +298,18 @@ impl Participant for ContinuumRole {
     }
     fn steps_done(&self) -> u64 {
         self.next
+    }
+    fn restore(&mut self, bytes: &[u8]) -> PResult<()> {
+        let s: ContinuumSnapshot = snapshot_state(Role::Continuum, &self.run_id, bytes)?;
+        if s.next == 0 || s.next > self.steps {
+            return Err(format!("snapshot: step {} of a {}-step run", s.next, self.steps).into());
+        }
+        put("d", &mut self.state.d, &s.d)?;
+        put("v_half", &mut self.state.v_half, &s.v_half)?;
+        put("a", &mut self.state.a, &s.a)?;
+        put("f_ext", &mut self.f_ext, &s.f_ext)?;
+        self.model.restore_state(&s.model)?;
+        self.next = s.next;
+        Ok(())
     }
 }

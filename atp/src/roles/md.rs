@@ -9,7 +9,7 @@
 //! kernels' order). Near field: `coeffs` holds blocks of n_sub × (n_ghost × n_boundary) coefficients that
 //! tile the ghost and boundary dofs in order; a single block serves every ghost group of its size.
 
-use super::{berr, msg, PResult};
+use super::{berr, msg, snapshot_due, snapshot_msg, snapshot_state, PResult};
 use bridge::thermal::{CellBinning, VelocityRescale};
 use bridge::thk::NearField;
 use bus::{Outgoing, Participant};
@@ -50,6 +50,28 @@ pub trait MdEngine: Send {
     fn set_velocities(&mut self, v: &[f64]) -> PResult<()>;
     /// The real atoms' state for `setup/md` and `md_out`, computed once.
     fn snapshot(&self) -> Snapshot;
+    /// Whether [`MdEngine::save`] works (the LAMMPS-backed engine keeps none: its md role then catches
+    /// up from step 0 when a run is resumed, while the other roles restore theirs).
+    fn keeps_snapshots(&self) -> bool {
+        false
+    }
+    /// The engine's whole dynamic state (atoms in their current order, neighbour lists, forces and
+    /// energies of the last step), its encoding.
+    fn save(&self) -> PResult<Vec<u8>> {
+        Err("this md engine keeps no snapshots".into())
+    }
+    /// Continues from [`MdEngine::save`] of an engine built from the same scene.
+    fn restore(&mut self, _state: &[u8]) -> PResult<()> {
+        Err("this md engine keeps no snapshots".into())
+    }
+}
+
+/// What an md snapshot holds: the step and the engine's state. The near field and the rescaling cells
+/// come from `setup/bridge`, handled again from the recording.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct MdSnapshot {
+    next: u64,
+    engine: Vec<u8>,
 }
 
 /// What the md role publishes of the atoms after a particle step.
@@ -191,6 +213,7 @@ pub struct MdRole {
     steps: u64,
     next: u64,
     atoms: Option<AtomsOut>,
+    snapshot_every: u64,
 }
 
 impl MdRole {
@@ -249,7 +272,18 @@ impl MdRole {
             steps,
             next: 0,
             atoms: None,
+            snapshot_every: 0,
         }
+    }
+
+    /// Publishes a snapshot every `every` particle steps (0: none; also none when the engine keeps no
+    /// snapshots).
+    pub fn set_snapshot_every(&mut self, every: u64) {
+        self.snapshot_every = if self.engine.keeps_snapshots() {
+            every
+        } else {
+            0
+        };
     }
 
     /// Runs the n_sub MD steps of the current particle step with `bc` (`None`: all-atom, ghosts held).
@@ -442,7 +476,11 @@ impl Participant for MdRole {
         })
     }
     fn outputs(&self) -> Vec<Topic> {
-        super::role_outputs(Role::Md)
+        let mut t = super::role_outputs(Role::Md);
+        if self.snapshot_every > 0 {
+            t.push(Topic::Snapshot(Role::Md));
+        }
+        t
     }
     fn start(&mut self) -> PResult<Vec<Outgoing>> {
         self.setup_sent = true;
@@ -518,7 +556,17 @@ impl Participant for MdRole {
                 }
                 let rescale = self.rescale(&bc.lambda)?;
                 let ub = self.run_step(Some(&bc))?;
-                Ok(vec![self.out_message(ub, rescale)?])
+                let out = self.out_message(ub, rescale)?;
+                if snapshot_due(self.snapshot_every, env.step) {
+                    let s = MdSnapshot {
+                        next: self.next,
+                        engine: self.engine.save()?,
+                    };
+                    let snap =
+                        snapshot_msg(Role::Md, &self.run_id, env.step, env.time, Topic::MdBc, &s)?;
+                    return Ok(vec![out, snap]);
+                }
+                Ok(vec![out])
             }
             other => Err(format!("md does not take {other}").into()),
         }
@@ -528,5 +576,34 @@ impl Participant for MdRole {
     }
     fn steps_done(&self) -> u64 {
         self.next
+    }
+    fn restore(&mut self, bytes: &[u8]) -> PResult<()> {
+        if !self.engine.keeps_snapshots() {
+            return Err("this md engine keeps no snapshots".into());
+        }
+        let s: MdSnapshot = snapshot_state(Role::Md, &self.run_id, bytes)?;
+        if s.next == 0 || s.next > self.steps {
+            return Err(format!("snapshot: step {} of a {}-step run", s.next, self.steps).into());
+        }
+        self.engine.restore(&s.engine)?;
+        self.next = s.next;
+        Ok(())
+    }
+    /// The trajectory frames of the steps a restore skipped, from the recorded `md_out` (the bytes the
+    /// role wrote then: [`crate::extxyz`] from the same values).
+    fn skipped_output(&mut self, topic: Topic, bytes: &[u8]) -> PResult<()> {
+        let Some(a) = &mut self.atoms else {
+            return Ok(());
+        };
+        if topic != Topic::MdOut {
+            return Ok(());
+        }
+        let (env, m): (Envelope, MdOut) = decode(topic, &self.run_id, bytes)?;
+        let n = env.step;
+        if crate::extxyz::wanted(n + 1, a.every, self.steps) {
+            let t = (n + 1) as f64 * self.dt;
+            a.write(n + 1, t, &m.u, &m.v, &m.f_interior, &m.energy)?;
+        }
+        Ok(())
     }
 }

@@ -82,6 +82,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("output.atoms_every", "steps", "md role: an extended-XYZ frame of the atoms every N particle steps (and step 0 and the last) to DIR/atoms.xyz; 0 = none"),
     ("output.viz_every", "steps", "recorder: Foxglove visual channels viz/atoms, viz/particles (foxglove.SceneUpdate JSON) every N particle steps and at step 0; 0 = none"),
     ("bus.stall_s", "s", "a role silent this long (no keep-alive either: stopped, hung) is reported by name and the run stops"),
+    ("bus.snapshot_every", "steps", "each solver role records its state this often, so that `atp run --resume` restarts from the last snapshot instead of recomputing the run; 0 = none"),
 ];
 
 /// Leaf keys of a table (dotted; arrays of tables as `key[].leaf`), with their values, in order.

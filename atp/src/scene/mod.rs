@@ -355,6 +355,10 @@ pub struct BusKeys {
     /// it computes, so a long step is not a stall — is reported by name and the run stops (it is the
     /// Zenoh link lease), s. Default 10.
     pub stall_s: f64,
+    /// Each solver role publishes its dynamic state (`snapshot/<role>`, recorded) every this many
+    /// particle steps, so that `atp run --resume` restores the last one instead of recomputing the run;
+    /// 0 = none. Default 1000.
+    pub snapshot_every: u64,
 }
 
 impl Default for Scene {
@@ -493,6 +497,7 @@ impl Default for BusKeys {
             timeout_s: 300.0,
             flush_every: 10,
             stall_s: 10.0,
+            snapshot_every: 1000,
         }
     }
 }

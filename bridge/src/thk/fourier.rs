@@ -32,6 +32,21 @@ pub struct ThkFourier2d {
 }
 
 impl ThkFourier2d {
+    /// The dynamic state ([`crate::thk::HistoryState`]: ring, [pushed]).
+    pub fn history_state(&self) -> crate::thk::HistoryState {
+        crate::thk::HistoryState {
+            ring: self.ring.clone(),
+            counters: vec![self.pushed as u64],
+        }
+    }
+
+    /// Continues from `s`, taken from a history of the same kernel.
+    pub fn restore_history(&mut self, s: &crate::thk::HistoryState) -> Result<(), BridgeError> {
+        s.check(self.ring.len(), 1)?;
+        self.pushed = s.counter(0, usize::MAX / 2)?;
+        self.ring.copy_from_slice(&s.ring);
+        Ok(())
+    }
     /// The Fourier evaluation of `kernel` (validated; must keep all M offsets, J = all). Errors: invalid
     /// kernel, or offsets missing ([`BridgeError::Invalid`]).
     pub fn new(kernel: &ThkKernel2d) -> Result<Self, BridgeError> {
@@ -202,6 +217,21 @@ pub enum RowThk {
 }
 
 impl RowThk {
+    /// The dynamic state of the evaluation.
+    pub fn history_state(&self) -> crate::thk::HistoryState {
+        match self {
+            RowThk::Real(h) => h.history_state(),
+            RowThk::Fourier(h) => h.history_state(),
+        }
+    }
+
+    /// Continues from `s`, taken from a history of the same kernel.
+    pub fn restore_history(&mut self, s: &crate::thk::HistoryState) -> Result<(), BridgeError> {
+        match self {
+            RowThk::Real(h) => h.restore_history(s),
+            RowThk::Fourier(h) => h.restore_history(s),
+        }
+    }
     /// The cheaper evaluation of `k` (validated).
     pub fn new(k: &ThkKernel2d) -> Result<Self, BridgeError> {
         if k.n_offsets() == k.atoms_per_row && k.atoms_per_row > 1 {

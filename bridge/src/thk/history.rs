@@ -18,6 +18,54 @@ use serde::{Deserialize, Serialize};
 use super::kernel::ThkKernel;
 use crate::BridgeError;
 
+/// The dynamic state of a THK history (a solver snapshot): its ring of past boundary values (flat; complex
+/// values as (re, im) pairs) and its counters. The kernel is rebuilt from the same inputs; only this
+/// changes from step to step. Every history type has `history_state` and `restore_history`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HistoryState {
+    /// The ring, flat.
+    pub ring: Vec<f64>,
+    /// The counters (position of the newest value, values pushed), as the history type defines them.
+    pub counters: Vec<u64>,
+}
+
+impl HistoryState {
+    /// Checks `self` against a history with a ring of `ring` values and `counters` counters.
+    pub(crate) fn check(&self, ring: usize, counters: usize) -> Result<(), BridgeError> {
+        for (what, expected, got) in [
+            ("THK history state ring", ring, self.ring.len()),
+            ("THK history state counters", counters, self.counters.len()),
+        ] {
+            if expected != got {
+                return Err(BridgeError::LengthMismatch {
+                    what,
+                    expected,
+                    got,
+                });
+            }
+        }
+        if self.ring.iter().any(|x| !x.is_finite()) {
+            return Err(BridgeError::Invalid {
+                what: "THK history state",
+                reason: "non-finite values".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Counter `k` as a usize no larger than `max`.
+    pub(crate) fn counter(&self, k: usize, max: usize) -> Result<usize, BridgeError> {
+        let c = self.counters[k];
+        match usize::try_from(c) {
+            Ok(c) if c <= max => Ok(c),
+            _ => Err(BridgeError::Invalid {
+                what: "THK history state",
+                reason: format!("counter {k} = {c} is out of range (≤ {max})"),
+            }),
+        }
+    }
+}
+
 /// Ring buffer of the boundary fine-scale history u_b^m, m ≤ m0, and the effective kernel (bridge side).
 #[derive(Debug, Clone)]
 pub struct ThkHistory {
@@ -57,6 +105,25 @@ impl ThkHistory {
             head: 0,
             m0: 0,
         })
+    }
+
+    /// The dynamic state ([`HistoryState`]: ring, [head, m0]).
+    pub fn history_state(&self) -> HistoryState {
+        HistoryState {
+            ring: self.ring.clone(),
+            counters: vec![self.head as u64, self.m0 as u64],
+        }
+    }
+
+    /// Continues from `s`, taken from a history of the same kernel.
+    pub fn restore_history(&mut self, s: &HistoryState) -> Result<(), BridgeError> {
+        s.check(self.ring.len(), 2)?;
+        let head = s.counter(0, self.cap - 1)?;
+        let m0 = s.counter(1, usize::MAX)?;
+        self.ring.copy_from_slice(&s.ring);
+        self.head = head;
+        self.m0 = m0;
+        Ok(())
     }
 
     /// Global MD step m0 of the newest stored boundary value.

@@ -1056,6 +1056,21 @@ pub enum LayeredThk {
 }
 
 impl LayeredThk {
+    /// The dynamic state of the evaluation.
+    pub fn history_state(&self) -> crate::thk::HistoryState {
+        match self {
+            LayeredThk::Real(h) => h.history_state(),
+            LayeredThk::Fourier(h) => h.history_state(),
+        }
+    }
+
+    /// Continues from `s`, taken from a history of the same kernel.
+    pub fn restore_history(&mut self, s: &crate::thk::HistoryState) -> Result<(), BridgeError> {
+        match self {
+            LayeredThk::Real(h) => h.restore_history(s),
+            LayeredThk::Fourier(h) => h.restore_history(s),
+        }
+    }
     /// The cheaper evaluation of `k` (validated): Fourier when it keeps all N offsets and N > 1.
     pub fn new(k: &ThkLayeredKernel) -> Result<Self, BridgeError> {
         if k.n_offsets() == k.n_cells() && k.n_cells() > 1 {
@@ -1142,6 +1157,21 @@ pub struct LayeredReal {
 }
 
 impl LayeredReal {
+    /// The dynamic state ([`crate::thk::HistoryState`]: ring, [pushed]).
+    pub fn history_state(&self) -> crate::thk::HistoryState {
+        crate::thk::HistoryState {
+            ring: self.ring.clone(),
+            counters: vec![self.pushed as u64],
+        }
+    }
+
+    /// Continues from `s`, taken from a history of the same kernel.
+    pub fn restore_history(&mut self, s: &crate::thk::HistoryState) -> Result<(), BridgeError> {
+        s.check(self.ring.len(), 1)?;
+        self.pushed = s.counter(0, usize::MAX / 2)?;
+        self.ring.copy_from_slice(&s.ring);
+        Ok(())
+    }
     fn new(k: &ThkLayeredKernel) -> Self {
         let eff = k.effective_displacement();
         let per = k.n_offsets() * k.w() * k.w();
@@ -1280,6 +1310,23 @@ pub struct LayeredFourier {
 }
 
 impl LayeredFourier {
+    /// The dynamic state ([`crate::thk::HistoryState`]: ring as (re, im) pairs, [pushed]).
+    pub fn history_state(&self) -> crate::thk::HistoryState {
+        crate::thk::HistoryState {
+            ring: self.ring.iter().flat_map(|c| [c.re, c.im]).collect(),
+            counters: vec![self.pushed as u64],
+        }
+    }
+
+    /// Continues from `s`, taken from a history of the same kernel.
+    pub fn restore_history(&mut self, s: &crate::thk::HistoryState) -> Result<(), BridgeError> {
+        s.check(2 * self.ring.len(), 1)?;
+        self.pushed = s.counter(0, usize::MAX / 2)?;
+        for (c, p) in self.ring.iter_mut().zip(s.ring.chunks_exact(2)) {
+            *c = C::new(p[0], p[1]);
+        }
+        Ok(())
+    }
     fn new(k: &ThkLayeredKernel) -> Self {
         let lat_modes = {
             // the same representatives as the build
