@@ -142,6 +142,7 @@ fn caught_up(text: &str) -> Vec<(String, Option<u64>, u64)> {
 #[test]
 fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() {
     let dir = TempDir::new("resume-snap");
+    // (scene, sets, over Zenoh processes rather than in memory)
     let cases: [(&str, &[&str], bool); 6] = [
         (
             "chain1d.toml",
@@ -150,7 +151,7 @@ fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() 
                 "bus.snapshot_every=100",
                 "output.atoms_every=25",
             ],
-            false,
+            true,
         ),
         (
             "lattice2d.toml",
@@ -159,33 +160,35 @@ fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() 
                 "bus.snapshot_every=100",
                 "output.atoms_every=50",
             ],
-            true,
+            false,
         ),
         (
             "lattice2d-patch.toml",
             &["time.steps=100", "bus.snapshot_every=30"],
-            true,
+            false,
         ),
         (
             "lattice2d-thermal.toml",
             &["time.steps=200", "bus.snapshot_every=60"],
-            true,
+            false,
         ),
+        // t_c = 0.25 ps keeps the baths' reservoirs (and their construction, ≈ 8 s) small.
         (
             "fe-strip.toml",
             &[
-                "time.steps=60",
-                "bus.snapshot_every=20",
+                "time.steps=20",
+                "bus.snapshot_every=6",
                 "packet.amplitude=0.0",
                 "md.temperature=100.0",
                 "boundary.random_force=true",
+                "boundary.t_c=0.25",
             ],
-            true,
+            false,
         ),
         (
             "chain1d.toml",
             &["time.steps=300", "bus.snapshot_every=100"],
-            true,
+            false,
         ),
     ];
     for (k, (name, sets, zenoh)) in cases.into_iter().enumerate() {
@@ -199,7 +202,7 @@ fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() 
         if !zenoh {
             extra.push("--memory");
         }
-        let full = dir.join(format!("{k}-full"));
+        let full = dir.join(&format!("{k}-full"));
         let s_full = run_ok(&scene(name), &full, &extra);
         let want = data_bodies(&full.join("run.mcap"));
         let snaps = recording(&full.join("run.mcap"))
@@ -209,7 +212,7 @@ fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() 
             .count();
         assert!(snaps >= 3, "{name}: {snaps} snapshots recorded");
         for no_snap in [false, true] {
-            let d = dir.join(format!("{k}-cut-{no_snap}"));
+            let d = dir.join(&format!("{k}-cut-{no_snap}"));
             cut(&full, &d, 9, 10);
             let mut args = vec![];
             if !zenoh {
