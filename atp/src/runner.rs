@@ -145,7 +145,15 @@ fn solver(
         None => p,
         Some(r) => {
             let t0 = std::time::Instant::now();
-            let k = catch_up(p.as_mut(), &r.messages, r.at, r.snapshots)?;
+            let k = catch_up(p.as_mut(), &r.messages, r.at, r.snapshots).map_err(|e| {
+                if r.snapshots && e.contains("snapshot") {
+                    format!(
+                        "{e} (`atp run --resume DIR --no-snapshots` recomputes the run instead)"
+                    )
+                } else {
+                    e
+                }
+            })?;
             // One line per role (the role's log under the supervisor): where its catch-up started.
             let from = match k.snapshot {
                 Some(s) => format!("from its snapshot of step {s}"),

@@ -266,3 +266,78 @@ fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() 
         }
     }
 }
+
+/// A recording whose snapshots are damaged (every `snapshot/md` cut short by 7 bytes, written back as an
+/// interrupted recording: no `ctl/done`): the resume is refused in one line naming the role and the
+/// snapshot, exit 1, no panic; `--no-snapshots` then recomputes the run, with the uninterrupted bytes.
+#[test]
+fn a_damaged_snapshot_is_refused_in_one_line_and_no_snapshots_recomputes() {
+    let dir = TempDir::new("resume-badsnap");
+    let full = dir.join("full");
+    run_ok(
+        &scene("chain1d.toml"),
+        &full,
+        &[
+            "--memory",
+            "--set",
+            "time.steps=300",
+            "--set",
+            "bus.snapshot_every=100",
+        ],
+    );
+    let want = data_bodies(&full.join("run.mcap"));
+    let rec = recording(&full.join("run.mcap"));
+    let d = dir.join("bad");
+    std::fs::create_dir_all(&d).unwrap();
+    let mut messages: Vec<bus::recorder::RecordedMessage> = rec
+        .messages
+        .iter()
+        .filter(|m| m.topic != schemas::Topic::CtlDone)
+        .cloned()
+        .collect();
+    let mut damaged = 0;
+    for m in messages.iter_mut() {
+        if m.topic == schemas::Topic::Snapshot(schemas::Role::Md) {
+            let n = m.bytes.len();
+            m.bytes.truncate(n - 7);
+            damaged += 1;
+        }
+    }
+    assert_eq!(damaged, 3);
+    {
+        let mut w = bus::recorder::Recorder::create(bus::recorder::RecorderConfig {
+            path: d.join("run.mcap"),
+            run_id: rec.run_id().unwrap().into(),
+            roles: vec![
+                schemas::Role::Continuum,
+                schemas::Role::Md,
+                schemas::Role::Bridge,
+            ],
+            scene: rec.scene().unwrap(),
+            clock: schemas::Topic::Coarse,
+            flush_every: 10,
+            metadata: Default::default(),
+            viz_every: 0,
+            kb: 0.0,
+        })
+        .unwrap();
+        w.prefill(&messages).unwrap();
+    }
+    let p = d.display().to_string();
+    let o = atp(["run", "--resume", &p, "--memory"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let last = err.trim_end().lines().last().unwrap_or("");
+    assert!(
+        last.contains("cannot resume: md: bad snapshot")
+            && last.contains("--no-snapshots")
+            && !err.contains("panicked"),
+        "{err}"
+    );
+    let err = resume_ok(&d, &["--memory", "--no-snapshots"]);
+    assert_eq!(caught_up(&err).len(), 3, "{err}");
+    assert!(
+        data_bodies(&d.join("run.mcap")) == want,
+        "the recomputed resume's messages differ"
+    );
+}
