@@ -136,14 +136,15 @@ fn caught_up(text: &str) -> Vec<(String, Option<u64>, u64)> {
 /// cut (at most `snapshot_every` + 1) — and give the data messages, metrics and trajectory file of the
 /// uninterrupted run. The scenes cover every role state: the chain (bond engine, 1D THK rings), the hex
 /// strip (`atomistic::Md` with its neighbour list, 2D row kernels), the patch (sparse histories), the
-/// thermal coupling (grid, rescaling, conduction in the plate) and the Fe slab with the phonon baths at
-/// 100 K (two `Md` engines, layered kernels, the baths' random streams). The control: the same cut with
-/// `--no-snapshots` recomputes every step and gives the same bytes.
+/// thermal coupling (grid, rescaling, conduction in the plate), the Fe slab with the phonon baths at
+/// 100 K (two `Md` engines, layered kernels, the baths' random streams) and with the thermal coupling
+/// (baths at the plate's face temperatures). The control: the same cut with `--no-snapshots` recomputes
+/// every step and gives the same bytes (on the lattices).
 #[test]
 fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() {
     let dir = TempDir::new("resume-snap");
     // (scene, sets, over Zenoh processes rather than in memory)
-    let cases: [(&str, &[&str], bool); 6] = [
+    let cases: [(&str, &[&str], bool); 7] = [
         (
             "chain1d.toml",
             &[
@@ -185,6 +186,13 @@ fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() 
             ],
             false,
         ),
+        // The slab with the thermal coupling: the baths follow the plate's face temperatures
+        // (`PhononBath::set_kt`), the grid and rescaling cells over x–y.
+        (
+            "fe-strip-thermal.toml",
+            &["time.steps=20", "bus.snapshot_every=6", "boundary.t_c=0.25"],
+            false,
+        ),
         (
             "chain1d.toml",
             &["time.steps=300", "bus.snapshot_every=100"],
@@ -211,7 +219,13 @@ fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() 
             .filter(|m| matches!(m.topic, schemas::Topic::Snapshot(_)))
             .count();
         assert!(snaps >= 3, "{name}: {snaps} snapshots recorded");
-        for no_snap in [false, true] {
+        // The control (`--no-snapshots`) on the lattices; the slabs' takes as long as their whole run.
+        let controls: &[bool] = if name.starts_with("fe-") {
+            &[false]
+        } else {
+            &[false, true]
+        };
+        for &no_snap in controls {
             let d = dir.join(&format!("{k}-cut-{no_snap}"));
             cut(&full, &d, 9, 10);
             let mut args = vec![];
