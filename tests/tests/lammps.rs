@@ -244,6 +244,45 @@ fn a_lammps_recording_replays_identical() {
     assert_replays_identical(&dir.path().join("run.mcap"), &["md", "bridge", "continuum"]);
 }
 
+/// Resume with snapshots (issue 15): the LAMMPS-backed md keeps none, so its role re-runs every step
+/// while the continuum and bridge restore theirs; the resumed run has the uninterrupted bytes.
+#[test]
+fn a_lammps_run_resumes_md_from_step_0_and_the_others_from_their_snapshots() {
+    if !lammps("a_lammps_run_resumes_md_from_step_0_and_the_others_from_their_snapshots") {
+        return;
+    }
+    let dir = TempDir::new("lmp-resume");
+    let full = dir.join("full");
+    let sets = [
+        "--memory",
+        "--set",
+        "md.engine=lammps",
+        "--set",
+        "time.steps=100",
+        "--set",
+        "bus.snapshot_every=30",
+    ];
+    run_ok(&scene("lattice2d.toml"), &full, &sets);
+    let want = atp_tests::data_bodies(&full.join("run.mcap"));
+    let b = std::fs::read(full.join("run.mcap")).expect("run.mcap");
+    let cut = dir.join("cut");
+    std::fs::create_dir_all(&cut).unwrap();
+    std::fs::write(cut.join("run.mcap"), &b[..b.len() * 9 / 10]).unwrap();
+    let o = atp(["run", "--resume", &cut.display().to_string(), "--memory"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("atp md: caught up from step 0 (this role keeps no snapshots)")
+            && err.contains("atp continuum: caught up from its snapshot of step")
+            && err.contains("atp bridge: caught up from its snapshot of step"),
+        "{err}"
+    );
+    assert!(
+        atp_tests::data_bodies(&cut.join("run.mcap")) == want,
+        "the resumed LAMMPS run's messages differ"
+    );
+}
+
 #[test]
 fn a_missing_library_is_one_line_exit_2_and_no_recording() {
     let dir = TempDir::new("lmp-missing");
