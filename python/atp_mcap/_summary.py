@@ -246,15 +246,27 @@ def _metrics2d(rec, trace: _Trace, ref: Optional[_Trace], coupled: bool, metrics
             bcs_by[m.step] = m.body
         bcs = [bcs_by[k] for k in sorted(bcs_by)]
         outs = trace.out
-        rel = mom = heat = resc = 0.0
+        rel = mom = heat = resc = ab = 0.0
+        # Steps whose |Q| is round-off of the run's largest (1e-9 of it) count in the absolute error only
+        # (atp/src/metrics2d.rs, thermal_ledger).
+        q_max = 0.0
+        for bc in bcs:
+            q_max = max(q_max, abs(bc.heat_in))
         for bc, o in zip(bcs, outs):
             q, k = bc.heat_in, o.rescale_kinetic
-            r = (0.0 if k == 0.0 else math.inf) if q == 0.0 else abs(k - q) / abs(q)
+            if q != 0.0 and abs(q) < 1e-9 * q_max and abs(k - q) < 1e-9 * q_max:
+                r = 0.0
+            elif q == 0.0:
+                r = 0.0 if k == 0.0 else math.inf
+            else:
+                r = abs(k - q) / abs(q)
             rel = _max_nan(rel, r)
+            ab = _max_nan(ab, abs(k - q))
             mom = _max_nan(mom, o.rescale_momentum_change)
             heat += q
             resc += k
         metrics["thermal_ledger_rel_error"] = rel
+        metrics["thermal_ledger_abs_error"] = ab
         metrics["cell_momentum_change_max"] = mom
         metrics["thermal_heat_in_total"] = heat
         metrics["thermal_rescaled_total"] = resc
