@@ -375,6 +375,13 @@ def summary(rec, ref=None) -> dict:
         metrics["md_displacement_window_steps"] = [first, last]
         if trace.setup.dim == 3:
             metrics["spurious_kinetic_fraction"] = _spurious_kinetic_fraction(trace, rt)
+    # The bus's share of the run: the measured rounds' bus time summed (in order, as atp/src/metrics.rs)
+    # over the continuum's wall time.
+    bus_total = 0.0
+    for b in bus_rounds:
+        bus_total += b
+    w = wall.get("continuum")
+    bus_share = bus_total / w if (w is not None and w > 0.0 and bus_rounds) else None
     return {
         "run_id": run,
         "scene_hash": rec.metadata.get("atp", {}).get("scene_hash", ""),
@@ -382,5 +389,6 @@ def summary(rec, ref=None) -> dict:
         "wall_s": dict(sorted(wall.items())),
         "bus_s_per_round": _median(bus_rounds),
         "bus_rounds_measured": len(bus_rounds),
+        "bus_share": bus_share,
         "metrics": dict(sorted(metrics.items())),
     }
