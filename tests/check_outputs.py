@@ -3,7 +3,8 @@
 against the recording (decoded with python/atp_mcap) or the run's summary.
 
 usage:
-  check_outputs.py extxyz RUN.mcap ATOMS.xyz EVERY   the md role's / atp export's trajectory
+  check_outputs.py extxyz RUN.mcap ATOMS.xyz EVERY [pe]   the md role's / atp export's trajectory; with
+                                                         `pe`, the md role's per-atom energies (Σ = reported)
   check_outputs.py vtu RUN.mcap DIR                  atp export --to vtu: DIR/coarse.pvd + coarse_*.vtu
   check_outputs.py csv RUN.mcap STEPS.csv            atp export --to csv
   check_outputs.py pvd DIR                           atp continuum-run: DIR/particles.pvd + particles_*.vtu
@@ -30,7 +31,7 @@ def pvd_entries(path):
     return [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
 
 
-def check_extxyz(mcap, xyz, every):
+def check_extxyz(mcap, xyz, every, want_pe=False):
     import ase.io
 
     rec = atp_mcap.Recording(mcap)
@@ -45,7 +46,7 @@ def check_extxyz(mcap, xyz, every):
     period = list(setup.period) + [0.0] * 3
     x0 = np.zeros((len(setup.atom_id), 3))
     x0[:, :dim] = setup.x0.reshape(-1, dim)
-    worst = 0.0
+    worst, worst_pe = 0.0, 0.0
     for fr, k in zip(frames, want):
         if fr.info.get("step") != k:
             fail(f"frame of step {fr.info.get('step')}, expected {k}")
@@ -81,8 +82,26 @@ def check_extxyz(mcap, xyz, every):
         tk = setup.mass * (vel**2).sum(axis=1) * mvv / (dim * kb)
         if np.abs(fr.arrays["temperature"] - tk).max() > 1e-12 * max(1.0, tk.max()):
             fail(f"step {k}: per-atom temperatures differ by {np.abs(fr.arrays['temperature'] - tk).max()}")
+        # The md role's per-atom potential energies (LAMMPS pe/atom, absolute): Σ pe + pe_ghosts − pe_reference
+        # is the frame's potential_interior + potential_boundary (the energies from the perfect lattice).
+        if want_pe:
+            if "pe" not in fr.arrays:
+                fail(f"step {k}: no pe column")
+            want_unit = "eV" if setup.units == "Metal" else "epsilon"
+            if fr.info.get("pe_units") != want_unit:
+                fail(f"step {k}: pe_units {fr.info.get('pe_units')}, expected {want_unit}")
+            total = fr.arrays["pe"].sum() + fr.info["pe_ghosts"]
+            reported = e.potential_interior + e.potential_boundary + fr.info["pe_reference"]
+            scale = max(abs(reported), abs(fr.info["pe_reference"]), 1e-300)
+            rel = abs(total - reported) / scale
+            worst_pe = max(worst_pe, rel)
+            if rel > 1e-10:
+                fail(f"step {k}: Σ pe + pe_ghosts = {total!r}, reported {reported!r} (relative {rel:.2e})")
     pbc = "".join("T" if p else "F" for p in frames[0].pbc)
-    print(f"extxyz {xyz}: ase read {len(frames)} frames of {len(frames[0])} atoms (steps {want[0]}..{want[-1]}, pbc {pbc}); positions, velocities, ids, groups, Time, energies = recording exactly")
+    fr0_pe = frames[0].arrays.get("pe")
+    print(f"extxyz {xyz}: ase read {len(frames)} frames of {len(frames[0])} atoms (steps {want[0]}..{want[-1]}, pbc {pbc}); positions, velocities, ids, groups, Time, energies = recording exactly"
+          + (f"; Σ pe = reported potential energy to {worst_pe:.1e} relative (pe in {frames[0].info['pe_units']}, "
+             f"frame 0 pe {fr0_pe.min():.6g}..{fr0_pe.max():.6g})" if want_pe else ""))
 
 
 def check_vtu(mcap, d):
@@ -179,8 +198,8 @@ def check_vtu_binary(da, db):
 
 if __name__ == "__main__":
     mode = sys.argv[1] if len(sys.argv) > 1 else ""
-    if mode == "extxyz" and len(sys.argv) == 5:
-        check_extxyz(sys.argv[2], sys.argv[3], int(sys.argv[4]))
+    if mode == "extxyz" and len(sys.argv) in (5, 6) and sys.argv[5:] in ([], ["pe"]):
+        check_extxyz(sys.argv[2], sys.argv[3], int(sys.argv[4]), want_pe=sys.argv[5:] == ["pe"])
     elif mode == "vtu" and len(sys.argv) == 4:
         check_vtu(sys.argv[2], sys.argv[3])
     elif mode == "csv" and len(sys.argv) == 4:

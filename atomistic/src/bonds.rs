@@ -145,6 +145,23 @@ impl<P: PairPotential> BondList<P> {
         BondKind::of(sys.group[i], sys.group[j])
     }
 
+    /// Potential energy of every atom of `sys` (energy): half of each of its bonds' φ(r), so that the
+    /// sum over all atoms (ghosts included) is the bonds' total, `pe_interior + pe_boundary` of
+    /// [`BondList::compute`]. For output frames; `sys` must be the system the list was built for.
+    pub fn energy_per_atom(&self, sys: &System) -> Vec<f64> {
+        let dim = sys.dim;
+        let mut e = vec![0.0; sys.n_atoms()];
+        for &(i, j) in &self.pairs {
+            let r2: f64 = (0..dim)
+                .map(|k| (sys.x[j * dim + k] - sys.x[i * dim + k]).powi(2))
+                .sum();
+            let phi = self.potential.energy_force(r2.sqrt()).0;
+            e[i] += 0.5 * phi;
+            e[j] += 0.5 * phi;
+        }
+        e
+    }
+
     /// Evaluate forces (and, if asked, energies and virial) of all bonds into `out`.
     ///
     /// For a bond `(i, j)` with `d = x_j − x_i`, `r = |d|`: `f_j = −φ'(r) d/r`, `f_i = −f_j`.
@@ -420,5 +437,34 @@ mod tests {
             bonds.compute(&s2, Evaluate::Forces, &mut short),
             Err(AtomisticError::LengthMismatch { .. })
         ));
+    }
+
+    /// Half of each bond to each of its atoms: the sum is the bonds' total, and an atom between two
+    /// bonds gets ½(φ(r_left) + φ(r_right)).
+    #[test]
+    fn energy_per_atom_is_half_of_each_bond() {
+        for p in styles() {
+            let sys = perturbed_chain(1, 0.05, 3);
+            let bonds = BondList::nearest_neighbour_chain(&sys, p).expect("valid");
+            let mut f = Forces::new(&sys);
+            bonds
+                .compute(&sys, Evaluate::ForcesAndEnergy, &mut f)
+                .expect("valid");
+            let e = bonds.energy_per_atom(&sys);
+            let total = f.pe_interior + f.pe_boundary;
+            let sum: f64 = e.iter().sum();
+            assert!(
+                (sum - total).abs() <= 1e-13 * total.abs().max(1.0),
+                "{p:?}: {sum} vs {total}"
+            );
+            let i = sys.n_atoms() / 2;
+            let phi = |a: usize, b: usize| p.energy_force((sys.x[b] - sys.x[a]).abs()).0;
+            let want = 0.5 * (phi(i - 1, i) + phi(i, i + 1));
+            assert!(
+                (e[i] - want).abs() <= 1e-15 * want.abs().max(1.0),
+                "{p:?}: {} vs {want}",
+                e[i]
+            );
+        }
     }
 }

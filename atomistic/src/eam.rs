@@ -567,6 +567,19 @@ impl Eam {
         }
     }
 
+    /// One pair of atoms of types `(it, jt)` at distance `r` < cutoff: `(ρ at i from j, ρ at j from i, φ(r))`
+    /// (density, density, energy), the same table values as the density and force passes. For per-atom
+    /// energies ([`crate::Md::energy_per_atom`]), not the hot loop.
+    pub fn pair_terms(&self, it: usize, jt: usize, r: f64) -> (f64, f64, f64) {
+        let nt = self.ntypes;
+        let (m, p) = self.rindex(r);
+        let cubic = |c: &[f64; 7]| ((c[3] * p + c[4]) * p + c[5]) * p + c[6];
+        let rho_i = cubic(&self.rhor[self.type2rhor[jt * nt + it]][m]);
+        let rho_j = cubic(&self.rhor[self.type2rhor[it * nt + jt]][m]);
+        let phi = cubic(&self.z2r[self.type2z2r[it * nt + jt]][m]) / r;
+        (rho_i, rho_j, phi)
+    }
+
     /// `(F'(ρ), F(ρ))` for an atom of type `t` (energy, energy per density); beyond `rhomax`
     /// F continues linearly.
     #[inline]

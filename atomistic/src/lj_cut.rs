@@ -60,6 +60,14 @@ impl LjCut {
         )
     }
 
+    /// Energy of one pair of types `(ti, tj)` at squared distance `rsq` (energy; the same value the force
+    /// pass adds to the total, shift included), or None beyond the cutoff. For per-atom energies
+    /// ([`crate::Md::energy_per_atom`]), not the hot loop.
+    pub fn pair_energy(&self, ti: usize, tj: usize, rsq: f64) -> Option<f64> {
+        let t = ti * self.ntypes + tj;
+        (rsq < self.cutsq[t]).then(|| self.eval(t, rsq).0)
+    }
+
     /// Forces of one slab into `out`; returns `(energy, virial Σ r·f)` when `eflag` (else 0s).
     #[allow(clippy::too_many_arguments)]
     pub fn slab<const D: usize>(

@@ -611,6 +611,62 @@ impl Md {
         self.timings.pair += t0.elapsed().as_secs_f64();
     }
 
+    /// Potential energy of every atom at the current positions, in atom-index order (energy), as
+    /// LAMMPS `compute pe/atom`: lj/cut e_i = ½ Σ_j φ(r_ij); EAM e_i = F_i(ρ_i) + ½ Σ_j φ(r_ij), with
+    /// ρ_i = Σ_j ρ_j(r_ij). Ghost atoms get theirs too, so that Σ_i e_i is the engine's total [`Md::pe`]
+    /// (to rounding: the sums run in another order). One serial pass over the current neighbour list,
+    /// for output frames, not the hot loop; valid while the list is (between builds, as `pe`).
+    pub fn energy_per_atom(&self) -> Vec<f64> {
+        let d = self.sys.dim;
+        let (x, types) = (&self.sys.x, &self.sys.types);
+        let n = types.len();
+        let shifts = &self.list.shifts;
+        let pairs = |f: &mut dyn FnMut(usize, usize, f64)| {
+            for sl in &self.list.slabs {
+                for i in sl.lo..sl.hi {
+                    let a = i - sl.lo;
+                    for &pk in &sl.neigh[sl.offsets[a] as usize..sl.offsets[a + 1] as usize] {
+                        let j = (pk >> 5) as usize;
+                        let sh = &shifts[(pk & 31) as usize];
+                        let mut rsq = 0.0;
+                        for k in 0..d {
+                            let del = x[i * d + k] - (x[j * d + k] + sh[k]);
+                            rsq += del * del;
+                        }
+                        f(i, j, rsq);
+                    }
+                }
+            }
+        };
+        let mut e = vec![0.0; n];
+        match &self.pot {
+            ManyBody::LjCut(lj) => pairs(&mut |i, j, rsq| {
+                if let Some(ep) = lj.pair_energy(types[i] as usize, types[j] as usize, rsq) {
+                    e[i] += 0.5 * ep;
+                    e[j] += 0.5 * ep;
+                }
+            }),
+            ManyBody::Eam(eam) => {
+                let cutsq = eam.cutoff * eam.cutoff;
+                let mut rho = vec![0.0; n];
+                pairs(&mut |i, j, rsq| {
+                    if rsq < cutsq {
+                        let (ti, tj) = (types[i] as usize, types[j] as usize);
+                        let (ri, rj, phi) = eam.pair_terms(ti, tj, rsq.sqrt());
+                        rho[i] += ri;
+                        rho[j] += rj;
+                        e[i] += 0.5 * phi;
+                        e[j] += 0.5 * phi;
+                    }
+                });
+                for (i, ei) in e.iter_mut().enumerate() {
+                    *ei += eam.embed(types[i] as usize, rho[i]).1;
+                }
+            }
+        }
+        e
+    }
+
     /// `v += ½dt·f/m·ftm2v` on the integrated atoms (all atoms when there is no ghost).
     fn kick(&mut self) {
         let dtf = 0.5 * self.dt * self.units.force_to_accel();

@@ -127,6 +127,7 @@ pub fn export(recording: &Path, to: &str, out: &Path) -> Result<String, (String,
                 &setup.v0,
                 &setup.f0_interior,
                 &setup.energy0,
+                None,
             )
             .map_err(bad)?;
             let mut frames = 1;
@@ -140,6 +141,7 @@ pub fn export(recording: &Path, to: &str, out: &Path) -> Result<String, (String,
                         &o.v,
                         &o.f_interior,
                         &o.energy,
+                        None,
                     )
                     .map_err(bad)?;
                     frames += 1;

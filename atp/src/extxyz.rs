@@ -11,8 +11,15 @@
 //! `pos` is x0 + u, wrapped into the period along periodic axes; `f_interior` the force among real atoms;
 //! `group` 1 = interior atom, 2 = boundary atom (next to the ghosts; ghosts are not written);
 //! `temperature` the atom's kinetic temperature m|v|²/(d·k_B), d the dimension (metal: K, with mvv2e); the cell is the period
-//! along periodic axes and the atoms' extent plus one spacing on the others (1 along unused axes). No
-//! per-atom potential energy: neither engine reports it through the md role.
+//! along periodic axes and the atoms' extent plus one spacing on the others (1 along unused axes).
+//!
+//! The md role's own file has one more column, `pe:R:1`, where its engine gives per-atom energies (ours:
+//! chain, hex strip and patch, metal slab; not the LAMMPS-backed engine): LAMMPS `compute pe/atom`, the
+//! atom's absolute potential energy ([`crate::roles::md::AtomEnergies`]), in eV in metal scenes and in ε in
+//! lj scenes (`pe_units=eV|epsilon` on the comment line), and on the comment line `pe_ghosts` (the
+//! ghosts' share) and `pe_reference` (the perfect lattice's total, the zero of the energies above), so that
+//! Σ pe + pe_ghosts − pe_reference = potential_interior + potential_boundary. A recording does not carry
+//! per-atom energies: `atp export --to extxyz` writes the same file without them.
 
 use schemas::SetupMd;
 use std::fmt::Write as _;
@@ -40,6 +47,7 @@ pub fn frame(
     v: &[f64],
     f: &[f64],
     energy: &schemas::MdEnergy,
+    pe: Option<&crate::roles::md::AtomEnergies>,
 ) -> Result<String, String> {
     let s = a.setup;
     let d = s.dim as usize;
@@ -53,6 +61,11 @@ pub fn frame(
                 "{what} has {} values for {n} atoms of dim {d}",
                 x.len()
             ));
+        }
+    }
+    if let Some(p) = pe {
+        if p.pe.len() != n {
+            return Err(format!("{} per-atom energies for {n} atoms", p.pe.len()));
         }
     }
     let period = |k: usize| s.period.get(k).copied().unwrap_or(0.0);
@@ -81,13 +94,22 @@ pub fn frame(
     }
     let mut out = String::with_capacity(160 * n + 400);
     let _ = writeln!(out, "{n}");
-    let _ = writeln!(
+    let _ = write!(
         out,
-        "Lattice=\"{} 0 0 0 {} 0 0 0 {}\" Properties=species:S:1:pos:R:3:velo:R:3:f_interior:R:3:id:I:1:group:I:1:mass:R:1:temperature:R:1 \
+        "Lattice=\"{} 0 0 0 {} 0 0 0 {}\" Properties=species:S:1:pos:R:3:velo:R:3:f_interior:R:3:id:I:1:group:I:1:mass:R:1:temperature:R:1{} \
          Time={time:?} step={step} pbc=\"{} {} {}\" kinetic={:?} potential_interior={:?} potential_boundary={:?} units={}",
-        cell[0], cell[1], cell[2], pbc[0], pbc[1], pbc[2], energy.kinetic, energy.potential_interior,
-        energy.potential_boundary, a.units
+        cell[0], cell[1], cell[2], if pe.is_some() { ":pe:R:1" } else { "" }, pbc[0], pbc[1], pbc[2],
+        energy.kinetic, energy.potential_interior, energy.potential_boundary, a.units
     );
+    if let Some(p) = pe {
+        let unit = if a.units == "metal" { "eV" } else { "epsilon" };
+        let _ = write!(
+            out,
+            " pe_ghosts={:?} pe_reference={:?} pe_units={unit}",
+            p.ghosts, p.reference
+        );
+    }
+    out.push('\n');
     let comp = |x: &[f64], i: usize, k: usize| if k < d { x[i * d + k] } else { 0.0 };
     for i in 0..n {
         let mut p = [0.0; 3];
@@ -101,7 +123,7 @@ pub fn frame(
         let m = s.mass.get(i).copied().unwrap_or(0.0);
         let t = m * v2 / (d as f64 * a.kb);
         let fi = |k: usize| if f.len() == n * d { comp(f, i, k) } else { 0.0 };
-        let _ = writeln!(
+        let _ = write!(
             out,
             "{} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {:?} {} {} {:?} {:?}",
             a.species,
@@ -119,6 +141,10 @@ pub fn frame(
             m,
             t
         );
+        if let Some(p) = pe {
+            let _ = write!(out, " {:?}", p.pe[i]);
+        }
+        out.push('\n');
     }
     Ok(out)
 }

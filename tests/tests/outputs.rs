@@ -2,7 +2,8 @@
 //! export RECORDING --to extxyz|vtu|csv`, and the continuum-run's PVD series, each opened by a real reader
 //! (`ase.io.read`, `meshio.read`) in `tests/check_outputs.py` and its values checked against the
 //! recording (decoded by python/atp_mcap) or the run's summary. The role's trajectory and the export's
-//! are the same bytes.
+//! are the same bytes but for the role's per-atom energies (`pe`: Σ pe equals the reported potential
+//! energy, checked in Python too), which the recording does not carry.
 //!
 //! Needs python3 with `mcap`, `numpy`, `ase` and `meshio` (.ci/run installs them); without them the
 //! Python checks skip with a message, and fail when `ATP_CI=1`.
@@ -59,6 +60,26 @@ fn export(mcap: &Path, to: &str, out: &Path) {
     );
 }
 
+/// An extended-XYZ text with the md role's per-atom energies removed: `:pe:R:1` from `Properties`, the
+/// comment line's `pe_*` keys (written last) and every atom line's last column.
+fn without_pe(text: &str) -> String {
+    let mut out = String::new();
+    let mut lines = text.lines();
+    while let Some(count) = lines.next() {
+        let n: usize = count.trim().parse().expect("an atom count line");
+        let header = lines.next().expect("a comment line");
+        let header = header.replacen(":pe:R:1", "", 1);
+        let header = header.split(" pe_ghosts=").next().unwrap_or_default();
+        out += &format!("{count}\n{header}\n");
+        for _ in 0..n {
+            let atom = lines.next().expect("an atom line");
+            out += atom.rsplit_once(' ').expect("columns").0;
+            out.push('\n');
+        }
+    }
+    out
+}
+
 #[test]
 fn the_md_role_writes_the_trajectory_that_export_writes_and_ase_reads_it() {
     let dir = TempDir::new("outputs-xyz");
@@ -94,9 +115,16 @@ fn the_md_role_writes_the_trajectory_that_export_writes_and_ase_reads_it() {
         let mcap = out.join("run.mcap");
         export(&mcap, "extxyz", &exp);
         let exported = std::fs::read(exp.join("atoms.xyz")).expect("exported atoms.xyz");
+        // The role's file has the per-atom energies the recording does not carry; without them the two
+        // are the same bytes.
+        let role_text = String::from_utf8_lossy(&role);
         assert!(
-            role == exported,
-            "{name}: the md role's atoms.xyz and atp export's differ"
+            role_text.contains(":temperature:R:1:pe:R:1 ") && role_text.contains(" pe_reference="),
+            "{name}: the md role's atoms.xyz has no pe column"
+        );
+        assert!(
+            without_pe(&role_text) == String::from_utf8_lossy(&exported),
+            "{name}: the md role's atoms.xyz without pe and atp export's differ"
         );
         // Species: the slab's element (OVITO colours and sizes atoms by it), X for the model lattices.
         let species = if name == "fe-strip" { "Fe " } else { "X " };
@@ -109,6 +137,13 @@ fn the_md_role_writes_the_trajectory_that_export_writes_and_ase_reads_it() {
                 "extxyz".as_ref(),
                 mcap.as_os_str(),
                 xyz.as_os_str(),
+                every_s.as_ref(),
+                "pe".as_ref(),
+            ]);
+            check(&[
+                "extxyz".as_ref(),
+                mcap.as_os_str(),
+                exp.join("atoms.xyz").as_os_str(),
                 every_s.as_ref(),
             ]);
         }

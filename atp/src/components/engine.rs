@@ -4,7 +4,7 @@
 //! ([`Layout`]): the real atoms, the boundary atoms next to Γ_md and the ghosts beyond it.
 
 use super::region::{chain_packet, Hex};
-use crate::roles::md::{GhostHook, GhostUpdate, Layout, MdEngine, Snapshot};
+use crate::roles::md::{AtomEnergies, GhostHook, GhostUpdate, Layout, MdEngine, Snapshot};
 use crate::roles::PResult;
 use crate::scene::{Lattice, Scene, SceneError};
 use atomistic::bonds::{BondList, Evaluate, Forces};
@@ -276,6 +276,15 @@ impl MdEngine for ChainEngine {
                 potential_boundary: self.forces.pe_boundary - n_boundary * self.phi_a,
             },
         }
+    }
+    /// Half of each bond's φ to each of its atoms; the reference is φ(a) per bond.
+    fn energy_per_atom(&self) -> Option<AtomEnergies> {
+        let e = self.bonds.energy_per_atom(&self.sys);
+        Some(AtomEnergies {
+            pe: self.flat(|i| e[i]),
+            ghosts: self.ghost.iter().map(|&g| e[g]).sum(),
+            reference: self.bonds.len() as f64 * self.phi_a,
+        })
     }
 }
 
@@ -757,6 +766,22 @@ impl MdEngine for HexEngine {
                 potential_boundary: 0.0,
             },
         }
+    }
+    fn energy_per_atom(&self) -> Option<AtomEnergies> {
+        let e = self.md.energy_per_atom();
+        let (mut pe, mut ghosts) = (vec![], 0.0);
+        for (&i, g) in self.md.index_by_id().iter().zip(self.md.groups_by_id()) {
+            if g == Group::Ghost {
+                ghosts += e[i];
+            } else {
+                pe.push(e[i]);
+            }
+        }
+        Some(AtomEnergies {
+            pe,
+            ghosts,
+            reference: self.pe_ref,
+        })
     }
 }
 

@@ -32,7 +32,7 @@
 //! atoms' agree without a conversion on the wire.
 
 use super::err;
-use crate::roles::md::{GhostHook, GhostUpdate, Layout, MdEngine, Snapshot};
+use crate::roles::md::{AtomEnergies, GhostHook, GhostUpdate, Layout, MdEngine, Snapshot};
 use crate::roles::PResult;
 use crate::scene::{Scene, SceneError, UnitsKey};
 use atomistic::elastic::{CubicLattice, EamCrystal};
@@ -862,6 +862,24 @@ impl MdEngine for SlabEngine {
                 potential_boundary: self.md.pe - self.pe_ref - self.e_interior,
             },
         }
+    }
+    fn energy_per_atom(&self) -> Option<AtomEnergies> {
+        let e = self.md.energy_per_atom();
+        let by_id = self.md.index_by_id();
+        let pe: Vec<f64> = self.real_rank.iter().map(|&r| e[by_id[r]]).collect();
+        let mut real = vec![false; by_id.len()];
+        for &r in &self.real_rank {
+            real[r] = true;
+        }
+        let ghosts = (0..by_id.len())
+            .filter(|&r| !real[r])
+            .map(|r| e[by_id[r]])
+            .sum();
+        Some(AtomEnergies {
+            pe,
+            ghosts,
+            reference: self.pe_ref,
+        })
     }
 }
 

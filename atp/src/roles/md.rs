@@ -64,6 +64,26 @@ pub trait MdEngine: Send {
     fn restore(&mut self, _state: &[u8]) -> PResult<()> {
         Err("this md engine keeps no snapshots".into())
     }
+    /// Per-atom potential energies at the current positions, for the extended-XYZ `pe` column (None:
+    /// the engine does not give them — LAMMPS). Computed only for written frames.
+    fn energy_per_atom(&self) -> Option<AtomEnergies> {
+        None
+    }
+}
+
+/// Per-atom potential energies of Ω_md, LAMMPS `compute pe/atom` (energy: eV in metal scenes, ε in lj):
+/// pair potentials ½ Σ_j φ(r_ij), EAM F_i(ρ_i) + ½ Σ_j φ(r_ij), ghosts included in the sums. Absolute,
+/// not from the perfect lattice as [`MdEnergy`]: Σ `pe` + `ghosts` − `reference` =
+/// `potential_interior` + `potential_boundary`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AtomEnergies {
+    /// The real atoms' energies, ascending id.
+    pub pe: Vec<f64>,
+    /// The ghosts' energies, summed.
+    pub ghosts: f64,
+    /// The engine's total potential energy of the perfect lattice at rest (all atoms), the zero of
+    /// [`MdEnergy`].
+    pub reference: f64,
 }
 
 /// What an md snapshot holds: the step and the engine's state. The near field and the rescaling cells
@@ -170,6 +190,7 @@ impl AtomsOut {
         v: &[f64],
         f: &[f64],
         e: &schemas::MdEnergy,
+        pe: Option<&AtomEnergies>,
     ) -> PResult<()> {
         use std::io::Write;
         let Some(setup) = &self.setup else {
@@ -185,7 +206,7 @@ impl AtomsOut {
             units,
             species: &self.species,
         };
-        let text = crate::extxyz::frame(&a, k, time, u, v, f, e)?;
+        let text = crate::extxyz::frame(&a, k, time, u, v, f, e, pe)?;
         self.file
             .write_all(text.as_bytes())
             .and_then(|_| self.file.flush())
@@ -381,7 +402,16 @@ impl MdRole {
         if let Some(a) = &mut self.atoms {
             if crate::extxyz::wanted(n + 1, a.every, self.steps) {
                 let t = (n + 1) as f64 * self.dt;
-                a.write(n + 1, t, &body.u, &body.v, &body.f_interior, &body.energy)?;
+                let pe = self.engine.energy_per_atom();
+                a.write(
+                    n + 1,
+                    t,
+                    &body.u,
+                    &body.v,
+                    &body.f_interior,
+                    &body.energy,
+                    pe.as_ref(),
+                )?;
             }
         }
         msg(
@@ -506,7 +536,16 @@ impl Participant for MdRole {
         };
         if let Some(a) = &mut self.atoms {
             a.setup = Some(body.clone());
-            a.write(0, 0.0, &body.u0, &body.v0, &body.f0_interior, &body.energy0)?;
+            let pe = self.engine.energy_per_atom();
+            a.write(
+                0,
+                0.0,
+                &body.u0,
+                &body.v0,
+                &body.f0_interior,
+                &body.energy0,
+                pe.as_ref(),
+            )?;
         }
         Ok(vec![msg(
             Topic::SetupMd,
