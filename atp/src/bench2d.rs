@@ -2,14 +2,17 @@
 //! neighbours kept J and truncation times t_c, the coupled scene runs through the three participants (in
 //! memory) against its all-atom reference, and the THK's cost per MD step (the bridge's history term per
 //! sub-step + the MD's near field, both interfaces) is timed beside the strip's force computation, in the
-//! same process. Timings are medians; the ratio is what to compare across machines.
+//! same process. Timings are medians; the ratio is what to compare across machines. Printed as a markdown
+//! table; `--out DIR` also writes it as `DIR/thk2d.csv` and plots it, `DIR/thk2d.png` ([`crate::plot`]).
 
 use crate::components::engine::HexEngine;
 use crate::components::kernels::{hex_kernels, patch_kernel};
 use crate::components::region::Hex;
 use crate::metrics;
+use crate::plot;
 use crate::runner::run_in_memory;
 use crate::scene::{self, Neighbours, Scene};
+use crate::table::Table;
 use bridge::thk::{RowThk, ThkHistory, ThkKernel2d};
 use std::path::Path;
 
@@ -105,8 +108,9 @@ fn run(sc: &Scene, out: &Path) -> Result<bus::recorder::Recording, (String, u8)>
     bus::recorder::read_recording(&path).map_err(fail)
 }
 
-/// The table (stdout); exit 2 on a bad scene, 1 on a failed run.
-pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
+/// The table (stdout, markdown); with `out`, also `out/thk2d.csv` and `out/thk2d.png` (spurious energy
+/// against THK cost, one series per J, the Pareto front marked). Exit 2 on a bad scene, 1 on a failed run.
+pub fn cli(args: &[String], out: Option<&Path>) -> Result<(), (String, u8)> {
     let path = args
         .first()
         .cloned()
@@ -138,10 +142,16 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
         "strip force computation: {:.3e} s per MD step (median of 200)",
         force
     );
-    println!(
-        "{:>6} {:>8} {:>10} {:>14} {:>14} {:>10}",
-        "J", "t_c", "lags", "spurious E", "THK s/step", "THK/force"
-    );
+    let mut table = Table::new(&[
+        "J",
+        "t_c",
+        "lags",
+        "spurious E",
+        "THK s/step",
+        "THK/force",
+        "spurious E within 3a of a corner",
+    ]);
+    let mut series: Vec<plot::Series> = vec![];
     let omega = (hx.lattice().k_radial / hx.mass).sqrt();
     let mut cells: Vec<(Neighbours, f64)> = vec![];
     let js = if hx.is_patch() {
@@ -167,17 +177,17 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
     fixed.boundary.kind = "coarse".into();
     let rf = run(&fixed, &dir.join("fixed"))?;
     let s = metrics::summary(&rf, Some(&rref), base.time.steps).map_err(fail)?;
-    println!(
-        "{:>6} {:>8} {:>10} {:>14.3e} {:>14} {:>10}",
-        "fixed",
-        "-",
-        "-",
-        s["metrics"]["spurious_energy_fraction"]
-            .as_f64()
-            .unwrap_or(f64::NAN),
-        "-",
-        "-"
-    );
+    let e_fixed = s["metrics"]["spurious_energy_fraction"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    table.push(vec![
+        "fixed".into(),
+        "-".into(),
+        "-".into(),
+        format!("{e_fixed:.3e}"),
+        "-".into(),
+        "-".into(),
+    ]);
     for (j, t_c) in cells {
         let mut l = base.clone();
         l.boundary.neighbours = j.clone();
@@ -201,19 +211,49 @@ pub fn cli(args: &[String]) -> Result<(), (String, u8)> {
             Neighbours::Count(n) => n.to_string(),
             Neighbours::Word(w) => w,
         };
-        println!(
-            "{:>6} {:>8.2} {:>10} {:>14.3e} {:>14.3e} {:>10.2}{}",
-            jl,
-            t_c,
-            lags,
-            e,
-            thk,
-            thk / force,
-            corner.map_or(String::new(), |c| format!(
-                "   of which within 3a of a corner {c:.3e}"
-            ))
-        );
+        table.push(vec![
+            jl.clone(),
+            format!("{t_c:.2}"),
+            lags.to_string(),
+            format!("{e:.3e}"),
+            format!("{thk:.3e}"),
+            format!("{:.2}", thk / force),
+            corner.map_or(String::new(), |c| format!("{c:.3e}")),
+        ]);
+        let name = format!("J = {jl}");
+        match series.iter_mut().find(|s| s.name == name) {
+            Some(s) => s.points.push((thk / force, e)),
+            None => series.push(plot::Series::points(name, vec![(thk / force, e)])),
+        }
     }
     let _ = std::fs::remove_dir_all(&dir);
+    println!();
+    print!("{}", table.markdown());
+    if let Some(out) = out {
+        let title = format!(
+            "THK boundary of {}: error against cost (fixed boundary: {e_fixed:.2e})",
+            Path::new(&path)
+                .file_name()
+                .map_or(path.clone(), |f| f.to_string_lossy().into_owned())
+        );
+        let (csv, png) = (out.join("thk2d.csv"), out.join("thk2d.png"));
+        write_report(out, &table, &csv)?;
+        plot::scatter_pareto(
+            &png,
+            &title,
+            "THK cost per MD step / strip force cost",
+            "spurious energy fraction",
+            &series,
+        )
+        .map_err(fail)?;
+        println!("\nwrote {} and {}", csv.display(), png.display());
+    }
     Ok(())
+}
+
+/// The table as CSV at `csv`, in `out` (created).
+pub fn write_report(out: &Path, table: &Table, csv: &Path) -> Result<(), (String, u8)> {
+    std::fs::create_dir_all(out)
+        .and_then(|_| std::fs::write(csv, table.csv()))
+        .map_err(|e| (format!("{}: {e}", csv.display()), 1))
 }

@@ -11,10 +11,12 @@ mod kernel;
 mod md_run;
 mod metrics;
 mod metrics2d;
+mod plot;
 mod roles;
 mod runner;
 mod scene;
 mod soak;
+mod table;
 mod units;
 
 use schemas::Role;
@@ -49,7 +51,7 @@ const USAGE: &str = "usage:
   atp bench bus [SCENE]
   atp md-run SCENE.toml [--out DIR] [--set key=value ...]
   atp bench md [REPEAT] [ours]
-  atp bench thk2d [SCENE]
+  atp bench thk2d [SCENE] [--out DIR]
   atp bench coupled [SCENE] [fraction=F] [runs=N] [--set key=value ...] [--out DIR]
   atp bench lammps [SCENE] [--set key=value ...]
   atp bench soak [ROUNDS]";
@@ -1229,7 +1231,10 @@ fn cmd_bench(a: &Args) -> Result<(), Fail> {
             return continuum_run::bench_cli(&a.positional[1..]).map_err(|e| Fail(e.0, e.1))
         }
         Some("md") => return md_run::bench(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
-        Some("thk2d") => return bench2d::cli(&a.positional[1..]).map_err(|(m, c)| Fail(m, c)),
+        Some("thk2d") => {
+            let out = a.out.as_deref().map(Path::new);
+            return bench2d::cli(&a.positional[1..], out).map_err(|(m, c)| Fail(m, c));
+        }
         Some("coupled") => {
             return bench_coupled::cli(&a.positional[1..], &a.sets, a.out.as_deref())
                 .map_err(|(m, c)| Fail(m, c))
