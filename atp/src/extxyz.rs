@@ -154,3 +154,101 @@ pub fn frame(
 pub fn wanted(k: u64, every: u64, steps: u64) -> bool {
     every > 0 && (k % every == 0 || k == steps)
 }
+
+/// An extended-XYZ trajectory read frame by frame in file order (an interrupted run's `atoms.xyz`, whose
+/// frames a resume from a snapshot copies).
+pub struct Frames {
+    path: std::path::PathBuf,
+    r: std::io::BufReader<std::fs::File>,
+}
+
+impl Frames {
+    /// Opens `path` (one line on error).
+    pub fn open(path: &std::path::Path) -> Result<Frames, String> {
+        let f = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(Frames {
+            path: path.to_path_buf(),
+            r: std::io::BufReader::new(f),
+        })
+    }
+
+    /// The file read.
+    pub fn path(&self) -> &std::path::Path {
+        &self.path
+    }
+
+    /// The text of the frame of step `k` (`step=k` on its comment line), passing over earlier frames;
+    /// an error when the file ends, is cut inside a frame, or has no such frame.
+    pub fn frame(&mut self, k: u64) -> Result<String, String> {
+        use std::io::BufRead;
+        let p = self.path.display();
+        loop {
+            let mut text = String::new();
+            let line = |r: &mut std::io::BufReader<std::fs::File>, t: &mut String| {
+                r.read_line(t)
+                    .map_err(|e| format!("{p}: {e}"))
+                    .and_then(|n| {
+                        if n == 0 || !t.ends_with('\n') {
+                            Err(format!("{p} ends before the frame of step {k}"))
+                        } else {
+                            Ok(())
+                        }
+                    })
+            };
+            line(&mut self.r, &mut text)?;
+            let n: usize = text
+                .trim()
+                .parse()
+                .map_err(|_| format!("{p}: `{}` is not an atom count", text.trim()))?;
+            let head = text.len();
+            line(&mut self.r, &mut text)?;
+            let step = text[head..]
+                .split_whitespace()
+                .find_map(|w| w.strip_prefix("step="))
+                .and_then(|s| s.parse::<u64>().ok())
+                .ok_or_else(|| format!("{p}: a frame's comment line has no step=N"))?;
+            for _ in 0..n {
+                line(&mut self.r, &mut text)?;
+            }
+            match step.cmp(&k) {
+                std::cmp::Ordering::Less => continue,
+                std::cmp::Ordering::Equal => return Ok(text),
+                std::cmp::Ordering::Greater => {
+                    return Err(format!(
+                        "{p} has no frame of step {k} (the next is step {step})"
+                    ))
+                }
+            }
+        }
+    }
+}
+
+/// A frame of the md role's file without its `pe` column (what [`frame`] writes with `pe = None`, as
+/// `atp export` does from a recording); a frame without the column is returned as it is.
+pub fn without_pe(frame: &str) -> String {
+    let mut lines = frame.split_inclusive('\n');
+    let (Some(n), Some(comment)) = (lines.next(), lines.next()) else {
+        return frame.to_string();
+    };
+    if !comment.contains(":pe:R:1 ") {
+        return frame.to_string();
+    }
+    let mut out = String::with_capacity(frame.len());
+    out.push_str(n);
+    let c = comment.replacen(":pe:R:1 ", " ", 1);
+    let c = match c.find(" pe_ghosts=") {
+        Some(i) => &c[..i],
+        None => c.trim_end_matches('\n'),
+    };
+    out.push_str(c);
+    out.push('\n');
+    for l in lines {
+        let body = l.trim_end_matches('\n');
+        match body.rfind(' ') {
+            Some(i) => out.push_str(&body[..i]),
+            None => out.push_str(body),
+        }
+        out.push('\n');
+    }
+    out
+}

@@ -120,6 +120,22 @@ impl Resume {
     }
 }
 
+/// Resuming with snapshots: the interrupted run's trajectory `atoms.xyz` kept as `atoms.interrupted.xyz`
+/// (the longer of the two when an earlier resume left one: their frames agree where both have them),
+/// for the md role to copy the frames its snapshot skips. `None` when there is neither.
+fn keep_interrupted_atoms(path: &Path) -> Result<Option<std::path::PathBuf>, String> {
+    let kept = path.with_extension("interrupted.xyz");
+    let len = |p: &Path| std::fs::metadata(p).map(|m| m.len()).ok();
+    match (len(path), len(&kept)) {
+        (Some(a), b) if b.is_none_or(|b| a >= b) => {
+            std::fs::rename(path, &kept).map_err(|e| format!("{}: {e}", path.display()))?
+        }
+        (_, None) => return Ok(None),
+        _ => {}
+    }
+    Ok(Some(kept))
+}
+
 /// The solver of `role`, caught up to the resume point when resuming. The md role writes its
 /// extended-XYZ trajectory to `atoms` when the scene asks for one (`output.atoms_every`).
 fn solver(
@@ -129,13 +145,23 @@ fn solver(
     resume: Option<&Resume>,
     atoms: Option<&Path>,
 ) -> Result<Box<dyn Participant + Send>, String> {
+    // The md role's snapshot skips trajectory frames whose `pe` column no recording carries: without the
+    // interrupted run's atoms.xyz beside the recording it recomputes from step 0, as a role without
+    // snapshots does (its frames are then its own again).
+    let mut frames_missing = false;
     let mut p: Box<dyn Participant + Send> = match atoms {
         Some(path) if role == Role::Md && scene.output.atoms_every > 0 => {
             let mut m = crate::roles::md_role(scene, run_id).map_err(|e| e.to_string())?;
+            let previous = match resume {
+                Some(r) if r.snapshots => keep_interrupted_atoms(path)?,
+                _ => None,
+            };
+            frames_missing = resume.is_some_and(|r| r.snapshots) && previous.is_none();
             m.write_atoms(
                 path,
                 scene.output.atoms_every,
                 &crate::components::species(scene),
+                previous.as_deref(),
             )?;
             Box::new(m)
         }
@@ -145,7 +171,8 @@ fn solver(
         None => p,
         Some(r) => {
             let t0 = std::time::Instant::now();
-            let k = catch_up(p.as_mut(), &r.messages, r.at, r.snapshots).map_err(|e| {
+            let snapshots = r.snapshots && !frames_missing;
+            let k = catch_up(p.as_mut(), &r.messages, r.at, snapshots).map_err(|e| {
                 if r.snapshots && e.contains("snapshot") {
                     format!(
                         "{e} (`atp run --resume DIR --no-snapshots` recomputes the run instead)"
@@ -158,6 +185,10 @@ fn solver(
             let from = match k.snapshot {
                 Some(s) => format!("from its snapshot of step {s}"),
                 None if !r.snapshots => "from step 0 (--no-snapshots)".into(),
+                None if frames_missing => format!(
+                    "from step 0 (its snapshots skip trajectory frames, and no interrupted {} is there to copy them from)",
+                    atoms.map(|a| a.display().to_string()).unwrap_or_default()
+                ),
                 None if p.outputs().contains(&Topic::Snapshot(role)) => {
                     "from step 0 (no snapshot before the resume point)".into()
                 }

@@ -14,6 +14,15 @@ fn cut(from: &std::path::Path, to: &std::path::Path, num: usize, den: usize) {
     std::fs::write(to.join("run.mcap"), &b[..b.len() * num / den]).expect("write cut");
 }
 
+/// [`cut`], and the trajectory `atoms.xyz` beside it cut at the same fraction (what an interrupted run
+/// leaves: its frames up to about where its recording stops, the last one perhaps cut short).
+fn cut_with_atoms(from: &std::path::Path, to: &std::path::Path, num: usize, den: usize) {
+    cut(from, to, num, den);
+    if let Ok(b) = std::fs::read(from.join("atoms.xyz")) {
+        std::fs::write(to.join("atoms.xyz"), &b[..b.len() * num / den]).expect("write cut atoms");
+    }
+}
+
 fn resume_ok(dir: &std::path::Path, extra: &[&str]) -> String {
     let mut args = vec![
         "run".to_string(),
@@ -227,7 +236,7 @@ fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() 
         };
         for &no_snap in controls {
             let d = dir.join(&format!("{k}-cut-{no_snap}"));
-            cut(&full, &d, 9, 10);
+            cut_with_atoms(&full, &d, 9, 10);
             let mut args = vec![];
             if !zenoh {
                 args.push("--memory");
@@ -276,7 +285,41 @@ fn a_resume_restores_the_last_snapshot_and_recomputes_only_the_steps_after_it() 
                 let a = std::fs::read(full.join("atoms.xyz")).expect("atoms.xyz");
                 let b = std::fs::read(d.join("atoms.xyz")).expect("resumed atoms.xyz");
                 assert!(a == b, "{name}: the resumed trajectory file differs");
+                assert!(
+                    no_snap || d.join("atoms.interrupted.xyz").exists(),
+                    "{name}: the interrupted trajectory is not kept"
+                );
             }
+        }
+        // The md role's snapshot skips frames whose `pe` column no recording holds: with the recording
+        // alone (no interrupted atoms.xyz beside it) md recomputes from step 0, the others restore.
+        if sets.iter().any(|s| s.starts_with("output.atoms_every")) {
+            let d = dir.join(&format!("{k}-cut-noatoms"));
+            cut(&full, &d, 9, 10);
+            let mut args = vec![];
+            if !zenoh {
+                args.push("--memory");
+            }
+            let mut text = resume_ok(&d, &args);
+            if zenoh {
+                text += &std::fs::read_to_string(d.join("md.log")).unwrap_or_default();
+            }
+            assert!(
+                text.contains(
+                    "atp md: caught up from step 0 (its snapshots skip trajectory frames"
+                ),
+                "{name}: {text}"
+            );
+            assert!(
+                data_bodies(&d.join("run.mcap")) == want,
+                "{name} (no atoms.xyz): the resumed run's messages differ"
+            );
+            let a = std::fs::read(full.join("atoms.xyz")).expect("atoms.xyz");
+            let b = std::fs::read(d.join("atoms.xyz")).expect("resumed atoms.xyz");
+            assert!(
+                a == b,
+                "{name} (no atoms.xyz): the resumed trajectory file differs"
+            );
         }
     }
 }

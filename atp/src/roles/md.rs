@@ -179,6 +179,9 @@ pub struct AtomsOut {
     pub kb: f64,
     /// The species written ([`crate::components::species`]).
     pub species: String,
+    /// Resuming: the interrupted run's trajectory (`atoms.interrupted.xyz`), whose frames of the steps a
+    /// snapshot skips are copied (their `pe` column is in no recording) after a check against `md_out`.
+    pub previous: Option<crate::extxyz::Frames>,
 }
 
 impl AtomsOut {
@@ -192,7 +195,6 @@ impl AtomsOut {
         e: &schemas::MdEnergy,
         pe: Option<&AtomEnergies>,
     ) -> PResult<()> {
-        use std::io::Write;
         let Some(setup) = &self.setup else {
             return Ok(());
         };
@@ -207,11 +209,60 @@ impl AtomsOut {
             species: &self.species,
         };
         let text = crate::extxyz::frame(&a, k, time, u, v, f, e, pe)?;
+        self.write_text(&text)
+    }
+
+    fn write_text(&mut self, text: &str) -> PResult<()> {
+        use std::io::Write;
         self.file
             .write_all(text.as_bytes())
             .and_then(|_| self.file.flush())
             .map_err(|e| format!("{}: {e}", self.path.display()))?;
         Ok(())
+    }
+
+    /// The frame of step `k` that a restored snapshot skipped: the interrupted run's own frame (with the
+    /// `pe` column no recording carries), checked against the one made from the recorded `md_out`.
+    #[allow(clippy::too_many_arguments)]
+    fn write_skipped(
+        &mut self,
+        k: u64,
+        time: f64,
+        u: &[f64],
+        v: &[f64],
+        f: &[f64],
+        e: &schemas::MdEnergy,
+    ) -> PResult<()> {
+        let Some(setup) = &self.setup else {
+            return Ok(());
+        };
+        let units = match setup.units {
+            schemas::Units::Lj => "lj",
+            schemas::Units::Metal => "metal",
+        };
+        let a = crate::extxyz::Atoms {
+            setup,
+            kb: self.kb,
+            units,
+            species: &self.species,
+        };
+        let recorded = crate::extxyz::frame(&a, k, time, u, v, f, e, None)?;
+        let Some(prev) = &mut self.previous else {
+            return Err(format!(
+                "the snapshot skips the trajectory frame of step {k}, and there is no interrupted {} to take it from",
+                self.path.display()
+            )
+            .into());
+        };
+        let old = prev.frame(k)?;
+        if crate::extxyz::without_pe(&old) != recorded {
+            return Err(format!(
+                "{}: its frame of step {k} is not the recording's (a snapshot cannot restore the trajectory)",
+                prev.path().display()
+            )
+            .into());
+        }
+        self.write_text(&old)
     }
 }
 
@@ -245,10 +296,12 @@ impl MdRole {
         path: &std::path::Path,
         every: u64,
         species: &str,
+        previous: Option<&std::path::Path>,
     ) -> Result<(), String> {
         if every == 0 {
             return Ok(());
         }
+        let previous = previous.map(crate::extxyz::Frames::open).transpose()?;
         let file = std::fs::File::create(path)
             .map_err(|e| format!("output.atoms_every: cannot create {}: {e}", path.display()))?;
         self.atoms = Some(AtomsOut {
@@ -258,6 +311,7 @@ impl MdRole {
             setup: None,
             kb: self.kb / crate::components::units_mvv(self.units),
             species: species.to_string(),
+            previous,
         });
         Ok(())
     }
@@ -628,8 +682,8 @@ impl Participant for MdRole {
         self.next = s.next;
         Ok(())
     }
-    /// The trajectory frames of the steps a restore skipped, from the recorded `md_out` (the bytes the
-    /// role wrote then: [`crate::extxyz`] from the same values).
+    /// The trajectory frames of the steps a restore skipped: the interrupted run's frames, checked
+    /// against the recorded `md_out` ([`AtomsOut::write_skipped`]).
     fn skipped_output(&mut self, topic: Topic, bytes: &[u8]) -> PResult<()> {
         let Some(a) = &mut self.atoms else {
             return Ok(());
@@ -641,7 +695,7 @@ impl Participant for MdRole {
         let n = env.step;
         if crate::extxyz::wanted(n + 1, a.every, self.steps) {
             let t = (n + 1) as f64 * self.dt;
-            a.write(n + 1, t, &m.u, &m.v, &m.f_interior, &m.energy)?;
+            a.write_skipped(n + 1, t, &m.u, &m.v, &m.f_interior, &m.energy)?;
         }
         Ok(())
     }
