@@ -296,6 +296,11 @@ pub struct Asb {
     pub eps_c: f64,
     /// T_c (K). Default 600.
     pub t_c: f64,
+    /// The ASB indicator I = max(ε_p/ε_c, (T − T₀)/(T_c − T₀)) (T₀ = `continuum.material.t_initial`;
+    /// the thermal term only when T_c > T₀) at which the molecular dynamics would join the run
+    /// (`md.start = "auto"`, issue 12): the continuum-run reports when and where it is first reached
+    /// (`asb.indicator` in summary.json), in (0, 1]. Default 0.5.
+    pub start_indicator: f64,
 }
 
 /// `[output]`.
@@ -473,6 +478,7 @@ impl Default for Asb {
         Self {
             eps_c: 0.3,
             t_c: 600.0,
+            start_indicator: 0.5,
         }
     }
 }
@@ -571,6 +577,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("continuum.essential[].tol", "—", "selection distance / continuum.particles.spacing"),
     ("asb.eps_c", "—", "ASB criterion: plastic strain ε_c"),
     ("asb.t_c", "K", "ASB criterion: temperature T_c"),
+    ("asb.start_indicator", "—", "indicator max(ε_p/ε_c, (T − T₀)/(T_c − T₀)) at which MD would start (md.start = \"auto\"): when and where it is first reached, in (0, 1]"),
     ("output.vtu_every", "—", "write a VTU file every N steps (and the last); 0 = only the last"),
     ("output.vtu", "—", "write VTU files at all"),
     ("output.vtu_binary", "—", "VTU data as raw binary appended data (same values, fewer bytes) instead of ASCII"),
@@ -1599,8 +1606,22 @@ fn interp(t: &ShapeTable, d: &[f64]) -> Vec<f64> {
     out
 }
 
+impl Asb {
+    /// The ASB indicator max(ε_p/ε_c, (T − T₀)/(T_c − T₀)) of a point with plastic strain `eps_p` and
+    /// temperature `t` (K), from the initial temperature `t0` (K): 1 where either half of the mixture
+    /// criterion is met, the thermal term left out when T_c ≤ T₀ (that half is met from the start).
+    pub fn indicator(&self, eps_p: f64, t: f64, t0: f64) -> f64 {
+        let strain = eps_p / self.eps_c;
+        if self.t_c > t0 {
+            strain.max((t - t0) / (self.t_c - t0))
+        } else {
+            strain
+        }
+    }
+}
+
 /// ASCII XML VTU of VTK_VERTEX cells at the current particle positions.
-fn vtu(b: &Built, s: &ContinuumState, asb: &Asb, time: f64) -> String {
+fn vtu(b: &Built, s: &ContinuumState, asb: &Asb, t0: f64, time: f64) -> String {
     let m = &b.model;
     let p = m.particles();
     let n = p.len();
@@ -1610,6 +1631,7 @@ fn vtu(b: &Built, s: &ContinuumState, asb: &Asb, time: f64) -> String {
     let tt = m.at_particles(|s| s.temperature);
     let sig: Vec<Vec<f64>> = (0..4).map(|k| m.at_particles(|s| s.sigma[k])).collect();
     let mises = m.at_particles(|s| s.mises());
+    let indicator: Vec<f64> = (0..n).map(|i| asb.indicator(ep[i], tt[i], t0)).collect();
     let mut x = String::new();
     let _ = writeln!(x, "<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"0.1\" byte_order=\"LittleEndian\">\n<UnstructuredGrid>\n<FieldData><DataArray type=\"Float64\" Name=\"TimeValue\" NumberOfTuples=\"1\" format=\"ascii\">{time:e}</DataArray></FieldData>\n<Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">\n<Points><DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">");
     for i in 0..n {
@@ -1651,6 +1673,7 @@ fn vtu(b: &Built, s: &ContinuumState, asb: &Asb, time: f64) -> String {
     scalar(&mut x, "eps_p", &ep);
     scalar(&mut x, "T", &tt);
     scalar(&mut x, "sigma_mises", &mises);
+    scalar(&mut x, "asb_indicator", &indicator);
     let _ = writeln!(
         x,
         "<DataArray type=\"Float64\" Name=\"sigma\" NumberOfComponents=\"6\" format=\"ascii\">"
@@ -1674,7 +1697,7 @@ fn vtu(b: &Built, s: &ContinuumState, asb: &Asb, time: f64) -> String {
 
 /// The VTU of [`vtu`] with every array as raw binary appended data (`output.vtu_binary`): the same
 /// fields and values, each block an 8-byte little-endian length then the data (`header_type="UInt64"`).
-fn vtu_binary(b: &Built, s: &ContinuumState, asb: &Asb, time: f64) -> Vec<u8> {
+fn vtu_binary(b: &Built, s: &ContinuumState, asb: &Asb, t0: f64, time: f64) -> Vec<u8> {
     let m = &b.model;
     let p = m.particles();
     let n = p.len();
@@ -1684,6 +1707,7 @@ fn vtu_binary(b: &Built, s: &ContinuumState, asb: &Asb, time: f64) -> Vec<u8> {
     let tt = m.at_particles(|s| s.temperature);
     let sig: Vec<Vec<f64>> = (0..4).map(|k| m.at_particles(|s| s.sigma[k])).collect();
     let mises = m.at_particles(|s| s.mises());
+    let indicator: Vec<f64> = (0..n).map(|i| asb.indicator(ep[i], tt[i], t0)).collect();
     let mut xml = String::new();
     let mut data: Vec<u8> = Vec::new();
     let mut array = |xml: &mut String, ty: &str, attrs: &str, bytes: Vec<u8>| {
@@ -1739,7 +1763,12 @@ fn vtu_binary(b: &Built, s: &ContinuumState, asb: &Asb, time: f64) -> Vec<u8> {
             bytes,
         );
     }
-    for (name, f) in [("eps_p", &ep), ("T", &tt), ("sigma_mises", &mises)] {
+    for (name, f) in [
+        ("eps_p", &ep),
+        ("T", &tt),
+        ("sigma_mises", &mises),
+        ("asb_indicator", &indicator),
+    ] {
         array(
             &mut xml,
             "Float64",
@@ -1837,6 +1866,18 @@ impl Probes {
 
 fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     let t_wall = Instant::now();
+    if !(sc.asb.start_indicator > 0.0 && sc.asb.start_indicator <= 1.0) {
+        return Err(bad(format!(
+            "asb.start_indicator must be in (0, 1], got {}",
+            sc.asb.start_indicator
+        )));
+    }
+    if !(sc.asb.eps_c > 0.0 && sc.asb.eps_c.is_finite()) {
+        return Err(bad(format!(
+            "asb.eps_c must be positive, got {}",
+            sc.asb.eps_c
+        )));
+    }
     let mut b = build(sc)?;
     let n = b.model.particles().len();
     // Mechanical limit (on the constrained subspace), and the explicit conduction limit ρ₀ c h²/(4κ)
@@ -1894,6 +1935,16 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     let mut series: Vec<(f64, String)> = Vec::new();
     let mut flagged_history: Vec<(f64, usize)> = Vec::new();
     let mut onset: Option<(f64, [f64; 2])> = None;
+    // The ASB indicator (`Asb::indicator`): the first time each level is reached, and where (the
+    // reference position of the point with the largest indicator then).
+    let t0 = sc.continuum.material.t_initial;
+    let ind = &sc.asb;
+    let mut levels: Vec<f64> = vec![0.25, 0.5, 0.75, 1.0];
+    if !levels.contains(&ind.start_indicator) {
+        levels.push(ind.start_indicator);
+        levels.sort_by(f64::total_cmp);
+    }
+    let mut reached: Vec<Option<(f64, [f64; 2], f64)>> = vec![None; levels.len()];
     let mut t = 0.0;
     let progress = (steps / 10).max(1);
     // On a terminal a progress bar (steps, rate, ETA); otherwise a line every 10 %.
@@ -1926,6 +1977,23 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
                 onset = Some((t, [pts[2 * q], pts[2 * q + 1]]));
             }
         }
+        if reached.iter().any(Option::is_none) {
+            let (q, imax) = b
+                .model
+                .states
+                .iter()
+                .map(|p| ind.indicator(p.eps_p, p.temperature, t0))
+                .enumerate()
+                .fold(
+                    (0, f64::NEG_INFINITY),
+                    |m, (q, i)| if i > m.1 { (q, i) } else { m },
+                );
+            for (r, &l) in reached.iter_mut().zip(&levels) {
+                if r.is_none() && imax >= l {
+                    *r = Some((t, [pts[2 * q], pts[2 * q + 1]], imax));
+                }
+            }
+        }
         let last = k + 1 == steps;
         if (every > 0 && (k + 1) % every == 0) || last {
             flagged_history.push((t, nflag));
@@ -1933,10 +2001,10 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
                 let name = format!("particles_{:06}.vtu", k + 1);
                 if sc.output.vtu_binary {
                     let p = out.join(&name);
-                    std::fs::write(&p, vtu_binary(&b, &s, &sc.asb, t))
+                    std::fs::write(&p, vtu_binary(&b, &s, &sc.asb, t0, t))
                         .map_err(|e| failed(format!("{}: {e}", p.display())))?;
                 } else {
-                    write(&out.join(&name), &vtu(&b, &s, &sc.asb, t))?;
+                    write(&out.join(&name), &vtu(&b, &s, &sc.asb, t0, t))?;
                 }
                 series.push((t, name.clone()));
                 files.push(name);
@@ -1992,6 +2060,20 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
         })
         .collect();
     let tmax = maxf(&|p| p.temperature);
+    let start = levels
+        .iter()
+        .position(|&l| l == ind.start_indicator)
+        .and_then(|i| reached[i]);
+    match start {
+        Some((t_s, x_s, _)) => eprintln!(
+            "continuum-run: ASB indicator reaches {} (md.start = \"auto\") at t = {t_s:.4e} s, reference position [{:.4e}, {:.4e}] m (md.placement = \"auto\")",
+            ind.start_indicator, x_s[0], x_s[1]
+        ),
+        None => eprintln!(
+            "continuum-run: the ASB indicator stays below {} by t = {t:.4e} s",
+            ind.start_indicator
+        ),
+    }
     match onset {
         Some((t_on, x_on)) => eprintln!(
             "continuum-run: ASB onset at t = {t_on:.4e} s, reference position [{:.4e}, {:.4e}] m (ε_p ≥ {}, T ≥ {} K)",
@@ -2035,6 +2117,20 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
             "onset_time": onset.map(|o| o.0),
             "onset_position": onset.map(|o| o.1),
             "flagged_over_time": flagged_history,
+            "indicator": {
+                "t0_k": t0,
+                "thermal_term": ind.t_c > t0,
+                "start_indicator": ind.start_indicator,
+                "start_time": start.map(|r| r.0),
+                "start_position": start.map(|r| r.1),
+                "levels": levels.iter().zip(&reached).map(|(l, r)| serde_json::json!({
+                    "level": l,
+                    "time": r.map(|r| r.0),
+                    "position": r.map(|r| r.1),
+                    "value": r.map(|r| r.2),
+                })).collect::<Vec<_>>(),
+                "max_final": b.model.states.iter().map(|p| ind.indicator(p.eps_p, p.temperature, t0)).fold(0.0, f64::max),
+            },
         },
         "vtu": files,
         "state_hash": fnv(&[&s.d, &s.v_half, &st]),

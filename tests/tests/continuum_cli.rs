@@ -166,6 +166,7 @@ fn one_and_two_threads_give_identical_bytes() {
         "\"T\"",
         "\"sigma\"",
         "\"flagged\"",
+        "\"asb_indicator\"",
     ] {
         assert!(text.contains(name), "VTU lacks {name}");
     }
@@ -217,6 +218,44 @@ fn hat_specimen_reports_the_asb_onset_in_the_ligament() {
     }
     // The punch must have sheared the ligament hard (the band is what the criterion looks for).
     assert!(s["max_plastic_strain"].as_f64().unwrap_or(0.0) > 0.3);
+    // The ASB indicator max(ε_p/ε_c, (T − T₀)/(T_c − T₀)) of md.start/md.placement = "auto": each
+    // level first reached no earlier than the one below it, at a point whose indicator reaches it,
+    // inside the refined ligament zone; level 1 (either half of the criterion met) no later than the
+    // onset (both halves), and the start level (0.5) before it.
+    let ind = &a["indicator"];
+    println!("hat: indicator {ind}");
+    assert_eq!(ind["start_indicator"], 0.5);
+    assert_eq!(ind["t0_k"], 298.0);
+    let levels = ind["levels"].as_array().expect("indicator levels");
+    assert_eq!(levels.len(), 4);
+    let mut before = 0.0;
+    for l in levels {
+        let level = l["level"].as_f64().expect("level");
+        let t = l["time"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("level {level} not reached: {l}"));
+        assert!(t >= before && t > 0.0, "{l} before {before}");
+        before = t;
+        assert!(l["value"].as_f64().unwrap_or(0.0) >= level, "{l}");
+        let x: Vec<f64> = l["position"]
+            .as_array()
+            .expect("position")
+            .iter()
+            .filter_map(|v| v.as_f64())
+            .collect();
+        assert!(
+            (2.6e-3..=3.6e-3).contains(&x[0]) && (0.6e-3..=2.4e-3).contains(&x[1]),
+            "level {level} first reached outside the shear ligament: {x:?}"
+        );
+    }
+    assert_eq!(ind["start_time"], levels[1]["time"]);
+    assert_eq!(ind["start_position"], levels[1]["position"]);
+    assert!(ind["max_final"].as_f64().unwrap_or(0.0) >= 1.0);
+    if onset {
+        let t_on = a["onset_time"].as_f64().unwrap_or(0.0);
+        assert!(levels[3]["time"].as_f64().unwrap_or(f64::INFINITY) <= t_on);
+        assert!(ind["start_time"].as_f64().unwrap_or(f64::INFINITY) < t_on);
+    }
 }
 
 /// Bad graded layouts and a bad `boundary_method`: one line naming the key, exit 2.
@@ -261,6 +300,12 @@ fn bad_refine_zone_and_boundary_method_are_one_line_and_exit_2() {
         // `[[continuum.essential]]`.
         ("", "[boundary]\nkind = \"fixed\"\n", "key `boundary`"),
         ("", "[time]\nt_end = 1e-7\nsteps = 10\n", "both given"),
+        (
+            "",
+            "[asb]\nstart_indicator = 0.0\n",
+            "asb.start_indicator must be in (0, 1], got 0",
+        ),
+        ("", "[asb]\neps_c = -1.0\n", "asb.eps_c must be positive"),
     ] {
         let d = TempDir::new("cont-bad-refine");
         let toml = d.join("scene.toml");
@@ -363,6 +408,10 @@ fn shipped_scenes_give_the_1d231e2_summaries() {
         let mut old: serde_json::Value = serde_json::from_str(&text).expect("legacy json");
         for v in [&mut s, &mut old] {
             v.as_object_mut().map(|o| o.remove("wall_s"));
+        }
+        // Added since 1d231e2 (issue 12): the ASB indicator's levels; every field of then is equal.
+        if let Some(a) = s.get_mut("asb").and_then(|a| a.as_object_mut()) {
+            a.remove("indicator");
         }
         let fields = s.as_object().map_or(0, |o| o.len());
         assert_eq!(s, old, "{rel}: summary differs from 1d231e2's");
