@@ -1428,6 +1428,9 @@ pub struct Built {
     pub region: Region,
     /// `kind = "cauchy_born"`: the crystal's constants.
     pub crystal: Option<Crystal>,
+    /// For each constraint of `bc` (deduplicated, ascending dof): the index of the
+    /// `[[continuum.essential]]` set it came from (a dof in several sets: the last, as `bc` keeps).
+    pub bc_set: Vec<usize>,
 }
 
 /// The finest particle spacing: `particles.spacing` or the smallest `particles.refine[].spacing` (m).
@@ -1520,7 +1523,8 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         e => bad(format!("{e}")),
     })?;
     let mut constraints = Vec::new();
-    for b in &sc.continuum.essential {
+    let mut set_of_dof = std::collections::BTreeMap::new();
+    for (si, b) in sc.continuum.essential.iter().enumerate() {
         let set = p
             .boundary_set(&b.name, b.from, b.to, b.tol * h)
             .map_err(|e| bad(format!("continuum.essential: {e}")))?;
@@ -1539,6 +1543,7 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         };
         for &i in &set {
             for &(k, v) in comps {
+                set_of_dof.insert(2 * i + k, si);
                 constraints.push(Constraint {
                     dof: 2 * i + k,
                     velocity: v,
@@ -1585,12 +1590,18 @@ pub fn build(sc: &Scene) -> Result<Built, RunError> {
         }
     };
     let bc = Essential::new(&model, &constraints, method).map_err(|e| bad(format!("{e}")))?;
+    let bc_set = bc
+        .constraints()
+        .iter()
+        .map(|c| set_of_dof.get(&c.dof).copied().unwrap_or(0))
+        .collect();
     Ok(Built {
         model,
         at_particles,
         bc,
         region,
         crystal,
+        bc_set,
     })
 }
 
@@ -1864,6 +1875,140 @@ impl Probes {
     }
 }
 
+/// The forces the essential conditions put on the body, per `[[continuum.essential]]` set with
+/// constraints (N/m: per unit thickness in plane strain), beside the set's prescribed displacement
+/// ∫ v̄ dt (m; central difference: Σ Δt v̄(t_{n+½})): `reactions.csv` (one row per step: the punch's
+/// force against its displacement on the hat) and `summary.json` `reactions`, with the momentum
+/// ledger Σ_n Δt Σ_sets F against Σ_J M_J (v_J(end) − v_J(0)) (the internal forces sum to zero).
+struct Reactions {
+    /// (set index, name, the set's first constraint of x and of y).
+    sets: Vec<(usize, String, [Option<usize>; 2])>,
+    /// Per set: force now, peak |force| (signed), prescribed displacement, per component.
+    force: Vec<[f64; 2]>,
+    peak: Vec<[f64; 2]>,
+    disp: Vec<[f64; 2]>,
+    /// Σ_n Δt Σ_constraints F per component (N·s/m), and the momentum at the start (kg/(m s)·m).
+    impulse: [f64; 2],
+    impulse_abs: [f64; 2],
+    p0: [f64; 2],
+    csv: String,
+}
+
+impl Reactions {
+    fn new(sc: &Scene, b: &Built, s: &ContinuumState) -> Reactions {
+        let mut sets: Vec<(usize, String, [Option<usize>; 2])> = Vec::new();
+        for (c, (&si, con)) in b.bc_set.iter().zip(b.bc.constraints()).enumerate() {
+            let k = con.dof % 2;
+            match sets.iter_mut().find(|e| e.0 == si) {
+                Some(e) => {
+                    e.2[k].get_or_insert(c);
+                }
+                None => {
+                    let mut first = [None, None];
+                    first[k] = Some(c);
+                    sets.push((si, sc.continuum.essential[si].name.clone(), first));
+                }
+            }
+        }
+        sets.sort_by_key(|e| e.0);
+        let mut csv = String::from("t_s");
+        for (_, name, _) in &sets {
+            let _ = write!(
+                csv,
+                ",{name}_ux_m,{name}_uy_m,{name}_fx_n_per_m,{name}_fy_n_per_m"
+            );
+        }
+        csv.push('\n');
+        let n = sets.len();
+        Reactions {
+            sets,
+            force: vec![[0.0; 2]; n],
+            peak: vec![[0.0; 2]; n],
+            disp: vec![[0.0; 2]; n],
+            impulse: [0.0; 2],
+            impulse_abs: [0.0; 2],
+            p0: momentum(b, &s.v_half),
+            csv,
+        }
+    }
+
+    /// The step from `t` (forces `f` of [`continuum::PlaneModel::step_reactions`]).
+    fn add(&mut self, b: &Built, f: &[f64], t: f64, dt: f64) {
+        if self.sets.is_empty() {
+            return;
+        }
+        for x in &mut self.force {
+            *x = [0.0; 2];
+        }
+        let cons = b.bc.constraints();
+        for (c, &fc) in f.iter().enumerate() {
+            let k = cons[c].dof % 2;
+            if let Some(j) = self.sets.iter().position(|e| e.0 == b.bc_set[c]) {
+                self.force[j][k] += fc;
+            }
+            self.impulse[k] += dt * fc;
+            self.impulse_abs[k] += dt * fc.abs();
+        }
+        let _ = write!(self.csv, "{:e}", t + dt);
+        for (j, (_, _, first)) in self.sets.iter().enumerate() {
+            for k in 0..2 {
+                if let Some(c) = first[k] {
+                    self.disp[j][k] += dt * cons[c].velocity_at(t + 0.5 * dt);
+                }
+                if self.force[j][k].abs() > self.peak[j][k].abs() {
+                    self.peak[j][k] = self.force[j][k];
+                }
+            }
+            let (u, f) = (self.disp[j], self.force[j]);
+            let _ = write!(self.csv, ",{:e},{:e},{:e},{:e}", u[0], u[1], f[0], f[1]);
+        }
+        self.csv.push('\n');
+    }
+
+    fn summary(&self, b: &Built, s: &ContinuumState) -> serde_json::Value {
+        let p1 = momentum(b, &s.v_half);
+        let err: Vec<f64> = (0..2)
+            .map(|k| {
+                let dp = p1[k] - self.p0[k];
+                (dp - self.impulse[k]).abs() / self.impulse_abs[k].max(f64::MIN_POSITIVE)
+            })
+            .collect();
+        let sets: serde_json::Map<String, serde_json::Value> = self
+            .sets
+            .iter()
+            .enumerate()
+            .map(|(j, (_, name, _))| {
+                (
+                    name.clone(),
+                    serde_json::json!({
+                        "peak_force_n_per_m": self.peak[j],
+                        "final_force_n_per_m": self.force[j],
+                        "displacement_m": self.disp[j],
+                    }),
+                )
+            })
+            .collect();
+        serde_json::json!({
+            "file": "reactions.csv",
+            "sets": sets,
+            "impulse_n_s_per_m": self.impulse,
+            "momentum_change": [p1[0] - self.p0[0], p1[1] - self.p0[1]],
+            "momentum_ledger_rel_error": err.iter().copied().fold(0.0, f64::max),
+        })
+    }
+}
+
+/// Σ_J M_J v_J per component (kg/(m s)·m = N·s/m per unit thickness).
+fn momentum(b: &Built, v: &[f64]) -> [f64; 2] {
+    let m = b.model.lumped_mass();
+    let mut p = [0.0; 2];
+    for (i, mi) in m.iter().enumerate() {
+        p[0] += mi * v[2 * i];
+        p[1] += mi * v[2 * i + 1];
+    }
+    p
+}
+
 fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     let t_wall = Instant::now();
     if !(sc.asb.start_indicator > 0.0 && sc.asb.start_indicator <= 1.0) {
@@ -1954,10 +2099,13 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
             .is_terminal()
             .then(|| crate::progress_bar(steps))
     };
+    let mut reactions = Reactions::new(sc, &b, &s);
     for k in 0..steps {
-        b.model
-            .step(&mut s, dt, t, k, &b.bc)
+        let f = b
+            .model
+            .step_reactions(&mut s, dt, t, k, &b.bc)
             .map_err(|e| failed(format!("{e}")))?;
+        reactions.add(&b, &f, t, dt);
         t = (k + 1) as f64 * dt;
         // ASB: first flagged integration point.
         let pts = &b.model.integration().quadrature.points;
@@ -2087,6 +2235,9 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     if probes.is_some() {
         write(&out.join("probes.csv"), &probe_rows)?;
     }
+    if !reactions.sets.is_empty() {
+        write(&out.join("reactions.csv"), &reactions.csv)?;
+    }
     let mut summary = serde_json::json!({
         "kind": "plane",
         "particles": n,
@@ -2135,6 +2286,9 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
         "vtu": files,
         "state_hash": fnv(&[&s.d, &s.v_half, &st]),
     });
+    if !reactions.sets.is_empty() {
+        summary["reactions"] = reactions.summary(&b, &s);
+    }
     if let Some(c) = &b.crystal {
         summary["material"] = c.summary();
     }

@@ -237,15 +237,19 @@ impl Essential {
 
     /// Adds the M-orthogonal correction M⁻¹Cᵀλ to `v` so that the constrained values of `v` equal
     /// `target[a]` (one per constraint); the coefficient method overwrites the coefficients.
-    fn correct_to(&self, v: &mut [f64], target: impl Fn(usize) -> f64) {
+    /// Returns λ (transformation; empty for the coefficient method, or without constraints).
+    fn correct_to(&self, v: &mut [f64], target: impl Fn(usize) -> f64) -> Vec<f64> {
         match self.method {
             EssentialMethod::Coefficient => {
                 for (a, c) in self.constraints.iter().enumerate() {
                     v[c.dof] = target(a);
                 }
+                Vec::new()
             }
             EssentialMethod::Transformation => {
-                let Some(chol) = &self.chol else { return };
+                let Some(chol) = &self.chol else {
+                    return Vec::new();
+                };
                 let mut r: Vec<f64> = (0..self.constraints.len())
                     .map(|a| target(a) - self.row_dot(a, v))
                     .collect();
@@ -256,6 +260,7 @@ impl Essential {
                         v[j] += self.inv_mass[j] * self.c_val[e] * l;
                     }
                 }
+                r
             }
         }
     }
@@ -274,14 +279,37 @@ impl Essential {
     /// Replaces the unconstrained accelerations `a` (= M⁻¹f) so that v_{n+½} = v_{n−½} + Δt a meets
     /// the prescribed velocity at t_{n+½} = `t_half`.
     pub fn apply(&self, a: &mut [f64], v_half: &[f64], t_half: f64, dt: f64) {
+        self.apply_reactions(a, v_half, t_half, dt, &[]);
+    }
+
+    /// [`Essential::apply`], returning the force each constraint puts on the body (one per constraint,
+    /// in the order of [`Essential::constraints`]; mass·length/time², per unit thickness in plane
+    /// strain): transformation, the share Σ_J N_J(x_I) λ_a/Δt of the reaction Cᵀλ/Δt that the
+    /// constraint's row carries; coefficient, m_I Δa on its dof (`mass`: the lumped mass per particle;
+    /// empty: no reactions computed). The sum over the constraints of a component is the whole force
+    /// the conditions add in that component: Σ_J M_J Δa_J, the momentum they give per step over Δt.
+    pub fn apply_reactions(
+        &self,
+        a: &mut [f64],
+        v_half: &[f64],
+        t_half: f64,
+        dt: f64,
+        mass: &[f64],
+    ) -> Vec<f64> {
         if self.constraints.is_empty() {
-            return;
+            return Vec::new();
         }
         match self.method {
             EssentialMethod::Coefficient => {
+                let mut r = Vec::new();
                 for c in &self.constraints {
+                    let before = a[c.dof];
                     a[c.dof] = (c.velocity_at(t_half) - v_half[c.dof]) / dt;
+                    if let Some(m) = mass.get(c.dof / 2) {
+                        r.push(m * (a[c.dof] - before));
+                    }
                 }
+                r
             }
             EssentialMethod::Transformation => {
                 let mut v: Vec<f64> = v_half
@@ -290,12 +318,23 @@ impl Essential {
                     .map(|(v, a)| v + dt * a)
                     .collect();
                 let before = v.clone();
-                self.impose_velocity(&mut v, t_half);
+                let lambda = self.correct_to(&mut v, |a| self.constraints[a].velocity_at(t_half));
                 for k in 0..a.len() {
                     if v[k] != before[k] {
                         a[k] += (v[k] - before[k]) / dt;
                     }
                 }
+                if mass.is_empty() {
+                    return Vec::new();
+                }
+                lambda
+                    .iter()
+                    .enumerate()
+                    .map(|(c, l)| {
+                        let row: f64 = self.c_val[self.c_off[c]..self.c_off[c + 1]].iter().sum();
+                        row * l / dt
+                    })
+                    .collect()
             }
         }
     }

@@ -872,6 +872,32 @@ impl PlaneModel {
         step: u64,
         bc: &Essential,
     ) -> Result<(), PlaneError> {
+        self.step_inner(s, dt, t, step, bc, false).map(|_| ())
+    }
+
+    /// [`PlaneModel::step`], returning the force each essential constraint put on the body in this
+    /// step ([`Essential::apply_reactions`], in the order of [`Essential::constraints`]): the same
+    /// arithmetic, the same state.
+    pub fn step_reactions(
+        &mut self,
+        s: &mut ContinuumState,
+        dt: f64,
+        t: f64,
+        step: u64,
+        bc: &Essential,
+    ) -> Result<Vec<f64>, PlaneError> {
+        self.step_inner(s, dt, t, step, bc, true)
+    }
+
+    fn step_inner(
+        &mut self,
+        s: &mut ContinuumState,
+        dt: f64,
+        t: f64,
+        step: u64,
+        bc: &Essential,
+        reactions: bool,
+    ) -> Result<Vec<f64>, PlaneError> {
         let mut a = std::mem::take(&mut s.a);
         let r = self.internal_force(&s.d, dt, step, &mut a);
         if let Err(e) = r {
@@ -881,11 +907,12 @@ impl PlaneModel {
         for (k, ak) in a.iter_mut().enumerate() {
             *ak /= self.mass[k / 2];
         }
-        bc.apply(&mut a, &s.v_half, t + 0.5 * dt, dt);
+        let mass: &[f64] = if reactions { &self.mass } else { &[] };
+        let f = bc.apply_reactions(&mut a, &s.v_half, t + 0.5 * dt, dt, mass);
         s.a = a;
         crate::integrate::advance(s, dt);
         self.conduct(dt);
-        Ok(())
+        Ok(f)
     }
 }
 

@@ -256,6 +256,63 @@ fn hat_specimen_reports_the_asb_onset_in_the_ligament() {
         assert!(levels[3]["time"].as_f64().unwrap_or(f64::INFINITY) <= t_on);
         assert!(ind["start_time"].as_f64().unwrap_or(f64::INFINITY) < t_on);
     }
+    check_reactions(&s, d.path(), 50.0, 1e-6);
+    // The coefficient method's reactions (m_I Δa on the constrained dofs), on a shorter run.
+    let dc = TempDir::new("cont-hat-coef");
+    let s = run(
+        &scene("continuum/hat.toml"),
+        dc.path(),
+        2,
+        &[
+            "--set",
+            "output.vtu=false",
+            "--set",
+            "continuum.boundary_method=\"coefficient\"",
+            "--set",
+            "time.t_end=2e-6",
+        ],
+    );
+    check_reactions(&s, dc.path(), 50.0, 1e-6);
+}
+
+/// The hat's reactions (`summary.json` `reactions`, `reactions.csv`): the momentum ledger (the
+/// forces of the essential conditions over time against the particles' momentum change: the
+/// internal forces sum to zero), the punch's displacement against ∫ v̄ dt in closed form (ramped
+/// speed `v` over `ramp`), one CSV row per step, and the base's force (what the ligament transmits)
+/// within a factor 3 of the Johnson–Cook shear yield A/√3 times the ligament's length.
+fn check_reactions(s: &serde_json::Value, dir: &std::path::Path, v: f64, ramp: f64) {
+    let r = &s["reactions"];
+    println!("hat reactions: {r}");
+    let err = r["momentum_ledger_rel_error"].as_f64().expect("ledger");
+    assert!(err <= 1e-10, "momentum ledger {err:e}");
+    let t_end = s["t_end_s"].as_f64().expect("t_end");
+    let uy = r["sets"]["punch"]["displacement_m"][1]
+        .as_f64()
+        .expect("punch u_y");
+    let want = -v * (t_end - 0.5 * ramp);
+    // The midpoint sum is exact on the ramp and after it; the step across the ramp's end errs by at
+    // most (v/ramp)·Δt²/4.
+    let dt = s["dt_s"].as_f64().expect("dt");
+    assert!(
+        (uy - want).abs() <= v / ramp * dt * dt / 4.0 + 1e-12 * want.abs(),
+        "punch displacement {uy:e} against {want:e}"
+    );
+    let csv = std::fs::read_to_string(dir.join("reactions.csv")).expect("reactions.csv");
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().expect("header").split(',').collect();
+    assert!(
+        head.contains(&"punch_fy_n_per_m") && head.contains(&"base_fy_n_per_m"),
+        "{head:?}"
+    );
+    assert_eq!(lines.count() as u64, s["steps"].as_u64().unwrap_or(0));
+    let base = r["sets"]["base"]["final_force_n_per_m"][1]
+        .as_f64()
+        .expect("base f_y");
+    let shear = 792e6 / 3f64.sqrt() * (0.2e-3f64.hypot(1.0e-3));
+    assert!(
+        (shear / 3.0..=3.0 * shear).contains(&base.abs()),
+        "base force {base:e} N/m against A/√3 · L = {shear:e}"
+    );
 }
 
 /// Bad graded layouts and a bad `boundary_method`: one line naming the key, exit 2.
@@ -409,10 +466,12 @@ fn shipped_scenes_give_the_1d231e2_summaries() {
         for v in [&mut s, &mut old] {
             v.as_object_mut().map(|o| o.remove("wall_s"));
         }
-        // Added since 1d231e2 (issue 12): the ASB indicator's levels; every field of then is equal.
+        // Added since 1d231e2 (issue 12): the ASB indicator's levels and the essential conditions'
+        // reactions; every field of then is equal.
         if let Some(a) = s.get_mut("asb").and_then(|a| a.as_object_mut()) {
             a.remove("indicator");
         }
+        s.as_object_mut().map(|o| o.remove("reactions"));
         let fields = s.as_object().map_or(0, |o| o.len());
         assert_eq!(s, old, "{rel}: summary differs from 1d231e2's");
         println!("{rel}: {fields} summary fields equal to 1d231e2's");
