@@ -319,6 +319,10 @@ pub struct Output {
     pub probes: Vec<[f64; 2]>,
     /// Steps between rows of `probes.csv` (≥ 1). Default 1.
     pub probe_every: u64,
+    /// PNG maps of the particles (deformed positions) coloured by plastic strain and by temperature,
+    /// at the ASB onset (`onset_eps_p.png`, `onset_temperature.png`) and at the end (`final_…`).
+    /// Default true.
+    pub pictures: bool,
 }
 
 /// `[continuum.simple_shear]`.
@@ -490,6 +494,7 @@ impl Default for Output {
             vtu_binary: false,
             probes: Vec::new(),
             probe_every: 1,
+            pictures: true,
         }
     }
 }
@@ -583,6 +588,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("output.vtu_binary", "—", "VTU data as raw binary appended data (same values, fewer bytes) instead of ASCII"),
     ("output.probes", "m", "probe points (reference positions in the region): u and v written to probes.csv"),
     ("output.probe_every", "—", "steps between rows of probes.csv (≥ 1)"),
+    ("output.pictures", "—", "PNG maps of the particles coloured by ε_p and T at the ASB onset and at the end (onset_eps_p.png, onset_temperature.png, final_…)"),
 ];
 
 /// Pre-issue-10 top-level keys of a continuum-run scene: (old key, its place in `[continuum]`, how the
@@ -1998,6 +2004,50 @@ impl Reactions {
     }
 }
 
+/// `output.pictures`: `DIR/<stem>_eps_p.png` and `DIR/<stem>_temperature.png`, the particles at their
+/// deformed positions (mm) coloured by ε_p and by T (K) at time `t`; returns the file names.
+fn pictures(
+    b: &Built,
+    s: &ContinuumState,
+    out: &Path,
+    stem: &str,
+    what: &str,
+    t: f64,
+) -> Result<Vec<String>, RunError> {
+    let m = &b.model;
+    let p = m.particles();
+    let u = interp(&b.at_particles, &s.d);
+    let pts: Vec<(f64, f64)> = (0..p.len())
+        .map(|i| {
+            let q = p.position(i);
+            (1e3 * (q[0] + u[2 * i]), 1e3 * (q[1] + u[2 * i + 1]))
+        })
+        .collect();
+    let mut names = Vec::new();
+    for (field, label, vals) in [
+        ("eps_p", "plastic strain ε_p", m.at_particles(|s| s.eps_p)),
+        (
+            "temperature",
+            "temperature T (K)",
+            m.at_particles(|s| s.temperature),
+        ),
+    ] {
+        let name = format!("{stem}_{field}.png");
+        let title = format!("{label} {what}, t = {:.3} µs", t * 1e6);
+        crate::plot::field_map(
+            &out.join(&name),
+            &title,
+            ("x (mm)", "y (mm)"),
+            &pts,
+            &vals,
+            label,
+        )
+        .map_err(failed)?;
+        names.push(name);
+    }
+    Ok(names)
+}
+
 /// Σ_J M_J v_J per component (kg/(m s)·m = N·s/m per unit thickness).
 fn momentum(b: &Built, v: &[f64]) -> [f64; 2] {
     let m = b.model.lumped_mass();
@@ -2100,6 +2150,7 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
             .then(|| crate::progress_bar(steps))
     };
     let mut reactions = Reactions::new(sc, &b, &s);
+    let mut pictures_written: Vec<String> = Vec::new();
     for k in 0..steps {
         let f = b
             .model
@@ -2123,6 +2174,9 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
                 .position(|p| p.eps_p >= sc.asb.eps_c && p.temperature >= sc.asb.t_c)
             {
                 onset = Some((t, [pts[2 * q], pts[2 * q + 1]]));
+                if sc.output.pictures {
+                    pictures_written.extend(pictures(&b, &s, out, "onset", "at the ASB onset", t)?);
+                }
             }
         }
         if reached.iter().any(Option::is_none) {
@@ -2238,6 +2292,9 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     if !reactions.sets.is_empty() {
         write(&out.join("reactions.csv"), &reactions.csv)?;
     }
+    if sc.output.pictures {
+        pictures_written.extend(pictures(&b, &s, out, "final", "at the end", t)?);
+    }
     let mut summary = serde_json::json!({
         "kind": "plane",
         "particles": n,
@@ -2289,6 +2346,7 @@ fn run_plane(sc: &Scene, out: &Path) -> Result<(), RunError> {
     if !reactions.sets.is_empty() {
         summary["reactions"] = reactions.summary(&b, &s);
     }
+    summary["pictures"] = serde_json::json!(pictures_written);
     if let Some(c) = &b.crystal {
         summary["material"] = c.summary();
     }

@@ -300,6 +300,159 @@ pub fn render(fig: &Figure, series: &[Series]) -> Result<Vec<u8>, String> {
     Ok(buf)
 }
 
+/// The colour of `t` in [0, 1] on viridis (linear between 9 of its samples; below 0 and above 1
+/// clamped): dark blue for low values, yellow for high.
+pub fn viridis(t: f64) -> (u8, u8, u8) {
+    const V: [(u8, u8, u8); 9] = [
+        (68, 1, 84),
+        (71, 44, 122),
+        (59, 81, 139),
+        (44, 113, 142),
+        (33, 144, 141),
+        (39, 173, 129),
+        (92, 200, 99),
+        (170, 220, 50),
+        (253, 231, 37),
+    ];
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let x = t * (V.len() - 1) as f64;
+    let i = (x.floor() as usize).min(V.len() - 2);
+    let f = x - i as f64;
+    let mix = |a: u8, b: u8| (a as f64 + f * (b as f64 - a as f64)).round() as u8;
+    let (a, b) = (V[i], V[i + 1]);
+    (mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// A field over points as a PNG at `path`: each point (x, y) a disc coloured by its value on
+/// [`viridis`] (from the smallest to the largest finite value; higher values drawn on top), the axes
+/// at equal scale (1 unit of x = 1 unit of y on the picture), a colour bar labelled `value_label` on
+/// the right. Points or values that are not finite are left out. The particles of a specimen coloured
+/// by plastic strain or temperature (the hat's pictures at onset).
+pub fn field_map(
+    path: &Path,
+    title: &str,
+    (x_label, y_label): (&str, &str),
+    points: &[(f64, f64)],
+    values: &[f64],
+    value_label: &str,
+) -> Result<(), String> {
+    fonts()?;
+    let e = |e: &dyn std::fmt::Display| format!("plot {title:?}: {e}");
+    if points.len() != values.len() {
+        return Err(e(&format!(
+            "{} points, {} values",
+            points.len(),
+            values.len()
+        )));
+    }
+    let mut order: Vec<usize> = (0..points.len())
+        .filter(|&i| points[i].0.is_finite() && points[i].1.is_finite() && values[i].is_finite())
+        .collect();
+    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+    let (vmin, vmax) = order
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &i| {
+            (lo.min(values[i]), hi.max(values[i]))
+        });
+    let (vmin, vmax) = if !vmin.is_finite() {
+        (0.0, 1.0)
+    } else if vmax > vmin {
+        (vmin, vmax)
+    } else {
+        (vmin - 0.5, vmin + 0.5)
+    };
+    let (w, h) = SIZE;
+    let bar_w = 150u32;
+    // The plotting area inside the axes, about: the chart's margins and label areas taken off.
+    let (pw, ph) = (
+        (w - bar_w - 16 * 2 - 84) as f64,
+        (h - 16 * 2 - 56 - 30) as f64,
+    );
+    let mut xr = range(order.iter().map(|&i| points[i].0));
+    let mut yr = range(order.iter().map(|&i| points[i].1));
+    // Equal scale: widen the narrower range about its centre to the picture's aspect.
+    let (dx, dy) = (xr.end - xr.start, yr.end - yr.start);
+    if dx / dy < pw / ph {
+        let c = 0.5 * (xr.start + xr.end);
+        let half = 0.5 * dy * pw / ph;
+        xr = c - half..c + half;
+    } else {
+        let c = 0.5 * (yr.start + yr.end);
+        let half = 0.5 * dx * ph / pw;
+        yr = c - half..c + half;
+    }
+    // Disc radius: half the mean spacing of the points on the picture (at least 2 pixels).
+    let area_px = pw * ph * (dx * dy) / ((xr.end - xr.start) * (yr.end - yr.start));
+    let r = (0.5 * (area_px / order.len().max(1) as f64).sqrt()).clamp(2.0, 12.0) as i32;
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|x| e(&x))?;
+        let (left, right) = root.split_horizontally(w - bar_w);
+        let mut chart = ChartBuilder::on(&left)
+            .caption(title, (FAMILY, 22))
+            .margin(16)
+            .x_label_area_size(56)
+            .y_label_area_size(84)
+            .build_cartesian_2d(xr, yr)
+            .map_err(|x| e(&x))?;
+        let f = |v: &f64| tick(*v, Scale::Linear);
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .x_label_formatter(&f)
+            .y_label_formatter(&f)
+            .label_style((FAMILY, 14))
+            .axis_desc_style((FAMILY, 16))
+            .disable_mesh()
+            .draw()
+            .map_err(|x| e(&x))?;
+        chart
+            .draw_series(order.iter().map(|&i| {
+                let c = viridis((values[i] - vmin) / (vmax - vmin));
+                Circle::new(points[i], r, RGBColor(c.0, c.1, c.2).filled())
+            }))
+            .map_err(|x| e(&x))?;
+        let mut bar = ChartBuilder::on(&right)
+            .margin_top(16 + 30)
+            .margin_bottom(16 + 56)
+            .margin_right(70)
+            .y_label_area_size(0)
+            .right_y_label_area_size(60)
+            .build_cartesian_2d(0.0..1.0, vmin..vmax)
+            .map_err(|x| e(&x))?;
+        bar.configure_mesh()
+            .disable_x_axis()
+            .disable_mesh()
+            .y_desc(value_label)
+            .y_label_formatter(&f)
+            .label_style((FAMILY, 14))
+            .axis_desc_style((FAMILY, 16))
+            .draw()
+            .map_err(|x| e(&x))?;
+        let n = 128;
+        bar.draw_series((0..n).map(|k| {
+            let (a, b) = (k as f64 / n as f64, (k + 1) as f64 / n as f64);
+            let c = viridis(0.5 * (a + b));
+            Rectangle::new(
+                [
+                    (0.0, vmin + a * (vmax - vmin)),
+                    (1.0, vmin + b * (vmax - vmin)),
+                ],
+                RGBColor(c.0, c.1, c.2).filled(),
+            )
+        }))
+        .map_err(|x| e(&x))?;
+        root.present().map_err(|x| e(&x))?;
+    }
+    write_png(path, SIZE, &buf)
+}
+
 /// RGB bytes (8 bits per channel, rows from the top) as a PNG file.
 pub fn write_png(path: &Path, (w, h): (u32, u32), rgb: &[u8]) -> Result<(), String> {
     let e = |x: &dyn std::fmt::Display| format!("{}: {x}", path.display());
@@ -430,6 +583,60 @@ mod tests {
         let path3 = dir.join("empty.png");
         scatter_pareto(&path3, "nothing", "x", "y", &[]).expect("an empty plot");
         assert_eq!(decode(&path3).0, SIZE.0);
+        if std::env::var_os("ATP_KEEP_PLOT").is_none() {
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+
+    #[test]
+    fn a_field_map_colours_each_point_by_its_value_with_a_colour_bar() {
+        assert_eq!(viridis(0.0), (68, 1, 84));
+        assert_eq!(viridis(1.0), (253, 231, 37));
+        assert_eq!(viridis(f64::NAN), viridis(0.0));
+        let dir = std::env::temp_dir().join(format!("atp-plot-map-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("a temporary directory");
+        let path = dir.join("map.png");
+        // Two clusters far apart in value: the low one at the left, the high one at the right.
+        let mut pts = vec![];
+        let mut vals = vec![];
+        for i in 0..20 {
+            for j in 0..10 {
+                pts.push((i as f64 * 1e-4, j as f64 * 1e-4));
+                vals.push(if i < 10 { 0.0 } else { 2.0 });
+            }
+        }
+        pts.push((f64::NAN, 0.0));
+        vals.push(1.0);
+        field_map(&path, "ε_p", ("x (m)", "y (m)"), &pts, &vals, "ε_p").expect("the map");
+        let (w, h, rgb) = decode(&path);
+        assert_eq!((w, h), SIZE);
+        let (lo, hi) = (viridis(0.0), viridis(1.0));
+        let px = |x: usize, y: usize| {
+            let i = (y * w as usize + x) * 3;
+            (rgb[i], rgb[i + 1], rgb[i + 2])
+        };
+        let row = h as usize / 2;
+        let plot_w = (w - 150) as usize;
+        let lo_x: Vec<usize> = (0..plot_w).filter(|&x| px(x, row) == lo).collect();
+        let hi_x: Vec<usize> = (0..plot_w).filter(|&x| px(x, row) == hi).collect();
+        assert!(
+            lo_x.len() > 50 && hi_x.len() > 50,
+            "{} {}",
+            lo_x.len(),
+            hi_x.len()
+        );
+        // The low cluster left of the high one, and (equal scale) about as wide.
+        assert!(lo_x.last() < hi_x.first(), "{lo_x:?} {hi_x:?}");
+        let ratio = lo_x.len() as f64 / hi_x.len() as f64;
+        assert!((0.8..1.25).contains(&ratio), "{ratio}");
+        // The colour bar: both ends of the map in the right strip.
+        let strip: Vec<(u8, u8, u8)> = (0..h as usize)
+            .flat_map(|y| (plot_w..w as usize).map(move |x| (x, y)))
+            .map(|(x, y)| px(x, y))
+            .collect();
+        assert!(strip.iter().any(|c| *c == viridis(0.5 / 128.0)));
+        assert!(strip.iter().any(|c| *c == viridis(127.5 / 128.0)));
+        assert!(field_map(&path, "bad", ("x", "y"), &pts, &vals[1..], "v").is_err());
         if std::env::var_os("ATP_KEEP_PLOT").is_none() {
             let _ = std::fs::remove_dir_all(&dir);
         }

@@ -257,6 +257,31 @@ fn hat_specimen_reports_the_asb_onset_in_the_ligament() {
         assert!(ind["start_time"].as_f64().unwrap_or(f64::INFINITY) < t_on);
     }
     check_reactions(&s, d.path(), 50.0, 1e-6);
+    // The pictures: ε_p and T at the onset and at the end, PNG files of the plot module's size.
+    let pics: Vec<&str> = s["pictures"]
+        .as_array()
+        .expect("pictures")
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect();
+    let want: &[&str] = if onset {
+        &[
+            "onset_eps_p.png",
+            "onset_temperature.png",
+            "final_eps_p.png",
+            "final_temperature.png",
+        ]
+    } else {
+        &["final_eps_p.png", "final_temperature.png"]
+    };
+    assert_eq!(pics, want);
+    for p in pics {
+        let b = std::fs::read(d.join(p)).expect("picture");
+        assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{p}: PNG signature");
+        // IHDR: width and height, big-endian, after the signature, length and type.
+        let wh = |o: usize| u32::from_be_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
+        assert_eq!((wh(16), wh(20)), (960, 640), "{p}");
+    }
     // The coefficient method's reactions (m_I Δa on the constrained dofs), on a shorter run.
     let dc = TempDir::new("cont-hat-coef");
     let s = run(
@@ -466,12 +491,13 @@ fn shipped_scenes_give_the_1d231e2_summaries() {
         for v in [&mut s, &mut old] {
             v.as_object_mut().map(|o| o.remove("wall_s"));
         }
-        // Added since 1d231e2 (issue 12): the ASB indicator's levels and the essential conditions'
-        // reactions; every field of then is equal.
+        // Added since 1d231e2 (issue 12): the ASB indicator's levels, the essential conditions'
+        // reactions, the pictures; every field of then is equal.
         if let Some(a) = s.get_mut("asb").and_then(|a| a.as_object_mut()) {
             a.remove("indicator");
         }
         s.as_object_mut().map(|o| o.remove("reactions"));
+        s.as_object_mut().map(|o| o.remove("pictures"));
         let fields = s.as_object().map_or(0, |o| o.len());
         assert_eq!(s, old, "{rel}: summary differs from 1d231e2's");
         println!("{rel}: {fields} summary fields equal to 1d231e2's");
