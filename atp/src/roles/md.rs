@@ -195,8 +195,26 @@ impl AtomsOut {
         e: &schemas::MdEnergy,
         pe: Option<&AtomEnergies>,
     ) -> PResult<()> {
+        match self.frame(k, time, u, v, f, e, pe)? {
+            Some(text) => self.write_text(&text),
+            None => Ok(()),
+        }
+    }
+
+    /// Frame `k` as text ([`crate::extxyz::frame`]); None before `setup/md` is known.
+    #[allow(clippy::too_many_arguments)]
+    fn frame(
+        &self,
+        k: u64,
+        time: f64,
+        u: &[f64],
+        v: &[f64],
+        f: &[f64],
+        e: &schemas::MdEnergy,
+        pe: Option<&AtomEnergies>,
+    ) -> PResult<Option<String>> {
         let Some(setup) = &self.setup else {
-            return Ok(());
+            return Ok(None);
         };
         let units = match setup.units {
             schemas::Units::Lj => "lj",
@@ -208,8 +226,7 @@ impl AtomsOut {
             units,
             species: &self.species,
         };
-        let text = crate::extxyz::frame(&a, k, time, u, v, f, e, pe)?;
-        self.write_text(&text)
+        Ok(Some(crate::extxyz::frame(&a, k, time, u, v, f, e, pe)?))
     }
 
     fn write_text(&mut self, text: &str) -> PResult<()> {
@@ -233,20 +250,9 @@ impl AtomsOut {
         f: &[f64],
         e: &schemas::MdEnergy,
     ) -> PResult<()> {
-        let Some(setup) = &self.setup else {
+        let Some(recorded) = self.frame(k, time, u, v, f, e, None)? else {
             return Ok(());
         };
-        let units = match setup.units {
-            schemas::Units::Lj => "lj",
-            schemas::Units::Metal => "metal",
-        };
-        let a = crate::extxyz::Atoms {
-            setup,
-            kb: self.kb,
-            units,
-            species: &self.species,
-        };
-        let recorded = crate::extxyz::frame(&a, k, time, u, v, f, e, None)?;
         let Some(prev) = &mut self.previous else {
             return Err(format!(
                 "the snapshot skips the trajectory frame of step {k}, and there is no interrupted {} to take it from",

@@ -30,6 +30,27 @@ pub struct HistoryState {
 }
 
 impl HistoryState {
+    /// The state of a real ring with one counter, the values pushed (the row, Fourier-row, patch and
+    /// layered-slab histories).
+    pub(crate) fn of_ring(ring: &[f64], pushed: usize) -> HistoryState {
+        HistoryState {
+            ring: ring.to_vec(),
+            counters: vec![pushed as u64],
+        }
+    }
+
+    /// Restores a state of [`HistoryState::of_ring`] into `ring` and `pushed` (checked first).
+    pub(crate) fn restore_ring(
+        &self,
+        ring: &mut [f64],
+        pushed: &mut usize,
+    ) -> Result<(), BridgeError> {
+        self.check(ring.len(), 1)?;
+        *pushed = self.counter(0, usize::MAX / 2)?;
+        ring.copy_from_slice(&self.ring);
+        Ok(())
+    }
+
     /// Checks `self` against a history with a ring of `ring` values and `counters` counters.
     pub(crate) fn check(&self, ring: usize, counters: usize) -> Result<(), BridgeError> {
         for (what, expected, got) in [

@@ -560,18 +560,12 @@ pub struct ThkHistory2d {
 impl ThkHistory2d {
     /// The dynamic state ([`crate::thk::HistoryState`]: ring, [pushed]).
     pub fn history_state(&self) -> crate::thk::HistoryState {
-        crate::thk::HistoryState {
-            ring: self.ring.clone(),
-            counters: vec![self.pushed as u64],
-        }
+        crate::thk::HistoryState::of_ring(&self.ring, self.pushed)
     }
 
     /// Continues from `s`, taken from a history of the same kernel.
     pub fn restore_history(&mut self, s: &crate::thk::HistoryState) -> Result<(), BridgeError> {
-        s.check(self.ring.len(), 1)?;
-        self.pushed = s.counter(0, usize::MAX / 2)?;
-        self.ring.copy_from_slice(&s.ring);
-        Ok(())
+        s.restore_ring(&mut self.ring, &mut self.pushed)
     }
     /// An empty history (u_b^m = 0 for m < 0); validates the kernel.
     pub fn new(kernel: &ThkKernel2d) -> Result<Self, BridgeError> {
