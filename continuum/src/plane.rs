@@ -356,19 +356,30 @@ impl PlaneModel {
     /// counted in [`PlaneModel::held_heat`] (only while conduction is on, c from
     /// [`PlaneModel::set_conduction`]). Errors on an index out of range or a non-finite `t`.
     pub fn hold_temperature(&mut self, particles: &[usize], t: f64) -> Result<(), PlaneError> {
-        if !t.is_finite() {
-            return Err(hold_error(format!("temperature must be finite, got {t}")));
-        }
+        self.hold_temperatures(&[(particles, t)])
+    }
+
+    /// [`PlaneModel::hold_temperature`] of several sets at once (later sets win on a shared particle),
+    /// with one correction for all of them: the same result as one call with their union when they
+    /// share a temperature (a correction per call would differ from it by round-off).
+    pub fn hold_temperatures(&mut self, sets: &[(&[usize], f64)]) -> Result<(), PlaneError> {
         let n = self.particles.len();
-        if let Some(&i) = particles.iter().find(|&&i| i >= n) {
-            return Err(hold_error(format!(
-                "particle index {i} out of range ({n} particles)"
-            )));
+        for &(particles, t) in sets {
+            if !t.is_finite() {
+                return Err(hold_error(format!("temperature must be finite, got {t}")));
+            }
+            if let Some(&i) = particles.iter().find(|&&i| i >= n) {
+                return Err(hold_error(format!(
+                    "particle index {i} out of range ({n} particles)"
+                )));
+            }
         }
-        for &i in particles {
-            match self.held.iter_mut().find(|h| h.0 == i) {
-                Some(h) => h.1 = t,
-                None => self.held.push((i, t)),
+        for &(particles, t) in sets {
+            for &i in particles {
+                match self.held.iter_mut().find(|h| h.0 == i) {
+                    Some(h) => h.1 = t,
+                    None => self.held.push((i, t)),
+                }
             }
         }
         self.held.sort_by_key(|h| h.0);

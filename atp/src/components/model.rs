@@ -500,14 +500,16 @@ fn hold_edge_temperatures(
     hot: &[usize],
     top: &[usize],
 ) -> Result<(), SceneError> {
-    model
-        .hold_temperature(hot, s.thermal.hot_temperature)
-        .map_err(|e| scene_err("thermal.hot_temperature", e))?;
+    // One correction for both edges: the bytes of one hold of their union (the hex plate's before
+    // `thermal.top_temperature`; tests/tests/legacy.rs replays them).
+    let mut sets = vec![(hot, s.thermal.hot_temperature)];
     if s.thermal.hot_edges == "both" {
-        model
-            .hold_temperature(top, super::top_temperature(s))
-            .map_err(|e| scene_err("thermal.top_temperature", e))?;
+        sets.push((top, super::top_temperature(s)));
     }
+    // The keys are checked as scene keys before (check_thermal_keys); what is left is an index error.
+    model
+        .hold_temperatures(&sets)
+        .map_err(|e| scene_err("thermal.hot_temperature", e))?;
     Ok(())
 }
 
