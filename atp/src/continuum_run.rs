@@ -1889,6 +1889,8 @@ impl Probes {
 struct Reactions {
     /// (set index, name, the set's first constraint of x and of y).
     sets: Vec<(usize, String, [Option<usize>; 2])>,
+    /// Per constraint of `bc`: its entry in `sets`.
+    slot: Vec<usize>,
     /// Per set: force now, peak |force| (signed), prescribed displacement, per component.
     force: Vec<[f64; 2]>,
     peak: Vec<[f64; 2]>,
@@ -1917,6 +1919,11 @@ impl Reactions {
             }
         }
         sets.sort_by_key(|e| e.0);
+        let slot = b
+            .bc_set
+            .iter()
+            .map(|si| sets.iter().position(|e| e.0 == *si).unwrap_or(0))
+            .collect();
         let mut csv = String::from("t_s");
         for (_, name, _) in &sets {
             let _ = write!(
@@ -1928,6 +1935,7 @@ impl Reactions {
         let n = sets.len();
         Reactions {
             sets,
+            slot,
             force: vec![[0.0; 2]; n],
             peak: vec![[0.0; 2]; n],
             disp: vec![[0.0; 2]; n],
@@ -1949,9 +1957,7 @@ impl Reactions {
         let cons = b.bc.constraints();
         for (c, &fc) in f.iter().enumerate() {
             let k = cons[c].dof % 2;
-            if let Some(j) = self.sets.iter().position(|e| e.0 == b.bc_set[c]) {
-                self.force[j][k] += fc;
-            }
+            self.force[self.slot[c]][k] += fc;
             self.impulse[k] += dt * fc;
             self.impulse_abs[k] += dt * fc.abs();
         }

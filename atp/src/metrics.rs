@@ -171,10 +171,7 @@ pub fn slab_harmonic_energy(
         let row = layers.entry(l).or_insert_with(|| vec![0.0; nd]);
         row[s * c..s * c + c].copy_from_slice(&u[k * c..k * c + c]);
     }
-    let mvv = match setup.units {
-        schemas::Units::Metal => atomistic::Units::Metal.mvv_to_energy(),
-        schemas::Units::Lj => 1.0,
-    };
+    let mvv = crate::components::units_mvv(setup.units);
     let kinetic: f64 = v
         .iter()
         .enumerate()
@@ -238,6 +235,17 @@ pub fn slab_spurious_energy_fraction(
 }
 
 /// Builds the summary of a run.
+/// The slab of `sc`, built on the first call (its FD force constants take seconds) and lent after.
+fn slab_once<'a>(
+    cache: &'a mut Option<crate::components::slab::Slab>,
+    sc: &crate::scene::Scene,
+) -> Result<&'a crate::components::slab::Slab, String> {
+    if cache.is_none() {
+        *cache = Some(crate::components::slab::Slab::new(sc).map_err(|e| e.0)?);
+    }
+    cache.as_ref().ok_or_else(|| "slab".to_string())
+}
+
 pub fn summary(
     rec: &Recording,
     reference: Option<&Recording>,
@@ -284,6 +292,14 @@ pub fn summary(
     let trace = md_trace(rec)?;
     let e0 = trace.setup.energy0.total();
     let coupled = rec.messages.iter().any(|m| m.topic == Topic::SetupBridge);
+    // The slab's metrics read its scene and build its slab (FD force constants: seconds) once.
+    let scene3 = match (trace.setup.dim, rec.scene()) {
+        (3, Some(text)) => {
+            Some(crate::scene::parse_attachment(&text, "scene attachment").map_err(|e| e.0)?)
+        }
+        _ => None,
+    };
+    let mut slab3: Option<crate::components::slab::Slab> = None;
     if trace.setup.dim == 2 {
         metrics2d_into(rec, &run, &trace, reference, coupled, &mut metrics)?;
     } else if let (true, Some(last), 3) = (coupled, trace.out.last(), trace.setup.dim) {
@@ -307,8 +323,7 @@ pub fn summary(
         let t_mean = half.iter().map(|o| o.energy.kinetic).sum::<f64>() / half.len() as f64 * 2.0
             / (3.0 * n * kb);
         metrics.insert("md_kinetic_temperature_second_half".into(), json!(t_mean));
-        if let Some(text) = rec.scene() {
-            let sc = crate::scene::parse_attachment(&text, "scene attachment").map_err(|e| e.0)?;
+        if let Some(sc) = &scene3 {
             // The continuum's temperature on Γ_md: T0 (the plate starts there; without the thermal
             // coupling nothing changes it). With it, against the grid (below).
             let t0 = sc.md().temperature;
@@ -324,15 +339,14 @@ pub fn summary(
         }
         // Ghost-force test of the slab (a uniform strain): the largest acceleration after the first
         // particle step over a force scale |Φ|_max·a·|ε|/m (the FD force constants' largest entry).
-        if let Some(text) = rec.scene() {
-            let sc = crate::scene::parse_attachment(&text, "scene attachment").map_err(|e| e.0)?;
+        if let Some(sc) = &scene3 {
             let eps = sc
                 .strain
                 .gradient
                 .iter()
                 .fold(0.0_f64, |m, e| m.max(e.abs()));
             if eps > 0.0 {
-                let slab = crate::components::slab::Slab::new(&sc).map_err(|e| e.0)?;
+                let slab = slab_once(&mut slab3, sc)?;
                 let fc = slab.force_constants().map_err(|e| e.0)?;
                 let scale =
                     fc.scale * slab.a * eps / slab.mass * atomistic::Units::Metal.force_to_accel();
@@ -360,9 +374,8 @@ pub fn summary(
                 "spurious_kinetic_fraction".into(),
                 json!(spurious_kinetic_fraction(&trace, &rt)?),
             );
-            let text = rec.scene().ok_or("recording has no scene attachment")?;
-            let sc = crate::scene::parse_attachment(&text, "scene attachment").map_err(|e| e.0)?;
-            let slab = crate::components::slab::Slab::new(&sc).map_err(|e| e.0)?;
+            let sc = scene3.as_ref().ok_or("recording has no scene attachment")?;
+            let slab = slab_once(&mut slab3, sc)?;
             let fc = slab.force_constants().map_err(|e| e.0)?;
             if trace.setup.energy0.total().abs() > 0.0 {
                 let (f, n) = slab_spurious_energy_fraction(&trace, &rt, fc)?;

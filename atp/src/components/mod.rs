@@ -94,6 +94,13 @@ pub fn units_mvv(u: schemas::Units) -> f64 {
     }
 }
 
+/// Masses (the units' mass) as inertia in energy·time²/length² (× mvv2e in metal): m|v|²·this is a
+/// kinetic energy in the units' energy, as the thermal grid and cells count it.
+pub fn inertia(masses: &[f64], u: schemas::Units) -> Vec<f64> {
+    let mvv = units_mvv(u);
+    masses.iter().map(|m| m * mvv).collect()
+}
+
 /// The species of the atoms in trajectories: the slab's element (`md.potential.element`), `X` for the
 /// model lattices (chain, hexagon).
 pub fn species(s: &Scene) -> String {

@@ -85,7 +85,6 @@ impl Thermal {
                 return Err("the thermal coupling runs on the hex lattice or the slab".into())
             }
         };
-        let mvv = super::units_mvv(s.units());
         let nodes = [
             t.cells[0] * t.nodes_per_cell[0],
             t.cells[1] * t.nodes_per_cell[1],
@@ -141,7 +140,7 @@ impl Thermal {
             grid,
             period,
             dim,
-            inertia: sm.mass.iter().map(|m| m * mvv).collect(),
+            inertia: super::inertia(&sm.mass, s.units()),
             rescale: VelocityRescale {
                 cells: cells.clone(),
                 dim,

@@ -485,11 +485,7 @@ impl Participant for BridgeRole {
         ])
     }
     fn outputs(&self) -> Vec<Topic> {
-        let mut t = super::role_outputs(Role::Bridge);
-        if self.snapshot_every > 0 {
-            t.push(Topic::Snapshot(Role::Bridge));
-        }
-        t
+        super::outputs_with_snapshots(Role::Bridge, self.snapshot_every)
     }
     fn start(&mut self) -> PResult<Vec<Outgoing>> {
         Ok(vec![])

@@ -234,11 +234,7 @@ impl Participant for ContinuumRole {
         Some(vec![Topic::SetupBridge, Topic::Correction])
     }
     fn outputs(&self) -> Vec<Topic> {
-        let mut t = super::role_outputs(Role::Continuum);
-        if self.snapshot_every > 0 {
-            t.push(Topic::Snapshot(Role::Continuum));
-        }
-        t
+        super::outputs_with_snapshots(Role::Continuum, self.snapshot_every)
     }
     fn start(&mut self) -> PResult<Vec<Outgoing>> {
         let p = self.model.particles();

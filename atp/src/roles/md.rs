@@ -292,6 +292,8 @@ pub struct MdRole {
     next: u64,
     atoms: Option<AtomsOut>,
     snapshot_every: u64,
+    /// The layout's masses × mvv2e (energy·time²/length²): the thermal cells' ΔK in the grid's unit.
+    inertia: Vec<f64>,
 }
 
 impl MdRole {
@@ -336,7 +338,9 @@ impl MdRole {
         kb: f64,
         run_id: &str,
     ) -> MdRole {
+        let inertia = crate::components::inertia(&layout.masses, units);
         MdRole {
+            inertia,
             run_id: run_id.into(),
             units,
             engine,
@@ -494,11 +498,8 @@ impl MdRole {
             };
         };
         let (u, mut v) = self.engine.state();
-        // Masses in energy·time²/length² (× mvv2e in metal): ΔK in the grid's energy unit.
-        let mvv = crate::components::units_mvv(self.units);
-        let inertia: Vec<f64> = self.layout.masses.iter().map(|m| m * mvv).collect();
         let report = cells
-            .apply_increments(&self.layout.wrapped(&u), &inertia, &mut v, lambda)
+            .apply_increments(&self.layout.wrapped(&u), &self.inertia, &mut v, lambda)
             .map_err(berr)?;
         self.engine.set_velocities(&v)?;
         Ok((report.realised.iter().sum(), report.momentum_change_max))
@@ -566,11 +567,7 @@ impl Participant for MdRole {
         })
     }
     fn outputs(&self) -> Vec<Topic> {
-        let mut t = super::role_outputs(Role::Md);
-        if self.snapshot_every > 0 {
-            t.push(Topic::Snapshot(Role::Md));
-        }
-        t
+        super::outputs_with_snapshots(Role::Md, self.snapshot_every)
     }
     fn start(&mut self) -> PResult<Vec<Outgoing>> {
         self.setup_sent = true;

@@ -88,6 +88,15 @@ pub(crate) fn put(what: &str, dst: &mut [f64], src: &[f64]) -> PResult<()> {
     Ok(())
 }
 
+/// The role's outputs ([`role_outputs`]) and its `snapshot/<role>` when it takes snapshots.
+pub(crate) fn outputs_with_snapshots(role: Role, snapshot_every: u64) -> Vec<Topic> {
+    let mut t = role_outputs(role);
+    if snapshot_every > 0 {
+        t.push(Topic::Snapshot(role));
+    }
+    t
+}
+
 /// The data topics a solver role publishes (without building it).
 pub fn role_outputs(role: Role) -> Vec<Topic> {
     match role {
