@@ -239,28 +239,52 @@ fn zenoh_transports(
     run: &str,
     parts: &[Box<dyn Participant + Send>],
 ) -> Vec<Box<dyn Transport + Send>> {
-    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let open = |p: &Box<dyn Participant + Send>, ep: &str| {
+        let rec = p.role() == Role::Record;
+        ZenohTransport::open(&ZenohOptions {
+            run_id: run.into(),
+            role: p.role(),
+            listen: vec![if rec {
+                ep.to_string()
+            } else {
+                "tcp/127.0.0.1:0".into()
+            }],
+            connect: if rec { vec![] } else { vec![ep.to_string()] },
+            inputs: p.inputs(),
+            outputs: p.outputs(),
+            declare_token: true,
+            lease: None,
+            via_router: false,
+            credentials: None,
+        })
+    };
+    // The recorder listens first, on a port just found free; another test of this binary may take that
+    // port between `free_port` and the bind (its peers listen on ephemeral ports), so a port in use is
+    // tried again with a new one.
+    let rec_at = parts
+        .iter()
+        .position(|p| p.role() == Role::Record)
+        .expect("a recorder");
+    let (ep, rec_t) = (0..20)
+        .find_map(|_| {
+            let ep = format!("tcp/127.0.0.1:{}", free_port());
+            match open(&parts[rec_at], &ep) {
+                Ok(t) => Some((ep, t)),
+                Err(e) if e.to_string().contains("Address already in use") => None,
+                Err(e) => panic!("the recorder's transport: {e}"),
+            }
+        })
+        .expect("a free port for the recorder within 20 tries");
+    let mut rec_t = Some(rec_t);
     parts
         .iter()
-        .map(|p| {
-            let rec = p.role() == Role::Record;
-            let t = ZenohTransport::open(&ZenohOptions {
-                run_id: run.into(),
-                role: p.role(),
-                listen: vec![if rec {
-                    ep.clone()
-                } else {
-                    "tcp/127.0.0.1:0".into()
-                }],
-                connect: if rec { vec![] } else { vec![ep.clone()] },
-                inputs: p.inputs(),
-                outputs: p.outputs(),
-                declare_token: true,
-                lease: None,
-                via_router: false,
-                credentials: None,
-            })
-            .unwrap();
+        .enumerate()
+        .map(|(i, p)| {
+            let t = if i == rec_at {
+                rec_t.take().expect("the recorder's transport")
+            } else {
+                open(p, &ep).unwrap()
+            };
             Box::new(t) as Box<dyn Transport + Send>
         })
         .collect()
