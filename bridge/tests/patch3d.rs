@@ -427,8 +427,8 @@ fn fe_patch_thk_transmits_translations_and_absorbs() {
     // A uniform translation held: every ghost follows it once the history is full.
     let mut h = build();
     println!(
-        "face periods {:?} cells, {:.1} Mflop per MD step",
-        h.periods(),
+        "face kernel period {} cells, {:.1} Mflop per MD step",
+        h.period(),
         h.flops_per_step() as f64 * 1e-6
     );
     let u: Vec<f64> = (0..3 * h.n_boundary())

@@ -1089,8 +1089,19 @@ impl LayeredThk {
     /// The per-mode evaluation (validated kernel; any set of kept offsets: the convolution over them is
     /// still circulant). Cost per step independent of the offsets kept.
     pub fn fourier(k: &ThkLayeredKernel) -> Result<Self, BridgeError> {
+        Self::fourier_batched(k, 1)
+    }
+
+    /// The per-mode evaluation of `batch` independent boundaries that share the kernel `k` (the faces of
+    /// a closed patch, [`super::PatchThk`]): vectors are `batch` boundary (ghost) vectors one after the
+    /// other. Each kernel block is read once per step for all of them; each vector's sums are those of
+    /// [`LayeredThk::fourier`] in the same order (the same bits).
+    pub fn fourier_batched(k: &ThkLayeredKernel, batch: usize) -> Result<Self, BridgeError> {
         k.validate()?;
-        Ok(LayeredThk::Fourier(LayeredFourier::new(k)))
+        if batch == 0 {
+            return Err(invalid("layered THK kernel", "a batch of 0 vectors".into()));
+        }
+        Ok(LayeredThk::Fourier(LayeredFourier::new(k, batch)))
     }
 
     /// Appends the boundary dofs u_b^m of the next MD step [length].
@@ -1285,9 +1296,16 @@ impl LayeredReal {
 }
 
 /// Per-Fourier-mode evaluation ([`LayeredThk::Fourier`]).
+///
+/// Storage is split into real and imaginary parts and the kernel blocks transposed ([b][g]), so that the
+/// inner loop of the convolution is a run of independent multiply–adds over the ghost dofs of one
+/// column (contiguous, vectorisable, no dependency chain through one accumulator). Each ghost value is
+/// the sum over boundary dofs in ascending order, then over lags.
 #[derive(Debug, Clone)]
 pub struct LayeredFourier {
     w: usize,
+    /// Vectors evaluated together (they share the kernel).
+    batch: usize,
     cd: usize,
     nn: usize,
     lags: usize,
@@ -1295,51 +1313,64 @@ pub struct LayeredFourier {
     weight: Vec<f64>,
     /// Twiddles e^{−iq·cell}: [mode][cell].
     tw: Vec<C>,
-    /// Ê_k(q): [k][mode][g][b].
-    eff: Vec<C>,
-    /// û_b of the last `lags` steps: [slot][mode][b].
-    ring: Vec<C>,
+    /// Ê_k(q) transposed, real and imaginary parts: [k][mode][b][g].
+    eff_re: Vec<f64>,
+    eff_im: Vec<f64>,
+    /// û_b of the last `lags` steps: [slot][mode][vector][b].
+    ring_re: Vec<f64>,
+    ring_im: Vec<f64>,
     pushed: usize,
-    acc: Vec<C>,
+    /// [mode][vector][g].
+    acc_re: Vec<f64>,
+    acc_im: Vec<f64>,
 }
 
 impl LayeredFourier {
-    /// The dynamic state ([`crate::thk::HistoryState`]: ring as (re, im) pairs, [pushed]).
+    /// The dynamic state ([`crate::thk::HistoryState`]: ring as (re, im) pairs in [slot][mode][vector][b]
+    /// order, [pushed]).
     pub fn history_state(&self) -> crate::thk::HistoryState {
         crate::thk::HistoryState {
-            ring: self.ring.iter().flat_map(|c| [c.re, c.im]).collect(),
+            ring: self
+                .ring_re
+                .iter()
+                .zip(&self.ring_im)
+                .flat_map(|(r, i)| [*r, *i])
+                .collect(),
             counters: vec![self.pushed as u64],
         }
     }
 
     /// Continues from `s`, taken from a history of the same kernel.
     pub fn restore_history(&mut self, s: &crate::thk::HistoryState) -> Result<(), BridgeError> {
-        s.check(2 * self.ring.len(), 1)?;
+        s.check(2 * self.ring_re.len(), 1)?;
         self.pushed = s.counter(0, usize::MAX / 2)?;
-        for (c, p) in self.ring.iter_mut().zip(s.ring.chunks_exact(2)) {
-            *c = C::new(p[0], p[1]);
+        for ((r, i), p) in self
+            .ring_re
+            .iter_mut()
+            .zip(self.ring_im.iter_mut())
+            .zip(s.ring.chunks_exact(2))
+        {
+            *r = p[0];
+            *i = p[1];
         }
         Ok(())
     }
-    fn new(k: &ThkLayeredKernel) -> Self {
-        let lat_modes = {
-            // the same representatives as the build
-            let [m0, m1] = k.cells;
-            let mut v = vec![];
-            for n0 in 0..m0 {
-                for n1 in 0..m1 {
-                    let idx = n0 * m1 + n1;
-                    let conj = ((m0 - n0) % m0) * m1 + (m1 - n1) % m1;
-                    if idx < conj {
-                        v.push((idx, 2.0));
-                    } else if idx == conj {
-                        v.push((idx, 1.0));
-                    }
+
+    fn new(k: &ThkLayeredKernel, batch: usize) -> Self {
+        // The same representatives as the build.
+        let [m0, m1] = k.cells;
+        let mut lat_modes = vec![];
+        for n0 in 0..m0 {
+            for n1 in 0..m1 {
+                let idx = n0 * m1 + n1;
+                let conj = ((m0 - n0) % m0) * m1 + (m1 - n1) % m1;
+                if idx < conj {
+                    lat_modes.push((idx, 2.0));
+                } else if idx == conj {
+                    lat_modes.push((idx, 1.0));
                 }
             }
-            v
-        };
-        let [m0, m1] = k.cells;
+        }
         let nn = m0 * m1;
         let phase = |mode: usize, cell: usize| -> f64 {
             let (n0, n1) = (mode / m1, mode % m1);
@@ -1359,35 +1390,50 @@ impl LayeredFourier {
         let ww = w * w;
         let no = k.n_offsets();
         let lags = e.len() / (no * ww);
-        let mut eff = vec![C::new(0.0, 0.0); lags * nm * ww];
+        let mut eff_re = vec![0.0; lags * nm * ww];
+        let mut eff_im = vec![0.0; lags * nm * ww];
+        let mut blk = vec![C::new(0.0, 0.0); ww];
         for lag in 0..lags {
             for mi in 0..nm {
-                let dst = &mut eff[(lag * nm + mi) * ww..(lag * nm + mi + 1) * ww];
+                blk.iter_mut().for_each(|z| *z = C::new(0.0, 0.0));
                 for (oi, d) in k.offsets.iter().enumerate() {
                     let cell = (d[0].rem_euclid(m0 as i64) as usize) * m1
                         + d[1].rem_euclid(m1 as i64) as usize;
                     let t = tw[mi * nn + cell];
                     let src = &e[(lag * no + oi) * ww..(lag * no + oi + 1) * ww];
-                    for (o, s) in dst.iter_mut().zip(src) {
+                    for (o, s) in blk.iter_mut().zip(src) {
                         *o += t * *s;
+                    }
+                }
+                let at = (lag * nm + mi) * ww;
+                for g in 0..w {
+                    for b in 0..w {
+                        eff_re[at + b * w + g] = blk[g * w + b].re;
+                        eff_im[at + b * w + g] = blk[g * w + b].im;
                     }
                 }
             }
         }
+        let ring = lags * nm * w * batch;
         Self {
             w,
+            batch,
             cd: k.basis * k.components,
             nn,
             lags,
             weight: lat_modes.iter().map(|m| m.1 / nn as f64).collect(),
             tw,
-            eff,
-            ring: vec![C::new(0.0, 0.0); lags * nm * w],
+            eff_re,
+            eff_im,
+            ring_re: vec![0.0; ring],
+            ring_im: vec![0.0; ring],
             pushed: 0,
-            acc: vec![C::new(0.0, 0.0); nm * w],
+            acc_re: vec![0.0; nm * w * batch],
+            acc_im: vec![0.0; nm * w * batch],
         }
     }
 
+    /// Values of one vector.
     fn n(&self) -> usize {
         self.w * self.nn
     }
@@ -1397,90 +1443,135 @@ impl LayeredFourier {
     }
 
     fn push(&mut self, u: &[f64]) -> Result<(), BridgeError> {
-        check_len("layered THK boundary vector", self.n(), u.len())?;
+        let (n, nb) = (self.n(), self.batch);
+        check_len("layered THK boundary vector", nb * n, u.len())?;
         let nm = self.weight.len();
         let w = self.w;
         let slot = self.pushed % self.lags;
-        for mi in 0..nm {
-            for p in 0..w {
-                let mut s = C::new(0.0, 0.0);
-                for c in 0..self.nn {
-                    s += self.tw[mi * self.nn + c] * u[self.full(c, p)];
+        for (v, u) in u.chunks_exact(n).enumerate() {
+            for mi in 0..nm {
+                for p in 0..w {
+                    let mut s = C::new(0.0, 0.0);
+                    for c in 0..self.nn {
+                        s += self.tw[mi * self.nn + c] * u[self.full(c, p)];
+                    }
+                    let at = ((slot * nm + mi) * nb + v) * w + p;
+                    self.ring_re[at] = s.re;
+                    self.ring_im[at] = s.im;
                 }
-                self.ring[(slot * nm + mi) * w + p] = s;
             }
         }
         self.pushed += 1;
         Ok(())
     }
 
-    /// acc += Ê_k û(slot) per mode.
-    fn accumulate(&mut self, k: usize, slot: usize) {
+    /// acc += Σ Ê_k û(slot) over the (lag k, ring slot) pairs in order, per mode (the modes in parallel:
+    /// each mode's sums are the same for any thread count), for every vector of the batch.
+    fn accumulate(&mut self, pairs: &[(usize, usize)]) {
         let nm = self.weight.len();
-        let w = self.w;
-        for mi in 0..nm {
-            let e = &self.eff[(k * nm + mi) * w * w..(k * nm + mi + 1) * w * w];
-            let u = &self.ring[(slot * nm + mi) * w..(slot * nm + mi + 1) * w];
-            let a = &mut self.acc[mi * w..(mi + 1) * w];
-            for (g, ag) in a.iter_mut().enumerate() {
-                let mut s = C::new(0.0, 0.0);
-                for (x, y) in e[g * w..(g + 1) * w].iter().zip(u) {
-                    s += x * y;
+        let (w, nb) = (self.w, self.batch);
+        let (wn, ww) = (w * nb, w * w);
+        let (eff_re, eff_im) = (&self.eff_re, &self.eff_im);
+        let (ring_re, ring_im) = (&self.ring_re, &self.ring_im);
+        let one = |mi: usize, ar: &mut [f64], ai: &mut [f64]| {
+            for &(k, slot) in pairs {
+                let er = &eff_re[(k * nm + mi) * ww..(k * nm + mi + 1) * ww];
+                let ei = &eff_im[(k * nm + mi) * ww..(k * nm + mi + 1) * ww];
+                let ur = &ring_re[(slot * nm + mi) * wn..(slot * nm + mi + 1) * wn];
+                let ui = &ring_im[(slot * nm + mi) * wn..(slot * nm + mi + 1) * wn];
+                for (((avr, avi), uvr), uvi) in ar
+                    .chunks_exact_mut(w)
+                    .zip(ai.chunks_exact_mut(w))
+                    .zip(ur.chunks_exact(w))
+                    .zip(ui.chunks_exact(w))
+                {
+                    for (((&xr, &xi), ebr), ebi) in uvr
+                        .iter()
+                        .zip(uvi)
+                        .zip(er.chunks_exact(w))
+                        .zip(ei.chunks_exact(w))
+                    {
+                        for (((a_r, a_i), &e_r), &e_i) in
+                            avr.iter_mut().zip(avi.iter_mut()).zip(ebr).zip(ebi)
+                        {
+                            *a_r += e_r * xr - e_i * xi;
+                            *a_i += e_r * xi + e_i * xr;
+                        }
+                    }
                 }
-                *ag += s;
+            }
+        };
+        // Parallel only when there is enough work per call to pay for the threads.
+        if pairs.len() * nm * ww * nb >= 1 << 16 {
+            self.acc_re
+                .par_chunks_mut(wn)
+                .zip(self.acc_im.par_chunks_mut(wn))
+                .enumerate()
+                .for_each(|(mi, (ar, ai))| one(mi, ar, ai));
+        } else {
+            for (mi, (ar, ai)) in self
+                .acc_re
+                .chunks_mut(wn)
+                .zip(self.acc_im.chunks_mut(wn))
+                .enumerate()
+            {
+                one(mi, ar, ai);
             }
         }
     }
 
+    fn clear(&mut self) {
+        self.acc_re.iter_mut().for_each(|x| *x = 0.0);
+        self.acc_im.iter_mut().for_each(|x| *x = 0.0);
+    }
+
     fn inverse(&self, out: &mut [f64]) {
         let nm = self.weight.len();
-        for c in 0..self.nn {
-            for p in 0..self.w {
-                let mut x = 0.0;
-                for mi in 0..nm {
-                    // e^{+iq·cell} = conj(twiddle)
-                    let t = self.tw[mi * self.nn + c];
-                    let a = self.acc[mi * self.w + p];
-                    x += self.weight[mi] * (a.re * t.re + a.im * t.im);
+        let (n, nb, w) = (self.n(), self.batch, self.w);
+        for (v, out) in out.chunks_exact_mut(n).enumerate() {
+            for c in 0..self.nn {
+                for p in 0..w {
+                    let mut x = 0.0;
+                    for mi in 0..nm {
+                        // e^{+iq·cell} = conj(twiddle)
+                        let t = self.tw[mi * self.nn + c];
+                        let at = (mi * nb + v) * w + p;
+                        x += self.weight[mi] * (self.acc_re[at] * t.re + self.acc_im[at] * t.im);
+                    }
+                    out[self.full(c, p)] = x;
                 }
-                out[self.full(c, p)] = x;
             }
         }
     }
 
     fn ghost_into(&mut self, out: &mut [f64]) -> Result<(), BridgeError> {
-        check_len("layered THK ghost vector", self.n(), out.len())?;
-        self.acc.iter_mut().for_each(|z| *z = C::new(0.0, 0.0));
-        for k in 0..self.lags.min(self.pushed) {
-            let slot = (self.pushed - 1 - k) % self.lags;
-            self.accumulate(k, slot);
-        }
+        check_len("layered THK ghost vector", self.batch * self.n(), out.len())?;
+        self.clear();
+        let pairs: Vec<(usize, usize)> = (0..self.lags.min(self.pushed))
+            .map(|k| (k, (self.pushed - 1 - k) % self.lags))
+            .collect();
+        self.accumulate(&pairs);
         self.inverse(out);
         Ok(())
     }
 
     fn history_terms_into(&mut self, n_sub: usize, out: &mut [f64]) -> Result<(), BridgeError> {
-        let n = self.n();
+        let n = self.batch * self.n();
         check_len("layered THK history terms", n_sub * n, out.len())?;
         for s in 1..=n_sub {
-            self.acc.iter_mut().for_each(|z| *z = C::new(0.0, 0.0));
-            for k in s..self.lags {
-                let j = k - s;
-                if j >= self.pushed {
-                    break;
-                }
-                let slot = (self.pushed - 1 - j) % self.lags;
-                self.accumulate(k, slot);
-            }
-            let mut tmp = vec![0.0; n];
-            self.inverse(&mut tmp);
-            out[(s - 1) * n..s * n].copy_from_slice(&tmp);
+            self.clear();
+            let pairs: Vec<(usize, usize)> = (s..self.lags)
+                .take_while(|&k| k - s < self.pushed)
+                .map(|k| (k, (self.pushed - 1 - (k - s)) % self.lags))
+                .collect();
+            self.accumulate(&pairs);
+            self.inverse(&mut out[(s - 1) * n..s * n]);
         }
         Ok(())
     }
 
     fn flops_per_step(&self) -> u64 {
         let nm = self.weight.len();
-        (8 * self.lags * nm * self.w * self.w + 8 * nm * self.n() * 2) as u64
+        (self.batch * (8 * self.lags * nm * self.w * self.w + 8 * nm * self.n() * 2)) as u64
     }
 }

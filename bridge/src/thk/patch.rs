@@ -16,9 +16,11 @@
 //! # Finite faces
 //!
 //! Along the face (i0) the kernel is truncated to |Δ0| ≤ J cells ([`ThkLayeredKernel::truncated`]: the
-//! dropped offsets lumped into Δ = 0) and put on a period P = (ghost cells of the face) + 2J, so that its
-//! circulant convolution (evaluated per Fourier mode, [`LayeredThk::fourier`], at a cost independent of J)
-//! is the linear one over the face: no ghost cell sees the wrap-around. The boundary sites the kernel
+//! dropped offsets lumped into Δ = 0) and put on a period P = (ghost cells of the longest face) + 2J, so
+//! that its circulant convolution is the linear one over each face: no ghost cell sees the wrap-around.
+//! The four faces share that one kernel and are evaluated together per Fourier mode
+//! ([`LayeredThk::fourier_batched`]: each block read once per step for four vectors), at a cost
+//! independent of J. The boundary sites the kernel
 //! reaches beyond the face's ends (outside the patch) take the displacement of the nearest boundary atom of
 //! the same layer and z row (the end atom): offsets that run past an end are lumped onto it, as for the
 //! hexagonal patch, so a uniform motion of the patch is transmitted exactly. Every ghost belongs to one
@@ -127,19 +129,14 @@ struct Face {
     gather: Vec<u32>,
     /// (virtual ghost site, ghost index) of the ghosts this face owns.
     scatter: Vec<(u32, u32)>,
-    thk: LayeredThk,
-    ub: Vec<f64>,
-    ug: Vec<f64>,
-    /// Period P of the face kernel (cells along the face).
-    period: usize,
 }
 
 impl Face {
-    fn gather_into(&mut self, u: &[f64]) {
+    fn gather_into(&self, u: &[f64], ub: &mut [f64]) {
         for (v, &a) in self.gather.iter().enumerate() {
             let a = a as usize;
             let r = rot(&self.q, [u[3 * a], u[3 * a + 1], u[3 * a + 2]]);
-            self.ub[3 * v..3 * v + 3].copy_from_slice(&r);
+            ub[3 * v..3 * v + 3].copy_from_slice(&r);
         }
     }
 
@@ -159,6 +156,13 @@ impl Face {
 #[derive(Debug, Clone)]
 pub struct PatchThk {
     faces: Vec<Face>,
+    /// The four faces' convolutions, one kernel (the same period P for all faces).
+    thk: LayeredThk,
+    /// Values of one face's virtual vector, 3·R·P·cells_z·basis.
+    n_face: usize,
+    ub: Vec<f64>,
+    ug: Vec<f64>,
+    period: usize,
     n_boundary: usize,
     n_ghost: usize,
     /// Kept offsets along each face, J.
@@ -258,17 +262,19 @@ impl PatchThk {
         };
         let origins = [on(1, lo[1]), on(0, hi[0]), on(1, hi[1]), on(0, lo[0])];
         let nb = lattice.basis.len();
-        let mut faces = vec![];
+        // Per face: its frame, its boundary rows (for the lumping at the ends) and owned ghosts.
+        struct Prep {
+            rows: BTreeMap<(i64, usize, usize), Vec<(i64, usize)>>,
+            owned: Vec<(usize, i64, usize, usize, usize)>,
+        }
+        let mut preps = vec![];
         for f in 0..4 {
             let q = ROTATIONS[f];
             let o = origins[f];
-            let frame = |p: &[f64; 3]| {
+            let label = |p: &[f64; 3], what: &str| {
                 let mut v = rot(&q, [p[0] - o[0], p[1] - o[1], p[2] - o[2]]);
                 v[2] = wrap(v[2]);
-                v
-            };
-            let label = |p: &[f64; 3], what: &str| {
-                lattice.label(frame(p)).ok_or_else(|| {
+                lattice.label(v).ok_or_else(|| {
                     bad(format!(
                         "{what} site {p:?} is not on the crystal of the {} face",
                         FACE_NAMES[f]
@@ -300,12 +306,30 @@ impl PatchThk {
             if owned.is_empty() {
                 return Err(bad(format!("the {} face has no ghosts", FACE_NAMES[f])));
             }
-            let gmin = owned.iter().map(|o| o.1).min().unwrap_or(0);
-            let gmax = owned.iter().map(|o| o.1).max().unwrap_or(0);
-            let i0_min = gmin - along as i64;
-            let period = (gmax - gmin) as usize + 2 * along + 1;
-            let sites = period * nz * nb;
-            let vsite = |i0v: usize, i1: usize, b: usize| (i0v * nz + i1) * nb + b;
+            preps.push(Prep { rows, owned });
+        }
+        // One period for all faces (the longest face's ghost cells + 2J): one kernel in Fourier space.
+        let span = |o: &[(usize, i64, usize, usize, usize)]| {
+            let lo = o.iter().map(|x| x.1).min().unwrap_or(0);
+            let hi = o.iter().map(|x| x.1).max().unwrap_or(0);
+            (lo, hi)
+        };
+        let period = preps
+            .iter()
+            .map(|p| {
+                let (lo, hi) = span(&p.owned);
+                (hi - lo) as usize + 2 * along + 1
+            })
+            .max()
+            .unwrap_or(1);
+        let sites = period * nz * nb;
+        let n_face = 3 * kernel.range * sites;
+        let vsite = |i0v: usize, i1: usize, b: usize| (i0v * nz + i1) * nb + b;
+        let mut faces = vec![];
+        for (f, prep) in preps.iter().enumerate() {
+            let q = ROTATIONS[f];
+            let o = origins[f];
+            let i0_min = span(&prep.owned).0 - along as i64;
             let mut gather = vec![0u32; kernel.range * sites];
             for ql in 0..kernel.range {
                 for i0v in 0..period {
@@ -318,12 +342,13 @@ impl PatchThk {
                             let atom = match bmap.get(&key(p)) {
                                 Some(&a) => a,
                                 None => {
-                                    let row = rows.get(&(ql as i64, i1, b)).ok_or_else(|| {
-                                        bad(format!(
-                                            "the {} face has no boundary atom in layer {ql}, z row {i1}",
-                                            FACE_NAMES[f]
-                                        ))
-                                    })?;
+                                    let row =
+                                        prep.rows.get(&(ql as i64, i1, b)).ok_or_else(|| {
+                                            bad(format!(
+                                                "the {} face has no boundary atom in layer {ql}, z row {i1}",
+                                                FACE_NAMES[f]
+                                            ))
+                                        })?;
                                     row.iter()
                                         .min_by_key(|(j, _)| ((j - i0).abs(), *j))
                                         .map(|x| x.1)
@@ -335,27 +360,19 @@ impl PatchThk {
                     }
                 }
             }
-            let scatter = owned
+            let scatter = prep
+                .owned
                 .iter()
                 .map(|&(ql, i0, i1, b, g)| {
                     let v = ql * sites + vsite((i0 - i0_min) as usize, i1, b);
                     (v as u32, g as u32)
                 })
                 .collect();
-            let mut k = trunc.clone();
-            k.cells = [period, nz];
-            let thk = LayeredThk::fourier(&k)?;
-            let n = 3 * kernel.range * sites;
-            faces.push(Face {
-                q,
-                gather,
-                scatter,
-                thk,
-                ub: vec![0.0; n],
-                ug: vec![0.0; n],
-                period,
-            });
+            faces.push(Face { q, gather, scatter });
         }
+        let mut k = trunc;
+        k.cells = [period, nz];
+        let thk = LayeredThk::fourier_batched(&k, 4)?;
         let mut seen = vec![false; ghosts.len()];
         for f in &faces {
             for &(_, g) in &f.scatter {
@@ -367,6 +384,11 @@ impl PatchThk {
         }
         Ok(Self {
             faces,
+            thk,
+            n_face,
+            ub: vec![0.0; 4 * n_face],
+            ug: vec![0.0; 4 * n_face],
+            period,
             n_boundary: boundary.len(),
             n_ghost: ghosts.len(),
             along,
@@ -383,29 +405,27 @@ impl PatchThk {
         self.n_ghost
     }
 
-    /// Period P of each face's kernel (cells along the face).
-    pub fn periods(&self) -> Vec<usize> {
-        self.faces.iter().map(|f| f.period).collect()
+    /// Period P of the faces' kernel (cells along a face).
+    pub fn period(&self) -> usize {
+        self.period
     }
 
     /// Appends the boundary atoms' fine displacements u_b^m of the next MD step (3 per atom).
     pub fn push(&mut self, u: &[f64]) -> Result<(), BridgeError> {
         check("patch THK boundary vector", 3 * self.n_boundary, u.len())?;
-        for f in &mut self.faces {
-            f.gather_into(u);
-            f.thk.push(&f.ub)?;
+        let n = self.n_face;
+        for (f, ub) in self.faces.iter().zip(self.ub.chunks_exact_mut(n)) {
+            f.gather_into(u, ub);
         }
-        Ok(())
+        self.thk.push(&self.ub)
     }
 
     /// The ghosts' fine displacements u_g^m of the newest step pushed (3 per ghost).
     pub fn ghost_into(&mut self, out: &mut [f64]) -> Result<(), BridgeError> {
         check("patch THK ghost vector", 3 * self.n_ghost, out.len())?;
-        for f in &mut self.faces {
-            let mut ug = std::mem::take(&mut f.ug);
-            f.thk.ghost_into(&mut ug)?;
-            f.scatter_from(&ug, out);
-            f.ug = ug;
+        self.thk.ghost_into(&mut self.ug)?;
+        for (f, ug) in self.faces.iter().zip(self.ug.chunks_exact(self.n_face)) {
+            f.scatter_from(ug, out);
         }
         Ok(())
     }
@@ -415,34 +435,31 @@ impl PatchThk {
     pub fn history_terms_into(&mut self, n_sub: usize, out: &mut [f64]) -> Result<(), BridgeError> {
         let ng = 3 * self.n_ghost;
         check("patch THK history terms", n_sub * ng, out.len())?;
-        for f in &mut self.faces {
-            let n = f.ug.len();
-            let mut t = vec![0.0; n_sub * n];
-            f.thk.history_terms_into(n_sub, &mut t)?;
-            for s in 0..n_sub {
-                f.scatter_from(&t[s * n..(s + 1) * n], &mut out[s * ng..(s + 1) * ng]);
+        let n = 4 * self.n_face;
+        let mut t = vec![0.0; n_sub * n];
+        self.thk.history_terms_into(n_sub, &mut t)?;
+        for s in 0..n_sub {
+            let ts = &t[s * n..(s + 1) * n];
+            for (f, tf) in self.faces.iter().zip(ts.chunks_exact(self.n_face)) {
+                f.scatter_from(tf, &mut out[s * ng..(s + 1) * ng]);
             }
         }
         Ok(())
     }
 
-    /// The dynamic state of every face (a snapshot), bottom, right, top, left.
-    pub fn history_states(&self) -> Vec<HistoryState> {
-        self.faces.iter().map(|f| f.thk.history_state()).collect()
+    /// The dynamic state (a snapshot) of the four faces' history.
+    pub fn history_state(&self) -> HistoryState {
+        self.thk.history_state()
     }
 
-    /// Continues from [`PatchThk::history_states`] of the same patch.
-    pub fn restore_histories(&mut self, s: &[HistoryState]) -> Result<(), BridgeError> {
-        check("patch THK face states", self.faces.len(), s.len())?;
-        for (f, s) in self.faces.iter_mut().zip(s) {
-            f.thk.restore_history(s)?;
-        }
-        Ok(())
+    /// Continues from [`PatchThk::history_state`] of the same patch.
+    pub fn restore_history(&mut self, s: &HistoryState) -> Result<(), BridgeError> {
+        self.thk.restore_history(s)
     }
 
     /// Floating-point operations of one push + ghost_into with a full history (all faces).
     pub fn flops_per_step(&self) -> u64 {
-        self.faces.iter().map(|f| f.thk.flops_per_step()).sum()
+        self.thk.flops_per_step()
     }
 }
 
