@@ -144,17 +144,19 @@ pub fn spurious_kinetic_fraction(run: &MdTrace, reference: &MdTrace) -> Result<f
 
 /// Harmonic energy of a slab field (u, v) on the atoms of `setup` with the perfect crystal's force
 /// constants `fc`: ½ Σ m|v|² + ½ uᵀΦu over the pairs of those atoms (the other atoms at zero), in the
-/// units' energy (eV in metal). Atoms are placed by their id, (L + 10⁶)·S + s + 1 (layer L, site s of
-/// the S per layer). The EAM lattice has no bond energy; this is its linearisation at the reference.
+/// units' energy (eV in metal). Atoms are placed by their id: `layer_site` gives its layer L and site s
+/// of the force constants' layer (the slab: id = (L + 10⁶)·S + s + 1 for the S sites per layer; a
+/// closed patch: [`crate::components::slab::Slab::patch_layer_site`]). The EAM lattice has no bond
+/// energy; this is its linearisation at the reference.
 pub fn slab_harmonic_energy(
     setup: &SetupMd,
     fc: &atomistic::LayeredForceConstants,
+    layer_site: &dyn Fn(i64) -> (i64, usize),
     u: &[f64],
     v: &[f64],
 ) -> Result<f64, String> {
     let nd = fc.dofs_per_layer();
     let c = fc.components;
-    let sites = (nd / c) as i64;
     if setup.dim as usize != c || u.len() != setup.atom_id.len() * c || v.len() != u.len() {
         return Err(format!(
             "slab energy: {} atoms of dim {} against {} values and {c} components",
@@ -166,8 +168,7 @@ pub fn slab_harmonic_energy(
     // Layer L → its displacements (dofs_per_layer, zero where the field has no atom).
     let mut layers: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
     for (k, &id) in setup.atom_id.iter().enumerate() {
-        let l = (id - 1).div_euclid(sites) - 1_000_000;
-        let s = (id - 1).rem_euclid(sites) as usize;
+        let (l, s) = layer_site(id);
         let row = layers.entry(l).or_insert_with(|| vec![0.0; nd]);
         row[s * c..s * c + c].copy_from_slice(&u[k * c..k * c + c]);
     }
@@ -205,8 +206,20 @@ pub fn slab_harmonic_energy(
 pub fn slab_spurious_energy_fraction(
     run: &MdTrace,
     reference: &MdTrace,
-    fc: &atomistic::LayeredForceConstants,
+    slab: &crate::components::slab::Slab,
 ) -> Result<(f64, usize), String> {
+    let fc = slab.force_constants().map_err(|e| e.0)?;
+    let sites = (fc.dofs_per_layer() / fc.components) as i64;
+    let layer_site = |id: i64| -> (i64, usize) {
+        if slab.is_patch() {
+            slab.patch_layer_site(id)
+        } else {
+            (
+                (id - 1).div_euclid(sites) - 1_000_000,
+                (id - 1).rem_euclid(sites) as usize,
+            )
+        }
+    };
     let atoms = atom_map(run, reference)?;
     let d = run.setup.dim as usize;
     let n = run
@@ -226,8 +239,14 @@ pub fn slab_spurious_energy_fraction(
             .map(|k| x[k] - y[atoms[k / d] * d + k % d])
             .collect()
     };
-    let e = slab_harmonic_energy(&run.setup, fc, &diff(&a.u, &b.u), &diff(&a.v, &b.v))?;
-    let e0 = slab_harmonic_energy(&run.setup, fc, &run.setup.u0, &run.setup.v0)?;
+    let e = slab_harmonic_energy(
+        &run.setup,
+        fc,
+        &layer_site,
+        &diff(&a.u, &b.u),
+        &diff(&a.v, &b.v),
+    )?;
+    let e0 = slab_harmonic_energy(&run.setup, fc, &layer_site, &run.setup.u0, &run.setup.v0)?;
     if !(e0 > 0.0) {
         return Err("spurious energy: the run starts with no packet energy".into());
     }
@@ -376,9 +395,8 @@ pub fn summary(
             );
             let sc = scene3.as_ref().ok_or("recording has no scene attachment")?;
             let slab = slab_once(&mut slab3, sc)?;
-            let fc = slab.force_constants().map_err(|e| e.0)?;
             if trace.setup.energy0.total().abs() > 0.0 {
-                let (f, n) = slab_spurious_energy_fraction(&trace, &rt, fc)?;
+                let (f, n) = slab_spurious_energy_fraction(&trace, &rt, slab)?;
                 metrics.insert("spurious_energy_fraction".into(), json!(f));
                 metrics.insert("spurious_energy_step".into(), json!(n));
             }

@@ -11,8 +11,8 @@
 use super::region::{Hex, Region};
 use crate::scene::{positive_key, Neighbours, Scene, SceneError};
 use bridge::thk::{
-    HalfLattice, KernelForm, KernelKind, KernelSpec, LayeredLattice, LayeredThk, RowThk, Side,
-    SparseThkHistory, Taper, ThkHistory, ThkKernel, ThkKernel2d, ThkLayeredKernel,
+    HalfLattice, KernelForm, KernelKind, KernelSpec, LayeredLattice, LayeredThk, PatchThk, RowThk,
+    Side, SparseThkHistory, Taper, ThkHistory, ThkKernel, ThkKernel2d, ThkLayeredKernel,
 };
 use bridge::BridgeError;
 use schemas::SetupMd;
@@ -199,6 +199,8 @@ pub enum Kernels {
     Patch(ThkKernel),
     /// The metal slab: bottom and top faces, layered kernels per Fourier mode.
     Slab(ThkLayeredKernel, ThkLayeredKernel),
+    /// The closed metal patch: its four faces ([`bridge::thk::PatchThk`], the bridge's whole kernel).
+    MetalPatch(Box<PatchThk>),
 }
 
 /// A THK history and the ghost and boundary dofs it maps.
@@ -217,6 +219,8 @@ enum BlockHist {
     Sparse(SparseThkHistory),
     /// A slab face.
     Layered(LayeredThk),
+    /// The closed metal patch, all four faces.
+    MetalPatch(Box<PatchThk>),
 }
 
 impl Block {
@@ -240,6 +244,11 @@ impl Block {
                 h.history_terms_into(n_sub, &mut t)?;
                 t
             }
+            BlockHist::MetalPatch(h) => {
+                let mut t = vec![0.0; n_sub * gk];
+                h.history_terms_into(n_sub, &mut t)?;
+                t
+            }
         })
     }
 
@@ -250,6 +259,7 @@ impl Block {
             BlockHist::Row(h) => h.history_state(),
             BlockHist::Sparse(h) => h.history_state(),
             BlockHist::Layered(h) => h.history_state(),
+            BlockHist::MetalPatch(h) => h.history_state(),
         }
     }
 
@@ -260,6 +270,7 @@ impl Block {
             BlockHist::Row(h) => h.restore_history(s),
             BlockHist::Sparse(h) => h.restore_history(s),
             BlockHist::Layered(h) => h.restore_history(s),
+            BlockHist::MetalPatch(h) => h.restore_history(s),
         }
     }
 
@@ -275,6 +286,12 @@ impl Block {
             }
             BlockHist::Sparse(h) => h.push(fine),
             BlockHist::Layered(h) => {
+                for row in fine.chunks_exact(self.boundary.len()) {
+                    h.push(row)?;
+                }
+                Ok(())
+            }
+            BlockHist::MetalPatch(h) => {
                 for row in fine.chunks_exact(self.boundary.len()) {
                     h.push(row)?;
                 }
@@ -308,6 +325,14 @@ impl Kernels {
             Region::Patch(h) => {
                 let (kb, kt) = hex_kernels(s)?;
                 Kernels::Patch(patch_kernel(h, &kb, &kt, sm)?)
+            }
+            Region::Slab(slab) if slab.is_patch() => {
+                let b_sites: Vec<f64> = sm
+                    .boundary
+                    .iter()
+                    .flat_map(|&b| sm.x0[3 * b as usize..3 * b as usize + 3].to_vec())
+                    .collect();
+                Kernels::MetalPatch(Box::new(metal_patch_thk(s, slab, &b_sites, &sm.ghost_x0)?))
             }
             Region::Slab(slab) => {
                 let (kb, kt) = slab_kernels(s, slab)?;
@@ -370,6 +395,14 @@ impl Kernels {
                     coeffs,
                 }
             }
+            // The md role builds the patch's near field itself from the same scene and kernel cache
+            // (`metal_patch_near_field`): a dense one would be n_sub × (3·ghosts) × (3·boundary atoms).
+            Some(Kernels::MetalPatch(_)) => schemas::NearField {
+                form: schemas::KernelForm::Displacement,
+                n_ghost: 0,
+                n_boundary: 0,
+                coeffs: vec![],
+            },
             Some(Kernels::Patch(k)) => {
                 let h = ThkHistory::new(k, &vec![0.0; k.n_boundary]).map_err(e)?;
                 schemas::NearField {
@@ -427,6 +460,15 @@ impl Kernels {
                 ghosts: 0..ngd,
                 boundary: 0..nb,
             }],
+            Kernels::MetalPatch(k) => {
+                let mut h = k.clone();
+                h.push(fine0)?;
+                vec![Block {
+                    hist: BlockHist::MetalPatch(h),
+                    ghosts: 0..ngd,
+                    boundary: 0..nb,
+                }]
+            }
             Kernels::Slab(kb, kt) => {
                 let half = nb / 2;
                 let mut v = vec![];
@@ -510,6 +552,59 @@ pub fn baths(
                 .map_err(|e| format!("boundary.random_force ({side:?} interface): {e}"))
         })
         .collect()
+}
+
+/// The closed metal patch's THK (`bridge::thk::PatchThk`) over its boundary atoms and ghosts (reference
+/// sites, flat [x, y, z], in setup/md's order): the bottom face's kernel of [`slab_kernels`] (cached,
+/// tapered) on all four faces, `boundary.neighbours` = J cells along each face.
+pub fn metal_patch_thk(
+    s: &Scene,
+    slab: &super::slab::Slab,
+    boundary: &[f64],
+    ghosts: &[f64],
+) -> Result<PatchThk, String> {
+    let j = neighbours(s).map_err(|e| e.0)?.ok_or_else(|| {
+        "key `boundary.neighbours` = \"all\": a closed metal patch keeps J cells along each face (an integer)"
+            .to_string()
+    })?;
+    let (kb, _) = slab_kernels(s, slab)?;
+    let sites =
+        |x: &[f64]| -> Vec<[f64; 3]> { x.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect() };
+    PatchThk::new(
+        &kb,
+        &slab.face_lattice(),
+        j,
+        &sites(boundary),
+        &sites(ghosts),
+    )
+    .map_err(|e| format!("metal patch THK: {e}"))
+}
+
+/// The md side's near field of the metal patch: the first n_sub lags of the bridge's kernel (the same
+/// scene, the same cache), as a [`PatchThk`] whose history the md role clears at every particle step.
+pub fn metal_patch_near_field(
+    s: &Scene,
+    slab: &super::slab::Slab,
+    boundary: &[f64],
+    ghosts: &[f64],
+) -> Result<PatchThk, String> {
+    let j = neighbours(s).map_err(|e| e.0)?.unwrap_or(0);
+    let (kb, _) = slab_kernels(s, slab)?;
+    let n_sub = s.md().n_sub as usize;
+    // Lags B_0..B_{n_sub−1} and the static map: E_k of the near field unchanged for k < n_sub.
+    let near = kb
+        .truncated(Some((n_sub.max(2) - 1) as f64 * kb.dt), None)
+        .map_err(|e| format!("metal patch near field: {e}"))?;
+    let sites =
+        |x: &[f64]| -> Vec<[f64; 3]> { x.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect() };
+    PatchThk::new(
+        &near,
+        &slab.face_lattice(),
+        j,
+        &sites(boundary),
+        &sites(ghosts),
+    )
+    .map_err(|e| format!("metal patch near field: {e}"))
 }
 
 /// The closed patch's THK kernel (displacement form, all ghosts × all boundary atoms, ascending id as in

@@ -263,11 +263,16 @@ fn describe_slab(s: &Scene, mut out: Vec<String>) -> Result<Vec<String>, SceneEr
     let g = model::PlateGeometry::around(s, Some(&slab))?;
     let c = slab.cubic_constants_gpa()?;
     out.push(format!(
-        "continuum: plane-strain RKPM plate, {} × {} particles (h = {:.4} × {:.4} Å), periodic along x, anisotropic Cauchy–Born of the same potential (C11 {:.1}, C12 {:.1}, C44 {:.1} GPa at a = {:.5} Å; metal units), Gauss {}², edges {}, stiffness off inside Ω_md",
+        "continuum: plane-strain RKPM plate, {} × {} particles (h = {:.4} × {:.4} Å), {}, anisotropic Cauchy–Born of the same potential (C11 {:.1}, C12 {:.1}, C44 {:.1} GPa at a = {:.5} Å; metal units), Gauss {}², edges {}, stiffness off inside Ω_md",
         g.counts[0],
         g.counts[1],
         g.h[0],
         g.h[1],
+        if slab.is_patch() {
+            "around the closed patch"
+        } else {
+            "periodic along x"
+        },
         c[0],
         c[1],
         c[2],
@@ -277,7 +282,12 @@ fn describe_slab(s: &Scene, mut out: Vec<String>) -> Result<Vec<String>, SceneEr
     ));
     let boundary = match s.boundary.kind.as_str() {
         "thk" => format!(
-            "THK layered static-split kernels of the FD force constants (both faces), t_c = {} ps, offsets {}, taper {}",
+            "THK layered static-split kernels of the FD force constants ({}), t_c = {} ps, offsets {}, taper {}",
+            if slab.is_patch() {
+                "the bottom face's on all four faces, rotated; per Fourier mode on one padded period"
+            } else {
+                "both faces"
+            },
             s.t_c(),
             match kernels::neighbours(s)? {
                 Some(j) => format!("|Δ| ≤ {j}"),
@@ -321,7 +331,7 @@ pub fn unused(s: &Scene, k: &str) -> bool {
         if let Some(p) = k.strip_prefix("md.potential.") {
             return !["style", "file", "element"].contains(&p);
         }
-        if one_of_slab_unused(k) {
+        if one_of_slab_unused(k) && !(patch && ["md.columns", "continuum.beside"].contains(&k)) {
             return true;
         }
     } else if [
@@ -509,13 +519,19 @@ fn check_slab(s: &Scene) -> Result<(), SceneError> {
             md.engine
         )));
     }
-    if md.columns != 0 {
-        return Err(err(format!(
-            "key `md.columns` = {}: the bcc/fcc slab is a strip (0); closed metal patches are not built yet",
-            md.columns
-        )));
-    }
     check_strain(s, "slab")?;
+    if md.columns > 0 {
+        if s.thermal.enabled {
+            return Err(err(
+                "key `thermal.enabled`: the thermal coupling of a closed metal patch (`md.columns` > 0) is not built yet (the slab has it)",
+            ));
+        }
+        if s.boundary.random_force {
+            return Err(err(
+                "key `boundary.random_force`: the phonon baths of a closed metal patch (`md.columns` > 0) are not built yet (the slab has them)",
+            ));
+        }
+    }
     if s.thermal.enabled {
         check_thermal_keys(s)?;
     }
@@ -534,6 +550,42 @@ fn check_slab(s: &Scene) -> Result<(), SceneError> {
     check_packet(s, "lattice constants")?;
     let slab = slab::Slab::new(s)?;
     let r = slab.ghost_layers;
+    if slab.is_patch() {
+        if md.columns < r + 1 {
+            return Err(err(format!(
+                "key `md.columns` = {}: a closed metal patch needs at least R + 1 = {} cubic cells across (2R + 2 layers; R = {r}, the potential's range)",
+                md.columns,
+                r + 1
+            )));
+        }
+        // The harmonic energy of the metrics wraps the patch's rows onto the force constants' period.
+        // Offsets between a layer's cells and the next R layers' (sheared by up to R/2 cells), plus reach.
+        let reach = (2.0 * slab.eam.cutoff / slab.a).ceil() as usize + 1 + r.div_ceil(2);
+        if slab.cells[0] < md.columns + reach {
+            return Err(err(format!(
+                "keys `md.lattice.atoms_per_row` = {} / `md.columns` = {}: the kernels' period must exceed the patch's width by the force constants' reach ({reach} cells): at least {}",
+                slab.cells[0],
+                md.columns,
+                md.columns + reach
+            )));
+        }
+        if s.coupled() && s.boundary.kind == "thk" {
+            match kernels::neighbours(s)? {
+                Some(j) if 2 * j < slab.cells[0] => {}
+                Some(j) => {
+                    return Err(err(format!(
+                        "keys `boundary.neighbours` = {j} / `md.lattice.atoms_per_row` = {}: J cells along a face need a kernel period of more than 2J",
+                        slab.cells[0]
+                    )))
+                }
+                None => {
+                    return Err(err(
+                        "key `boundary.neighbours` = \"all\": a closed metal patch keeps J cells along each face (an integer)",
+                    ))
+                }
+            }
+        }
+    }
     if md.rows < 2 * r + 2 {
         return Err(err(format!(
             "key `md.rows` = {}: the slab needs at least 2R + 2 = {} layers (R = {r} boundary layers per face, the potential's range)",

@@ -169,23 +169,36 @@ impl PlateGeometry {
         let j_lo = (below / hy).ceil() as usize;
         let j_hi = (above / hy).ceil() as usize;
         let rows = hx_.rows;
-        let (x_min, nx) = if hx_.is_patch() {
-            // The patch's corners, the ghost columns one spacing beyond them, and a support radius.
-            let cc = hx_.columns as i64;
-            let r = rows as i64;
-            let xs = [
-                hx_.site(0, 0)[0],
-                hx_.site(0, r - 1)[0],
-                hx_.site(cc - 1, 0)[0],
-                hx_.site(cc - 1, r - 1)[0],
-            ];
-            let (lo, hi) = xs
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
-                    (l.min(x), h.max(x))
-                });
+        // A closed Ω_md: its x extent and how far its ghosts reach beyond it.
+        let closed = match slab {
+            Some(slab) if slab.is_patch() => Some((
+                0.0,
+                slab.patch_x_max(),
+                slab.ghost_layers as f64 * slab.spacing(),
+            )),
+            Some(_) => None,
+            None if hx_.is_patch() => {
+                // The patch's corners; the ghost columns one spacing beyond them.
+                let cc = hx_.columns as i64;
+                let r = rows as i64;
+                let xs = [
+                    hx_.site(0, 0)[0],
+                    hx_.site(0, r - 1)[0],
+                    hx_.site(cc - 1, 0)[0],
+                    hx_.site(cc - 1, r - 1)[0],
+                ];
+                let (lo, hi) = xs
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                        (l.min(x), h.max(x))
+                    });
+                Some((lo, hi, hx_.a))
+            }
+            None => None,
+        };
+        let (x_min, nx) = if let Some((lo, hi, reach_x)) = closed {
             let beside = c.beside;
-            let need = hx_.a + c.support_factor * hx;
+            let need = reach_x + c.support_factor * hx;
             if beside < need {
                 return Err(SceneError(format!(
                     "key `continuum.beside` = {beside}: Ω_md is not covered by particles: the plate must reach at least {need:.3} beyond the patch (ghost column + one support radius)"
@@ -198,7 +211,7 @@ impl PlateGeometry {
             (0.0, m_x / n)
         };
         Ok(PlateGeometry {
-            period: if hx_.is_patch() {
+            period: if closed.is_some() {
                 0.0
             } else {
                 m_x as f64 * a_x
@@ -209,6 +222,46 @@ impl PlateGeometry {
             y_min: -(j_lo as f64) * hy,
             x_min,
         })
+    }
+
+    /// Tensor Gauss cells between the grid lines of a non-periodic plate (around a closed Ω_md), `gauss`
+    /// points per direction.
+    pub fn gauss_cells(
+        &self,
+        particles: &ParticleSet,
+        gauss: usize,
+    ) -> Result<continuum::Integration, SceneError> {
+        let xb: Vec<f64> = (0..self.counts[0])
+            .map(|i| self.x_min + i as f64 * self.h[0])
+            .collect();
+        let yb: Vec<f64> = (0..self.counts[1])
+            .map(|j| self.y_min + j as f64 * self.h[1])
+            .collect();
+        let (xi, wi) =
+            GaussQuadrature::legendre(gauss).map_err(|e| scene_err("continuum.gauss", e))?;
+        let (mut points, mut weights) = (vec![], vec![]);
+        for y in yb.windows(2) {
+            for x in xb.windows(2) {
+                let (hx, hy) = (x[1] - x[0], y[1] - y[0]);
+                for (py, wy) in xi.iter().zip(&wi) {
+                    for (px, wx) in xi.iter().zip(&wi) {
+                        points.push(x[0] + 0.5 * hx * (px + 1.0));
+                        points.push(y[0] + 0.5 * hy * (py + 1.0));
+                        weights.push(0.25 * hx * hy * wx * wy);
+                    }
+                }
+            }
+        }
+        continuum::scni::gauss(
+            particles,
+            continuum::Quadrature {
+                points,
+                weights,
+                dim: 2,
+            },
+            &continuum::ShapeOptions::default(),
+        )
+        .map_err(|e| scene_err("continuum", e))
     }
 
     /// The particle set (x fastest).
@@ -338,9 +391,13 @@ impl PlaneBody {
         let yb: Vec<f64> = (0..g.counts[1])
             .map(|j| g.y_min + j as f64 * g.h[1])
             .collect();
-        let xb: Vec<f64> = (0..=g.counts[0]).map(|i| i as f64 * g.h[0]).collect();
-        let integration = gauss_periodic_x(&particles, &xb, &yb, c.gauss, g.period)
-            .map_err(|e| scene_err("continuum", e))?;
+        let integration = if slab.is_patch() {
+            g.gauss_cells(&particles, c.gauss)?
+        } else {
+            let xb: Vec<f64> = (0..=g.counts[0]).map(|i| i as f64 * g.h[0]).collect();
+            gauss_periodic_x(&particles, &xb, &yb, c.gauss, g.period)
+                .map_err(|e| scene_err("continuum", e))?
+        };
         let ps = slab.plane_strain_gpa()?;
         let t_z = slab.period()[1];
         let per_area = |x: f64| x / crate::units::GPA_PER_EV_PER_A3 * t_z;
@@ -365,10 +422,20 @@ impl PlaneBody {
         )
         .map_err(|e| scene_err("continuum", e))?;
         let y_top = g.y_top;
-        model.exclude_stiffness(|x| x[1] > 0.0 && x[1] < y_top);
+        if slab.is_patch() {
+            let x_max = slab.patch_x_max();
+            model.exclude_stiffness(|x| x[1] > 0.0 && x[1] < y_top && x[0] > 0.0 && x[0] < x_max);
+        } else {
+            model.exclude_stiffness(|x| x[1] > 0.0 && x[1] < y_top);
+        }
         let np = model.particles().len();
         let nx = g.counts[0];
-        let (bottom, top): (Vec<usize>, Vec<usize>) = ((0..nx).collect(), (np - nx..np).collect());
+        let (bottom, mut top): (Vec<usize>, Vec<usize>) =
+            ((0..nx).collect(), (np - nx..np).collect());
+        if slab.is_patch() {
+            // The plate's side edges are held with the top (at its temperature with the thermal coupling).
+            top.extend((1..g.counts[1] - 1).flat_map(|j| [j * nx, j * nx + nx - 1]));
+        }
         if s.thermal.enabled {
             // 3 k_B per atom (per mass: the plate's ρc is the atoms' per unit area), κ × thickness.
             let c = super::thermal::slab_heat_capacity_per_atom(s)
@@ -398,35 +465,7 @@ impl PlaneBody {
             .map(|j| g.y_min + j as f64 * g.h[1])
             .collect();
         let integration = if hex.is_patch() {
-            // Tensor Gauss cells between the grid lines of the (non-periodic) plate.
-            let xb: Vec<f64> = (0..g.counts[0])
-                .map(|i| g.x_min + i as f64 * g.h[0])
-                .collect();
-            let (xi, wi) =
-                GaussQuadrature::legendre(c.gauss).map_err(|e| scene_err("continuum.gauss", e))?;
-            let (mut points, mut weights) = (vec![], vec![]);
-            for y in yb.windows(2) {
-                for x in xb.windows(2) {
-                    let (hx, hy) = (x[1] - x[0], y[1] - y[0]);
-                    for (py, wy) in xi.iter().zip(&wi) {
-                        for (px, wx) in xi.iter().zip(&wi) {
-                            points.push(x[0] + 0.5 * hx * (px + 1.0));
-                            points.push(y[0] + 0.5 * hy * (py + 1.0));
-                            weights.push(0.25 * hx * hy * wx * wy);
-                        }
-                    }
-                }
-            }
-            continuum::scni::gauss(
-                &particles,
-                continuum::Quadrature {
-                    points,
-                    weights,
-                    dim: 2,
-                },
-                &continuum::ShapeOptions::default(),
-            )
-            .map_err(|e| scene_err("continuum", e))?
+            g.gauss_cells(&particles, c.gauss)?
         } else {
             let xb: Vec<f64> = (0..=g.counts[0]).map(|i| i as f64 * g.h[0]).collect();
             gauss_periodic_x(&particles, &xb, &yb, c.gauss, g.period)

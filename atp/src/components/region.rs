@@ -305,6 +305,9 @@ impl Region {
     /// Shape table of the particles at points `x` (flat): periodic along x with `period` for the strip.
     pub fn table(&self, particles: &ParticleSet, x: &[f64], period: f64) -> PResult<ShapeTable> {
         match self {
+            Region::Slab(slab) if slab.is_patch() => {
+                continuum::ShapeFunctions::evaluate(particles, x, false).map_err(crate::roles::berr)
+            }
             Region::Strip(_) | Region::Slab(_) => {
                 shape_table_periodic_x(particles, x, period, false).map_err(crate::roles::berr)
             }
@@ -315,10 +318,31 @@ impl Region {
     }
 
     /// The projected set: particles whose whole support lies inside Ω_md (chain: the atoms' interval;
-    /// strip: between the boundary rows; patch: the support box inside the parallelogram).
+    /// strip: between the boundary rows; patch: the support box inside the parallelogram; metal patch:
+    /// the support box inside the atoms' rectangle).
     pub fn projected(&self, sc: &SetupContinuum, sm: &SetupMd) -> Vec<u32> {
         let n = sc.x.len() / self.dim();
         match self {
+            Region::Slab(slab) if slab.is_patch() => {
+                let (lo, hi) = sm.x0.chunks_exact(3).fold(
+                    ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+                    |(l, h), p| {
+                        (
+                            [l[0].min(p[0]), l[1].min(p[1])],
+                            [h[0].max(p[0]), h[1].max(p[1])],
+                        )
+                    },
+                );
+                (0..n)
+                    .filter(|&i| {
+                        (0..2).all(|c| {
+                            let (x, r) = (sc.x[2 * i + c], sc.support[2 * i + c]);
+                            x - r >= lo[c] && x + r <= hi[c]
+                        })
+                    })
+                    .map(|i| i as u32)
+                    .collect()
+            }
             Region::Chain => {
                 let (lo, hi) = sm
                     .x0

@@ -87,6 +87,10 @@ pub struct Slab {
     pub fc: Option<LayeredForceConstants>,
     /// Padding layers per side in an all-atom run.
     pub pad_layers: usize,
+    /// A closed patch (`md.columns` > 0): its width along x in cubic cells (2·columns layers of a/2 normal
+    /// to x), not periodic along x; 0 for the slab. `cells[0]` is then the period of the kernels' and
+    /// force constants' computation only.
+    pub columns: usize,
     packet: crate::scene::PacketKeys,
     /// `strain.gradient` [xx, xy, yx, yy] (x, y only; z is the plane-strain axis).
     strain: [f64; 4],
@@ -159,6 +163,7 @@ impl Slab {
             ghost_layers: 0,
             fc: None,
             pad_layers: md.pad_rows,
+            columns: md.columns,
             packet: s.packet.clone(),
             strain: s.strain.gradient,
         };
@@ -364,11 +369,20 @@ impl Slab {
         }
         let a = self.a;
         let l = self.period()[0];
+        let x_mid = if self.is_patch() {
+            0.5 * self.patch_x_max()
+        } else {
+            0.5 * l
+        };
         let (xc, yc) = match p.center.as_slice() {
             [x, y] => (*x, *y),
-            _ => (0.5 * l, 0.5 * (self.layers as f64 - 1.0) * self.spacing()),
+            _ => (x_mid, 0.5 * (self.layers as f64 - 1.0) * self.spacing()),
         };
-        let dx = (x[0] - xc + 0.5 * l).rem_euclid(l) - 0.5 * l;
+        let dx = if self.is_patch() {
+            x[0] - xc
+        } else {
+            (x[0] - xc + 0.5 * l).rem_euclid(l) - 0.5 * l
+        };
         let dy = x[1] - yc;
         let rho = (dx * dx + dy * dy).sqrt();
         if rho == 0.0 {
@@ -430,6 +444,18 @@ impl Slab {
     /// One line for `atp check`.
     pub fn describe(&self) -> String {
         let [m, nz] = self.cells;
+        if self.is_patch() {
+            return format!(
+                "{} closed patch, {} cubic cells along x × {} layers of d = a/2 along y × {nz} cells along z (periodic) ({} atoms), a = {:.5} Å, a frame of R = {} ghost layers around its four faces (the force constants' range; kernels on a period of {m} cells), EAM from {}",
+                self.lattice.name(),
+                self.columns,
+                self.layers,
+                self.layers * self.columns * nz * self.basis().len(),
+                self.a,
+                self.ghost_layers,
+                self.file.display()
+            );
+        }
         format!(
             "{} slab, {m} × {nz} cubic cells (x × z, periodic) × {} layers of d = a/2 along y ({} atoms), a = {:.5} Å, R = {} boundary and ghost layers per face (the force constants' range), EAM from {}",
             self.lattice.name(),
@@ -439,6 +465,112 @@ impl Slab {
             self.ghost_layers,
             self.file.display()
         )
+    }
+
+    /// The crystal as the bottom face's kernel labels it (for `bridge::thk::PatchThk`).
+    pub fn face_lattice(&self) -> bridge::thk::FaceLattice {
+        bridge::thk::FaceLattice {
+            spacing: self.spacing(),
+            advance: self.advance(),
+            cell: [self.a, self.a],
+            basis: self.basis(),
+            cells_z: self.cells[1],
+        }
+    }
+
+    /// Whether Ω_md is a closed patch (`md.columns` > 0).
+    pub fn is_patch(&self) -> bool {
+        self.columns > 0
+    }
+
+    /// Patch: x of its last layer normal to x (the first is at 0), Å: (2·columns − 1)·a/2.
+    pub fn patch_x_max(&self) -> f64 {
+        (2 * self.columns - 1) as f64 * self.spacing()
+    }
+
+    /// Patch: reference position of site (L, i0, i1, b) — cell i0 not wrapped along x, z wrapped as the
+    /// slab's — Å.
+    pub fn patch_site(&self, l: i64, i0: i64, i1: usize, b: usize) -> [f64; 3] {
+        let t = self.advance();
+        let bb = self.basis()[b];
+        let pz = self.period()[1];
+        let q = 0.25 * self.a;
+        [
+            bb[0] + i0 as f64 * self.a + l as f64 * t[0],
+            bb[1] + l as f64 * t[1],
+            (bb[2] + i1 as f64 * self.a + l as f64 * t[2] + q).rem_euclid(pz) - q,
+        ]
+    }
+
+    /// Patch: atom id of site (L, i0, i1, b), ascending in (L, i0, i1, b); the same in the coupled run and
+    /// in its all-atom reference.
+    pub fn patch_atom_id(&self, l: i64, i0: i64, i1: usize, b: usize) -> i64 {
+        let nb = self.basis().len();
+        ((l + 1_000_000) * 200_000 + i0 + 100_000) * (self.cells[1] * nb) as i64
+            + (i1 * nb + b) as i64
+            + 1
+    }
+
+    /// Patch: the (layer, site of the force constants' period-`cells[0]` layer) of an atom id, for the
+    /// harmonic energy (the patch's row wraps onto the period; `Slab::new` checks that no pair within the
+    /// force constants' reach wraps).
+    pub fn patch_layer_site(&self, id: i64) -> (i64, usize) {
+        let nb = self.basis().len();
+        let per = (self.cells[1] * nb) as i64;
+        let (row, rest) = ((id - 1).div_euclid(per), (id - 1).rem_euclid(per) as usize);
+        let l = row.div_euclid(200_000) - 1_000_000;
+        let i0 = row.rem_euclid(200_000) - 100_000;
+        let (i1, b) = (rest / nb, rest % nb);
+        let cell = (i0.rem_euclid(self.cells[0] as i64) as usize) * self.cells[1] + i1;
+        (l, cell * nb + b)
+    }
+
+    /// Patch: every site with its group and id, ascending id. Coupled: Ω_md is layers 0..rows along y and
+    /// x in [0, x_max]; the boundary atoms are those within R layers of a face, the ghosts the frame of R
+    /// layers around it. All-atom: Ω_md padded by `pad_layers` per side along x and y, its outer R
+    /// layers held.
+    pub fn patch_sites(&self, alone: bool) -> Vec<([f64; 3], Group, i64)> {
+        let (n, r) = (self.layers as i64, self.ghost_layers as i64);
+        let d = self.spacing();
+        let p = if alone { self.pad_layers as i64 } else { 0 };
+        let x_max = self.patch_x_max();
+        let eps = 0.25 * d;
+        let (x_lo, x_hi) = (-((p + r) as f64) * d, x_max + (p + r) as f64 * d);
+        let nb = self.basis().len();
+        let t = self.advance();
+        let mut out = vec![];
+        for l in -p - r..n + p + r {
+            let i_lo = ((x_lo - l as f64 * t[0] - 0.5 * self.a) / self.a).floor() as i64 - 1;
+            let i_hi = ((x_hi - l as f64 * t[0]) / self.a).ceil() as i64 + 1;
+            for i0 in i_lo..=i_hi {
+                for i1 in 0..self.cells[1] {
+                    for b in 0..nb {
+                        let x = self.patch_site(l, i0, i1, b);
+                        if x[0] < x_lo - eps || x[0] > x_hi + eps {
+                            continue;
+                        }
+                        // Layers out from Ω_md (padded in an all-atom run) along x and y.
+                        let out_x =
+                            x[0] < -(p as f64) * d - eps || x[0] > x_max + p as f64 * d + eps;
+                        let out_y = l < -p || l >= n + p;
+                        let g = if out_x || out_y {
+                            Group::Ghost
+                        } else if !alone
+                            && (l < r
+                                || l >= n - r
+                                || x[0] < r as f64 * d - eps
+                                || x[0] > x_max - r as f64 * d + eps)
+                        {
+                            Group::Boundary
+                        } else {
+                            Group::Real
+                        };
+                        out.push((x, g, self.patch_atom_id(l, i0, i1, b)));
+                    }
+                }
+            }
+        }
+        out
     }
 
     /// Layer of the boundary (ghost: `ghost`) layer q of a side (0 bottom, 1 top).
@@ -492,34 +624,57 @@ impl SlabEngine {
         let sites = slab.sites();
         let e = |x: atomistic::AtomisticError| err(format!("key `md`: {x}"));
         let (mut x0, mut x, mut group, mut ids) = (vec![], vec![], vec![], vec![]);
-        let lg = slab.layers_and_groups(alone);
-        for &(l, g) in &lg {
-            for k in 0..sites {
-                let site = slab.site(l, k);
-                // The strain on every atom (ghosts too: the plate carries it to them), the packet on the
-                // integrated interior.
-                let e = slab.strained(site);
-                let p = if g == Group::Real {
-                    slab.packet(site)
-                } else {
-                    [0.0; 3]
-                };
-                let u = [e[0] + p[0], e[1] + p[1], e[2] + p[2]];
-                x0.extend_from_slice(&site);
-                x.extend_from_slice(&[site[0] + u[0], site[1] + u[1], site[2] + u[2]]);
-                group.push(g);
-                ids.push(slab.atom_id(l, k));
-            }
+        let atoms: Vec<([f64; 3], Group, i64)> = if slab.is_patch() {
+            slab.patch_sites(alone)
+        } else {
+            slab.layers_and_groups(alone)
+                .iter()
+                .flat_map(|&(l, g)| (0..sites).map(move |k| (l, k, g)))
+                .map(|(l, k, g)| (slab.site(l, k), g, slab.atom_id(l, k)))
+                .collect()
+        };
+        for &(site, g, id) in &atoms {
+            // The strain on every atom (ghosts too: the plate carries it to them), the packet on the
+            // integrated interior.
+            let e = slab.strained(site);
+            let p = if g == Group::Real {
+                slab.packet(site)
+            } else {
+                [0.0; 3]
+            };
+            let u = [e[0] + p[0], e[1] + p[1], e[2] + p[2]];
+            x0.extend_from_slice(&site);
+            x.extend_from_slice(&[site[0] + u[0], site[1] + u[1], site[2] + u[2]]);
+            group.push(g);
+            ids.push(id);
         }
         let n = group.len();
-        let d = slab.spacing();
-        let (l_lo, l_hi) = (lg[0].0 as f64, lg[lg.len() - 1].0 as f64);
-        let bx = slab.box_xz([l_lo * d - 3.0, l_hi * d + 3.0], false)?;
-        // Wrap the displaced positions into the periodic x, z of the box.
+        let (lo, hi) =
+            x0.chunks_exact(3)
+                .fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(l, h), p| {
+                    (
+                        [l[0].min(p[0]), l[1].min(p[1])],
+                        [h[0].max(p[0]), h[1].max(p[1])],
+                    )
+                });
         let [px, pz] = slab.period();
         let q = 0.25 * slab.a;
+        let bx = if slab.is_patch() {
+            SimBox::new(
+                3,
+                [lo[0] - 3.0, lo[1] - 3.0, -q],
+                [hi[0] + 3.0, hi[1] + 3.0, pz - q],
+                [false, false, true],
+            )
+            .map_err(|e| err(format!("key `md`: {e}")))?
+        } else {
+            slab.box_xz([lo[1] - 3.0, hi[1] + 3.0], false)?
+        };
+        // Wrap the displaced positions into the periodic directions of the box.
         for p in x.chunks_exact_mut(3) {
-            p[0] = (p[0] + q).rem_euclid(px) - q;
+            if !slab.is_patch() {
+                p[0] = (p[0] + q).rem_euclid(px) - q;
+            }
             p[2] = (p[2] + q).rem_euclid(pz) - q;
         }
         let pot = || ManyBody::Eam(slab.eam.clone());
@@ -637,7 +792,23 @@ impl SlabEngine {
             .collect();
         let (mut boundary, mut b_rank, mut b_sites, mut g_slot, mut g_sites) =
             (vec![], vec![], vec![], vec![], vec![]);
-        if !alone {
+        if !alone && slab.is_patch() {
+            // The patch: boundary atoms and ghosts in ascending id (bridge::thk::PatchThk takes any order).
+            for &i in &order {
+                match group[i] {
+                    Group::Boundary => {
+                        boundary.push(real_pos[&ids[i]] as u32);
+                        b_rank.push(rank_of[&ids[i]]);
+                        b_sites.extend_from_slice(&x0[3 * i..3 * i + 3]);
+                    }
+                    Group::Ghost => {
+                        g_slot.push(ghost_slot[&ids[i]]);
+                        g_sites.extend_from_slice(&x0[3 * i..3 * i + 3]);
+                    }
+                    Group::Real => {}
+                }
+            }
+        } else if !alone {
             for side in 0..2 {
                 for q in 0..slab.ghost_layers {
                     let lb = slab.face_layer(side, q, false);
@@ -670,7 +841,7 @@ impl SlabEngine {
             boundary,
             b_sites,
             g_sites: g_sites.clone(),
-            period: vec![px, 0.0, pz],
+            period: vec![if slab.is_patch() { 0.0 } else { px }, 0.0, pz],
             linear_k: 0.0,
         };
         let mut engine = SlabEngine {

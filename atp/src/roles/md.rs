@@ -282,6 +282,8 @@ pub struct MdRole {
     alone: bool,
     mode: GhostMode,
     near: Vec<NearField>,
+    /// The closed metal patch's near field (built from the scene, not sent: [`MdRole::set_patch_near`]).
+    patch_near: Option<bridge::thk::PatchThk>,
     cells: Option<VelocityRescale>,
     kb: f64,
     have_setup: bool,
@@ -348,6 +350,7 @@ impl MdRole {
             alone,
             mode,
             near: vec![],
+            patch_near: None,
             cells: None,
             kb,
             have_setup: false,
@@ -359,6 +362,17 @@ impl MdRole {
             atoms: None,
             snapshot_every: 0,
         }
+    }
+
+    /// The layout of Ω_md's atoms.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// The closed metal patch's near field (lags 0..n_sub−1 of the bridge's kernel, over every boundary
+    /// and ghost dof of the layout), used instead of setup/bridge's (which carries none for it).
+    pub fn set_patch_near(&mut self, near: bridge::thk::PatchThk) {
+        self.patch_near = Some(near);
     }
 
     /// Publishes a snapshot every `every` particle steps (0: none; also none when the engine keeps no
@@ -385,6 +399,8 @@ impl MdRole {
             .map(|nf| vec![0.0; n_sub * nf.n_boundary])
             .collect();
         let (mode, near, b_sites) = (self.mode, &self.near, &self.layout.b_sites);
+        let mut patch_near = self.patch_near.as_mut();
+        let mut fine_b = vec![0.0; if patch_near.is_some() { nb } else { 0 }];
         let ub = &mut u_boundary;
         let cur = &mut current;
         let mut hook = |s: usize, xb: &[f64], g: &mut GhostUpdate| -> Result<(), String> {
@@ -407,6 +423,23 @@ impl MdRole {
             g.has_fine = mode == GhostMode::Thk;
             if g.has_fine {
                 g.fine.resize(ng, 0.0);
+                if let Some(pn) = patch_near.as_mut() {
+                    if s == 1 {
+                        pn.reset().map_err(|e| format!("THK near field: {e}"))?;
+                    }
+                    let cb = &bc.boundary_coarse[(s - 1) * nb..s * nb];
+                    for ((f, u), c) in fine_b.iter_mut().zip(row.iter()).zip(cb) {
+                        *f = u - c;
+                    }
+                    pn.push(&fine_b)
+                        .and_then(|_| pn.ghost_into(&mut g.fine))
+                        .map_err(|e| format!("THK near field: {e}"))?;
+                    let h = &bc.thk_history[(s - 1) * ng..s * ng];
+                    for (f, h) in g.fine.iter_mut().zip(h) {
+                        *f += h;
+                    }
+                    return Ok(());
+                }
                 // Block k maps boundary dofs [k·nb_k, (k+1)·nb_k) to ghost dofs [k·ng_k, (k+1)·ng_k).
                 for (k, nf) in near.iter().enumerate() {
                     let (gk, bk) = (nf.n_ghost, nf.n_boundary);
@@ -507,7 +540,7 @@ impl MdRole {
 
     fn setup_bridge(&mut self, s: SetupBridge) -> PResult<()> {
         let (ng, nb) = (self.layout.g_sites.len(), self.layout.b_sites.len());
-        if s.boundary == BoundaryKind::Thk {
+        if s.boundary == BoundaryKind::Thk && self.patch_near.is_none() {
             let nf = &s.near_field;
             let (gk, bk) = (nf.n_ghost as usize, nf.n_boundary as usize);
             let block = self.n_sub * gk * bk;

@@ -159,6 +159,18 @@ pub fn md_role(scene: &Scene, run_id: &str) -> Result<md::MdRole, SceneError> {
         run_id,
     );
     role.set_snapshot_every(if alone { 0 } else { scene.bus.snapshot_every });
+    if mode == md::GhostMode::Thk {
+        if let components::region::Region::Slab(slab) = components::region::Region::new(scene)? {
+            if slab.is_patch() {
+                let l = role.layout();
+                let near = components::kernels::metal_patch_near_field(
+                    scene, &slab, &l.b_sites, &l.g_sites,
+                )
+                .map_err(SceneError)?;
+                role.set_patch_near(near);
+            }
+        }
+    }
     Ok(role)
 }
 
