@@ -7,6 +7,8 @@
 //!   the end ≤ 1e-2 of the packet's, its kinetic part ≤ 5e-3); ghosts that carry the coarse field only, or
 //!   are held, reflect (spurious energy ≥ 0.5 for Fe, ≥ 0.3 for Cu) — the controls that make the test able
 //!   to fail.
+//! * The closed Fe patch (`scenes/fe-patch.toml`, Ω_md inside the plate): spurious energy ≤ 3e-2 against
+//!   its all-atom reference (measured 7.4e-3), coarse-only and held ghosts ≥ 0.5, replay `identical`.
 //! * Fe over Zenoh processes with every role's replay `identical`; 1 and 2 threads give identical bytes
 //!   (with the phonon baths at 50 K).
 //! * Finite temperature (Fe at T0 = 100 K, no packet): with the phonon bath's random ghost displacement
@@ -148,6 +150,28 @@ fn fe_slab_follows_the_all_atom_reference_and_replays_identical() {
     assert!(a.coarse >= 0.5, "Fe coarse-only control {}", a.coarse);
     let fixed = a.fixed.unwrap_or(0.0);
     assert!(fixed >= 0.5, "Fe fixed-ghost control {fixed}");
+}
+
+/// The closed Fe patch (`scenes/fe-patch.toml`: Ω_md surrounded by the plate on all four sides, the
+/// faces' kernels one layered kernel rotated, `bridge::thk::PatchThk`) against its all-atom reference
+/// padded on all four sides, through the Zenoh processes with every role's replay `identical`.
+#[test]
+fn fe_patch_follows_the_all_atom_reference_and_replays_identical() {
+    if !potentials(&["Fe_mm.eam.fs"]) {
+        return;
+    }
+    let dir = TempDir::new("metal-fe-patch");
+    let a = against_reference("fe-patch", dir.path(), true, true);
+    assert!(a.l2 <= 0.12, "Fe patch THK md displacement rel L2 {}", a.l2);
+    assert!(
+        a.energy <= 3e-2,
+        "Fe patch THK spurious energy fraction {}",
+        a.energy
+    );
+    assert!(a.ke <= a.energy, "kinetic part {} of {}", a.ke, a.energy);
+    assert!(a.coarse >= 0.5, "Fe patch coarse-only control {}", a.coarse);
+    let fixed = a.fixed.unwrap_or(0.0);
+    assert!(fixed >= 0.5, "Fe patch fixed-ghost control {fixed}");
 }
 
 #[test]

@@ -1097,6 +1097,44 @@ mod tests {
         assert!(surface > 1e-3, "{surface}");
     }
 
+    /// The closed patch: the ghost frame completes every real atom's EAM neighbourhood, corners
+    /// included (total force at the reference ≈ 0), the interior force is 0 there, and the boundary atoms
+    /// are exactly the atoms within R layers of a face.
+    #[test]
+    fn the_patch_frame_completes_the_bulk() {
+        if fe_scene(&[]).is_none() {
+            return;
+        }
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let s = crate::scene::load(
+            &root.join("scenes/fe-patch.toml"),
+            &["packet.amplitude=0.0".to_string()],
+        )
+        .expect("scene");
+        let slab = Slab::new(&s).expect("slab");
+        let (e, layout) = SlabEngine::new(&s).expect("engine");
+        let f = e.f_total.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        let fi = e.f_interior.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        let (nr, nb, ng) = (
+            layout.ids.len(),
+            layout.b_sites.len() / 3,
+            layout.g_sites.len() / 3,
+        );
+        println!("patch: {nr} atoms, {nb} boundary, {ng} ghosts: max |f| {f:.2e} eV/Å, interior {fi:.2e}");
+        assert!(f < 1e-9, "{f}");
+        assert_eq!(fi, 0.0);
+        let (w, rows, r) = (slab.columns, slab.layers, slab.ghost_layers);
+        let nz = slab.cells[1];
+        assert_eq!(nr, w * rows * nz);
+        // Boundary: the patch minus its interior of (2w − 2R) × (rows − 2R) layers.
+        assert_eq!(nb, nr - (2 * w - 2 * r) * (rows - 2 * r) * nz / 2);
+        // Ghosts: the frame of R layers around, corners included.
+        assert_eq!(
+            ng,
+            ((2 * w + 2 * r) * (rows + 2 * r) - 2 * w * rows) * nz / 2
+        );
+    }
+
     /// The interior force is −∂/∂u of the interior energy (the real atoms alone from the reference, the
     /// surface forces' work removed): central differences along a seeded random direction, after the
     /// packet (amplitude ×20) has moved the atoms for 20 MD steps with held ghosts.
