@@ -55,6 +55,25 @@ fn rel(a: &[f64], b: &[f64]) -> f64 {
     }
 }
 
+fn max_abs(a: &[f64]) -> f64 {
+    a.iter().map(|x| x.abs()).fold(0.0, f64::max)
+}
+
+/// max |a − b| over max(max |a|, `scale`).
+fn rel_to(a: &[f64], b: &[f64], scale: f64) -> f64 {
+    let d = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    let m = max_abs(a).max(scale);
+    if m == 0.0 {
+        d
+    } else {
+        d / m
+    }
+}
+
 /// The worst relative difference between two runs' `md_out` over the particle steps whose MD steps are
 /// ≤ `md_steps`, over u, v, the interior forces, the boundary history and the energies.
 ///
@@ -66,6 +85,7 @@ fn md_out_difference(
     b: &[(u64, MdOut)],
     n_sub: u64,
     md_steps: u64,
+    dim: usize,
 ) -> (f64, f64) {
     assert_eq!(a.len(), b.len(), "runs of different lengths");
     let mut worst: f64 = 0.0;
@@ -79,10 +99,13 @@ fn md_out_difference(
             rel(&ma.u, &mb.u),
             rel(&ma.v, &mb.v),
             rel(&ma.f_interior, &mb.f_interior),
-            rel(&ma.u_boundary, &mb.u_boundary),
+            // The boundary history against the displacement field's scale in Ω_md: while the packet is
+            // far from the faces the boundary atoms move ~1e-9 of it, and the absolute round-off of their
+            // positions (unwrapping a periodic coordinate: ~1e-15 Å) would dominate a measure of their own.
+            rel_to(&ma.u_boundary, &mb.u_boundary, max_abs(&ma.u)),
             rel(&[ma.energy.kinetic], &[mb.energy.kinetic]),
         ];
-        let n_atoms = (ma.u.len() / 2).max(1) as f64;
+        let n_atoms = (ma.u.len() / dim).max(1) as f64;
         let dpe = (ma.energy.potential_interior - mb.energy.potential_interior).abs() / n_atoms;
         if std::env::var_os("ATP_DEBUG_LAMMPS").is_some() {
             eprintln!(
@@ -123,7 +146,13 @@ fn both(name: &str, extra: &[&str]) -> ((f64, f64), serde_json::Value, serde_jso
         md_out_bodies(&dl.path().join("run.mcap")),
     );
     assert!(!a.is_empty(), "{name}: no md_out recorded");
-    (md_out_difference(&a, &b, n_sub(&sc), 100), sa, sl)
+    let text = std::fs::read_to_string(&sc).unwrap_or_default();
+    let dim = if text.contains("\"bcc\"") || text.contains("\"fcc\"") {
+        3
+    } else {
+        2
+    };
+    (md_out_difference(&a, &b, n_sub(&sc), 100, dim), sa, sl)
 }
 
 /// Every numeric summary metric equal to 3 significant digits.
@@ -171,9 +200,16 @@ fn same_physics_with(name: &str, extra: &[&str]) {
         "{name}{with}: md_out over the first 100 MD steps: largest relative difference {d:.2e}, interior potential energy |Δ| {dpe:.1e} per atom"
     );
     assert!(d <= 1e-10, "{name}: md_out differs by {d:.2e} > 1e-10");
+    // lj: ε per atom (~3ε of pair energy each); metal: eV per atom, 1e-12 of Fe's cohesive 4.1 eV (the two
+    // EAM codes evaluate the same splines in different orders; measured 1.6e-12 and 2.5e-12, constant
+    // over the run).
+    let metal = std::fs::read_to_string(scene(name))
+        .unwrap_or_default()
+        .contains("units = \"metal\"");
+    let bound = if metal { 5e-12 } else { 1e-13 };
     assert!(
-        dpe <= 1e-13,
-        "{name}: interior potential energies differ by {dpe:.1e} per atom > 1e-13"
+        dpe <= bound,
+        "{name}: interior potential energies differ by {dpe:.1e} per atom > {bound:.0e}"
     );
     assert_metrics_agree(name, &sa, &sl);
 }
@@ -191,6 +227,19 @@ fn lattice2d_patch_same_physics_both_engines() {
 #[test]
 fn lattice2d_thermal_same_physics_both_engines() {
     same_physics("lattice2d-thermal.toml");
+}
+
+/// The metal: bcc Fe EAM (`eam/fs`, LAMMPS's own pair style against ours), the slab across the plate and
+/// the closed patch inside it, interior forces of the many-body potential from a second LAMMPS instance
+/// holding the real atoms alone (the slab engine's definition).
+#[test]
+fn fe_strip_same_physics_both_engines() {
+    same_physics_with("fe-strip.toml", &["--set", "time.steps=60"]);
+}
+
+#[test]
+fn fe_patch_same_physics_both_engines() {
+    same_physics_with("fe-patch.toml", &["--set", "time.steps=60"]);
 }
 
 #[test]

@@ -33,7 +33,7 @@ pub fn build(s: &Scene) -> Result<(Box<dyn MdEngine>, Layout), SceneError> {
             let (e, l) = ChainEngine::new(s)?;
             Ok((Box::new(e), l))
         }
-        Lattice::Hex if s.md().engine == "lammps" => {
+        Lattice::Hex | Lattice::Slab if s.md().engine == "lammps" => {
             let (e, l) = super::lammps::LammpsEngine::new(s)?;
             Ok((Box::new(e), l))
         }
@@ -591,6 +591,8 @@ impl HexEngine {
         let pos = self.md.positions_by_id();
         let u = self.md.displacements_by_id();
         HexAtoms {
+            dim: 2,
+            pair: AtomsPair::Lj([self.eps, self.sigma, self.rc]),
             ids: self.md.ids(),
             groups: self.md.groups_by_id(),
             x0: pos.iter().zip(&u).map(|(p, u)| p - u).collect(),
@@ -600,28 +602,61 @@ impl HexEngine {
             hi: self.md.simbox.hi,
             periodic: self.md.simbox.periodic,
             mass: self.masses.first().copied().unwrap_or(1.0),
-            lj: [self.eps, self.sigma, self.rc],
             skin: self.skin,
             dt: self.md.dt,
             alone: self.alone,
             period: self.period,
             g_sites: self.g_sites.clone(),
+            boundary_ids: self
+                .md
+                .ids()
+                .into_iter()
+                .zip(self.md.groups_by_id())
+                .filter(|(_, g)| *g == Group::Boundary)
+                .map(|(i, _)| i)
+                .collect(),
+            ghost_ids: self
+                .md
+                .ids()
+                .into_iter()
+                .zip(self.md.groups_by_id())
+                .filter(|(_, g)| *g == Group::Ghost)
+                .map(|(i, _)| i)
+                .collect(),
         }
     }
 }
 
-/// The hex Ω_md's atoms as [`HexEngine`] builds them (for another engine to start from the same state).
+/// The potential of [`HexAtoms`], as LAMMPS names it.
+#[derive(Debug, Clone)]
+pub enum AtomsPair {
+    /// `lj/cut`: ε (energy), σ (length), cutoff (length).
+    Lj([f64; 3]),
+    /// `eam/fs` or `eam/alloy` (`style`) from `file`, one element.
+    Eam {
+        style: String,
+        file: std::path::PathBuf,
+        element: String,
+    },
+}
+
+/// Ω_md's atoms as our engine builds them — the hex strip or patch ([`HexEngine`]), the metal slab or
+/// patch ([`super::slab::SlabEngine`]) — for another engine to start from the same state.
 #[derive(Debug, Clone)]
 pub struct HexAtoms {
+    /// Components per atom (2: hex; 3: the metal).
+    pub dim: usize,
+    /// The potential.
+    pub pair: AtomsPair,
     /// Every atom's id (ghosts too), ascending.
     pub ids: Vec<i64>,
     /// Their groups.
     pub groups: Vec<Group>,
-    /// Reference sites, 2 per atom, length.
+    /// Reference sites, `dim` per atom, length.
     pub x0: Vec<f64>,
-    /// Unwrapped positions, 2 per atom, length.
+    /// Unwrapped positions, `dim` per atom, length.
     pub x: Vec<f64>,
-    /// Velocities, 2 per atom, length/time.
+    /// Velocities, `dim` per atom, length/time.
     pub v: Vec<f64>,
     /// Box corners, length.
     pub lo: [f64; 3],
@@ -631,8 +666,6 @@ pub struct HexAtoms {
     pub periodic: [bool; 3],
     /// Atom mass, mass.
     pub mass: f64,
-    /// LJ ε (energy), σ (length), cutoff (length).
-    pub lj: [f64; 3],
     /// Verlet skin, length.
     pub skin: f64,
     /// MD step, time.
@@ -641,8 +674,21 @@ pub struct HexAtoms {
     pub alone: bool,
     /// Period along x (0 = none), length.
     pub period: f64,
-    /// Ghost reference sites (ascending ghost id), flat, length.
+    /// Ghost reference sites in layout order, flat, length.
     pub g_sites: Vec<f64>,
+    /// Ids of the boundary atoms and of the ghosts in layout order (the md role's hook and ghost update).
+    pub boundary_ids: Vec<i64>,
+    pub ghost_ids: Vec<i64>,
+}
+
+impl HexAtoms {
+    /// LJ ε, σ, cutoff, if the potential is `lj/cut`.
+    pub fn lj(&self) -> Option<[f64; 3]> {
+        match self.pair {
+            AtomsPair::Lj(p) => Some(p),
+            AtomsPair::Eam { .. } => None,
+        }
+    }
 }
 
 /// Total forces on the real atoms and their real–real part: the total minus the LJ pair forces from the
@@ -831,7 +877,8 @@ mod tests {
                 System::new(2, x.clone(), vec![a.mass; n], vec![Group::Real; n], ids).unwrap();
             sys.x = x;
             let bx = SimBox::new(2, a.lo, a.hi, a.periodic).unwrap();
-            let pot = ManyBody::LjCut(LjCut::new(1, a.lj[0], a.lj[1], a.lj[2], false).unwrap());
+            let lj = a.lj().unwrap();
+            let pot = ManyBody::LjCut(LjCut::new(1, lj[0], lj[1], lj[2], false).unwrap());
             let mut alone = Md::new(sys, bx, Units::Lj, pot, a.skin, a.dt, 1).unwrap();
             alone.forces(false);
             let f = alone.forces_by_id();

@@ -16,10 +16,10 @@
 //! The interior (real–real) forces are the total forces minus the LJ pair forces from the ghosts, the
 //! same definition and code as [`HexEngine`] ([`split_forces`]).
 
-use super::engine::{split_forces, HexAtoms, HexEngine};
+use super::engine::{split_forces, AtomsPair, HexAtoms, HexEngine};
 use crate::roles::md::{GhostHook, GhostUpdate, Layout, MdEngine, Snapshot};
 use crate::roles::PResult;
-use crate::scene::{Scene, SceneError, UnitsKey};
+use crate::scene::{Lattice, Scene, SceneError, UnitsKey};
 use atomistic::lammps::{pack_image, unpack_image, Atoms, Lammps, LammpsError};
 use atomistic::Group;
 use schemas::MdEnergy;
@@ -55,6 +55,99 @@ pub struct LammpsEngine {
     xb: Vec<f64>,
     upd: GhostUpdate,
     map: LocalMap,
+    /// Many-body potentials: the real atoms alone (the interior forces, [`Inner`]).
+    inner: Option<Inner>,
+}
+
+/// The interior forces of a many-body potential on LAMMPS, defined as the atp slab engine defines them
+/// ([`super::slab::SlabEngine`]): the forces on the real atoms with the ghosts removed (a second
+/// instance holding the real atoms alone, same box, positions copied in after each particle step) minus
+/// their value at the reference sites; the interior energy is that instance's energy from the reference
+/// with the reference forces' work removed.
+struct Inner {
+    lmp: Lammps,
+    f_ref: Vec<f64>,
+    pe_ref: f64,
+    /// After the last particle step: forces (ascending real id, 3 per atom) and energy.
+    f_interior: Vec<f64>,
+    e_interior: f64,
+}
+
+/// `pair_style` and `pair_coeff` lines of `pair` for `types` atom types (all the same element).
+fn pair_commands(pair: &AtomsPair, types: usize) -> String {
+    match pair {
+        AtomsPair::Lj([eps, sigma, rc]) => format!(
+            "pair_style lj/cut {}\npair_coeff * * {} {}",
+            num(*rc),
+            num(*eps),
+            num(*sigma)
+        ),
+        AtomsPair::Eam {
+            style,
+            file,
+            element,
+        } => format!(
+            "pair_style {style}\npair_coeff * * {}{}",
+            file.display(),
+            format!(" {element}").repeat(types)
+        ),
+    }
+}
+
+/// Wrapped positions, velocities and forces by tag (3 per atom; tags 1..=n).
+fn local_by_tag(l: &Lammps, n: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let (mut x, mut v, mut f) = (vec![0.0; 3 * n], vec![0.0; 3 * n], vec![0.0; 3 * n]);
+    if let Ok(a) = l.local() {
+        for i in 0..a.id.len() {
+            let k = a.id[i] as usize - 1;
+            if k < n {
+                x[3 * k..3 * k + 3].copy_from_slice(&a.x[3 * i..3 * i + 3]);
+                v[3 * k..3 * k + 3].copy_from_slice(&a.v[3 * i..3 * i + 3]);
+                f[3 * k..3 * k + 3].copy_from_slice(&a.f[3 * i..3 * i + 3]);
+            }
+        }
+    }
+    (x, v, f)
+}
+
+impl Inner {
+    /// The real atoms at `x` (unwrapped, 3 per atom, ascending id) into the instance, then its forces
+    /// and energy: the interior force and energy of [`Inner`]'s definition (`x0` the reference sites).
+    fn refresh(
+        &mut self,
+        x: &[f64],
+        x0: &[f64],
+        geo: ([bool; 3], [f64; 3], [f64; 3]),
+    ) -> Result<(), String> {
+        let (periodic, lo, lengths) = geo;
+        {
+            let atoms = self.lmp.atoms().map_err(|e| e.to_string())?;
+            for i in 0..atoms.id.len() {
+                let k = atoms.id[i] as usize - 1;
+                let mut im = [0i32; 3];
+                for d in 0..3 {
+                    let mut xd = x[3 * k + d];
+                    if periodic[d] {
+                        let m = ((xd - lo[d]) / lengths[d]).floor();
+                        xd -= m * lengths[d];
+                        im[d] = m as i32;
+                    }
+                    atoms.x[3 * i + d] = xd;
+                }
+                atoms.image[i] = pack_image(im);
+            }
+        }
+        self.lmp
+            .command("run 0 pre yes post no")
+            .map_err(|e| format!("interior forces: {e}"))?;
+        let n = x.len() / 3;
+        let (_, _, f) = local_by_tag(&self.lmp, n);
+        self.f_interior = f.iter().zip(&self.f_ref).map(|(a, b)| a - b).collect();
+        let work: f64 = (0..3 * n).map(|k| (x[k] - x0[k]) * self.f_ref[k]).sum();
+        let pe = self.lmp.potential_energy().map_err(|e| e.to_string())?;
+        self.e_interior = pe - self.pe_ref + work;
+        Ok(())
+    }
 }
 
 fn lerr(e: LammpsError) -> SceneError {
@@ -97,11 +190,17 @@ fn num(v: f64) -> String {
 }
 
 impl LammpsEngine {
-    /// The scene's hex Ω_md (strip or patch, coupled or all-atom) on LAMMPS.
+    /// The scene's Ω_md (the hex strip or patch, or the metal slab or patch; coupled or all-atom) on
+    /// LAMMPS.
     pub fn new(s: &Scene) -> Result<(LammpsEngine, Layout), SceneError> {
-        let (hex, layout) = HexEngine::new(s)?;
-        let a = hex.atoms();
-        drop(hex);
+        let (a, layout) = if s.lattice()? == Lattice::Slab {
+            let (e, layout) = super::slab::SlabEngine::new(s)?;
+            (e.atoms(), layout)
+        } else {
+            let (hex, layout) = HexEngine::new(s)?;
+            (hex.atoms(), layout)
+        };
+        let dim = a.dim;
         let log = log_path(s);
         let omp = s.md().lammps.omp_threads;
         // `package omp` is refused once the box exists: the OPENMP styles are asked for at open.
@@ -124,7 +223,15 @@ impl LammpsEngine {
             }
         }
         let mut lmp = Lammps::open_with(library(s).as_deref(), &log, &args).map_err(lerr)?;
-        for (cat, style) in [("pair", "lj/cut"), ("fix", "external"), ("fix", "nve")] {
+        let pair_style = match &a.pair {
+            AtomsPair::Lj(_) => "lj/cut".to_string(),
+            AtomsPair::Eam { style, .. } => style.clone(),
+        };
+        for (cat, style) in [
+            ("pair", pair_style.as_str()),
+            ("fix", "external"),
+            ("fix", "nve"),
+        ] {
             if !lmp.has_style(cat, style) {
                 return Err(SceneError(format!(
                     "md.engine = \"lammps\": {} has no {cat} style `{style}`",
@@ -138,33 +245,48 @@ impl LammpsEngine {
         };
         let p = |k: usize| if a.periodic[k] { "p" } else { "m" };
         let (lo, hi) = (a.lo, a.hi);
-        lmp.commands(&format!(
+        let (zlo, zhi) = if dim == 3 {
+            (lo[2], hi[2])
+        } else {
+            (-0.5, 0.5)
+        };
+        let header_box = format!(
             "units {units}
-dimension 2
-boundary {} {} p
+dimension {dim}
+boundary {} {} {}
 atom_style atomic
-atom_modify map array
-region box block {} {} {} {} -0.5 0.5
-create_box 2 box
-mass * {}",
+atom_modify map array",
             p(0),
             p(1),
+            if dim == 3 { p(2) } else { "p" }
+        );
+        lmp.commands(&format!(
+            "{header_box}
+region box block {} {} {} {} {} {}
+create_box 2 box
+mass * {}",
             num(lo[0]),
             num(hi[0]),
             num(lo[1]),
             num(hi[1]),
+            num(zlo),
+            num(zhi),
             num(a.mass)
         ))
         .map_err(refused)?;
-        let lengths = [hi[0] - lo[0], hi[1] - lo[1], 1.0];
+        let lengths = [hi[0] - lo[0], hi[1] - lo[1], zhi - zlo];
         let n = a.ids.len();
         // Reference sites first (the zero of the potential energy), then the state.
-        let wrap = |x: &[f64]| -> (Vec<f64>, Vec<i32>) {
+        let wrap = |x: &[f64], pick: &dyn Fn(usize) -> bool| -> (Vec<f64>, Vec<i32>) {
             let (mut w, mut img) = (Vec::with_capacity(3 * n), Vec::with_capacity(n));
-            for k in 0..n {
+            for k in (0..n).filter(|&k| pick(k)) {
                 let mut im = [0i32; 3];
-                for d in 0..2 {
-                    let mut xd = x[2 * k + d];
+                for d in 0..3 {
+                    if d >= dim {
+                        w.push(0.0);
+                        continue;
+                    }
+                    let mut xd = x[dim * k + d];
                     if a.periodic[d] {
                         let m = ((xd - lo[d]) / lengths[d]).floor();
                         xd -= m * lengths[d];
@@ -172,21 +294,23 @@ mass * {}",
                     }
                     w.push(xd);
                 }
-                w.push(0.0);
                 img.push(pack_image(im));
             }
             (w, img)
         };
+        let all = |_: usize| true;
         let tags: Vec<i32> = (1..=n as i32).collect();
         let kinds: Vec<i32> = a
             .groups
             .iter()
             .map(|g| if *g == Group::Ghost { 2 } else { 1 })
             .collect();
-        let (x0w, img0) = wrap(&a.x0);
+        let (x0w, img0) = wrap(&a.x0, &all);
         let mut v3 = Vec::with_capacity(3 * n);
         for k in 0..n {
-            v3.extend_from_slice(&[a.v[2 * k], a.v[2 * k + 1], 0.0]);
+            for d in 0..3 {
+                v3.push(if d < dim { a.v[dim * k + d] } else { 0.0 });
+            }
         }
         let made = lmp
             .create_atoms(&tags, &kinds, &x0w, &v3, &img0)
@@ -197,17 +321,13 @@ mass * {}",
                 log.display()
             )));
         }
-        let [eps, sigma, rc] = a.lj;
+        let pair = pair_commands(&a.pair, 2);
         let dynamics = format!(
-            "pair_style lj/cut {rc}
-pair_coeff * * {eps} {sigma}
+            "{pair}
 neighbor {skin} bin
 neigh_modify every 1 delay 0 check yes
 group mobile type 1
 fix nve mobile nve",
-            rc = num(rc),
-            eps = num(eps),
-            sigma = num(sigma),
             skin = num(a.skin),
         );
         let omp_header = if omp > 0 {
@@ -215,21 +335,17 @@ fix nve mobile nve",
         } else {
             String::new()
         };
-        let header = format!(
-            "{omp_header}units {units}
-dimension 2
-boundary {} {} p
-atom_style atomic
-atom_modify map array",
-            p(0),
-            p(1)
-        );
+        let header = format!("{omp_header}{header_box}");
+        let e2d = if dim == 2 {
+            "fix e2d all enforce2d\n"
+        } else {
+            ""
+        };
         lmp.commands(&format!(
             "{dynamics}
 fix ext all external pf/callback 1 1
 fix_modify ext energy no virial no
-fix e2d all enforce2d
-timestep {dt}
+{e2d}timestep {dt}
 thermo_style custom step pe
 thermo 0",
             dt = num(a.dt),
@@ -242,7 +358,7 @@ thermo 0",
         lmp.command("run 0").map_err(refused)?;
         let pe_ref = lmp.potential_energy().map_err(lerr)?;
         // The state: positions and image flags written in place, then forces (and energy) recomputed.
-        let (xw, img) = wrap(&a.x);
+        let (xw, img) = wrap(&a.x, &all);
         {
             let atoms = lmp.atoms().map_err(lerr)?;
             for i in 0..atoms.id.len() {
@@ -254,20 +370,32 @@ thermo 0",
         lmp.command("run 0").map_err(refused)?;
         let pe = lmp.potential_energy().map_err(lerr)?;
         let ftm2v = lmp.global_f64("ftm2v").unwrap_or(1.0);
-        // Slots, in ascending id (= tag order).
+        // Slots, in ascending id (= tag order); boundary atoms and ghosts by their layout index.
+        let b_index: std::collections::HashMap<i64, usize> = a
+            .boundary_ids
+            .iter()
+            .enumerate()
+            .map(|(k, &id)| (id, k))
+            .collect();
+        let g_index: std::collections::HashMap<i64, usize> = a
+            .ghost_ids
+            .iter()
+            .enumerate()
+            .map(|(k, &id)| (id, k))
+            .collect();
         let (mut slots, mut n_real, mut n_boundary, mut n_ghost) = (vec![], 0, 0, 0);
-        for g in &a.groups {
+        for (g, id) in a.groups.iter().zip(&a.ids) {
             slots.push(match g {
                 Group::Ghost => {
                     n_ghost += 1;
-                    Slot::Ghost(n_ghost - 1)
+                    Slot::Ghost(g_index.get(id).copied().unwrap_or(n_ghost - 1))
                 }
                 Group::Boundary => {
                     n_real += 1;
                     n_boundary += 1;
                     Slot::Real {
                         real: n_real - 1,
-                        boundary: Some(n_boundary - 1),
+                        boundary: Some(b_index.get(id).copied().unwrap_or(n_boundary - 1)),
                     }
                 }
                 Group::Real => {
@@ -279,12 +407,78 @@ thermo 0",
                 }
             });
         }
-        if n_ghost * 2 != a.g_sites.len() && !a.alone {
+        if n_ghost * dim != a.g_sites.len() && !a.alone {
             return Err(SceneError(format!(
                 "md.engine = \"lammps\": {n_ghost} ghosts but {} ghost sites",
-                a.g_sites.len() / 2
+                a.g_sites.len() / dim
             )));
         }
+        // A many-body potential's interior forces: the real atoms alone in a second instance.
+        let inner = match &a.pair {
+            AtomsPair::Lj(_) => None,
+            AtomsPair::Eam { .. } => {
+                let real = |k: usize| a.groups[k] != Group::Ghost;
+                let mut l2 = Lammps::open_with(library(s).as_deref(), &log, &args).map_err(lerr)?;
+                l2.commands(&format!(
+                    "{header_box}
+region box block {} {} {} {} {} {}
+create_box 1 box
+mass * {}",
+                    num(lo[0]),
+                    num(hi[0]),
+                    num(lo[1]),
+                    num(hi[1]),
+                    num(zlo),
+                    num(zhi),
+                    num(a.mass)
+                ))
+                .map_err(refused)?;
+                let (xr, imr) = wrap(&a.x0, &real);
+                let nr = imr.len();
+                let tags: Vec<i32> = (1..=nr as i32).collect();
+                let made = l2
+                    .create_atoms(&tags, &vec![1; nr], &xr, &vec![0.0; 3 * nr], &imr)
+                    .map_err(lerr)?;
+                if made != nr {
+                    return Err(SceneError(format!(
+                        "md.engine = \"lammps\": LAMMPS created {made} of {nr} atoms of the interior instance (see {})",
+                        log.display()
+                    )));
+                }
+                let pair1 = pair_commands(&a.pair, 1);
+                l2.commands(&format!(
+                    "{pair1}
+neighbor {} bin
+neigh_modify every 1 delay 0 check yes
+thermo_style custom step pe
+thermo 0
+run 0",
+                    num(a.skin)
+                ))
+                .map_err(refused)?;
+                let pe_ref = l2.potential_energy().map_err(lerr)?;
+                let f_ref = local_by_tag(&l2, nr).2;
+                let mut inner = Inner {
+                    lmp: l2,
+                    f_ref,
+                    pe_ref,
+                    f_interior: vec![],
+                    e_interior: 0.0,
+                };
+                let x0r: Vec<f64> = (0..n)
+                    .filter(|&k| real(k))
+                    .flat_map(|k| a.x0[3 * k..3 * k + 3].to_vec())
+                    .collect();
+                let xr_unwrapped: Vec<f64> = (0..n)
+                    .filter(|&k| real(k))
+                    .flat_map(|k| a.x[3 * k..3 * k + 3].to_vec())
+                    .collect();
+                inner
+                    .refresh(&xr_unwrapped, &x0r, (a.periodic, lo, lengths))
+                    .map_err(SceneError)?;
+                Some(inner)
+            }
+        };
         let dtfm = 0.5 * a.dt * ftm2v / a.mass;
         let map = LocalMap::new(&slots);
         Ok((
@@ -299,9 +493,10 @@ thermo 0",
                 lag: s.md().lammps.ghost_lag == 1,
                 header,
                 dynamics,
-                xb: vec![0.0; 2 * n_boundary],
+                xb: vec![0.0; dim * n_boundary],
                 upd: GhostUpdate::default(),
                 map,
+                inner,
                 a,
             },
             layout,
@@ -317,8 +512,13 @@ impl LammpsEngine {
         self.lmp
             .command(&format!("write_data {} nocoeff", data.display()))
             .map_err(|e| e.to_string())?;
+        let e2d = if self.a.dim == 2 {
+            "fix e2d all enforce2d\n"
+        } else {
+            ""
+        };
         Ok(format!(
-            "{}\nread_data {}\n{}\nfix e2d all enforce2d\ntimestep {}\nthermo 0\nrun {steps}\n",
+            "{}\nread_data {}\n{}\n{e2d}timestep {}\nthermo 0\nrun {steps}\n",
             self.header,
             data.display(),
             self.dynamics,
@@ -376,21 +576,22 @@ impl LocalMap {
     }
 }
 
-/// Predicted boundary positions of the next MD step into `xb` (2 per boundary atom, unwrapped); `kicks`:
-/// 1 between runs (the final kick is done), 2 in the post_force callback (final kick still to come).
+/// Predicted boundary positions of the next MD step into `xb` (`dim` per boundary atom, layout order,
+/// unwrapped); `kicks`: 1 between runs (the final kick is done), 2 in the post_force callback (final
+/// kick still to come).
 fn predict(
     atoms: &Atoms,
     map: &LocalMap,
-    geo: ([bool; 3], [f64; 3]),
+    geo: ([bool; 3], [f64; 3], usize),
     dtfm: f64,
     dt: f64,
     kicks: usize,
     xb: &mut [f64],
 ) {
-    let (periodic, lengths) = geo;
+    let (periodic, lengths, dim) = geo;
     for (b, &i) in map.b.iter().enumerate() {
         let im = unpack_image(atoms.image[i]);
-        for d in 0..2 {
+        for d in 0..dim {
             let f = atoms.f[3 * i + d] + atoms.fext.get(3 * i + d).copied().unwrap_or(0.0);
             let mut v = atoms.v[3 * i + d];
             for _ in 0..kicks {
@@ -400,7 +601,7 @@ fn predict(
             if periodic[d] {
                 x += im[d] as f64 * lengths[d];
             }
-            xb[2 * b + d] = x;
+            xb[dim * b + d] = x;
         }
     }
 }
@@ -411,17 +612,17 @@ fn place_ghosts(
     atoms: &mut Atoms,
     map: &LocalMap,
     g_sites: &[f64],
-    geo: ([bool; 3], [f64; 3]),
+    geo: ([bool; 3], [f64; 3], usize),
     upd: &GhostUpdate,
 ) {
     if !upd.set {
         return;
     }
-    let (periodic, lengths) = geo;
+    let (periodic, lengths, dim) = geo;
     for (g, &i) in map.g.iter().enumerate() {
         let im = unpack_image(atoms.image[i]);
-        for d in 0..2 {
-            let k = 2 * g + d;
+        for d in 0..dim {
+            let k = dim * g + d;
             let mut x = g_sites[k] + upd.coarse[k];
             if upd.has_fine {
                 x += upd.fine[k];
@@ -441,7 +642,7 @@ impl MdEngine for LammpsEngine {
     fn steps(&mut self, n: usize, hook: &mut GhostHook) -> PResult<()> {
         // The negative control (`ghost_lag = 1`): boundary positions of the current step, no prediction.
         let (slots, dtfm) = (&self.slots, self.dtfm);
-        let geo = (self.a.periodic, self.lengths);
+        let geo = (self.a.periodic, self.lengths, self.a.dim);
         let (dt, k1, k2) = if self.lag {
             (0.0, 0, 0)
         } else {
@@ -478,6 +679,21 @@ impl MdEngine for LammpsEngine {
             }
         })?;
         self.pe = self.lmp.potential_energy().map_err(|e| e.to_string())?;
+        if self.inner.is_some() {
+            let (x, _, _) = self.by_id();
+            let dim = self.a.dim;
+            let pick = |v: &[f64]| -> Vec<f64> {
+                (0..self.a.groups.len())
+                    .filter(|&k| self.a.groups[k] != Group::Ghost)
+                    .flat_map(|k| v[dim * k..dim * k + dim].to_vec())
+                    .collect()
+            };
+            let (xr, x0r) = (pick(&x), pick(&self.a.x0));
+            let geo = (self.a.periodic, self.a.lo, self.lengths);
+            if let Some(inner) = self.inner.as_mut() {
+                inner.refresh(&xr, &x0r, geo)?;
+            }
+        }
         Ok(())
     }
     fn state(&self) -> (Vec<f64>, Vec<f64>) {
@@ -485,9 +701,10 @@ impl MdEngine for LammpsEngine {
         self.real_state(&x, &v)
     }
     fn set_velocities(&mut self, v: &[f64]) -> PResult<()> {
-        if v.len() != 2 * self.n_real {
+        let dim = self.a.dim;
+        if v.len() != dim * self.n_real {
             return Err(format!(
-                "velocities: {} values for {} real atoms in 2D",
+                "velocities: {} values for {} real atoms in {dim}D",
                 v.len(),
                 self.n_real
             )
@@ -496,8 +713,9 @@ impl MdEngine for LammpsEngine {
         let atoms = self.lmp.atoms().map_err(|e| e.to_string())?;
         for i in 0..atoms.id.len() {
             if let Slot::Real { real, .. } = self.slots[atoms.id[i] as usize - 1] {
-                atoms.v[3 * i] = v[2 * real];
-                atoms.v[3 * i + 1] = v[2 * real + 1];
+                for d in 0..dim {
+                    atoms.v[3 * i + d] = v[dim * real + d];
+                }
             }
         }
         Ok(())
@@ -505,23 +723,44 @@ impl MdEngine for LammpsEngine {
     fn snapshot(&self) -> Snapshot {
         let (x, vall, f) = self.by_id();
         let (u, v) = self.real_state(&x, &vall);
-        let (total, f_interior) = split_forces(
-            &self.a.groups,
-            &f,
-            &x,
-            self.a.period,
-            self.a.alone,
-            self.a.lj,
-        );
+        let dim = self.a.dim;
+        let (total, f_interior, potential_interior, potential_boundary) =
+            match (&self.inner, self.a.lj()) {
+                (Some(inner), _) => {
+                    let total: Vec<f64> = (0..self.a.groups.len())
+                        .filter(|&k| self.a.groups[k] != Group::Ghost)
+                        .flat_map(|k| f[dim * k..dim * k + dim].to_vec())
+                        .collect();
+                    let e = inner.e_interior;
+                    (
+                        total,
+                        inner.f_interior.clone(),
+                        e,
+                        self.pe - self.pe_ref - e,
+                    )
+                }
+                (None, Some(lj)) => {
+                    let (t, i) =
+                        split_forces(&self.a.groups, &f, &x, self.a.period, self.a.alone, lj);
+                    (t, i, self.pe - self.pe_ref, 0.0)
+                }
+                (None, None) => (vec![], vec![], self.pe - self.pe_ref, 0.0),
+            };
         let m = self.a.mass;
+        // Accelerations and kinetic energy in the units' conventions (ftm2v, mvv2e: 1 in lj).
+        let (ftm2v, mvv2e) = (
+            self.lmp.global_f64("ftm2v").unwrap_or(1.0),
+            self.lmp.global_f64("mvv2e").unwrap_or(1.0),
+        );
         let accel_max = total
-            .chunks_exact(2)
-            .map(|f| (f[0] * f[0] + f[1] * f[1]).sqrt() / m)
+            .chunks_exact(dim)
+            .map(|f| f.iter().map(|x| x * x).sum::<f64>().sqrt() / m * ftm2v)
             .fold(0.0, f64::max);
         let kinetic = 0.5
             * m
-            * v.chunks_exact(2)
-                .map(|v| v[0] * v[0] + v[1] * v[1])
+            * mvv2e
+            * v.chunks_exact(dim)
+                .map(|v| v.iter().map(|x| x * x).sum::<f64>())
                 .sum::<f64>();
         Snapshot {
             u,
@@ -530,8 +769,8 @@ impl MdEngine for LammpsEngine {
             accel_max,
             energy: MdEnergy {
                 kinetic,
-                potential_interior: self.pe - self.pe_ref,
-                potential_boundary: 0.0,
+                potential_interior,
+                potential_boundary,
             },
         }
     }
@@ -542,37 +781,38 @@ impl LammpsEngine {
     /// and velocities ([`Self::by_id`]).
     fn real_state(&self, x: &[f64], v: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let (mut u, mut vr) = (vec![], vec![]);
+        let dim = self.a.dim;
         for (k, g) in self.a.groups.iter().enumerate() {
             if *g == Group::Ghost {
                 continue;
             }
-            u.extend_from_slice(&[
-                x[2 * k] - self.a.x0[2 * k],
-                x[2 * k + 1] - self.a.x0[2 * k + 1],
-            ]);
-            vr.extend_from_slice(&v[2 * k..2 * k + 2]);
+            for d in 0..dim {
+                u.push(x[dim * k + d] - self.a.x0[dim * k + d]);
+            }
+            vr.extend_from_slice(&v[dim * k..dim * k + dim]);
         }
         (u, vr)
     }
 
-    /// Unwrapped positions, velocities and forces of every atom, ascending id, 2 per atom.
+    /// Unwrapped positions, velocities and forces of every atom, ascending id, `dim` per atom.
     fn by_id(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
         let n = self.slots.len();
-        let (mut x, mut v, mut f) = (vec![0.0; 2 * n], vec![0.0; 2 * n], vec![0.0; 2 * n]);
+        let dim = self.a.dim;
+        let (mut x, mut v, mut f) = (vec![0.0; dim * n], vec![0.0; dim * n], vec![0.0; dim * n]);
         let Ok(l) = self.lmp.local() else {
             return (x, v, f);
         };
         for i in 0..l.id.len() {
             let k = l.id[i] as usize - 1;
             let im = unpack_image(l.image[i]);
-            for d in 0..2 {
+            for d in 0..dim {
                 let mut p = l.x[3 * i + d];
                 if self.a.periodic[d] {
                     p += im[d] as f64 * self.lengths[d];
                 }
-                x[2 * k + d] = p;
-                v[2 * k + d] = l.v[3 * i + d];
-                f[2 * k + d] = l.f[3 * i + d];
+                x[dim * k + d] = p;
+                v[dim * k + d] = l.v[3 * i + d];
+                f[dim * k + d] = l.f[3 * i + d];
             }
         }
         (x, v, f)

@@ -513,11 +513,16 @@ fn check_plate_and_ghosts(s: &Scene, what: &str) -> Result<(), SceneError> {
 fn check_slab(s: &Scene) -> Result<(), SceneError> {
     let md = s.md();
     let pos = |name: &str, v: f64| positive_key(name, v).map(|_| ());
-    if md.engine != "atp" {
+    if md.engine != "atp" && md.engine != "lammps" {
         return Err(err(format!(
-            "key `md.engine` = {:?}: the bcc/fcc slab runs on the atp engine (LAMMPS: hex lattices so far)",
+            "key `md.engine` = {:?}: expected \"atp\" or \"lammps\"",
             md.engine
         )));
+    }
+    if md.engine == "lammps" && (s.thermal.enabled || s.boundary.random_force) {
+        return Err(err(
+            "key `md.engine` = \"lammps\": the metal's thermal coupling and phonon baths run on the atp engine so far",
+        ));
     }
     check_strain(s, "slab")?;
     if md.columns > 0 {

@@ -613,6 +613,12 @@ pub struct SlabEngine {
     gx: Vec<f64>,
     upd: GhostUpdate,
     pe_ref: f64,
+    /// For another engine to start from the same state ([`SlabEngine::atoms`]).
+    pair: super::engine::AtomsPair,
+    skin: f64,
+    alone: bool,
+    b_ids: Vec<i64>,
+    g_ids: Vec<i64>,
 }
 
 impl SlabEngine {
@@ -832,6 +838,8 @@ impl SlabEngine {
             }
         }
         let nr = real_ids.len();
+        let b_ids: Vec<i64> = b_rank.iter().map(|&r| ids[order[r]]).collect();
+        let g_ids: Vec<i64> = g_slot.iter().map(|&k| ghost_ids[k]).collect();
         let layout = Layout {
             dim: 3,
             a: slab.a,
@@ -862,12 +870,48 @@ impl SlabEngine {
             real_rank,
             upd: GhostUpdate::default(),
             pe_ref,
+            pair: super::engine::AtomsPair::Eam {
+                style: md_keys.potential.style.clone(),
+                file: slab.file.clone(),
+                element: md_keys.potential.element.clone(),
+            },
+            skin: md_keys.skin,
+            alone,
+            b_ids,
+            g_ids,
         };
         engine.md.update_forces().map_err(e)?;
         engine
             .refresh_forces()
             .map_err(|x| err(format!("key `md`: {x}")))?;
         Ok((engine, layout))
+    }
+
+    /// Every atom as this engine starts (positions unwrapped, 3 per atom), for the LAMMPS-backed engine.
+    pub fn atoms(&self) -> super::engine::HexAtoms {
+        let pos = self.md.positions_by_id();
+        let u = self.md.displacements_by_id();
+        let b = &self.md.simbox;
+        super::engine::HexAtoms {
+            dim: 3,
+            pair: self.pair.clone(),
+            ids: self.md.ids(),
+            groups: self.md.groups_by_id(),
+            x0: pos.iter().zip(&u).map(|(p, u)| p - u).collect(),
+            x: pos,
+            v: self.md.velocities_by_id(),
+            lo: b.lo,
+            hi: b.hi,
+            periodic: b.periodic,
+            mass: self.mass,
+            skin: self.skin,
+            dt: self.md.dt,
+            alone: self.alone,
+            period: if b.periodic[0] { b.lengths()[0] } else { 0.0 },
+            g_sites: self.g_sites.clone(),
+            boundary_ids: self.b_ids.clone(),
+            ghost_ids: self.g_ids.clone(),
+        }
     }
 
     /// Unwrapped position of the atom of rank `r` (ascending id), Å.

@@ -884,7 +884,7 @@ impl Scene {
         let md = self.md();
         match md.engine.as_str() {
             "atp" => {}
-            "lammps" if md.lattice.style == "hex" => {
+            "lammps" if ["hex", "bcc", "fcc"].contains(&md.lattice.style.as_str()) => {
                 if md.lammps.ghost_lag > 1 {
                     return Err(err(format!(
                         "key `md.lammps.ghost_lag` = {}: expected 0 or 1",
@@ -894,7 +894,7 @@ impl Scene {
             }
             "lammps" => {
                 return Err(err(format!(
-                    "key `md.engine` = \"lammps\": the LAMMPS-backed engine runs hex lattices (`md.lattice.style` = {:?}; LAMMPS has no 1D)",
+                    "key `md.engine` = \"lammps\": the LAMMPS-backed engine runs the hex lattices and the bcc/fcc metal (`md.lattice.style` = {:?}; LAMMPS has no 1D)",
                     md.lattice.style
                 )))
             }
