@@ -174,6 +174,55 @@ fn fe_patch_follows_the_all_atom_reference_and_replays_identical() {
     assert!(fixed >= 0.5, "Fe patch fixed-ghost control {fixed}");
 }
 
+/// The closed patch resumes byte-identically from its snapshots (the bridge's PatchThk history; the md
+/// side's near field is rebuilt from the scene), and 1 and 2 threads give the same bytes.
+#[test]
+fn fe_patch_resumes_and_threads_give_identical_bytes() {
+    if !potentials(&["Fe_mm.eam.fs"]) {
+        return;
+    }
+    let dir = TempDir::new("metal-patch-resume");
+    let sets = |threads: usize| {
+        vec![
+            "time.steps=40".to_string(),
+            "bus.snapshot_every=10".into(),
+            format!("threads={threads}"),
+            format!("boundary.cache_dir=\"{}\"", dir.join("kernels").display()),
+        ]
+    };
+    let run = |out: &Path, threads: usize| {
+        let s = sets(threads);
+        let mut args = sets_args(&s);
+        args.push("--memory");
+        run_ok(&scene("fe-patch.toml"), out, &args);
+    };
+    let (one, two) = (dir.join("one"), dir.join("two"));
+    run(&one, 1);
+    run(&two, 2);
+    let a = data_bodies(&one.join("run.mcap"));
+    assert!(a.len() > 150, "{} messages", a.len());
+    assert!(
+        a == data_bodies(&two.join("run.mcap")),
+        "1 and 2 threads give different messages"
+    );
+    // Cut the recording at 80 % (mid-run, after several snapshots) and resume it.
+    let cut = dir.join("cut");
+    std::fs::create_dir_all(&cut).unwrap();
+    let bytes = std::fs::read(one.join("run.mcap")).unwrap();
+    std::fs::write(cut.join("run.mcap"), &bytes[..bytes.len() * 4 / 5]).unwrap();
+    let o = atp(["run", "--resume", &cut.display().to_string(), "--memory"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "resume: {err}");
+    assert!(
+        err.contains("caught up from its snapshot"),
+        "the resume did not use the snapshots: {err}"
+    );
+    assert!(
+        a == data_bodies(&cut.join("run.mcap")),
+        "the resumed run's messages differ from an uninterrupted run's"
+    );
+}
+
 #[test]
 fn cu_slab_follows_the_all_atom_reference() {
     if !potentials(&["Cu_mishin1.eam.alloy"]) {
