@@ -1,7 +1,8 @@
 //! `atp bench coupled [SCENE] [fraction=F] [runs=N] [--set key=value ...] [--out DIR]`: what the method
 //! buys (issue 14). The coupled scene (default `scenes/lattice2d.toml`) with its plate grown until Ω_md is
 //! the fraction F of the body's height (default 0.01: Ω_md is 1 % of the body's area; the plate and the
-//! body share the period along x), against an all-atom run of that whole body (the same scene without
+//! body share the period along x; a closed metal patch, `md.columns` > 0: F of the body's area, the plate
+//! as wide on every side, the all-atom body padded along x and y), against an all-atom run of that whole body (the same scene without
 //! `[continuum]`, `md.pad_rows` rows or layers of atoms on each side where the plate was), same time step
 //! and run length. Both run in memory through the three participants (all-atom: the md role alone),
 //! alternated, N times each (default 3, after one untimed coupled run that fills the kernel cache); wall
@@ -90,6 +91,8 @@ pub fn cli(args: &[String], sets: &[String], out: Option<&str>) -> Result<(), (S
             "atp bench coupled: {path}: not a coupled strip across a plate (continuum.model = \"plate\")"
         )));
     }
+    // A closed metal patch: Ω_md's width along x (0 for a strip) and the atoms per pair of layers (x, y).
+    let mut patch: Option<(f64, f64)> = None;
     // Ω_md's height and the row (layer) spacing of the lattice.
     let (h_md, spacing, per_row) = match base.lattice().map_err(|e| bad(e.0))? {
         Lattice::Hex => {
@@ -107,6 +110,10 @@ pub fn cli(args: &[String], sets: &[String], out: Option<&str>) -> Result<(), (S
         }
         Lattice::Slab => {
             let s = crate::components::slab::Slab::new(&base).map_err(|e| bad(e.0))?;
+            if s.is_patch() {
+                let per_pair = (s.cells[1] * s.face_lattice().basis.len()) as f64 / 2.0;
+                patch = Some((2.0 * s.columns as f64 * s.spacing(), per_pair));
+            }
             (base.md().rows as f64 * s.spacing(), s.spacing(), s.sites())
         }
         Lattice::Chain => {
@@ -115,14 +122,25 @@ pub fn cli(args: &[String], sets: &[String], out: Option<&str>) -> Result<(), (S
             )))
         }
     };
-    // The plate grown symmetrically until Ω_md is `fraction` of the body's height; the all-atom body
-    // has as many rows of atoms on each side.
-    let side = 0.5 * (h_md / fraction - h_md);
+    // The plate grown symmetrically until Ω_md is `fraction` of the body's height (a closed patch: of
+    // its area, the plate as wide on every side); the all-atom body has as many rows (layers) of atoms on
+    // each side.
+    let side = match patch {
+        None => 0.5 * (h_md / fraction - h_md),
+        Some((w, _)) => {
+            // (w + 2s)(h + 2s) = w·h/F.
+            let (b, c) = (2.0 * (w + h_md), w * h_md * (1.0 - 1.0 / fraction));
+            (-b + (b * b - 16.0 * c).sqrt()) / 8.0
+        }
+    };
     let pad = (side / spacing).round() as usize;
     {
         let c = base.continuum.as_mut().ok_or_else(|| bad("no continuum"))?;
         c.below = side;
         c.above = side;
+        if patch.is_some() {
+            c.beside = side;
+        }
     }
     let dir = std::env::temp_dir().join(format!("atp-bench-coupled-{}", std::process::id()));
     base.boundary.cache_dir = dir.join("kernels");
@@ -140,22 +158,34 @@ pub fn cli(args: &[String], sets: &[String], out: Option<&str>) -> Result<(), (S
         Variant {
             name: "all-atom body",
             scene: all,
-            atoms: per_row * (rows + 2 * pad),
+            atoms: match patch {
+                None => per_row * (rows + 2 * pad),
+                Some((w, per_pair)) => {
+                    let xl = (w / spacing).round() as usize + 2 * pad;
+                    (per_pair * (xl * (rows + 2 * pad)) as f64) as usize
+                }
+            },
             particles: 0,
             walls: vec![],
         },
         Variant {
             name: "coupled",
             scene: base,
-            atoms: per_row * rows,
+            atoms: match patch {
+                None => per_row * rows,
+                Some((w, per_pair)) => {
+                    (per_pair * ((w / spacing).round() as usize * rows) as f64) as usize
+                }
+            },
             particles,
             walls: vec![],
         },
     ];
     println!(
-        "atp bench coupled: {path}: Ω_md {rows} rows ({h_md:.2} high) in a body {:.1} high (Ω_md {:.2} % of it; plate {side:.1} on each side, the all-atom body {pad} rows), {} MD steps, {runs} runs each, alternated",
+        "atp bench coupled: {path}: Ω_md {rows} rows ({h_md:.2} high) in a body {:.1} high (Ω_md {:.2} % of its {}; plate {side:.1} on each side, the all-atom body {pad} rows), {} MD steps, {runs} runs each, alternated",
         h_md + 2.0 * side,
         100.0 * fraction,
+        if patch.is_some() { "area" } else { "height" },
         steps
     );
     // Untimed: fills the kernel cache.
