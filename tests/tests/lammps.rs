@@ -293,6 +293,21 @@ fn a_lammps_recording_replays_identical() {
     assert_replays_identical(&dir.path().join("run.mcap"), &["md", "bridge", "continuum"]);
 }
 
+/// The metal patch on LAMMPS through the Zenoh processes: every role's replay `identical`.
+#[test]
+fn a_lammps_metal_patch_recording_replays_identical() {
+    if !lammps("a_lammps_metal_patch_recording_replays_identical") {
+        return;
+    }
+    let dir = TempDir::new("lmp-replay-fe");
+    run_ok(
+        &scene("fe-patch.toml"),
+        dir.path(),
+        &["--set", "md.engine=lammps", "--set", "time.steps=20"],
+    );
+    assert_replays_identical(&dir.path().join("run.mcap"), &["md", "bridge", "continuum"]);
+}
+
 /// Resume with snapshots (issue 15): the LAMMPS-backed md keeps none, so its role re-runs every step
 /// while the continuum and bridge restore theirs; the resumed run has the uninterrupted bytes.
 #[test]
