@@ -135,6 +135,7 @@ fn the_python_package_decodes_every_message_of_every_coupled_scene() {
         ("lattice2d-patch-thermal", STEPS),
         ("fe-strip", 3),
         ("cu-strip", 3),
+        ("fe-patch", 3),
     ] {
         let out = dir.join(name);
         let cache = format!("boundary.cache_dir=\"{}\"", dir.join("kernels").display());

@@ -587,6 +587,17 @@ impl HexEngine {
 
     /// What a LAMMPS instance needs to hold the same atoms: ids, groups, unwrapped positions and
     /// velocities (ascending id, 2 per atom), reference sites, the box, the mass, the LJ parameters.
+    /// Ids of the atoms of group `g`, ascending.
+    fn ids_of(&self, g: Group) -> Vec<i64> {
+        self.md
+            .ids()
+            .into_iter()
+            .zip(self.md.groups_by_id())
+            .filter(|(_, x)| *x == g)
+            .map(|(i, _)| i)
+            .collect()
+    }
+
     pub fn atoms(&self) -> HexAtoms {
         let pos = self.md.positions_by_id();
         let u = self.md.displacements_by_id();
@@ -607,22 +618,8 @@ impl HexEngine {
             alone: self.alone,
             period: self.period,
             g_sites: self.g_sites.clone(),
-            boundary_ids: self
-                .md
-                .ids()
-                .into_iter()
-                .zip(self.md.groups_by_id())
-                .filter(|(_, g)| *g == Group::Boundary)
-                .map(|(i, _)| i)
-                .collect(),
-            ghost_ids: self
-                .md
-                .ids()
-                .into_iter()
-                .zip(self.md.groups_by_id())
-                .filter(|(_, g)| *g == Group::Ghost)
-                .map(|(i, _)| i)
-                .collect(),
+            boundary_ids: self.ids_of(Group::Boundary),
+            ghost_ids: self.ids_of(Group::Ghost),
         }
     }
 }

@@ -563,21 +563,7 @@ pub fn metal_patch_thk(
     boundary: &[f64],
     ghosts: &[f64],
 ) -> Result<PatchThk, String> {
-    let j = neighbours(s).map_err(|e| e.0)?.ok_or_else(|| {
-        "key `boundary.neighbours` = \"all\": a closed metal patch keeps J cells along each face (an integer)"
-            .to_string()
-    })?;
-    let (kb, _) = slab_kernels(s, slab)?;
-    let sites =
-        |x: &[f64]| -> Vec<[f64; 3]> { x.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect() };
-    PatchThk::new(
-        &kb,
-        &slab.face_lattice(),
-        j,
-        &sites(boundary),
-        &sites(ghosts),
-    )
-    .map_err(|e| format!("metal patch THK: {e}"))
+    metal_patch(s, slab, boundary, ghosts, false)
 }
 
 /// The md side's near field of the metal patch: the first n_sub lags of the bridge's kernel (the same
@@ -588,23 +574,43 @@ pub fn metal_patch_near_field(
     boundary: &[f64],
     ghosts: &[f64],
 ) -> Result<PatchThk, String> {
-    let j = neighbours(s).map_err(|e| e.0)?.unwrap_or(0);
-    let (kb, _) = slab_kernels(s, slab)?;
-    let n_sub = s.md().n_sub as usize;
-    // Lags B_0..B_{n_sub−1} and the static map: E_k of the near field unchanged for k < n_sub.
-    let near = kb
-        .truncated(Some((n_sub.max(2) - 1) as f64 * kb.dt), None)
-        .map_err(|e| format!("metal patch near field: {e}"))?;
+    metal_patch(s, slab, boundary, ghosts, true)
+}
+
+fn metal_patch(
+    s: &Scene,
+    slab: &super::slab::Slab,
+    boundary: &[f64],
+    ghosts: &[f64],
+    near: bool,
+) -> Result<PatchThk, String> {
+    let what = if near {
+        "metal patch near field"
+    } else {
+        "metal patch THK"
+    };
+    let j = neighbours(s).map_err(|e| e.0)?.ok_or_else(|| {
+        "key `boundary.neighbours` = \"all\": a closed metal patch keeps J cells along each face (an integer)"
+            .to_string()
+    })?;
+    let (mut kb, _) = slab_kernels(s, slab)?;
+    if near {
+        // Lags B_0..B_{n_sub−1} and the static map: E_k of the near field unchanged for k < n_sub.
+        let n_sub = s.md().n_sub as usize;
+        kb = kb
+            .truncated(Some((n_sub.max(2) - 1) as f64 * kb.dt), None)
+            .map_err(|e| format!("{what}: {e}"))?;
+    }
     let sites =
         |x: &[f64]| -> Vec<[f64; 3]> { x.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect() };
     PatchThk::new(
-        &near,
+        &kb,
         &slab.face_lattice(),
         j,
         &sites(boundary),
         &sites(ghosts),
     )
-    .map_err(|e| format!("metal patch near field: {e}"))
+    .map_err(|e| format!("{what}: {e}"))
 }
 
 /// The closed patch's THK kernel (displacement form, all ghosts × all boundary atoms, ascending id as in

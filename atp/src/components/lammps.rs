@@ -260,20 +260,24 @@ atom_modify map array",
             p(1),
             if dim == 3 { p(2) } else { "p" }
         );
-        lmp.commands(&format!(
-            "{header_box}
+        // The box with `types` atom types of the one mass (the second instance of a many-body potential
+        // holds the real atoms alone: one type).
+        let make_box = |types: usize| {
+            format!(
+                "{header_box}
 region box block {} {} {} {} {} {}
-create_box 2 box
+create_box {types} box
 mass * {}",
-            num(lo[0]),
-            num(hi[0]),
-            num(lo[1]),
-            num(hi[1]),
-            num(zlo),
-            num(zhi),
-            num(a.mass)
-        ))
-        .map_err(refused)?;
+                num(lo[0]),
+                num(hi[0]),
+                num(lo[1]),
+                num(hi[1]),
+                num(zlo),
+                num(zhi),
+                num(a.mass)
+            )
+        };
+        lmp.commands(&make_box(2)).map_err(refused)?;
         let lengths = [hi[0] - lo[0], hi[1] - lo[1], zhi - zlo];
         let n = a.ids.len();
         // Reference sites first (the zero of the potential energy), then the state.
@@ -419,20 +423,7 @@ thermo 0",
             AtomsPair::Eam { .. } => {
                 let real = |k: usize| a.groups[k] != Group::Ghost;
                 let mut l2 = Lammps::open_with(library(s).as_deref(), &log, &args).map_err(lerr)?;
-                l2.commands(&format!(
-                    "{header_box}
-region box block {} {} {} {} {} {}
-create_box 1 box
-mass * {}",
-                    num(lo[0]),
-                    num(hi[0]),
-                    num(lo[1]),
-                    num(hi[1]),
-                    num(zlo),
-                    num(zhi),
-                    num(a.mass)
-                ))
-                .map_err(refused)?;
+                l2.commands(&make_box(1)).map_err(refused)?;
                 let (xr, imr) = wrap(&a.x0, &real);
                 let nr = imr.len();
                 let tags: Vec<i32> = (1..=nr as i32).collect();

@@ -58,7 +58,7 @@ pub const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("boundary.kernel", "—", "auto, exact, numeric (chain); static_split, velocity, displacement (hex)"),
     ("boundary.form", "—", "chain kernels: velocity or displacement form"),
     ("boundary.t_c", "time", "kernel truncation; 0 = the whole run"),
-    ("boundary.neighbours", "—", "hex: in-plane neighbours kept J, or all (per Fourier mode)"),
+    ("boundary.neighbours", "—", "hex: in-plane neighbours kept J, or all (per Fourier mode); bcc/fcc: cells kept along a face J (a closed patch needs an integer)"),
     ("boundary.taper", "—", "hex static_split: abrupt, bartlett or parzen window after t_c"),
     ("boundary.probe_steps", "—", "atp kernel: MD steps of the stability probe"),
     ("boundary.cache_dir", "path", "hex kernel cache directory"),

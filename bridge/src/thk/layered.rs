@@ -1140,7 +1140,11 @@ impl LayeredThk {
     }
 }
 
-fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), BridgeError> {
+pub(crate) fn check_len(
+    what: &'static str,
+    expected: usize,
+    got: usize,
+) -> Result<(), BridgeError> {
     if expected == got {
         Ok(())
     } else {

@@ -29,7 +29,7 @@
 //!
 //! Displacements enter the face frame as u' = Q_f u and leave it as u = Q_fᵀ u'.
 
-use super::layered::{LayeredThk, ThkLayeredKernel};
+use super::layered::{check_len as check, LayeredThk, ThkLayeredKernel};
 use super::HistoryState;
 use crate::BridgeError;
 use std::collections::{BTreeMap, HashMap};
@@ -469,17 +469,5 @@ impl PatchThk {
     /// Floating-point operations of one push + ghost_into with a full history (all faces).
     pub fn flops_per_step(&self) -> u64 {
         self.thk.flops_per_step()
-    }
-}
-
-fn check(what: &'static str, expected: usize, got: usize) -> Result<(), BridgeError> {
-    if expected == got {
-        Ok(())
-    } else {
-        Err(BridgeError::LengthMismatch {
-            what,
-            expected,
-            got,
-        })
     }
 }
