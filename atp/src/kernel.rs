@@ -86,7 +86,7 @@ fn slab_report(sc: &scene::Scene, path: &str) -> Result<(), (String, u8)> {
     let t1 = std::time::Instant::now();
     let (kb, kt) = slab_kernels(sc, &slab).map_err(|e| (format!("{path}: {e}"), 2))?;
     println!(
-        "kernels (both faces, static split, δt = {} ps, t_c = {} ps): {:.2} s (cache {})",
+        "kernels (bottom and top faces, static split, δt = {} ps, t_c = {} ps): {:.2} s (cache {})",
         sc.md_dt(),
         sc.t_c(),
         t1.elapsed().as_secs_f64(),
@@ -123,6 +123,34 @@ fn slab_report(sc: &scene::Scene, path: &str) -> Result<(), (String, u8)> {
                 2,
             ));
         }
+        if slab.is_patch() {
+            // The patch uses the bottom kernel on all four faces (bridge::thk::PatchThk).
+            break;
+        }
+    }
+    if slab.is_patch() {
+        let sites = slab.patch_sites(false);
+        let pick = |g: atomistic::Group| -> Vec<f64> {
+            sites
+                .iter()
+                .filter(|x| x.1 == g)
+                .flat_map(|x| x.0)
+                .collect()
+        };
+        let (b, g) = (
+            pick(atomistic::Group::Boundary),
+            pick(atomistic::Group::Ghost),
+        );
+        let h = crate::components::kernels::metal_patch_thk(sc, &slab, &b, &g)
+            .map_err(|e| (format!("{path}: {e}"), 2))?;
+        println!(
+            "closed patch: the bottom kernel on all four faces (rotated), J = {} cells along each face, one period of {} cells, {} boundary atoms, {} ghosts; {:.2} Mflop per MD step (the four faces)",
+            h.along,
+            h.period(),
+            h.n_boundary(),
+            h.n_ghost(),
+            h.flops_per_step() as f64 * 1e-6
+        );
     }
     Ok(())
 }
