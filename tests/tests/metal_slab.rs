@@ -500,19 +500,37 @@ fn fe_slab_bad_input_is_one_line() {
         // The thermal coupling without a temperature (the heat capacity is computed: 3 k_B per atom).
         ("thermal.enabled=true", "md.temperature"),
         ("md.potential.style=\"eam/alloy\"", "md.potential"),
-        ("md.engine=\"lammps\"", "md.engine"),
+        ("md.engine=\"gromacs\"", "md.engine"),
+        // The LAMMPS-backed metal has no thermal coupling yet (the engine check comes first).
+        ("md.engine=\"lammps\" thermal", "md.engine"),
+        // A closed patch narrower than R + 1 cells, or wider than the kernels' period allows.
+        ("md.columns=3", "md.columns"),
+        ("md.columns=16", "md.lattice.atoms_per_row"),
         (
             "continuum.atoms_per_spacing=3",
             "continuum.atoms_per_spacing",
         ),
         ("time.dt=0.2", "time.dt"),
     ] {
-        let o = atp([
-            "check".as_ref(),
-            scene("fe-strip.toml").as_os_str(),
-            "--set".as_ref(),
-            set.as_ref(),
-        ]);
+        let mut args = vec![
+            "check".to_string(),
+            scene("fe-strip.toml").display().to_string(),
+        ];
+        match set.strip_suffix(" thermal") {
+            Some(engine) => args.extend(
+                [
+                    "--set",
+                    engine,
+                    "--set",
+                    "thermal.enabled=true",
+                    "--set",
+                    "md.temperature=300.0",
+                ]
+                .map(String::from),
+            ),
+            None => args.extend(["--set".to_string(), set.to_string()]),
+        }
+        let o = atp(&args);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{set}: {err}");
         assert_eq!(err.trim().lines().count(), 1, "{set}: {err}");
