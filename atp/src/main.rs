@@ -396,7 +396,7 @@ impl Progress {
 }
 
 /// Resident memory of the children at a few points of the run (1 %, after 10 000 rounds on long runs,
-/// 50 %, the last step), written to `DIR/memory.json`: a long run's memory must stay flat.
+/// 50 %, 99 %), written to `DIR/memory.json`: a long run's memory must stay flat.
 struct MemSamples {
     marks: Vec<(u64, String)>,
     next: usize,
@@ -418,7 +418,12 @@ impl MemSamples {
             marks.push((10_000, "after 10 000 rounds".into()));
         }
         marks.push(((total / 2).max(1), "50 %".into()));
-        marks.push((total.saturating_sub(1).max(1), "100 %".into()));
+        // Near the end, not at it: at the last step the recorder may already be finishing its file (the
+        // last chunk, the summary and indexes), a transient of a few MB that is not growth.
+        marks.push((
+            (total - total / 100).saturating_sub(1).max(1),
+            "99 %".into(),
+        ));
         marks.sort_by_key(|m| m.0);
         MemSamples {
             marks,
