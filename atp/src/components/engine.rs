@@ -585,8 +585,6 @@ impl HexEngine {
         )
     }
 
-    /// What a LAMMPS instance needs to hold the same atoms: ids, groups, unwrapped positions and
-    /// velocities (ascending id, 2 per atom), reference sites, the box, the mass, the LJ parameters.
     /// Ids of the atoms of group `g`, ascending.
     fn ids_of(&self, g: Group) -> Vec<i64> {
         self.md
@@ -598,10 +596,12 @@ impl HexEngine {
             .collect()
     }
 
-    pub fn atoms(&self) -> HexAtoms {
+    /// What a LAMMPS instance needs to hold the same atoms: ids, groups, unwrapped positions and
+    /// velocities (ascending id, 2 per atom), reference sites, the box, the mass, the LJ parameters.
+    pub fn atoms(&self) -> EngineAtoms {
         let pos = self.md.positions_by_id();
         let u = self.md.displacements_by_id();
-        HexAtoms {
+        EngineAtoms {
             dim: 2,
             pair: AtomsPair::Lj([self.eps, self.sigma, self.rc]),
             ids: self.md.ids(),
@@ -624,7 +624,7 @@ impl HexEngine {
     }
 }
 
-/// The potential of [`HexAtoms`], as LAMMPS names it.
+/// The potential of [`EngineAtoms`], as LAMMPS names it.
 #[derive(Debug, Clone)]
 pub enum AtomsPair {
     /// `lj/cut`: ε (energy), σ (length), cutoff (length).
@@ -640,7 +640,7 @@ pub enum AtomsPair {
 /// Ω_md's atoms as our engine builds them — the hex strip or patch ([`HexEngine`]), the metal slab or
 /// patch ([`super::slab::SlabEngine`]) — for another engine to start from the same state.
 #[derive(Debug, Clone)]
-pub struct HexAtoms {
+pub struct EngineAtoms {
     /// Components per atom (2: hex; 3: the metal).
     pub dim: usize,
     /// The potential.
@@ -678,7 +678,7 @@ pub struct HexAtoms {
     pub ghost_ids: Vec<i64>,
 }
 
-impl HexAtoms {
+impl EngineAtoms {
     /// LJ ε, σ, cutoff, if the potential is `lj/cut`.
     pub fn lj(&self) -> Option<[f64; 3]> {
         match self.pair {

@@ -16,7 +16,7 @@
 //! The interior (real–real) forces are the total forces minus the LJ pair forces from the ghosts, the
 //! same definition and code as [`HexEngine`] ([`split_forces`]).
 
-use super::engine::{split_forces, AtomsPair, HexAtoms, HexEngine};
+use super::engine::{split_forces, AtomsPair, EngineAtoms, HexEngine};
 use crate::roles::md::{GhostHook, GhostUpdate, Layout, MdEngine, Snapshot};
 use crate::roles::PResult;
 use crate::scene::{Lattice, Scene, SceneError, UnitsKey};
@@ -40,7 +40,7 @@ pub struct LammpsEngine {
     lmp: Lammps,
     /// Per LAMMPS tag − 1.
     slots: Vec<Slot>,
-    a: HexAtoms,
+    a: EngineAtoms,
     n_real: usize,
     /// ½·dt·ftm2v / m.
     dtfm: f64,

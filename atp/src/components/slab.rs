@@ -888,11 +888,11 @@ impl SlabEngine {
     }
 
     /// Every atom as this engine starts (positions unwrapped, 3 per atom), for the LAMMPS-backed engine.
-    pub fn atoms(&self) -> super::engine::HexAtoms {
+    pub fn atoms(&self) -> super::engine::EngineAtoms {
         let pos = self.md.positions_by_id();
         let u = self.md.displacements_by_id();
         let b = &self.md.simbox;
-        super::engine::HexAtoms {
+        super::engine::EngineAtoms {
             dim: 3,
             pair: self.pair.clone(),
             ids: self.md.ids(),
