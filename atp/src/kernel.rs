@@ -66,7 +66,10 @@ pub fn cli(positional: &[String], sets: &[String]) -> Result<(), (String, u8)> {
 /// (largest |entry| of the last lag over the first), and its cost per MD step; the kernels go through the
 /// cache as the bridge's do. Units: metal (Å, ps, eV).
 fn slab_report(sc: &scene::Scene, path: &str) -> Result<(), (String, u8)> {
-    use crate::components::{kernels::slab_kernels, slab::Slab};
+    use crate::components::{
+        kernels::{slab_bottom_kernel, slab_kernels},
+        slab::Slab,
+    };
     let t0 = std::time::Instant::now();
     let slab = Slab::new(sc).map_err(|e| (format!("{path}: {}", e.0), 2))?;
     let fc = slab
@@ -84,15 +87,29 @@ fn slab_report(sc: &scene::Scene, path: &str) -> Result<(), (String, u8)> {
         t_fc
     );
     let t1 = std::time::Instant::now();
-    let (kb, kt) = slab_kernels(sc, &slab).map_err(|e| (format!("{path}: {e}"), 2))?;
+    // A closed patch rotates the bottom kernel onto all four faces: the top one is never built.
+    let faces = if slab.is_patch() {
+        vec![(
+            "bottom",
+            slab_bottom_kernel(sc, &slab).map_err(|e| (format!("{path}: {e}"), 2))?,
+        )]
+    } else {
+        let (kb, kt) = slab_kernels(sc, &slab).map_err(|e| (format!("{path}: {e}"), 2))?;
+        vec![("bottom", kb), ("top", kt)]
+    };
     println!(
-        "kernels (bottom and top faces, static split, δt = {} ps, t_c = {} ps): {:.2} s (cache {})",
+        "kernels ({}, static split, δt = {} ps, t_c = {} ps): {:.2} s (cache {})",
+        if slab.is_patch() {
+            "the bottom face's"
+        } else {
+            "bottom and top faces"
+        },
         sc.md_dt(),
         sc.t_c(),
         t1.elapsed().as_secs_f64(),
         sc.boundary.cache_dir.display()
     );
-    for (name, k) in [("bottom", &kb), ("top", &kt)] {
+    for (name, k) in &faces {
         k.validate()
             .map_err(|e| (format!("{path}: the {name} kernel is refused: {e}"), 2))?;
         let max_abs = |lag: usize| {
@@ -122,10 +139,6 @@ fn slab_report(sc: &scene::Scene, path: &str) -> Result<(), (String, u8)> {
                 ),
                 2,
             ));
-        }
-        if slab.is_patch() {
-            // The patch uses the bottom kernel on all four faces (bridge::thk::PatchThk).
-            break;
         }
     }
     if slab.is_patch() {

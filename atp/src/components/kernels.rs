@@ -166,27 +166,37 @@ pub fn slab_kernels(
     s: &Scene,
     slab: &super::slab::Slab,
 ) -> Result<(ThkLayeredKernel, ThkLayeredKernel), String> {
-    let (offsets, tap) = slab_options(s).map_err(|e| e.0)?;
     let fc = slab.force_constants().map_err(|e| e.0)?;
+    Ok((slab_kernel(s, &fc.reversed())?, slab_kernel(s, fc)?))
+}
+
+/// The bottom face's kernel of [`slab_kernels`] alone (a closed patch rotates it onto all four faces).
+pub fn slab_bottom_kernel(s: &Scene, slab: &super::slab::Slab) -> Result<ThkLayeredKernel, String> {
+    slab_kernel(s, &slab.force_constants().map_err(|e| e.0)?.reversed())
+}
+
+/// One face's kernel of the force constants `fc` (the top face's; reversed, the bottom's).
+fn slab_kernel(
+    s: &Scene,
+    fc: &atomistic::LayeredForceConstants,
+) -> Result<ThkLayeredKernel, String> {
+    let (offsets, tap) = slab_options(s).map_err(|e| e.0)?;
     let dir = &s.boundary.cache_dir;
     std::fs::create_dir_all(dir)
         .map_err(|e| format!("key `boundary.cache_dir` = {}: {e}", dir.display()))?;
-    let one = |fc: &atomistic::LayeredForceConstants| -> Result<ThkLayeredKernel, String> {
-        let lat = slab_lattice(fc)?;
-        let (k, status, path) = ThkLayeredKernel::cached(dir, &lat, s.md_dt(), s.t_c())
-            .map_err(|e| format!("slab kernel: {e}"))?;
-        if !matches!(status, bridge::thk::CacheStatus::Hit) {
-            eprintln!("atp: slab kernel {status:?}: {}", path.display());
-        }
-        let k = match offsets {
-            Some(o) => k
-                .truncated(None, Some(o))
-                .map_err(|e| format!("key `boundary.neighbours`: {e}"))?,
-            None => k,
-        };
-        Ok(k.tapered(tap))
+    let lat = slab_lattice(fc)?;
+    let (k, status, path) = ThkLayeredKernel::cached(dir, &lat, s.md_dt(), s.t_c())
+        .map_err(|e| format!("slab kernel: {e}"))?;
+    if !matches!(status, bridge::thk::CacheStatus::Hit) {
+        eprintln!("atp: slab kernel {status:?}: {}", path.display());
+    }
+    let k = match offsets {
+        Some(o) => k
+            .truncated(None, Some(o))
+            .map_err(|e| format!("key `boundary.neighbours`: {e}"))?,
+        None => k,
     };
-    Ok((one(&fc.reversed())?, one(fc)?))
+    Ok(k.tapered(tap))
 }
 
 /// The kernels of a coupled run.
@@ -593,7 +603,7 @@ fn metal_patch(
         "key `boundary.neighbours` = \"all\": a closed metal patch keeps J cells along each face (an integer)"
             .to_string()
     })?;
-    let (mut kb, _) = slab_kernels(s, slab)?;
+    let mut kb = slab_bottom_kernel(s, slab)?;
     if near {
         // Lags B_0..B_{n_sub−1} and the static map: E_k of the near field unchanged for k < n_sub.
         let n_sub = s.md().n_sub as usize;
