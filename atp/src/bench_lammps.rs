@@ -92,7 +92,8 @@ pub fn cli(args: &[String], sets: &[String]) -> Result<(), Fail> {
     let (mut ours, layout) = engine::build(&ours_s).map_err(|e| (e.0, 2))?;
     let (mut theirs, _) = LammpsEngine::new(&lmp_s).map_err(|e| (e.0, 2))?;
     let ng = layout.g_sites.len();
-    let n_atoms = layout.ids.len() + ng / 2;
+    let n_ghosts = ng / layout.dim;
+    let n_atoms = layout.ids.len() + n_ghosts;
     let dir = std::env::temp_dir().join(format!("atp-bench-lammps-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(failed)?;
     let input = theirs
@@ -101,7 +102,7 @@ pub fn cli(args: &[String], sets: &[String]) -> Result<(), Fail> {
     println!(
         "atp bench lammps: {path}, {n_atoms} atoms ({} real, {} ghosts), {steps} particle steps × {n_sub} MD steps, 5 rounds (medians)",
         layout.ids.len(),
-        ng / 2
+        n_ghosts
     );
     let (mut a, mut l, mut alone) = (vec![], vec![], vec![]);
     for _ in 0..5 {

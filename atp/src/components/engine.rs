@@ -28,13 +28,34 @@ fn atomistic_units(s: &Scene) -> Units {
 
 /// The engine and layout of a scene's `[md]`.
 pub fn build(s: &Scene) -> Result<(Box<dyn MdEngine>, Layout), SceneError> {
-    match s.lattice()? {
+    let slab = match s.lattice()? {
+        Lattice::Slab => Some(super::slab::Slab::new(s)?),
+        _ => None,
+    };
+    build_with(s, slab.as_ref())
+}
+
+/// [`build`] with the metal's slab already built (`Slab::new`: its force constants take seconds; the md
+/// role needs it again for the closed patch's near field). `slab` is required for a bcc/fcc scene.
+pub fn build_with(
+    s: &Scene,
+    slab: Option<&super::slab::Slab>,
+) -> Result<(Box<dyn MdEngine>, Layout), SceneError> {
+    let lattice = s.lattice()?;
+    let slab =
+        || slab.ok_or_else(|| SceneError("md: a bcc/fcc scene's engine needs its slab".into()));
+    match lattice {
         Lattice::Chain => {
             let (e, l) = ChainEngine::new(s)?;
             Ok((Box::new(e), l))
         }
         Lattice::Hex | Lattice::Slab if s.md().engine == "lammps" => {
-            let (e, l) = super::lammps::LammpsEngine::new(s)?;
+            let slab = if lattice == Lattice::Slab {
+                Some(slab()?)
+            } else {
+                None
+            };
+            let (e, l) = super::lammps::LammpsEngine::new_with(s, slab)?;
             Ok((Box::new(e), l))
         }
         Lattice::Hex => {
@@ -42,7 +63,7 @@ pub fn build(s: &Scene) -> Result<(Box<dyn MdEngine>, Layout), SceneError> {
             Ok((Box::new(e), l))
         }
         Lattice::Slab => {
-            let (e, l) = super::slab::SlabEngine::new(s)?;
+            let (e, l) = super::slab::SlabEngine::with_slab(s, slab()?)?;
             Ok((Box::new(e), l))
         }
     }

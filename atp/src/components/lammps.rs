@@ -73,6 +73,21 @@ struct Inner {
     e_interior: f64,
 }
 
+/// A point of `x.len()` ≤ 3 coordinates (the rest 0) wrapped into the box along its periodic axes, and
+/// LAMMPS's packed image flags of the wrap.
+fn wrap_point(x: &[f64], periodic: [bool; 3], lo: [f64; 3], lengths: [f64; 3]) -> ([f64; 3], i32) {
+    let (mut w, mut im) = ([0.0; 3], [0i32; 3]);
+    for (d, &xd) in x.iter().enumerate().take(3) {
+        w[d] = xd;
+        if periodic[d] {
+            let m = ((xd - lo[d]) / lengths[d]).floor();
+            w[d] -= m * lengths[d];
+            im[d] = m as i32;
+        }
+    }
+    (w, pack_image(im))
+}
+
 /// `pair_style` and `pair_coeff` lines of `pair` for `types` atom types (all the same element).
 fn pair_commands(pair: &AtomsPair, types: usize) -> String {
     match pair {
@@ -124,17 +139,9 @@ impl Inner {
             let atoms = self.lmp.atoms().map_err(|e| e.to_string())?;
             for i in 0..atoms.id.len() {
                 let k = atoms.id[i] as usize - 1;
-                let mut im = [0i32; 3];
-                for d in 0..3 {
-                    let mut xd = x[3 * k + d];
-                    if periodic[d] {
-                        let m = ((xd - lo[d]) / lengths[d]).floor();
-                        xd -= m * lengths[d];
-                        im[d] = m as i32;
-                    }
-                    atoms.x[3 * i + d] = xd;
-                }
-                atoms.image[i] = pack_image(im);
+                let (w, im) = wrap_point(&x[3 * k..3 * k + 3], periodic, lo, lengths);
+                atoms.x[3 * i..3 * i + 3].copy_from_slice(&w);
+                atoms.image[i] = im;
             }
         }
         self.lmp
@@ -193,8 +200,19 @@ impl LammpsEngine {
     /// The scene's Ω_md (the hex strip or patch, or the metal slab or patch; coupled or all-atom) on
     /// LAMMPS.
     pub fn new(s: &Scene) -> Result<(LammpsEngine, Layout), SceneError> {
-        let (a, layout) = if s.lattice()? == Lattice::Slab {
-            let (e, layout) = super::slab::SlabEngine::new(s)?;
+        match s.lattice()? {
+            Lattice::Slab => Self::new_with(s, Some(&super::slab::Slab::new(s)?)),
+            _ => Self::new_with(s, None),
+        }
+    }
+
+    /// [`LammpsEngine::new`] with the metal's slab already built (required for a bcc/fcc scene).
+    pub fn new_with(
+        s: &Scene,
+        slab: Option<&super::slab::Slab>,
+    ) -> Result<(LammpsEngine, Layout), SceneError> {
+        let (a, layout) = if let Some(slab) = slab {
+            let (e, layout) = super::slab::SlabEngine::with_slab(s, slab)?;
             (e.atoms(), layout)
         } else {
             let (hex, layout) = HexEngine::new(s)?;
@@ -284,21 +302,9 @@ mass * {}",
         let wrap = |x: &[f64], pick: &dyn Fn(usize) -> bool| -> (Vec<f64>, Vec<i32>) {
             let (mut w, mut img) = (Vec::with_capacity(3 * n), Vec::with_capacity(n));
             for k in (0..n).filter(|&k| pick(k)) {
-                let mut im = [0i32; 3];
-                for d in 0..3 {
-                    if d >= dim {
-                        w.push(0.0);
-                        continue;
-                    }
-                    let mut xd = x[dim * k + d];
-                    if a.periodic[d] {
-                        let m = ((xd - lo[d]) / lengths[d]).floor();
-                        xd -= m * lengths[d];
-                        im[d] = m as i32;
-                    }
-                    w.push(xd);
-                }
-                img.push(pack_image(im));
+                let (p, im) = wrap_point(&x[dim * k..dim * k + dim], a.periodic, lo, lengths);
+                w.extend_from_slice(&p);
+                img.push(im);
             }
             (w, img)
         };
@@ -422,7 +428,10 @@ thermo 0",
             AtomsPair::Lj(_) => None,
             AtomsPair::Eam { .. } => {
                 let real = |k: usize| a.groups[k] != Group::Ghost;
-                let mut l2 = Lammps::open_with(library(s).as_deref(), &log, &args).map_err(lerr)?;
+                // Its own log beside the main one (two instances on one file would truncate each other).
+                let log2 = log.with_extension("interior.log");
+                let mut l2 =
+                    Lammps::open_with(library(s).as_deref(), &log2, &args).map_err(lerr)?;
                 l2.commands(&make_box(1)).map_err(refused)?;
                 let (xr, imr) = wrap(&a.x0, &real);
                 let nr = imr.len();
@@ -433,7 +442,7 @@ thermo 0",
                 if made != nr {
                     return Err(SceneError(format!(
                         "md.engine = \"lammps\": LAMMPS created {made} of {nr} atoms of the interior instance (see {})",
-                        log.display()
+                        log2.display()
                     )));
                 }
                 let pair1 = pair_commands(&a.pair, 1);

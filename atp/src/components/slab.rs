@@ -622,9 +622,15 @@ pub struct SlabEngine {
 }
 
 impl SlabEngine {
-    /// The slab of the scene with the packet as initial displacement (and `md.temperature`).
+    /// The slab of the scene with the packet as initial displacement (and `md.temperature`); the roles
+    /// build it through [`super::engine::build_with`].
+    #[cfg(test)]
     pub fn new(s: &Scene) -> Result<(SlabEngine, Layout), SceneError> {
-        let slab = Slab::new(s)?;
+        Self::with_slab(s, &Slab::new(s)?)
+    }
+
+    /// [`SlabEngine::new`] on the scene's slab, already built.
+    pub fn with_slab(s: &Scene, slab: &Slab) -> Result<(SlabEngine, Layout), SceneError> {
         let md_keys = s.md();
         let alone = !s.coupled();
         let sites = slab.sites();

@@ -272,6 +272,73 @@ impl AtomsOut {
     }
 }
 
+/// The md side of the THK's lock-step split: the near field, lags 0..n_sub−1, applied to the boundary
+/// atoms' fine displacements of the current particle step; the bridge sends the rest (the history term).
+enum Near {
+    /// Dense blocks from setup/bridge: block k maps boundary dofs [k·nb_k, (k+1)·nb_k) to ghost dofs
+    /// [k·ng_k, (k+1)·ng_k) (none before setup/bridge, or without the THK).
+    Blocks(Vec<NearField>),
+    /// The closed metal patch's, over every boundary and ghost dof, built from the scene
+    /// ([`MdRole::set_patch_near`]): its history is cleared at every particle step.
+    Patch(bridge::thk::PatchThk),
+}
+
+impl Near {
+    /// Per block, the boundary fine displacements of the current particle step, flat [s][dof] (the
+    /// patch keeps its own history: one step's).
+    fn buffers(&self, n_sub: usize) -> Vec<Vec<f64>> {
+        match self {
+            Near::Blocks(b) => b
+                .iter()
+                .map(|nf| vec![0.0; n_sub * nf.n_boundary])
+                .collect(),
+            Near::Patch(p) => vec![vec![0.0; 3 * p.n_boundary()]],
+        }
+    }
+
+    /// The ghosts' fine displacements of sub-step `s` into `out`: the history term `h` plus the near field
+    /// of the boundary fine displacements `row − coarse` of sub-steps 1..=s (kept in `cur`).
+    fn ghost_into(
+        &mut self,
+        s: usize,
+        row: &[f64],
+        coarse: &[f64],
+        h: &[f64],
+        cur: &mut [Vec<f64>],
+        out: &mut [f64],
+    ) -> Result<(), bridge::BridgeError> {
+        match self {
+            Near::Blocks(blocks) => {
+                for (k, nf) in blocks.iter().enumerate() {
+                    let (gk, bk) = (nf.n_ghost, nf.n_boundary);
+                    let br = k * bk..(k + 1) * bk;
+                    let c = &mut cur[k][(s - 1) * bk..s * bk];
+                    for ((f, u), cb) in c.iter_mut().zip(&row[br.clone()]).zip(&coarse[br]) {
+                        *f = u - cb;
+                    }
+                    let gr = k * gk..(k + 1) * gk;
+                    nf.ghost_into(s, &cur[k], &h[gr.clone()], &mut out[gr])?;
+                }
+            }
+            Near::Patch(pn) => {
+                if s == 1 {
+                    pn.reset();
+                }
+                let fine = &mut cur[0];
+                for ((f, u), c) in fine.iter_mut().zip(row).zip(coarse) {
+                    *f = u - c;
+                }
+                pn.push(fine)?;
+                pn.ghost_into(out)?;
+                for (f, h) in out.iter_mut().zip(h) {
+                    *f += h;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The `md` process.
 pub struct MdRole {
     run_id: String,
@@ -281,9 +348,7 @@ pub struct MdRole {
     /// All-atom run: no bridge, ghosts held.
     alone: bool,
     mode: GhostMode,
-    near: Vec<NearField>,
-    /// The closed metal patch's near field (built from the scene, not sent: [`MdRole::set_patch_near`]).
-    patch_near: Option<bridge::thk::PatchThk>,
+    near: Near,
     cells: Option<VelocityRescale>,
     kb: f64,
     have_setup: bool,
@@ -349,8 +414,7 @@ impl MdRole {
             layout,
             alone,
             mode,
-            near: vec![],
-            patch_near: None,
+            near: Near::Blocks(vec![]),
             cells: None,
             kb,
             have_setup: false,
@@ -372,7 +436,7 @@ impl MdRole {
     /// The closed metal patch's near field (lags 0..n_sub−1 of the bridge's kernel, over every boundary
     /// and ghost dof of the layout), used instead of setup/bridge's (which carries none for it).
     pub fn set_patch_near(&mut self, near: bridge::thk::PatchThk) {
-        self.patch_near = Some(near);
+        self.near = Near::Patch(near);
     }
 
     /// Publishes a snapshot every `every` particle steps (0: none; also none when the engine keeps no
@@ -392,15 +456,8 @@ impl MdRole {
         let nb = self.layout.b_sites.len();
         let ng = self.layout.g_sites.len();
         let mut u_boundary = vec![0.0; n_sub * nb];
-        // Per near-field block: the boundary fine history of the current step, flat [s][dof].
-        let mut current: Vec<Vec<f64>> = self
-            .near
-            .iter()
-            .map(|nf| vec![0.0; n_sub * nf.n_boundary])
-            .collect();
-        let (mode, near, b_sites) = (self.mode, &self.near, &self.layout.b_sites);
-        let mut patch_near = self.patch_near.as_mut();
-        let mut fine_b = vec![0.0; if patch_near.is_some() { nb } else { 0 }];
+        let mut current = self.near.buffers(n_sub);
+        let (mode, near, b_sites) = (self.mode, &mut self.near, &self.layout.b_sites);
         let ub = &mut u_boundary;
         let cur = &mut current;
         let mut hook = |s: usize, xb: &[f64], g: &mut GhostUpdate| -> Result<(), String> {
@@ -423,37 +480,10 @@ impl MdRole {
             g.has_fine = mode == GhostMode::Thk;
             if g.has_fine {
                 g.fine.resize(ng, 0.0);
-                if let Some(pn) = patch_near.as_mut() {
-                    if s == 1 {
-                        pn.reset().map_err(|e| format!("THK near field: {e}"))?;
-                    }
-                    let cb = &bc.boundary_coarse[(s - 1) * nb..s * nb];
-                    for ((f, u), c) in fine_b.iter_mut().zip(row.iter()).zip(cb) {
-                        *f = u - c;
-                    }
-                    pn.push(&fine_b)
-                        .and_then(|_| pn.ghost_into(&mut g.fine))
-                        .map_err(|e| format!("THK near field: {e}"))?;
-                    let h = &bc.thk_history[(s - 1) * ng..s * ng];
-                    for (f, h) in g.fine.iter_mut().zip(h) {
-                        *f += h;
-                    }
-                    return Ok(());
-                }
-                // Block k maps boundary dofs [k·nb_k, (k+1)·nb_k) to ghost dofs [k·ng_k, (k+1)·ng_k).
-                for (k, nf) in near.iter().enumerate() {
-                    let (gk, bk) = (nf.n_ghost, nf.n_boundary);
-                    let br = k * bk..(k + 1) * bk;
-                    let cb = &bc.boundary_coarse[(s - 1) * nb + br.start..(s - 1) * nb + br.end];
-                    let c = &mut cur[k][(s - 1) * bk..s * bk];
-                    for ((f, u), cb) in c.iter_mut().zip(&row[br.clone()]).zip(cb) {
-                        *f = u - cb;
-                    }
-                    let gr = k * gk..(k + 1) * gk;
-                    let h = &bc.thk_history[(s - 1) * ng + gr.start..(s - 1) * ng + gr.end];
-                    nf.ghost_into(s, &cur[k], h, &mut g.fine[gr])
-                        .map_err(|e| format!("THK near field: {e}"))?;
-                }
+                let coarse = &bc.boundary_coarse[(s - 1) * nb..s * nb];
+                let h = &bc.thk_history[(s - 1) * ng..s * ng];
+                near.ghost_into(s, row, coarse, h, cur, &mut g.fine)
+                    .map_err(|e| format!("THK near field: {e}"))?;
             }
             Ok(())
         };
@@ -540,7 +570,7 @@ impl MdRole {
 
     fn setup_bridge(&mut self, s: SetupBridge) -> PResult<()> {
         let (ng, nb) = (self.layout.g_sites.len(), self.layout.b_sites.len());
-        if s.boundary == BoundaryKind::Thk && self.patch_near.is_none() {
+        if s.boundary == BoundaryKind::Thk && matches!(self.near, Near::Blocks(_)) {
             let nf = &s.near_field;
             let (gk, bk) = (nf.n_ghost as usize, nf.n_boundary as usize);
             let block = self.n_sub * gk * bk;
@@ -557,17 +587,19 @@ impl MdRole {
                 .into());
             }
             let count = if blocks * gk == ng { blocks } else { ng / gk };
-            self.near = (0..count)
-                .map(|k| {
-                    let k = k.min(blocks - 1);
-                    NearField {
-                        n_ghost: gk,
-                        n_boundary: bk,
-                        n_sub: self.n_sub,
-                        coeffs: nf.coeffs[k * block..(k + 1) * block].to_vec(),
-                    }
-                })
-                .collect();
+            self.near = Near::Blocks(
+                (0..count)
+                    .map(|k| {
+                        let k = k.min(blocks - 1);
+                        NearField {
+                            n_ghost: gk,
+                            n_boundary: bk,
+                            n_sub: self.n_sub,
+                            coeffs: nf.coeffs[k * block..(k + 1) * block].to_vec(),
+                        }
+                    })
+                    .collect(),
+            );
         }
         if !s.thermal_grid.is_empty() {
             let g = &s.thermal_grid;

@@ -135,7 +135,12 @@ pub fn participant(
 
 /// The md role of a scene (also for benches that time its engine).
 pub fn md_role(scene: &Scene, run_id: &str) -> Result<md::MdRole, SceneError> {
-    let (engine, layout) = components::engine::build(scene)?;
+    // The metal's slab once: the engine and the closed patch's near field both need it.
+    let slab = match scene.lattice()? {
+        crate::scene::Lattice::Slab => Some(components::slab::Slab::new(scene)?),
+        _ => None,
+    };
+    let (engine, layout) = components::engine::build_with(scene, slab.as_ref())?;
     let alone = !scene.coupled();
     let mode = if alone {
         md::GhostMode::Fixed
@@ -159,17 +164,12 @@ pub fn md_role(scene: &Scene, run_id: &str) -> Result<md::MdRole, SceneError> {
         run_id,
     );
     role.set_snapshot_every(if alone { 0 } else { scene.bus.snapshot_every });
-    if mode == md::GhostMode::Thk {
-        if let components::region::Region::Slab(slab) = components::region::Region::new(scene)? {
-            if slab.is_patch() {
-                let l = role.layout();
-                let near = components::kernels::metal_patch_near_field(
-                    scene, &slab, &l.b_sites, &l.g_sites,
-                )
+    if let Some(slab) = slab.filter(|s| s.is_patch() && mode == md::GhostMode::Thk) {
+        let l = role.layout();
+        let near =
+            components::kernels::metal_patch_near_field(scene, &slab, &l.b_sites, &l.g_sites)
                 .map_err(SceneError)?;
-                role.set_patch_near(near);
-            }
-        }
+        role.set_patch_near(near);
     }
     Ok(role)
 }

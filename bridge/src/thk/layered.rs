@@ -1104,6 +1104,21 @@ impl LayeredThk {
         Ok(LayeredThk::Fourier(LayeredFourier::new(k, batch)))
     }
 
+    /// Forgets every step pushed (as new), without reallocating.
+    pub fn reset(&mut self) {
+        match self {
+            LayeredThk::Real(h) => {
+                h.ring.iter_mut().for_each(|x| *x = 0.0);
+                h.pushed = 0;
+            }
+            LayeredThk::Fourier(h) => {
+                h.ring_re.iter_mut().for_each(|x| *x = 0.0);
+                h.ring_im.iter_mut().for_each(|x| *x = 0.0);
+                h.pushed = 0;
+            }
+        }
+    }
+
     /// Appends the boundary dofs u_b^m of the next MD step [length].
     pub fn push(&mut self, u: &[f64]) -> Result<(), BridgeError> {
         match self {

@@ -459,11 +459,8 @@ impl PatchThk {
 
     /// Forgets the history (as if nothing had been pushed): the md side's near field starts every
     /// particle step from the current step's boundary displacements only.
-    pub fn reset(&mut self) -> Result<(), BridgeError> {
-        let mut st = self.thk.history_state();
-        st.ring.iter_mut().for_each(|x| *x = 0.0);
-        st.counters.iter_mut().for_each(|x| *x = 0);
-        self.thk.restore_history(&st)
+    pub fn reset(&mut self) {
+        self.thk.reset();
     }
 
     /// Floating-point operations of one push + ghost_into with a full history (all faces).
