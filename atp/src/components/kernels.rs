@@ -60,6 +60,13 @@ pub fn neighbours(s: &Scene) -> Result<Option<usize>, SceneError> {
     }
 }
 
+/// `boundary.neighbours` of a closed metal patch: J cells kept along each face, an integer.
+pub fn patch_neighbours(s: &Scene) -> Result<usize, SceneError> {
+    neighbours(s)?.ok_or_else(|| {
+        err("key `boundary.neighbours` = \"all\": a closed metal patch keeps J cells along each face (an integer)")
+    })
+}
+
 /// `boundary.taper`.
 pub fn taper(s: &Scene) -> Result<Taper, SceneError> {
     match s.boundary.taper.as_str() {
@@ -599,10 +606,7 @@ fn metal_patch(
     } else {
         "metal patch THK"
     };
-    let j = neighbours(s).map_err(|e| e.0)?.ok_or_else(|| {
-        "key `boundary.neighbours` = \"all\": a closed metal patch keeps J cells along each face (an integer)"
-            .to_string()
-    })?;
+    let j = patch_neighbours(s).map_err(|e| e.0)?;
     let mut kb = slab_bottom_kernel(s, slab)?;
     if near {
         // Lags B_0..B_{n_sub−1} and the static map: E_k of the near field unchanged for k < n_sub.

@@ -575,19 +575,12 @@ fn check_slab(s: &Scene) -> Result<(), SceneError> {
             )));
         }
         if s.coupled() && s.boundary.kind == "thk" {
-            match kernels::neighbours(s)? {
-                Some(j) if 2 * j < slab.cells[0] => {}
-                Some(j) => {
-                    return Err(err(format!(
-                        "keys `boundary.neighbours` = {j} / `md.lattice.atoms_per_row` = {}: J cells along a face need a kernel period of more than 2J",
-                        slab.cells[0]
-                    )))
-                }
-                None => {
-                    return Err(err(
-                        "key `boundary.neighbours` = \"all\": a closed metal patch keeps J cells along each face (an integer)",
-                    ))
-                }
+            let j = kernels::patch_neighbours(s)?;
+            if 2 * j >= slab.cells[0] {
+                return Err(err(format!(
+                    "keys `boundary.neighbours` = {j} / `md.lattice.atoms_per_row` = {}: J cells along a face need a kernel period of more than 2J",
+                    slab.cells[0]
+                )));
             }
         }
     }
